@@ -1,0 +1,72 @@
+"""The whole design of a machine: case A gains, the DOB per axis, the matched ZPETC, and the analysis.
+
+``design_machine`` is the single entry point the command line, the design document and the runtime
+use; every number they show comes from the ``MachineDesign`` it returns.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from motioncard.machine import DesignSettings, Machine
+
+from . import analysis
+from .dob import DobDesign, design_dob
+from .position import AxisPositionDesign, PositionDesign, design_position
+from .stability import Margins, margins
+from .tf import DiscreteTF
+from .timing import loop_model, velocity_model
+from .zpetc import AxisFeedforward, MatchedFeedforward, design_feedforward
+
+
+@dataclass(frozen=True, eq=False)
+class AxisDesign:
+    name: str
+    velocity: DiscreteTF          # V_i
+    loop: DiscreteTF              # P_i = T V_i / (1 - z^-1)
+    position: AxisPositionDesign  # case A
+    dob: DobDesign                # case B
+    feedforward: AxisFeedforward  # case C
+    margins_case_a: Margins
+    margins_case_b: Margins
+    bandwidth_t_hz: float         # -3 dB of T_i
+
+
+@dataclass(frozen=True, eq=False)
+class MachineDesign:
+    machine: Machine
+    settings: DesignSettings
+    position: PositionDesign
+    feedforward: MatchedFeedforward
+    axes: tuple[AxisDesign, ...]
+    bandwidth_r_hz: float         # -3 dB of R
+    tracking_band_r_hz: float     # |1 - R| < 1 %
+
+    def axis(self, name: str) -> AxisDesign:
+        return next(a for a in self.axes if a.name == name)
+
+    @property
+    def dt_s(self) -> float:
+        return self.machine.period_s
+
+
+def design_machine(machine: Machine, settings: DesignSettings | None = None) -> MachineDesign:
+    s = settings or machine.design
+    dt = machine.period_s
+    names = [a.name for a in machine.axes]
+    velocities = [velocity_model(a.velocity_num, a.velocity_den, dt) for a in machine.axes]
+    pos = design_position(names, velocities, s.damping, s.gain_matching)
+    ff = design_feedforward(names, [p.closed_loop for p in pos.axes], s.dpf_order, s.dpf_band_hz,
+                            s.zero_radius)
+    axes = []
+    for name, v, p, f in zip(names, velocities, pos.axes, ff.axes):
+        dob = design_dob(v, s.dob_lpf_order, s.dob_lpf_cutoff_hz, s.zero_radius)
+        axes.append(AxisDesign(
+            name=name, velocity=v, loop=loop_model(v), position=p, dob=dob, feedforward=f,
+            margins_case_a=margins(v, p.position_gain, None),
+            margins_case_b=margins(v, p.position_gain, dob.q),
+            bandwidth_t_hz=analysis.bandwidth_3db_hz(p.closed_loop)))
+    r = ff.r_tf(dt)
+    return MachineDesign(machine=machine, settings=s, position=pos, feedforward=ff, axes=tuple(axes),
+                         bandwidth_r_hz=analysis.bandwidth_3db_hz(r),
+                         tracking_band_r_hz=analysis.tracking_band_hz(r, 0.01))

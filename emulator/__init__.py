@@ -1,0 +1,1 @@
+"""The device side: servo-pack and axis models, the CAN nodes, the emulator process."""

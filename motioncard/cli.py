@@ -1,0 +1,53 @@
+"""The ``motioncard`` command: one subcommand per job, each in ``motioncard.commands``."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from . import __version__
+from .errors import MotionCardError
+
+# subcommand name -> module in motioncard.commands (imported only when used, to keep start-up fast)
+COMMANDS = {
+    "design": "design_cmd",
+}
+
+DESCRIPTION = """\
+Hardware-in-the-loop motion card emulator and driver for CNC feed drives.
+
+Designs the axis controllers of Yeh & Sun (2013) from identified velocity-loop models, proves them
+against emulated servo packs over a CAN bus, and records every signal to MCAP.
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="motioncard", description=DESCRIPTION,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"motioncard {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name, module in COMMANDS.items():
+        mod = importlib.import_module(f"motioncard.commands.{module}")
+        mod.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except MotionCardError as exc:
+        print(f"motioncard: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("motioncard: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,43 @@
+"""Arguments and helpers shared by several subcommands."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from motioncard.errors import MotionCardError
+
+
+def add_machine_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--machine", metavar="FILE", default=None,
+                        help="machine description (TOML); default: the packaged DYNA 1007 "
+                             "(motioncard/data/dyna1007.toml)")
+
+
+def load_machine_arg(args: argparse.Namespace):
+    from motioncard.machine import load_machine
+    return load_machine(args.machine)
+
+
+def write_text_output(text: str, path: str | None) -> None:
+    """Write ``text`` to ``path`` (or stdout when None)."""
+    if path is None:
+        sys.stdout.write(text)
+        return
+    try:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise MotionCardError(f"{path}: cannot write: {exc.strerror or exc}") from None
+
+
+def float_pair(text: str) -> tuple[float, float]:
+    """argparse type for 'LO,HI'."""
+    parts = text.split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        return float(parts[0]), float(parts[1])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected two numbers LO,HI (for example 0,150)") from None

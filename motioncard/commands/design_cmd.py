@@ -1,0 +1,81 @@
+"""``motioncard design``: compute and show the control design of a machine."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+from .common import add_machine_arg, float_pair, load_machine_arg, write_text_output
+
+HELP = "compute the case A/B/C control design (gains, DOB Q filters, matched ZPETC) and its analysis"
+
+EPILOG = """\
+Without --json a readable summary per axis: zeros and their split, gains and achieved damping,
+DOB cutoff and robustness margins, feedforward preview, bandwidths. With --json, the versioned
+design document (format motioncard.design) that `motioncard run` can load; see design/document.py
+for every field. Coefficients are in ascending powers of z^-1.
+
+examples:
+  motioncard design
+  motioncard design --dob-cutoff-hz 60 --dpf-band-hz 0,100 --plot out/design
+  motioncard design --json -o design.json
+"""
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("design", help=HELP, description=HELP, epilog=EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_machine_arg(p)
+    p.add_argument("--dob-order", type=int, metavar="N", help="order of the DOB Butterworth low-pass (eq. 19)")
+    p.add_argument("--dob-cutoff-hz", type=float, metavar="F", help="cutoff of the DOB low-pass, Hz")
+    p.add_argument("--dpf-order", type=int, metavar="N", help="order N of the optimal digital pre-filter (eq. 5-13)")
+    p.add_argument("--dpf-band-hz", type=float_pair, metavar="LO,HI",
+                   help="band over which the DPF minimises |1 - R|, Hz")
+    p.add_argument("--json", action="store_true", help="print the design document as JSON")
+    p.add_argument("-o", "--output", metavar="FILE", help="write the output to FILE instead of stdout")
+    p.add_argument("--plot", metavar="DIR", help="write PNG figures (R_i, T_i, Q N_n, DPF) to DIR")
+    p.set_defaults(func=run)
+
+
+def settings_from_args(machine, args: argparse.Namespace):
+    """The machine's design settings with the command-line overrides applied and validated."""
+    from motioncard.errors import MotionCardError
+    s = machine.design
+    nyq = 0.5 / machine.period_s
+    changes = {}
+    if args.dob_order is not None:
+        if not 1 <= args.dob_order <= 12:
+            raise MotionCardError(f"--dob-order {args.dob_order}: must be in [1, 12]")
+        changes["dob_lpf_order"] = args.dob_order
+    if args.dob_cutoff_hz is not None:
+        if not 0 < args.dob_cutoff_hz < nyq:
+            raise MotionCardError(f"--dob-cutoff-hz {args.dob_cutoff_hz:g}: must be in (0, {nyq:g}) Hz")
+        changes["dob_lpf_cutoff_hz"] = args.dob_cutoff_hz
+    if args.dpf_order is not None:
+        if not 0 <= args.dpf_order <= 60:
+            raise MotionCardError(f"--dpf-order {args.dpf_order}: must be in [0, 60]")
+        changes["dpf_order"] = args.dpf_order
+    if args.dpf_band_hz is not None:
+        lo, hi = args.dpf_band_hz
+        if not 0 <= lo < hi <= nyq:
+            raise MotionCardError(f"--dpf-band-hz {lo:g},{hi:g}: must satisfy 0 <= LO < HI <= {nyq:g} Hz")
+        changes["dpf_band_hz"] = (lo, hi)
+    return dataclasses.replace(s, **changes)
+
+
+def run(args: argparse.Namespace) -> int:
+    from design import document, report
+    from design.machine_design import design_machine
+
+    machine = load_machine_arg(args)
+    d = design_machine(machine, settings_from_args(machine, args))
+    if args.json:
+        write_text_output(document.dumps(document.build_document(d)), args.output)
+    else:
+        write_text_output(report.summary(d) + "\n", args.output)
+    if args.plot:
+        from design.plots import write_design_plots
+        import sys
+        for path in write_design_plots(d, args.plot):
+            print(f"wrote {path}", file=sys.stderr)
+    return 0

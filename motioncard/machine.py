@@ -1,0 +1,209 @@
+"""The machine description: what the controller and the emulator know about a machine.
+
+A machine is described in TOML (the packaged default is the paper's DYNA 1007,
+``motioncard/data/dyna1007.toml``). Loading validates every field and raises ``MachineError``
+with one line naming the field, the value and the allowed range; nothing downstream has to
+re-check what is here.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .errors import MachineError
+from .fields import Table
+
+FORMAT_VERSION = 1
+DEFAULT_MACHINE = "dyna1007.toml"
+GAIN_MATCHING = ("balanced", "min_damping", "none")
+
+
+@dataclass(frozen=True)
+class DacSpec:
+    """A symmetric bipolar D/A converter."""
+    range_v: float          # full scale: outputs lie in [-range_v, +range_v] V
+    bits: int               # resolution
+
+    @property
+    def lsb_v(self) -> float:
+        """Volts per code: 2 range_v / 2^bits."""
+        return 2.0 * self.range_v / (1 << self.bits)
+
+    @property
+    def max_code(self) -> int:
+        return (1 << (self.bits - 1)) - 1
+
+    @property
+    def min_code(self) -> int:
+        return -(1 << (self.bits - 1))
+
+
+@dataclass(frozen=True)
+class AxisLimits:
+    max_velocity_mm_s: float
+    max_acceleration_mm_s2: float
+    following_error_mm: float
+
+
+@dataclass(frozen=True)
+class AxisSpec:
+    """One feed axis: its identified velocity loop and its I/O scaling."""
+    name: str
+    index: int                          # position in the file; node id = index + 1 (DESIGN.md §4)
+    velocity_num: tuple[float, ...]     # V(z^-1) numerator, ascending powers of z^-1, mm/s per mm/s
+    velocity_den: tuple[float, ...]     # V(z^-1) denominator, den[0] == 1
+    velocity_scale_mm_s_per_v: float    # servo-pack velocity command per volt of D/A output
+    dac: DacSpec
+    counts_per_mm: float                # encoder resolution
+    limits: AxisLimits
+
+    @property
+    def node_id(self) -> int:
+        return self.index + 1
+
+
+@dataclass(frozen=True)
+class DesignSettings:
+    damping: float                      # target damping ratio of the dominant closed-loop poles
+    gain_matching: str                  # one of GAIN_MATCHING
+    zero_radius: float                  # |z| >= zero_radius: unacceptable zero
+    dob_lpf_order: int
+    dob_lpf_cutoff_hz: float
+    dpf_order: int
+    dpf_band_hz: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Machine:
+    name: str
+    period_s: float
+    axes: tuple[AxisSpec, ...]
+    design: DesignSettings
+    source: str = field(default="<memory>", compare=False)
+    text: str = field(default="", compare=False, repr=False)   # the TOML text it was read from
+
+    def axis(self, name: str) -> AxisSpec:
+        for ax in self.axes:
+            if ax.name == name:
+                return ax
+        raise MachineError(f"{self.source}: no axis {name!r} (axes: {', '.join(a.name for a in self.axes)})")
+
+    @property
+    def axis_names(self) -> tuple[str, ...]:
+        return tuple(a.name for a in self.axes)
+
+
+# ---------------------------------------------------------------------------------------------
+def default_machine_path() -> Path:
+    return Path(str(resources.files("motioncard") / "data" / DEFAULT_MACHINE))
+
+
+def load_machine(path: str | Path | None = None) -> Machine:
+    """Read and validate a machine file; ``None`` means the packaged DYNA 1007."""
+    path = Path(path) if path is not None else default_machine_path()
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise MachineError(f"{path}: cannot read machine file: {exc.strerror or exc}") from None
+    return parse_machine(text, source=str(path))
+
+
+def parse_machine(text: str, source: str = "<memory>") -> Machine:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise MachineError(f"{source}: not valid TOML: {exc}") from None
+    top = Table(data, "", source)
+    top.integer("format", low=1, high=FORMAT_VERSION)
+    name = top.string("name")
+    timing = top.table("timing")
+    period_s = timing.number("period_s", low=1e-5, high=1.0, unit="s")
+    timing.finish()
+    design = _design_settings(top.table("design", {}), period_s)
+    axes_table = top.table("axes")
+    if not list(axes_table.keys()):
+        raise MachineError(f"{source}: axes has no axis (at least one [axes.<name>] table is required)")
+    axes = tuple(_axis(axes_table, axis_name, i, period_s) for i, axis_name in enumerate(axes_table.keys()))
+    axes_table.finish()
+    top.finish()
+    return Machine(name=name, period_s=period_s, axes=axes, design=design, source=source, text=text)
+
+
+def _design_settings(t: Table, period_s: float) -> DesignSettings:
+    nyquist_hz = 0.5 / period_s
+    dob = t.table("dob", {})
+    ff = t.table("feedforward", {})
+    cutoff = dob.number("lpf_cutoff_hz", 500.0 / (2 * math.pi), low=0.0, high=nyquist_hz,
+                        low_open=True, high_open=True, unit="Hz")
+    band = ff.numbers("dpf_band_hz", (0.0, 150.0), length=2)
+    if not (0.0 <= band[0] < band[1] <= nyquist_hz):
+        raise ff.fail("dpf_band_hz", list(band), f"must satisfy 0 <= low < high <= {nyquist_hz:g} Hz (Nyquist)")
+    settings = DesignSettings(
+        damping=t.number("damping", 0.707, low=0.0, high=1.0, low_open=True, high_open=True),
+        gain_matching=t.string("gain_matching", "balanced", choices=GAIN_MATCHING),
+        zero_radius=t.number("zero_radius", 0.9, low=0.0, high=1.0, low_open=True),
+        dob_lpf_order=dob.integer("lpf_order", 5, low=1, high=12),
+        dob_lpf_cutoff_hz=cutoff,
+        dpf_order=ff.integer("dpf_order", 10, low=0, high=60),
+        dpf_band_hz=(band[0], band[1]),
+    )
+    dob.finish()
+    ff.finish()
+    t.finish()
+    return settings
+
+
+def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
+    t = axes.table(name)
+    num, den = _velocity_model(t)
+    dac_t = t.table("dac")
+    dac = DacSpec(range_v=dac_t.number("range_v", low=0.0, high=1000.0, low_open=True, unit="V"),
+                  bits=dac_t.integer("bits", low=2, high=32))
+    dac_t.finish()
+    enc_t = t.table("encoder")
+    counts_per_mm = enc_t.number("counts_per_mm", low=0.0, high=1e9, low_open=True, unit="counts/mm")
+    enc_t.finish()
+    lim_t = t.table("limits")
+    limits = AxisLimits(
+        max_velocity_mm_s=lim_t.number("max_velocity_mm_s", low=0.0, low_open=True, unit="mm/s"),
+        max_acceleration_mm_s2=lim_t.number("max_acceleration_mm_s2", low=0.0, low_open=True, unit="mm/s^2"),
+        following_error_mm=lim_t.number("following_error_mm", low=0.0, low_open=True, unit="mm"),
+    )
+    lim_t.finish()
+    scale = t.number("velocity_scale_mm_s_per_v", low=0.0, low_open=True, unit="mm/s per V")
+    reach = dac.range_v * scale
+    if limits.max_velocity_mm_s > reach:
+        raise lim_t.fail("max_velocity_mm_s", limits.max_velocity_mm_s,
+                         f"exceeds what the D/A can command (range_v x velocity_scale = {reach:g} mm/s)")
+    t.finish()
+    return AxisSpec(name=name, index=index, velocity_num=num, velocity_den=den,
+                    velocity_scale_mm_s_per_v=scale, dac=dac, counts_per_mm=counts_per_mm, limits=limits)
+
+
+def _velocity_model(t: Table) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    num = t.numbers("velocity_num", min_length=2)
+    den = t.numbers("velocity_den", min_length=1)
+    if den[0] == 0.0:
+        raise t.fail("velocity_den", list(den), "leading coefficient must be nonzero")
+    if num[0] != 0.0:
+        raise t.fail("velocity_num", list(num),
+                     "first coefficient must be 0: the velocity loop contains the leading z^-1 "
+                     "of the timing contract (DESIGN.md §3)")
+    num = tuple(v / den[0] for v in num)
+    den = tuple(v / den[0] for v in den)
+    if len(den) > 1:
+        poles = np.roots(den)
+        worst = max(abs(p) for p in poles)
+        if worst >= 1.0:
+            raise t.fail("velocity_den", list(den),
+                         f"velocity loop is unstable: pole of magnitude {worst:.6g} (all must be < 1)")
+    scale = sum(abs(v) for v in num)
+    if scale == 0.0 or abs(sum(num)) <= 1e-9 * scale:
+        raise t.fail("velocity_num", list(num), "numerator has zero DC gain (sum of coefficients is 0)")
+    return num, den

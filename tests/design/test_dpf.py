@@ -1,0 +1,110 @@
+"""Eq. (8) in closed form against a generic constrained least-squares solution."""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from design import poly
+from design.dpf import design_dpf, gamma_of, gram_matrices, optimal_alpha, r_on_circle
+from motioncard.errors import DesignError
+from tests import paper
+
+
+def _bu():
+    ux = paper.V_X_NUM[1:] / paper.V_X_NUM.sum()
+    uy = paper.V_Y_NUM[1:] / paper.V_Y_NUM.sum()
+    return poly.mul(ux, uy)
+
+
+def generic_constrained_lstsq(gamma, n_free, th1, th2, points=40001):
+    """min int (1 - R)^2 s.t. R(1) = 1, by dense quadrature and the KKT system (independent of eq. 8)."""
+    th = np.linspace(th1, th2, points)
+    w = np.full(points, (th2 - th1) / (points - 1))
+    w[0] *= 0.5
+    w[-1] *= 0.5                                     # trapezoid weights
+    basis = np.stack([2 * np.cos(k * th) for k in range(n_free)], axis=1)      # DPF_M columns
+    g = 2 * np.cos(np.outer(th, np.arange(gamma.size))) @ gamma               # sum gamma_i 2 cos(i th)
+    x = basis * g[:, None]
+    h = x.T @ (x * w[:, None])
+    f = x.T @ w
+    c = np.full(n_free, 2.0)
+    kkt = np.block([[2 * h, c[:, None]], [c[None, :], np.zeros((1, 1))]])
+    sol = np.linalg.solve(kkt, np.concatenate([2 * f, [1.0]]))
+    return sol[:n_free]
+
+
+def _cost_and_response(gamma, alpha, th1, th2, points=20001):
+    th = np.linspace(th1, th2, points)
+    r = r_on_circle(gamma, alpha, th)
+    return np.trapezoid((1 - r) ** 2, th) / (2 * np.pi), r
+
+
+@pytest.mark.parametrize("order,band_hz", [(4, (0.0, 100.0)), (6, (0.0, 100.0)), (8, (0.0, 150.0)),
+                                           (10, (0.0, 150.0)), (10, (20.0, 200.0)), (12, (0.0, 250.0))])
+def test_closed_form_eq8_matches_generic_solution(order, band_hz):
+    gamma = gamma_of(_bu())
+    th1, th2 = (2 * np.pi * f * 1e-3 for f in band_hz)
+    n_free = order - 4 + 1
+    closed = optimal_alpha(gamma, n_free, th1, th2)
+    generic = generic_constrained_lstsq(gamma, n_free, th1, th2)
+    # both meet the constraint R(1) = beta^T alpha = 1 (eq. 10)
+    assert 2 * closed.sum() == pytest.approx(1.0, abs=1e-12)
+    assert 2 * generic.sum() == pytest.approx(1.0, abs=1e-9)
+    # the closed form is at least as good as the generic optimum, and gives the same response
+    j_closed, r_closed = _cost_and_response(gamma, closed, th1, th2)
+    j_generic, r_generic = _cost_and_response(gamma, generic, th1, th2)
+    assert j_closed <= j_generic * (1 + 1e-6) + 1e-15
+    assert_allclose(r_closed, r_generic, atol=2e-6)
+    # where the Gram matrix is well conditioned the coefficients themselves agree
+    a1, _ = gram_matrices(gamma, n_free, th1, th2)
+    if np.linalg.cond(a1) < 1e8:
+        assert_allclose(closed, generic, rtol=1e-6, atol=1e-9)
+
+
+def test_generic_check_can_fail_on_a_wrong_solution():
+    """The comparison above is not vacuous: a perturbed alpha is measurably worse."""
+    gamma = gamma_of(_bu())
+    th2 = 2 * np.pi * 0.1
+    closed = optimal_alpha(gamma, 3, 0.0, th2)
+    wrong = closed + np.array([1e-3, -1e-3, 0.0])
+    assert _cost_and_response(gamma, wrong, 0.0, th2)[0] > 10 * _cost_and_response(gamma, closed, 0.0, th2)[0]
+
+
+def test_gamma_reproduces_bu_times_reversed():
+    bu = _bu()
+    gamma = gamma_of(bu)
+    th = np.linspace(0, np.pi, 33)
+    z = np.exp(1j * th)
+    direct = poly.evaluate(bu, z) * poly.evaluate(bu, 1 / z) / poly.dc_gain(bu) ** 2
+    via_gamma = 2 * np.cos(np.outer(th, np.arange(gamma.size))) @ gamma
+    assert_allclose(via_gamma, direct.real, rtol=1e-12, atol=1e-15)
+    assert_allclose(direct.imag, 0.0, atol=1e-15)
+
+
+def test_dpf_laurent_form_agrees_with_eq11_form_and_unit_dc():
+    bu = _bu()
+    d = design_dpf(bu, 10, (0.0, 150.0), 1e-3)
+    assert d.lead == 10 and d.coeffs.size == 10 + (10 - 4) + 1
+    th = np.linspace(0, np.pi, 101)
+    z = np.exp(1j * th)
+    r = poly.evaluate(d.coeffs, z, d.lead) * poly.evaluate(bu, z)
+    assert_allclose(r.real, r_on_circle(d.gamma, d.alpha, th), rtol=1e-10, atol=1e-12)
+    assert r_on_circle(d.gamma, d.alpha, np.array([0.0]))[0] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_wider_band_widens_accurate_tracking():
+    bu = _bu()
+    th = np.linspace(0, np.pi, 20001)
+
+    def band(hi):
+        d = design_dpf(bu, 10, (0.0, hi), 1e-3)
+        err = np.abs(1 - r_on_circle(d.gamma, d.alpha, th))
+        return th[np.argmax(err > 0.01)]
+    assert band(150.0) > band(50.0)
+
+
+def test_order_below_unacceptable_count_is_refused():
+    with pytest.raises(DesignError, match="DPF order 3"):
+        design_dpf(_bu(), 3, (0.0, 100.0), 1e-3)
+    with pytest.raises(DesignError, match="band"):
+        design_dpf(_bu(), 10, (100.0, 50.0), 1e-3)

@@ -1,0 +1,79 @@
+"""Machine description loading: the default loads; every kind of bad file gives one clear line."""
+
+import subprocess
+import sys
+
+import pytest
+
+from motioncard.errors import MachineError
+from motioncard.machine import default_machine_path, load_machine, parse_machine
+
+DEFAULT_TEXT = default_machine_path().read_text()
+
+
+def test_default_machine_is_the_paper_dyna_1007():
+    m = load_machine()
+    assert m.name == "DYNA 1007"
+    assert m.period_s == 1e-3
+    assert m.axis_names == ("x", "y")
+    assert m.axis("x").velocity_num == (0.0, -0.00437948, 0.04225802, 0.09618655)
+    assert m.axis("y").velocity_den == (1.0, -0.83356582, -0.04295967, 0.03239339)
+    assert m.axis("y").node_id == 2
+    assert m.axis("x").dac.lsb_v == pytest.approx(20.0 / 65536)
+    assert m.design.damping == 0.707
+
+
+def _replace(old: str, new: str) -> str:
+    assert old in DEFAULT_TEXT, old
+    return DEFAULT_TEXT.replace(old, new, 1)
+
+
+BAD = [
+    ("wrong type", _replace("counts_per_mm = 2000.0", 'counts_per_mm = "2000"'),
+     r"axes\.x\.encoder\.counts_per_mm = '2000': must be a number"),
+    ("missing axis table", DEFAULT_TEXT.split("[axes.x]")[0], r"axes is missing"),
+    ("missing field", _replace("bits = 16\n", ""), r"axes\.y\.dac\.bits is missing"),
+    ("non-finite coefficient", _replace("velocity_den = [1.0, -0.88944678", "velocity_den = [1.0, nan"),
+     r"axes\.x\.velocity_den = .*must be finite"),
+    ("infinite coefficient", _replace("0.09618655]", "inf]"), r"axes\.x\.velocity_num = .*must be finite"),
+    ("unstable velocity model", _replace("velocity_den = [1.0, -0.88944678, 0.23980063, -0.19529895]",
+                                         "velocity_den = [1.0, -2.1, 1.1]"),
+     r"axes\.x\.velocity_den = .*unstable: pole of magnitude 1\.1"),
+    ("zero DC gain", _replace("velocity_num = [0.0, -0.00437948, 0.04225802, 0.09618655]",
+                              "velocity_num = [0.0, 0.5, -0.5]"), r"axes\.x\.velocity_num = .*zero DC gain"),
+    ("direct feedthrough", _replace("velocity_num = [0.0, -0.00437948", "velocity_num = [0.1, -0.00437948"),
+     r"first coefficient must be 0"),
+    ("unknown field", _replace("bits = 16\n", "bits = 16\nbitz = 12\n"), r"axes\.y\.dac\.bitz = 12: unknown field"),
+    ("out of range", _replace("damping = 0.707", "damping = 1.5"), r"design\.damping = 1\.5: must be a finite number in \(0, 1\)"),
+    ("bad choice", _replace('gain_matching = "balanced"', 'gain_matching = "best"'), r"must be one of"),
+    ("band order", _replace("dpf_band_hz = [0.0, 150.0]", "dpf_band_hz = [150.0, 10.0]"), r"dpf_band_hz"),
+    ("not toml", "this is = = not toml", r"not valid TOML"),
+    ("bool as number", _replace("bits = 16", "bits = true"), r"axes\.x\.dac\.bits = True: must be an integer"),
+    ("velocity beyond D/A", _replace("max_velocity_mm_s = 200.0", "max_velocity_mm_s = 900.0"),
+     r"exceeds what the D/A can command"),
+]
+
+
+@pytest.mark.parametrize("label,text,match", BAD, ids=[b[0] for b in BAD])
+def test_bad_machine_files_give_one_clear_error(label, text, match):
+    with pytest.raises(MachineError, match=match) as exc:
+        parse_machine(text, source="bad.toml")
+    msg = str(exc.value)
+    assert "\n" not in msg and msg.startswith("bad.toml")
+
+
+def test_command_line_prints_one_line_and_no_traceback(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(_replace("velocity_den = [1.0, -0.88944678", "velocity_den = [1.0, nan"))
+    proc = subprocess.run([sys.executable, "-m", "motioncard.cli", "design", "--machine", str(bad)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("motioncard: error: ") and "axes.x.velocity_den" in lines[0]
+    assert "Traceback" not in proc.stderr
+
+
+def test_missing_file_is_a_clear_error(tmp_path):
+    with pytest.raises(MachineError, match="cannot read machine file"):
+        load_machine(tmp_path / "nope.toml")
