@@ -12,6 +12,8 @@ from .errors import MotionCardError
 # subcommand name -> module in motioncard.commands (imported only when used, to keep start-up fast)
 COMMANDS = {
     "design": "design_cmd",
+    "emulate": "emulate_cmd",
+    "probe": "probe_cmd",
 }
 
 DESCRIPTION = """\

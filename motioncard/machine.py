@@ -52,6 +52,22 @@ class AxisLimits:
 
 
 @dataclass(frozen=True)
+class AxisEmulation:
+    """What the emulated servo pack of an axis does beyond the nominal velocity loop."""
+    coulomb_friction_mm_s: float      # friction, as equivalent velocity command at the loop input
+    static_friction_mm_s: float
+    stribeck_velocity_mm_s: float
+    viscous_friction: float           # mm/s of command per mm/s of velocity
+    disturbance_step_mm_s: float
+    disturbance_step_time_s: float
+    disturbance_sine_mm_s: float
+    disturbance_sine_hz: float
+    encoder_noise_mm: float           # standard deviation
+    mismatch_gain: float              # real / nominal plant gain
+    mismatch_pole_factor: float       # real / nominal pole radii
+
+
+@dataclass(frozen=True)
 class AxisSpec:
     """One feed axis: its identified velocity loop and its I/O scaling."""
     name: str
@@ -62,6 +78,7 @@ class AxisSpec:
     dac: DacSpec
     counts_per_mm: float                # encoder resolution
     limits: AxisLimits
+    emulation: AxisEmulation
 
     @property
     def node_id(self) -> int:
@@ -80,11 +97,26 @@ class DesignSettings:
 
 
 @dataclass(frozen=True)
+class EmulatorSettings:
+    seed: int
+    watchdog_misses: int              # consecutive missed commands that trip the watchdog
+    watchdog_ramp_s: float            # time for the output to ramp to zero after a trip
+    heartbeat_period_s: float
+    friction: bool                    # switches: False turns the effect off on every axis
+    disturbance: bool
+    noise: bool
+    mismatch: bool
+    encoder_quantization: bool        # False: exact positions, sent as float64 (TPDO2)
+
+
+@dataclass(frozen=True)
 class Machine:
     name: str
     period_s: float
     axes: tuple[AxisSpec, ...]
     design: DesignSettings
+    bitrate_bps: int
+    emulator: EmulatorSettings
     source: str = field(default="<memory>", compare=False)
     text: str = field(default="", compare=False, repr=False)   # the TOML text it was read from
 
@@ -126,13 +158,54 @@ def parse_machine(text: str, source: str = "<memory>") -> Machine:
     period_s = timing.number("period_s", low=1e-5, high=1.0, unit="s")
     timing.finish()
     design = _design_settings(top.table("design", {}), period_s)
+    bus = top.table("bus", {})
+    bitrate = bus.integer("bitrate_bps", 1_000_000, low=10_000, high=8_000_000)
+    bus.finish()
+    emulator = _emulator_settings(top.table("emulator", {}), period_s)
     axes_table = top.table("axes")
     if not list(axes_table.keys()):
         raise MachineError(f"{source}: axes has no axis (at least one [axes.<name>] table is required)")
     axes = tuple(_axis(axes_table, axis_name, i, period_s) for i, axis_name in enumerate(axes_table.keys()))
     axes_table.finish()
     top.finish()
-    return Machine(name=name, period_s=period_s, axes=axes, design=design, source=source, text=text)
+    return Machine(name=name, period_s=period_s, axes=axes, design=design, bitrate_bps=bitrate,
+                   emulator=emulator, source=source, text=text)
+
+
+def _emulator_settings(t: Table, period_s: float) -> EmulatorSettings:
+    settings = EmulatorSettings(
+        seed=t.integer("seed", 0, low=0, high=2**63 - 1),
+        watchdog_misses=t.integer("watchdog_misses", 5, low=1, high=1000),
+        watchdog_ramp_s=t.number("watchdog_ramp_s", 0.02, low=0.0, high=10.0, unit="s"),
+        heartbeat_period_s=t.number("heartbeat_period_s", 0.1, low=period_s, high=60.0, unit="s"),
+        friction=t.boolean("friction", True),
+        disturbance=t.boolean("disturbance", True),
+        noise=t.boolean("noise", True),
+        mismatch=t.boolean("mismatch", True),
+        encoder_quantization=t.boolean("encoder_quantization", True),
+    )
+    t.finish()
+    return settings
+
+
+def _axis_emulation(t: Table, period_s: float) -> AxisEmulation:
+    def nonneg(key: str, unit: str) -> float:
+        return t.number(key, 0.0, low=0.0, unit=unit)
+    em = AxisEmulation(
+        coulomb_friction_mm_s=nonneg("coulomb_friction_mm_s", "mm/s"),
+        static_friction_mm_s=nonneg("static_friction_mm_s", "mm/s"),
+        stribeck_velocity_mm_s=t.number("stribeck_velocity_mm_s", 1.0, low=0.0, low_open=True, unit="mm/s"),
+        viscous_friction=nonneg("viscous_friction", "mm/s per mm/s"),
+        disturbance_step_mm_s=t.number("disturbance_step_mm_s", 0.0, unit="mm/s"),
+        disturbance_step_time_s=nonneg("disturbance_step_time_s", "s"),
+        disturbance_sine_mm_s=nonneg("disturbance_sine_mm_s", "mm/s"),
+        disturbance_sine_hz=t.number("disturbance_sine_hz", 0.0, low=0.0, high=0.5 / period_s, unit="Hz"),
+        encoder_noise_mm=nonneg("encoder_noise_mm", "mm"),
+        mismatch_gain=t.number("mismatch_gain", 1.0, low=0.0, low_open=True),
+        mismatch_pole_factor=t.number("mismatch_pole_factor", 1.0, low=0.0, low_open=True),
+    )
+    t.finish()
+    return em
 
 
 def _design_settings(t: Table, period_s: float) -> DesignSettings:
@@ -181,9 +254,17 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
     if limits.max_velocity_mm_s > reach:
         raise lim_t.fail("max_velocity_mm_s", limits.max_velocity_mm_s,
                          f"exceeds what the D/A can command (range_v x velocity_scale = {reach:g} mm/s)")
+    em_t = t.table("emulator", {})
+    emulation = _axis_emulation(em_t, period_s)
+    if emulation.mismatch_pole_factor != 1.0 and len(den) > 1:
+        worst = max(abs(p) for p in np.roots(den)) * emulation.mismatch_pole_factor
+        if worst >= 1.0:
+            raise em_t.fail("mismatch_pole_factor", emulation.mismatch_pole_factor,
+                            f"makes the emulated velocity loop unstable (pole radius {worst:.4g} >= 1)")
     t.finish()
     return AxisSpec(name=name, index=index, velocity_num=num, velocity_den=den,
-                    velocity_scale_mm_s_per_v=scale, dac=dac, counts_per_mm=counts_per_mm, limits=limits)
+                    velocity_scale_mm_s_per_v=scale, dac=dac, counts_per_mm=counts_per_mm, limits=limits,
+                    emulation=emulation)
 
 
 def _velocity_model(t: Table) -> tuple[tuple[float, ...], tuple[float, ...]]:

@@ -1,0 +1,207 @@
+"""``CardBackend`` over a python-can bus, speaking the protocol of driver/protocol.py.
+
+Every frame in and out goes through ``_send`` and ``_dispatch``. Works with any python-can bus:
+``local``, ``socketcan`` (vcan0 or a real interface), ``virtual``, or another interface.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import can
+
+from . import ids, protocol
+from .backend import CardBackend
+from .ids import NmtCommand, NmtState
+from .protocol import FrameKind
+
+DEFAULT_LOST_AFTER_CYCLES = 3
+DEFAULT_HEARTBEAT_TIMEOUT_S = 0.35
+
+
+class CanBackend(CardBackend):
+    def __init__(self, bus: can.BusABC, node_ids: list[int], clock: Callable[[], float] = time.monotonic, *,
+                 exact_positions: bool = False, lost_after_cycles: int = DEFAULT_LOST_AFTER_CYCLES,
+                 heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S):
+        super().__init__(node_ids, clock)
+        self.bus = bus
+        self.exact_positions = exact_positions
+        self.lost_after_cycles = lost_after_cycles
+        self.heartbeat_timeout_s = heartbeat_timeout_s
+        self.tx_errors = 0
+        self.frames_in = 0
+        self.frames_out = 0
+        self.malformed_in = 0
+        self.routes: dict[int, tuple[FrameKind, int]] = {}
+        for i, n in enumerate(node_ids):
+            for base, kind in ((ids.TPDO1_BASE, FrameKind.FEEDBACK), (ids.TPDO2_BASE, FrameKind.POSITION),
+                               (ids.TPDO3_BASE, FrameKind.COUNTERS), (ids.EMCY_BASE, FrameKind.EMCY),
+                               (ids.HEARTBEAT_BASE, FrameKind.HEARTBEAT)):
+                self.routes[ids.cob_id(base, n)] = (kind, i)
+        self.command_ids = [ids.cob_id(ids.RPDO1_BASE, n) for n in node_ids]
+        self._pending = 0
+        self._complete = [False] * len(node_ids)
+        self._cycle = 0
+
+    # -- frames out ------------------------------------------------------------------------------
+    def _send(self, can_id: int, data: bytes) -> None:
+        try:
+            self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+            self.frames_out += 1
+        except (can.CanError, OSError):
+            self.tx_errors += 1
+
+    def nmt(self, command: NmtCommand, node_id: int = ids.NMT_ALL_NODES) -> None:
+        self._send(ids.NMT_ID, protocol.encode_nmt(command, node_id))
+
+    def _start(self) -> None:
+        self.nmt(NmtCommand.START)
+
+    def _stop(self) -> None:
+        self.nmt(NmtCommand.ENTER_PRE_OPERATIONAL)
+
+    def _reset(self) -> None:
+        for node in self.nodes:
+            node.expect_boot = True
+        self.nmt(NmtCommand.RESET_NODE)
+
+    def _latch(self, cycle: int) -> float:
+        self._cycle = cycle
+        fb = self.feedback
+        complete = self._complete
+        for i in range(len(fb)):
+            fb[i].fresh = False
+            complete[i] = False
+        self._pending = len(fb)
+        t = self.clock()
+        self._send(ids.SYNC_ID, protocol.encode_sync(cycle))
+        return t
+
+    def _output(self, axis: int, code: int, control: int, cycle: int) -> None:
+        self._send(self.command_ids[axis], protocol.encode_command(code, control, cycle))
+
+    # -- frames in -------------------------------------------------------------------------------
+    def _dispatch(self, msg: can.Message) -> None:
+        self.frames_in += 1
+        route = self.routes.get(msg.arbitration_id)
+        if route is None or msg.is_extended_id or msg.is_remote_frame:
+            return                                   # SYNC/commands echoed, other nodes: not ours
+        kind, i = route
+        data = bytes(msg.data)
+        now = msg.timestamp if msg.timestamp else self.clock()
+        if kind is FrameKind.FEEDBACK:
+            v = protocol.decode_feedback(data)
+            if v is None:
+                self.malformed_in += 1
+                return
+            fb = self.feedback[i]
+            fb.count, fb.status, fb.echo, fb.misses = v
+            fb.stamp_s = self.clock()
+            fb.fresh = fb.echo == self._cycle
+            if fb.fresh and not self.exact_positions:
+                self._mark_complete(i)
+        elif kind is FrameKind.POSITION:
+            p = protocol.decode_position(data)
+            if p is None:
+                self.malformed_in += 1
+                return
+            fb = self.feedback[i]
+            fb.position_mm_exact = p
+            fb.has_exact = True
+            if fb.fresh:                              # same sender: follows its feedback frame
+                self._mark_complete(i)
+        elif kind is FrameKind.HEARTBEAT:
+            self._on_heartbeat(i, data, now)
+        elif kind is FrameKind.EMCY:
+            v = protocol.decode_emcy(data)
+            if v is None:
+                self.malformed_in += 1
+                return
+            node = self.nodes[i]
+            node.last_emcy = v
+            node.emcy_count += 1
+            kind_name = "emcy_reset" if v[0] == ids.EmcyCode.NO_ERROR else "emcy"
+            self.emit(node.node_id, kind_name, f"code 0x{v[0]:04X} register 0x{v[1]:02X} detail {v[2]} count {v[3]}")
+        elif kind is FrameKind.COUNTERS:
+            v = protocol.decode_counters(data)
+            if v is None:
+                self.malformed_in += 1
+                return
+            self.nodes[i].counters = v
+
+    def _mark_complete(self, i: int) -> None:
+        if not self._complete[i]:
+            self._complete[i] = True
+            self._pending -= 1
+
+    def _on_heartbeat(self, i: int, data: bytes, now: float) -> None:
+        s = protocol.decode_heartbeat(data)
+        node = self.nodes[i]
+        if s is None:
+            self.malformed_in += 1
+            return
+        node.last_heartbeat_s = self.clock()
+        try:
+            state = NmtState(s)
+        except ValueError:
+            self.malformed_in += 1
+            return
+        if state is NmtState.BOOT_UP:
+            node.boot_count += 1
+            if node.expect_boot:
+                node.expect_boot = False
+            else:
+                node.rebooted = True
+            self.emit(node.node_id, "boot_up", f"boot-up message #{node.boot_count}")
+            state = NmtState.PRE_OPERATIONAL
+        if state is not node.state:
+            if node.state is not None:
+                self.emit(node.node_id, "state", f"{node.state.name} -> {state.name}")
+            node.state = state
+        if node.lost:
+            node.lost = False
+            self.emit(node.node_id, "found", "heartbeat again")
+
+    def _check_heartbeats(self, now: float) -> None:
+        for node in self.nodes:
+            hb = node.last_heartbeat_s
+            if not node.lost and hb == hb and now - hb > self.heartbeat_timeout_s:
+                node.lost = True
+                self.emit(node.node_id, "lost", f"no heartbeat for {now - hb:.3f} s")
+
+    def _collect(self, cycle: int, deadline_s: float) -> int:
+        bus = self.bus
+        clock = self.clock
+        while self._pending > 0:
+            left = deadline_s - clock()
+            if left <= 0:
+                break
+            msg = bus.recv(timeout=left)
+            if msg is None:
+                break
+            self._dispatch(msg)
+        fresh = 0
+        for i, node in enumerate(self.nodes):
+            if self._complete[i]:
+                fresh += 1
+                node.missing_cycles = 0
+            else:
+                node.missing_cycles += 1
+                if node.missing_cycles >= self.lost_after_cycles and not node.lost:
+                    node.lost = True
+                    self.emit(node.node_id, "lost", f"no feedback for {node.missing_cycles} cycles")
+        self._check_heartbeats(clock())
+        return fresh
+
+    def _service(self, deadline_s: float) -> None:
+        bus = self.bus
+        while True:
+            left = deadline_s - self.clock()
+            msg = bus.recv(timeout=max(0.0, left))
+            if msg is None:
+                break
+            self._dispatch(msg)
+            if left <= 0:
+                continue                              # drain what is already queued
+        self._check_heartbeats(self.clock())

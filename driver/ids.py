@@ -1,0 +1,90 @@
+"""CAN identifiers and protocol constants (CANopen CiA 301 framing, 11-bit identifiers).
+
+Every COB-ID base, NMT code, status and control bit is named here once; nothing else writes
+``0x180 + node_id`` inline. One node per servo pack, node id = axis index + 1.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum, IntFlag
+
+# -- COB-ID bases (CiA 301 pre-defined connection set) ------------------------------------------
+NMT_ID = 0x000
+SYNC_ID = 0x080
+EMCY_BASE = 0x080          # + node id
+TPDO1_BASE = 0x180         # feedback: encoder count, status, SYNC echo
+RPDO1_BASE = 0x200         # command: D/A code, control word, cycle
+TPDO2_BASE = 0x280         # high-resolution position (float64 mm), only with encoder quantization off
+TPDO3_BASE = 0x380         # node counters, sent with every heartbeat while operational
+HEARTBEAT_BASE = 0x700     # + node id
+
+MIN_NODE_ID = 1
+MAX_NODE_ID = 127
+
+SYNC_COUNTER_MAX = 240     # CiA 301: the SYNC counter runs 1 .. overflow value (2 .. 240)
+
+
+def cob_id(base: int, node_id: int) -> int:
+    if not MIN_NODE_ID <= node_id <= MAX_NODE_ID:
+        raise ValueError(f"node id {node_id}: must be in [{MIN_NODE_ID}, {MAX_NODE_ID}]")
+    return base + node_id
+
+
+def next_sync_counter(counter: int) -> int:
+    """1, 2, ..., 240, 1, ... (CiA 301 synchronous counter)."""
+    return 1 if counter >= SYNC_COUNTER_MAX else counter + 1
+
+
+class NmtCommand(IntEnum):
+    START = 0x01                 # -> OPERATIONAL
+    STOP = 0x02                  # -> STOPPED
+    ENTER_PRE_OPERATIONAL = 0x80
+    RESET_NODE = 0x81
+    RESET_COMMUNICATION = 0x82
+
+
+NMT_ALL_NODES = 0
+
+
+class NmtState(IntEnum):
+    """The NMT state a heartbeat carries (CiA 301 Table 51)."""
+    BOOT_UP = 0x00
+    STOPPED = 0x04
+    OPERATIONAL = 0x05
+    PRE_OPERATIONAL = 0x7F
+
+
+class ControlWord(IntFlag):
+    """Bits of the command frame's control word."""
+    NONE = 0
+    ENABLE = 0x0001              # drive enabled: the D/A code is applied
+    FAULT_RESET = 0x0080         # rising edge clears a latched fault (as in CiA 402)
+
+
+CONTROL_WORD_KNOWN = int(ControlWord.ENABLE | ControlWord.FAULT_RESET)
+
+
+class StatusWord(IntFlag):
+    """Bits of the feedback frame's status word."""
+    NONE = 0
+    ENABLED = 0x0001             # the command is applied to the servo pack
+    FAULT = 0x0002               # watchdog fault latched: output ramps to / stays at zero
+    COMMAND_HELD = 0x0004        # no fresh command arrived for this cycle: the last one was held
+    SATURATED = 0x0008           # the D/A code was outside the converter's range and was clipped
+    RAMPING = 0x0010             # output ramping to zero after a watchdog trip
+    MALFORMED_SEEN = 0x0020      # a malformed frame arrived since the previous feedback frame
+
+
+class EmcyCode(IntEnum):
+    """CiA 301 emergency error codes used by the servo nodes."""
+    NO_ERROR = 0x0000            # error reset
+    GENERIC = 0x1000
+    PDO_LENGTH = 0x8210          # PDO not processed due to length error
+    RPDO_TIMEOUT = 0x8250        # command watchdog: N consecutive missed commands
+    PROTOCOL = 0x8200            # protocol error (unknown command, bad field)
+
+
+class ErrorRegister(IntFlag):
+    NONE = 0
+    GENERIC = 0x01
+    COMMUNICATION = 0x10

@@ -1,0 +1,220 @@
+"""One emulated servo pack as a CANopen-style node: NMT state machine, PDOs, watchdog, heartbeat.
+
+The node turns received frames into plant steps and frames to send, through an injected
+``send(can_id, data)``; it never sees a bus or a clock (time comes in as arguments), so it runs on
+simulated time in tests. Every expected fault (malformed frame, missed command, stale command) is
+a counter and a status bit, never an exception.
+
+Per SYNC (DESIGN.md §3): step the plant with the command received during the previous cycle, latch
+the encoder, send the feedback frame with the SYNC counter. A command is fresh for SYNC k when it
+arrived after SYNC k-1 and names cycle k-1; otherwise the last command is held and a miss counted.
+N consecutive misses trip the watchdog: the output ramps to zero, an EMCY (0x8250) is sent, and
+the fault stays latched - commands are refused - until a control word with FAULT_RESET.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+from typing import Callable
+
+from driver import ids, protocol
+from driver.ids import ControlWord, EmcyCode, ErrorRegister, NmtCommand, NmtState, StatusWord
+from motioncard.machine import AxisSpec, EmulatorSettings
+
+from .plant import AxisPlant
+
+Send = Callable[[int, bytes], None]
+
+
+class WatchdogState(Enum):
+    DISARMED = "disarmed"        # no command received since the node became operational
+    ARMED = "armed"
+    TRIPPED = "tripped"          # fault latched
+
+
+class ServoNode:
+    def __init__(self, spec: AxisSpec, settings: EmulatorSettings, period_s: float, send: Send, seed: int):
+        self.spec = spec
+        self.node_id = spec.node_id
+        self.settings = settings
+        self.period_s = period_s
+        self._send = send
+        self.plant = AxisPlant(spec, settings, period_s, seed)
+        self.feedback_id = ids.cob_id(ids.TPDO1_BASE, self.node_id)
+        self.position_id = ids.cob_id(ids.TPDO2_BASE, self.node_id)
+        self.counters_id = ids.cob_id(ids.TPDO3_BASE, self.node_id)
+        self.emcy_id = ids.cob_id(ids.EMCY_BASE, self.node_id)
+        self.heartbeat_id = ids.cob_id(ids.HEARTBEAT_BASE, self.node_id)
+        self.command_id = ids.cob_id(ids.RPDO1_BASE, self.node_id)
+        self.ramp_cycles = max(1, round(settings.watchdog_ramp_s / period_s))
+        self.state = NmtState.BOOT_UP
+        self.boot()
+
+    # -- life cycle ----------------------------------------------------------------------------
+    def _reset_application(self) -> None:
+        self.plant.reset()
+        self.malformed = 0
+        self.missed_total = 0
+        self.trips = 0
+        self.syncs = 0
+        self.commands = 0
+        self._reset_communication()
+
+    def _reset_communication(self) -> None:
+        self.code = 0                      # held D/A code
+        self.control = 0
+        self.enabled = False
+        self.watchdog = WatchdogState.DISARMED
+        self.consecutive_misses = 0
+        self.fresh = False                 # a command arrived for the cycle now ending
+        self.last_sync = 0
+        self.ramp_from_mm_s = 0.0
+        self.ramp_left = 0
+        self.malformed_since_feedback = False
+        self.last_malformed_emcy_s = -1e9
+
+    def boot(self) -> None:
+        """Power-on / reset node: initialise, send the boot-up message, enter PRE-OPERATIONAL."""
+        self._reset_application()
+        self._boot_up()
+
+    def _boot_up(self) -> None:
+        self._send(self.heartbeat_id, protocol.encode_heartbeat(NmtState.BOOT_UP))
+        self.state = NmtState.PRE_OPERATIONAL
+
+    def shutdown(self) -> None:
+        """Clean stop: output to zero, heartbeat says STOPPED."""
+        self.code = 0
+        self.enabled = False
+        self.ramp_left = 0
+        self.state = NmtState.STOPPED
+        self._send(self.heartbeat_id, protocol.encode_heartbeat(NmtState.STOPPED))
+
+    # -- frame handlers ---------------------------------------------------------------------------
+    def note_malformed(self, now_s: float, code: EmcyCode = EmcyCode.PDO_LENGTH) -> None:
+        self.malformed += 1
+        self.malformed_since_feedback = True
+        if now_s - self.last_malformed_emcy_s >= self.settings.heartbeat_period_s:
+            self.last_malformed_emcy_s = now_s          # at most one EMCY per heartbeat period
+            self._send(self.emcy_id, protocol.encode_emcy(code, ErrorRegister.COMMUNICATION,
+                                                          detail=1, count=self.malformed,
+                                                          sync_counter=self.last_sync))
+
+    def on_nmt(self, data: bytes, now_s: float) -> None:
+        v = protocol.decode_nmt(data)
+        if v is None:
+            self.note_malformed(now_s, EmcyCode.PROTOCOL)
+            return
+        command, target = v
+        if target not in (ids.NMT_ALL_NODES, self.node_id):
+            return
+        if command == NmtCommand.START:
+            if self.state is not NmtState.OPERATIONAL and self.watchdog is not WatchdogState.TRIPPED:
+                self.watchdog = WatchdogState.DISARMED      # re-armed by the first command
+                self.consecutive_misses = 0
+            self.state = NmtState.OPERATIONAL
+        elif command == NmtCommand.STOP:
+            self.state = NmtState.STOPPED
+            self.enabled = False
+        elif command == NmtCommand.ENTER_PRE_OPERATIONAL:
+            self.state = NmtState.PRE_OPERATIONAL
+            self.enabled = False
+        elif command == NmtCommand.RESET_NODE:
+            self.boot()
+        elif command == NmtCommand.RESET_COMMUNICATION:
+            self._reset_communication()
+            self._boot_up()
+        else:
+            self.note_malformed(now_s, EmcyCode.PROTOCOL)
+
+    def on_command(self, data: bytes, now_s: float) -> None:
+        v = protocol.decode_command(data)
+        if v is None:
+            self.note_malformed(now_s)
+            return
+        code, control, cycle = v
+        if control & ~ids.CONTROL_WORD_KNOWN:
+            self.note_malformed(now_s, EmcyCode.PROTOCOL)
+            return
+        if self.state is not NmtState.OPERATIONAL:
+            return
+        rising_reset = control & ControlWord.FAULT_RESET and not self.control & ControlWord.FAULT_RESET
+        self.control = control
+        if self.watchdog is WatchdogState.TRIPPED:
+            if rising_reset:
+                self.watchdog = WatchdogState.DISARMED
+                self.consecutive_misses = 0
+                self.ramp_left = 0
+                self.code = 0
+                self.enabled = False
+                self._send(self.emcy_id, protocol.encode_emcy(EmcyCode.NO_ERROR, ErrorRegister.NONE,
+                                                              sync_counter=self.last_sync))
+            return                                        # refused until reset; the reset frame itself moves nothing
+        if cycle != self.last_sync:
+            return                                        # late: meant for an earlier cycle, not applied
+        self.commands += 1
+        self.code = code
+        self.enabled = bool(control & ControlWord.ENABLE)
+        self.fresh = True
+        if self.watchdog is WatchdogState.DISARMED:
+            self.watchdog = WatchdogState.ARMED
+
+    def on_sync(self, data: bytes, now_s: float) -> None:
+        counter = protocol.decode_sync(data)
+        if counter is None:
+            self.note_malformed(now_s)
+            return
+        self.syncs += 1
+        status = 0
+        if self.watchdog is WatchdogState.ARMED and self.state is NmtState.OPERATIONAL:
+            if self.fresh:
+                self.consecutive_misses = 0
+            else:
+                self.consecutive_misses += 1
+                self.missed_total += 1
+                status |= StatusWord.COMMAND_HELD
+                if self.consecutive_misses >= self.settings.watchdog_misses:
+                    self._trip()
+        self.fresh = False
+        plant = self.plant
+        if self.watchdog is WatchdogState.TRIPPED:
+            status |= StatusWord.FAULT
+            if self.ramp_left > 0:
+                self.ramp_left -= 1
+                status |= StatusWord.RAMPING
+                plant.step_velocity_command(self.ramp_from_mm_s * self.ramp_left / self.ramp_cycles)
+            else:
+                plant.step_velocity_command(0.0)
+        else:
+            active = self.enabled and self.state is NmtState.OPERATIONAL
+            plant.step(self.code, active)
+            if active:
+                status |= StatusWord.ENABLED
+                if plant.saturated:
+                    status |= StatusWord.SATURATED
+        self.last_sync = counter
+        if self.state is NmtState.OPERATIONAL:
+            if self.malformed_since_feedback:
+                status |= StatusWord.MALFORMED_SEEN
+                self.malformed_since_feedback = False
+            self._send(self.feedback_id, protocol.encode_feedback(plant.count, status, counter,
+                                                                  self.consecutive_misses))
+            if not plant.quantize:
+                self._send(self.position_id, protocol.encode_position(plant.measured_mm))
+
+    def _trip(self) -> None:
+        self.watchdog = WatchdogState.TRIPPED
+        self.trips += 1
+        self.ramp_from_mm_s = self.plant.command_mm_s
+        self.ramp_left = self.ramp_cycles
+        self.enabled = False
+        self._send(self.emcy_id, protocol.encode_emcy(EmcyCode.RPDO_TIMEOUT,
+                                                      ErrorRegister.GENERIC | ErrorRegister.COMMUNICATION,
+                                                      detail=self.consecutive_misses, count=self.trips,
+                                                      sync_counter=self.last_sync))
+
+    def heartbeat(self) -> None:
+        self._send(self.heartbeat_id, protocol.encode_heartbeat(self.state))
+        if self.state is NmtState.OPERATIONAL:
+            self._send(self.counters_id, protocol.encode_counters(
+                self.malformed, self.missed_total, self.trips, self.consecutive_misses, int(self.state)))

@@ -1,0 +1,151 @@
+"""The emulated feed axis: D/A, velocity loop, integration, friction, disturbance, encoder.
+
+``AxisPlant.step(code, enabled)`` is the pure per-sample model: no CAN, no clock. It follows the
+timing contract of ``design.timing``: called on SYNC k with the command u_{k-1} received during
+cycle k-1, it produces the encoder position p_k. The velocity loop V(z^-1) of the machine file
+already contains the leading z^-1, which the cycle itself realises (the command of cycle k-1 is
+applied at SYNC k), so the difference equation is run on V's numerator without its leading zero:
+
+    v_k = b_1 w_{k-1} + b_2 w_{k-2} + ... - a_1 v_{k-1} - ...,     p_k = p_{k-1} + T v_k
+
+where w is the velocity command the servo pack sees: D/A code -> volts (saturated at the range)
+-> mm/s, minus friction, plus the external disturbance (both as equivalent velocity command). With
+every effect off, p equals ``loop_model(V)`` driven by the command sequence (the integration
+invariant, tests/integration/test_invariant.py).
+
+Friction is Stribeck friction in slip, f(v) = (Fc + (Fs - Fc) exp(-(v/vs)^2)) sign(v) + b v, with
+Karnopp-style stiction: an axis at rest stays at rest (velocity zero, velocity-loop state at rest)
+while |w| <= Fs, breaks away against Fs when |w| exceeds it, and sticks again when its velocity
+would change sign while |w| <= Fs (a reversal under the static friction level).
+"""
+
+from __future__ import annotations
+
+import math
+import random
+
+import numpy as np
+
+from design import poly
+from design.filters import Filter
+from motioncard.machine import AxisSpec, EmulatorSettings
+
+from driver.protocol import wrap_int32
+
+
+def _mismatched(num, den, gain: float, pole_factor: float) -> tuple[list[float], list[float]]:
+    """The real plant: numerator x gain, poles scaled in radius by pole_factor (angles kept)."""
+    num = [gain * v for v in num]
+    if pole_factor != 1.0 and len(den) > 1:
+        den = poly.from_zeros(np.roots(den) * pole_factor).tolist()
+    return num, list(den)
+
+
+class AxisPlant:
+    __slots__ = ("dt", "lsb_v", "min_code", "max_code", "scale", "cpm", "quantize", "loop",
+                 "position_mm", "measured_mm", "velocity_mm_s", "time_s", "count", "saturated", "command_mm_s",
+                 "fc", "fs", "fs_minus_fc", "vs", "viscous", "stuck", "step_amp", "step_t", "sine_amp",
+                 "sine_w", "noise_sd", "rng", "friction_on", "disturbance_on")
+
+    def __init__(self, spec: AxisSpec, settings: EmulatorSettings, period_s: float, seed: int):
+        em = spec.emulation
+        self.dt = period_s
+        self.lsb_v = spec.dac.lsb_v
+        self.min_code = spec.dac.min_code
+        self.max_code = spec.dac.max_code
+        self.scale = spec.velocity_scale_mm_s_per_v
+        self.cpm = spec.counts_per_mm
+        self.quantize = settings.encoder_quantization
+        num, den = list(spec.velocity_num), list(spec.velocity_den)
+        if settings.mismatch:
+            num, den = _mismatched(num, den, em.mismatch_gain, em.mismatch_pole_factor)
+        # V's leading z^-1 is the cycle delay (see the module docstring): run its numerator without it
+        self.loop = Filter(num[1:], den)
+        self.friction_on = settings.friction and (em.coulomb_friction_mm_s > 0 or em.static_friction_mm_s > 0
+                                                  or em.viscous_friction > 0)
+        self.fc = em.coulomb_friction_mm_s
+        self.fs = max(em.static_friction_mm_s, em.coulomb_friction_mm_s)
+        self.fs_minus_fc = self.fs - em.coulomb_friction_mm_s
+        self.vs = em.stribeck_velocity_mm_s
+        self.viscous = em.viscous_friction
+        self.disturbance_on = settings.disturbance and (em.disturbance_step_mm_s != 0 or em.disturbance_sine_mm_s != 0)
+        self.step_amp = em.disturbance_step_mm_s
+        self.step_t = em.disturbance_step_time_s
+        self.sine_amp = em.disturbance_sine_mm_s
+        self.sine_w = 2.0 * math.pi * em.disturbance_sine_hz
+        self.noise_sd = em.encoder_noise_mm if settings.noise else 0.0
+        self.rng = random.Random(seed)
+        self.reset()
+
+    def reset(self) -> None:
+        """Power-on state: at rest at the origin."""
+        self.loop.reset()
+        self.position_mm = 0.0
+        self.measured_mm = 0.0
+        self.velocity_mm_s = 0.0
+        self.time_s = 0.0
+        self.count = 0
+        self.saturated = False
+        self.command_mm_s = 0.0
+        self.stuck = self.friction_on          # at rest against static friction
+
+    def dac_command_mm_s(self, code: int) -> float:
+        """D/A code -> volts (saturated to the converter's range) -> velocity command in mm/s."""
+        if code > self.max_code:
+            code = self.max_code
+            self.saturated = True
+        elif code < self.min_code:
+            code = self.min_code
+            self.saturated = True
+        else:
+            self.saturated = False
+        return code * self.lsb_v * self.scale
+
+    def friction_mm_s(self, v: float) -> float:
+        """Slip friction (Stribeck), as equivalent velocity command in mm/s; zero at v = 0."""
+        if v == 0.0:
+            return 0.0
+        r = v / self.vs
+        return math.copysign(self.fc + self.fs_minus_fc * math.exp(-r * r), v) + self.viscous * v
+
+    def disturbance_mm_s(self, t: float) -> float:
+        d = self.step_amp if t >= self.step_t else 0.0
+        if self.sine_amp:
+            d += self.sine_amp * math.sin(self.sine_w * t)
+        return d
+
+    def step_velocity_command(self, w_mm_s: float) -> None:
+        """Advance one sample with velocity command w (mm/s) held from the previous cycle."""
+        self.command_mm_s = w_mm_s
+        if self.disturbance_on:
+            w_mm_s += self.disturbance_mm_s(self.time_s)
+        if self.friction_on:
+            v = self._step_with_friction(w_mm_s)
+        else:
+            v = self.loop.step(w_mm_s)
+        self.velocity_mm_s = v
+        self.position_mm += self.dt * v
+        self.time_s += self.dt
+        measured = self.position_mm
+        if self.noise_sd:
+            measured += self.rng.gauss(0.0, self.noise_sd)
+        self.measured_mm = measured          # what an exact encoder reads (sent as TPDO2 when unquantized)
+        self.count = wrap_int32(round(measured * self.cpm))
+
+    def _step_with_friction(self, w: float) -> float:
+        fs = self.fs
+        if self.stuck:
+            if -fs <= w <= fs:
+                return 0.0                                   # held by static friction
+            self.stuck = False                               # break away against Fs
+            return self.loop.step(w - math.copysign(fs, w))
+        v_prev = self.velocity_mm_s
+        v = self.loop.step(w - (self.friction_mm_s(v_prev) if v_prev else math.copysign(fs, w)))
+        if v * v_prev < 0.0 and -fs <= w <= fs:              # reversal below the static level: stick
+            self.stuck = True
+            self.loop.reset()
+            return 0.0
+        return v
+
+    def step(self, code: int, enabled: bool) -> None:
+        self.step_velocity_command(self.dac_command_mm_s(code) if enabled else 0.0)

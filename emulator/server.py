@@ -1,0 +1,103 @@
+"""The emulator: one ServoNode per axis on one bus, with the heartbeat producer and clean shutdown.
+
+``Emulator`` routes every received frame through one seam (``handle``) to the nodes and sends what
+they produce through one seam (``_send``); bus and clock are injected, so tests drive it on the
+``virtual`` bus with a simulated clock, and ``motioncard emulate`` runs it as a separate process.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import can
+
+from driver import ids
+from motioncard.machine import Machine
+
+from .node import ServoNode
+
+MAX_RECV_WAIT_S = 0.05
+
+
+class Emulator:
+    def __init__(self, bus: can.BusABC, machine: Machine, clock: Callable[[], float] = time.monotonic):
+        self.bus = bus
+        self.machine = machine
+        self.clock = clock
+        self.frames_in = 0
+        self.frames_out = 0
+        self.tx_errors = 0
+        self.foreign = 0                      # frames of other nodes or unknown ids (ignored)
+        self.nodes = [ServoNode(spec, machine.emulator, machine.period_s, self._send,
+                                seed=machine.emulator.seed + 7919 * spec.index) for spec in machine.axes]
+        self.routes: dict[int, Callable[[bytes, float], None]] = {
+            ids.NMT_ID: self._on_nmt, ids.SYNC_ID: self._on_sync}
+        for node in self.nodes:
+            self.routes[node.command_id] = node.on_command
+        self._own_ids = set(self.routes)
+        self.next_heartbeat_s = self.clock() + machine.emulator.heartbeat_period_s
+
+    # -- the two seams ----------------------------------------------------------------------------
+    def _send(self, can_id: int, data: bytes) -> None:
+        try:
+            self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+            self.frames_out += 1
+        except (can.CanError, OSError):
+            self.tx_errors += 1               # a full or failing bus is counted, never fatal
+
+    def handle(self, msg: can.Message, now_s: float | None = None) -> None:
+        now = self.clock() if now_s is None else now_s
+        self.frames_in += 1
+        route = self.routes.get(msg.arbitration_id)
+        if route is None or msg.is_extended_id:
+            self.foreign += 1
+            return
+        if msg.is_remote_frame or msg.is_error_frame or msg.is_fd:
+            for node in self.nodes:           # our identifiers, but not a frame we can act on
+                node.note_malformed(now)
+            return
+        route(bytes(msg.data), now)
+
+    def _on_nmt(self, data: bytes, now_s: float) -> None:
+        for node in self.nodes:
+            node.on_nmt(data, now_s)
+
+    def _on_sync(self, data: bytes, now_s: float) -> None:
+        for node in self.nodes:
+            node.on_sync(data, now_s)
+
+    # -- time ---------------------------------------------------------------------------------------
+    def poll_timers(self, now_s: float | None = None) -> None:
+        now = self.clock() if now_s is None else now_s
+        if now >= self.next_heartbeat_s:
+            for node in self.nodes:
+                node.heartbeat()
+            period = self.machine.emulator.heartbeat_period_s
+            self.next_heartbeat_s += period
+            if self.next_heartbeat_s <= now:      # fell behind (suspended): do not burst
+                self.next_heartbeat_s = now + period
+
+    def run(self, should_stop: Callable[[], bool]) -> None:
+        """Serve until ``should_stop()`` is true; then shut the nodes down cleanly."""
+        bus = self.bus
+        try:
+            while not should_stop():
+                wait = min(MAX_RECV_WAIT_S, max(0.0, self.next_heartbeat_s - self.clock()))
+                msg = bus.recv(timeout=wait)
+                if msg is not None:
+                    self.handle(msg)
+                self.poll_timers()
+        finally:
+            self.shutdown()
+
+    def shutdown(self) -> None:
+        for node in self.nodes:
+            node.shutdown()
+
+    def counters(self) -> dict[str, int]:
+        return {"frames_in": self.frames_in, "frames_out": self.frames_out, "tx_errors": self.tx_errors,
+                "foreign": self.foreign,
+                "malformed": sum(n.malformed for n in self.nodes),
+                "missed": sum(n.missed_total for n in self.nodes),
+                "trips": sum(n.trips for n in self.nodes)}

@@ -1,0 +1,126 @@
+"""``motioncard probe``: start the nodes on a bus, run SYNC cycles, report what every node says."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+from .common import add_machine_arg, load_machine_arg
+
+HELP = "start the nodes, run SYNC cycles with zero commands, print each node's state, feedback and counters"
+
+EPILOG = """\
+Exits 0 when every node of the machine answered every cycle; 1 when a node did not answer (no
+heartbeat, or cycles without feedback); 2 on bad arguments. The SYNC-to-all-feedback round trip is
+reported as percentiles over the cycles run. The nodes are left in PRE-OPERATIONAL.
+
+examples:
+  motioncard probe                          # same default bus as `motioncard emulate`
+  motioncard probe -i local -c mc0 --cycles 10000 --json
+"""
+
+
+def add_parser(sub) -> None:
+    from driver.busconfig import add_bus_args
+    p = sub.add_parser("probe", help=HELP, description=HELP, epilog=EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_machine_arg(p)
+    add_bus_args(p)
+    p.add_argument("--cycles", type=int, default=100, help="SYNC cycles to run (default 100)")
+    p.add_argument("--timeout-s", type=float, default=0.5,
+                   help="how long to wait for a cycle's feedback and for heartbeats (default 0.5 s)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=run)
+
+
+def _percentiles(samples_s: list[float]) -> dict[str, float]:
+    if not samples_s:
+        return {}
+    import numpy as np
+    a = np.asarray(samples_s) * 1e6
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max()),
+            "n": int(a.size)}
+
+
+def run(args: argparse.Namespace) -> int:
+    from driver.busconfig import choose_bus, open_bus
+    from driver.can_backend import CanBackend
+    from driver.card import FeedbackStatus, MotionCard
+    from driver.ids import NmtState
+    from motioncard.errors import MotionCardError
+
+    if args.cycles < 1:
+        raise MotionCardError(f"--cycles {args.cycles}: must be >= 1")
+    if not args.timeout_s > 0:
+        raise MotionCardError(f"--timeout-s {args.timeout_s}: must be > 0")
+    machine = load_machine_arg(args)
+    choice = choose_bus(args)
+    if not args.json:
+        print(choice.describe(), file=sys.stderr)
+    bus = open_bus(choice)
+    backend = CanBackend(bus, [a.node_id for a in machine.axes])
+    card = MotionCard(backend, machine)
+    fresh_cycles = [0] * len(machine.axes)
+    rtt: list[float] = []
+    try:
+        card.service(min(args.timeout_s, 0.3))
+        card.start()
+        operational = card.wait_for_state(NmtState.OPERATIONAL, max(args.timeout_s, 0.3) * 2)
+        for _ in range(args.cycles):
+            t0 = time.perf_counter()
+            card.sync()
+            if card.read_feedback(args.timeout_s) is FeedbackStatus.FRESH:
+                rtt.append(time.perf_counter() - t0)
+            for i, f in enumerate(card.fresh):
+                fresh_cycles[i] += f
+            for i in range(len(machine.axes)):
+                card.write_code(i, 0)
+        card.service(machine.emulator.heartbeat_period_s * 1.5)      # one more heartbeat and the counters
+        report = _report(args.cycles, choice, machine, card, fresh_cycles, rtt, operational)
+    finally:
+        card.stop()
+        card.service(0.05)
+        bus.shutdown()
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        _print(report)
+    return 0 if all(n["answered"] for n in report["nodes"]) else 1
+
+
+def _report(cycles, choice, machine, card, fresh_cycles, rtt, operational) -> dict:
+    from driver.ids import StatusWord
+    report = {"bus": {"interface": choice.interface, "channel": choice.channel}, "cycles": cycles,
+              "operational": operational, "rtt_us": _percentiles(rtt), "nodes": []}
+    for i, ax in enumerate(machine.axes):
+        node = card.node(i)
+        fb = card.backend.feedback[i]
+        counters = node.counters
+        report["nodes"].append({
+            "axis": ax.name, "node_id": node.node_id,
+            "answered": node.state is not None and fresh_cycles[i] == cycles,
+            "state": node.state.name if node.state is not None else "NO HEARTBEAT",
+            "fresh_cycles": fresh_cycles[i], "count": card.counts[i], "position_mm": card.position_mm[i],
+            "status": [s.name for s in StatusWord if s.value and fb.status & s.value],
+            "boot_count": node.boot_count, "emcy_count": node.emcy_count,
+            "counters": None if counters is None else dict(zip(
+                ("malformed", "missed_commands", "watchdog_trips", "consecutive_misses", "state"), counters)),
+        })
+    return report
+
+
+def _print(report: dict) -> None:
+    r = report["rtt_us"]
+    bus = report["bus"]
+    cycles = report["cycles"]
+    print(f"{cycles} cycles on {bus['interface']}:{bus['channel']}; SYNC-to-all-feedback round trip "
+          + (f"p50 {r['p50']:.0f} us, p99 {r['p99']:.0f} us, max {r['max']:.0f} us" if r else "n/a"))
+    for n in report["nodes"]:
+        c = n["counters"]
+        print(f"node {n['node_id']} (axis {n['axis']}): {n['state']}, feedback {n['fresh_cycles']}/{cycles} "
+              f"cycles, count {n['count']} ({n['position_mm']:.4f} mm), status {'|'.join(n['status']) or 'none'}"
+              + (f", malformed {c['malformed']}, missed {c['missed_commands']}, trips {c['watchdog_trips']}"
+                 if c else ", no counters received")
+              + ("" if n["answered"] else "  <-- DID NOT ANSWER"))

@@ -1,0 +1,62 @@
+"""Shared test rigs: a simulated clock and an in-process emulator behind the real driver."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from driver.can_backend import CanBackend
+from driver.card import MotionCard
+from emulator.loopback import LoopbackBus
+from motioncard.machine import Machine, load_machine
+
+
+class SimClock:
+    """A clock that only moves when told to."""
+
+    def __init__(self, t0: float = 1000.0):
+        self.t = t0
+
+    def __call__(self) -> float:
+        return self.t
+
+    def advance(self, dt: float) -> None:
+        self.t += dt
+
+
+def ideal(machine: Machine | None = None, **emulator_changes) -> Machine:
+    """The machine with every emulated effect off (and any other emulator setting changed)."""
+    m = machine or load_machine()
+    em = dataclasses.replace(m.emulator, friction=False, disturbance=False, noise=False, mismatch=False,
+                             encoder_quantization=False)
+    return dataclasses.replace(m, emulator=dataclasses.replace(em, **emulator_changes))
+
+
+class Rig:
+    """MotionCard -> CanBackend -> LoopbackBus -> Emulator, all on one simulated clock."""
+
+    def __init__(self, machine: Machine | None = None, exact: bool | None = None, **backend_kw):
+        self.machine = machine or load_machine()
+        self.clock = SimClock()
+        self.bus = LoopbackBus(self.machine, self.clock)
+        self.emulator = self.bus.emulator
+        exact = (not self.machine.emulator.encoder_quantization) if exact is None else exact
+        self.backend = CanBackend(self.bus, [a.node_id for a in self.machine.axes], self.clock,
+                                  exact_positions=exact, **backend_kw)
+        self.card = MotionCard(self.backend, self.machine)
+
+    def cycle(self, volts=None, timeout_s: float = 0.0005):
+        """One cycle: SYNC, feedback, commands; the clock moves one period."""
+        self.card.sync()
+        status = self.card.read_feedback(timeout_s)
+        for i in range(len(self.machine.axes)):
+            self.card.write_volts(i, 0.0 if volts is None else volts[i])
+        self.clock.advance(self.machine.period_s)
+        self.card.service(0.0)
+        return status
+
+    def start(self, enable: bool = True):
+        self.card.start()
+        if enable:
+            self.card.enable()
+        self.clock.advance(self.machine.emulator.heartbeat_period_s)
+        self.card.service(0.0)

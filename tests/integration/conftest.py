@@ -1,0 +1,125 @@
+"""Integration rigs: the emulator as a real subprocess, the driver in the test, on a real bus.
+
+Parametrized over the local inter-process bus and socketcan ``vcan0``; the socketcan cases skip with
+the reason where the kernel has no SocketCAN or no vcan0 (CI runs them inside ../shared/tools/vcan-vm).
+Everything runs lockstep with generous timeouts: inside the VM code runs ~15x slower.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import can
+import pytest
+
+from driver.busconfig import socketcan_available
+from driver.can_backend import CanBackend
+from driver.card import MotionCard
+from driver.ids import NmtState
+from motioncard.machine import load_machine
+
+START_TIMEOUT_S = float(os.environ.get("MOTIONCARD_TEST_START_TIMEOUT_S", "90"))
+CYCLE_TIMEOUT_S = 2.0
+BUS_KINDS = ["local", pytest.param("socketcan", marks=pytest.mark.vcan)]
+
+
+def bus_params(kind: str, tmp_path: Path) -> dict:
+    if kind == "socketcan":
+        if not socketcan_available("vcan0"):
+            pytest.skip("no SocketCAN vcan0 on this kernel (run inside ../shared/tools/vcan-vm)")
+        return {"interface": "socketcan", "channel": "vcan0"}
+    return {"interface": "local", "channel": "it" + secrets.token_hex(3)}
+
+
+@pytest.fixture(params=BUS_KINDS)
+def bus_kind(request):
+    return request.param
+
+
+@pytest.fixture
+def bus_config(bus_kind, tmp_path, monkeypatch):
+    monkeypatch.setenv("MOTIONCARD_LOCALBUS_DIR", str(tmp_path / "lb"))
+    return bus_params(bus_kind, tmp_path)
+
+
+class EmulatorProcess:
+    def __init__(self, bus_config: dict, *extra: str, machine: str | None = None):
+        cmd = [sys.executable, "-m", "motioncard.cli", "emulate", "-i", bus_config["interface"],
+               "-c", bus_config["channel"], *extra]
+        if machine:
+            cmd += ["--machine", machine]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def terminate(self, timeout: float = 30.0) -> tuple[int, str]:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        try:
+            _, err = self.proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            _, err = self.proc.communicate()
+        return self.proc.returncode, err
+
+    def kill(self) -> None:
+        self.proc.kill()
+        self.proc.wait()
+
+
+class Session:
+    """Driver side: bus + CanBackend + MotionCard, and the emulator process."""
+
+    def __init__(self, bus_config: dict, *emulator_args: str, machine_path: str | None = None,
+                 exact: bool = False):
+        self.machine = load_machine(machine_path)
+        self.bus = can.Bus(**bus_config)          # opened first: it sees the boot-up messages
+        self.backend = CanBackend(self.bus, [a.node_id for a in self.machine.axes], exact_positions=exact,
+                                  heartbeat_timeout_s=5.0)
+        self.card = MotionCard(self.backend, self.machine)
+        self.emulator = EmulatorProcess(bus_config, *emulator_args, machine=machine_path)
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while not all(n.state is not None for n in self.backend.nodes):
+            if time.monotonic() > deadline or self.emulator.proc.poll() is not None:
+                out = self.emulator.terminate(5)[1]
+                self.bus.shutdown()
+                raise AssertionError(f"emulator did not come up: {out}")
+            self.card.service(0.1)
+
+    def start(self) -> None:
+        self.card.start()
+        assert self.card.wait_for_state(NmtState.OPERATIONAL, 30.0)
+        self.card.rehome()
+
+    def cycle(self, codes=None):
+        self.card.sync()
+        status = self.card.read_feedback(CYCLE_TIMEOUT_S)
+        for i in range(len(self.machine.axes)):
+            self.card.write_code(i, 0 if codes is None else int(codes[i]))
+        return status
+
+    def close(self) -> tuple[int, str]:
+        try:
+            return self.emulator.terminate()
+        finally:
+            self.bus.shutdown()
+
+
+@pytest.fixture
+def session_factory(bus_config):
+    sessions = []
+
+    def make(*emulator_args, **kw):
+        s = Session(bus_config, *emulator_args, **kw)
+        sessions.append(s)
+        return s
+    yield make
+    for s in sessions:
+        if s.emulator.proc.poll() is None:
+            s.close()
+        else:
+            s.bus.shutdown()
