@@ -175,9 +175,7 @@ class CanBackend(CardBackend):
         clock = self.clock
         while self._pending > 0:
             left = deadline_s - clock()
-            if left <= 0:
-                break
-            msg = bus.recv(timeout=left)
+            msg = bus.recv(timeout=left if left > 0.0 else 0.0)   # past the deadline: only what is queued
             if msg is None:
                 break
             self._dispatch(msg)

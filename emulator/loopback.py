@@ -4,6 +4,10 @@
 ``Emulator``; what the emulator sends back is queued for the driver's next ``recv``. Everything runs
 on the injected clock, so it is deterministic and as fast as the code itself: the pure-simulation
 path of lockstep runs and the rig of the unit tests. The frames are the real protocol frames.
+
+With a simulated clock (one with an ``advance(dt)`` method) time is what the bus makes it: each
+SYNC advances it one period (the emulated plant's time is SYNC time), and waiting in ``recv`` with
+nothing to receive advances it by the wait, so heartbeats and timeouts happen as they would.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from typing import Any, Callable
 import can
 from can.bus import BusABC
 
+from driver import ids
 from motioncard.machine import Machine
 
 from .server import Emulator
@@ -40,6 +45,8 @@ class LoopbackBus(BusABC):
                  receive_own_messages: bool = False, **kwargs: Any):
         self._rx: deque[can.Message] = deque()
         self._clock = clock
+        self._advance = getattr(clock, "advance", None)
+        self._period_s = machine.period_s
         self.channel_info = "loopback (driver side)"
         self.emulator = Emulator(_EmulatorSide(self._rx), machine, clock)
         self.connected = True            # False: frames vanish both ways (an emulator that died)
@@ -52,12 +59,29 @@ class LoopbackBus(BusABC):
             self.sent.append(msg)
         if self._own:
             self._rx.append(msg)
+        if self._advance is not None and msg.arbitration_id == ids.SYNC_ID:
+            self._advance(self._period_s)
         if self.connected:
             self.emulator.handle(msg, self._clock())
 
+    def shutdown(self) -> None:
+        if not self._is_shutdown:
+            self.emulator.bus.shutdown()
+            super().shutdown()
+
     def recv(self, timeout: float | None = None) -> can.Message | None:
-        """Never waits: on a simulated clock nothing can arrive while the caller waits."""
-        return self._recv_internal(timeout)[0]
+        """Never blocks. On a simulated clock an empty wait lets ``timeout`` pass (in steps up to the
+        emulator's next timer, so a heartbeat due within the wait arrives)."""
+        msg = self._recv_internal(timeout)[0]
+        if msg is None and timeout and self._advance is not None:
+            end = self._clock() + timeout
+            while msg is None and self._clock() < end:
+                step = min(end, self.emulator.next_heartbeat_s) - self._clock()
+                self._advance(max(step, 0.0))
+                msg = self._recv_internal(0.0)[0]
+                if step <= 0:
+                    break
+        return msg
 
     def _recv_internal(self, timeout: float | None):
         if self.connected:

@@ -184,7 +184,7 @@ class ServoNode:
                 status |= StatusWord.RAMPING
                 plant.step_velocity_command(self.ramp_from_mm_s * self.ramp_left / self.ramp_cycles)
             else:
-                plant.step_velocity_command(0.0)
+                plant.step_velocity_command(0.0, enabled=False)     # ramp done: drive off
         else:
             active = self.enabled and self.state is NmtState.OPERATIONAL
             plant.step(self.code, active)

@@ -9,14 +9,18 @@ applied at SYNC k), so the difference equation is run on V's numerator without i
     v_k = b_1 w_{k-1} + b_2 w_{k-2} + ... - a_1 v_{k-1} - ...,     p_k = p_{k-1} + T v_k
 
 where w is the velocity command the servo pack sees: D/A code -> volts (saturated at the range)
--> mm/s, minus friction, plus the external disturbance (both as equivalent velocity command). With
+-> mm/s, plus the analog command offset while the drive is enabled, minus friction, plus the external
+disturbance (all as equivalent velocity command). With
 every effect off, p equals ``loop_model(V)`` driven by the command sequence (the integration
 invariant, tests/integration/test_invariant.py).
 
-Friction is Stribeck friction in slip, f(v) = (Fc + (Fs - Fc) exp(-(v/vs)^2)) sign(v) + b v, with
-Karnopp-style stiction: an axis at rest stays at rest (velocity zero, velocity-loop state at rest)
-while |w| <= Fs, breaks away against Fs when |w| exceeds it, and sticks again when its velocity
-would change sign while |w| <= Fs (a reversal under the static friction level).
+Friction is Stribeck friction, f(v) = (Fc + (Fs - Fc) exp(-(v/vs)^2)) s(v) + b v, evaluated with the
+velocity of the previous sample. By default s(v) = tanh(v / v_eps), a sign regularised over
++-v_eps (pre-sliding), which keeps the friction loop stable (machine.py checks its slope against the
+velocity loop). With ``stiction = true`` s(v) = sign(v) with Karnopp-style stiction instead: an
+axis at rest stays at rest (velocity zero, velocity-loop state at rest) while |w| <= Fs, breaks away
+against Fs when |w| exceeds it, and sticks again when its velocity would change sign while
+|w| <= Fs.
 """
 
 from __future__ import annotations
@@ -44,8 +48,8 @@ def _mismatched(num, den, gain: float, pole_factor: float) -> tuple[list[float],
 class AxisPlant:
     __slots__ = ("dt", "lsb_v", "min_code", "max_code", "scale", "cpm", "quantize", "loop",
                  "position_mm", "measured_mm", "velocity_mm_s", "time_s", "count", "saturated", "command_mm_s",
-                 "fc", "fs", "fs_minus_fc", "vs", "viscous", "stuck", "step_amp", "step_t", "sine_amp",
-                 "sine_w", "noise_sd", "rng", "friction_on", "disturbance_on")
+                 "fc", "fs", "fs_minus_fc", "vs", "veps", "viscous", "stiction", "stuck", "step_amp", "step_t", "sine_amp",
+                 "sine_w", "offset_mm_s", "noise_sd", "rng", "friction_on", "disturbance_on")
 
     def __init__(self, spec: AxisSpec, settings: EmulatorSettings, period_s: float, seed: int):
         em = spec.emulation
@@ -67,8 +71,12 @@ class AxisPlant:
         self.fs = max(em.static_friction_mm_s, em.coulomb_friction_mm_s)
         self.fs_minus_fc = self.fs - em.coulomb_friction_mm_s
         self.vs = em.stribeck_velocity_mm_s
+        self.veps = em.friction_smoothing_mm_s
         self.viscous = em.viscous_friction
+        self.stiction = em.stiction
         self.disturbance_on = settings.disturbance and (em.disturbance_step_mm_s != 0 or em.disturbance_sine_mm_s != 0)
+        # analog offset of the velocity command (D/A and servo-input offset): acts while the drive is enabled
+        self.offset_mm_s = em.velocity_command_offset_v * spec.velocity_scale_mm_s_per_v if settings.disturbance else 0.0
         self.step_amp = em.disturbance_step_mm_s
         self.step_t = em.disturbance_step_time_s
         self.sine_amp = em.disturbance_sine_mm_s
@@ -87,7 +95,7 @@ class AxisPlant:
         self.count = 0
         self.saturated = False
         self.command_mm_s = 0.0
-        self.stuck = self.friction_on          # at rest against static friction
+        self.stuck = self.friction_on and self.stiction    # at rest against static friction
 
     def dac_command_mm_s(self, code: int) -> float:
         """D/A code -> volts (saturated to the converter's range) -> velocity command in mm/s."""
@@ -102,11 +110,14 @@ class AxisPlant:
         return code * self.lsb_v * self.scale
 
     def friction_mm_s(self, v: float) -> float:
-        """Slip friction (Stribeck), as equivalent velocity command in mm/s; zero at v = 0."""
+        """Stribeck friction as equivalent velocity command in mm/s (zero at v = 0)."""
         if v == 0.0:
             return 0.0
         r = v / self.vs
-        return math.copysign(self.fc + self.fs_minus_fc * math.exp(-r * r), v) + self.viscous * v
+        level = self.fc + self.fs_minus_fc * math.exp(-r * r)
+        if self.stiction:
+            return math.copysign(level, v) + self.viscous * v
+        return level * math.tanh(v / self.veps) + self.viscous * v
 
     def disturbance_mm_s(self, t: float) -> float:
         d = self.step_amp if t >= self.step_t else 0.0
@@ -114,13 +125,19 @@ class AxisPlant:
             d += self.sine_amp * math.sin(self.sine_w * t)
         return d
 
-    def step_velocity_command(self, w_mm_s: float) -> None:
-        """Advance one sample with velocity command w (mm/s) held from the previous cycle."""
+    def step_velocity_command(self, w_mm_s: float, enabled: bool = True) -> None:
+        """Advance one sample with velocity command w (mm/s) held from the previous cycle.
+
+        ``enabled``: the servo amplifier is on (its input offset acts); off, w must be 0."""
         self.command_mm_s = w_mm_s
+        if enabled:
+            w_mm_s += self.offset_mm_s
         if self.disturbance_on:
             w_mm_s += self.disturbance_mm_s(self.time_s)
-        if self.friction_on:
-            v = self._step_with_friction(w_mm_s)
+        if self.friction_on and self.stiction:
+            v = self._step_with_stiction(w_mm_s)
+        elif self.friction_on:
+            v = self.loop.step(w_mm_s - self.friction_mm_s(self.velocity_mm_s))
         else:
             v = self.loop.step(w_mm_s)
         self.velocity_mm_s = v
@@ -132,7 +149,7 @@ class AxisPlant:
         self.measured_mm = measured          # what an exact encoder reads (sent as TPDO2 when unquantized)
         self.count = wrap_int32(round(measured * self.cpm))
 
-    def _step_with_friction(self, w: float) -> float:
+    def _step_with_stiction(self, w: float) -> float:
         fs = self.fs
         if self.stuck:
             if -fs <= w <= fs:
@@ -148,4 +165,4 @@ class AxisPlant:
         return v
 
     def step(self, code: int, enabled: bool) -> None:
-        self.step_velocity_command(self.dac_command_mm_s(code) if enabled else 0.0)
+        self.step_velocity_command(self.dac_command_mm_s(code) if enabled else 0.0, enabled)

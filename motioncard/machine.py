@@ -22,6 +22,7 @@ from .fields import Table
 FORMAT_VERSION = 1
 DEFAULT_MACHINE = "dyna1007.toml"
 GAIN_MATCHING = ("balanced", "min_damping", "none")
+MAX_FRICTION_SLOPE = 4.0   # (mm/s)/(mm/s): friction feedback steeper than this destabilises typical velocity loops
 
 
 @dataclass(frozen=True)
@@ -52,16 +53,33 @@ class AxisLimits:
 
 
 @dataclass(frozen=True)
+class PidSettings:
+    """Position-controller terms beyond the designed proportional gain (LinuxCNC pid names)."""
+    igain: float = 0.0            # 1/s^2
+    dgain: float = 0.0
+    bias: float = 0.0             # mm/s
+    ff0: float = 0.0              # 1/s
+    ff1: float = 0.0
+    ff2: float = 0.0              # s
+    deadband_mm: float = 0.0
+    maxerror_mm: float = 0.0      # 0: unlimited
+    maxoutput_mm_s: float = 0.0   # 0: unlimited
+
+
+@dataclass(frozen=True)
 class AxisEmulation:
     """What the emulated servo pack of an axis does beyond the nominal velocity loop."""
     coulomb_friction_mm_s: float      # friction, as equivalent velocity command at the loop input
     static_friction_mm_s: float
     stribeck_velocity_mm_s: float
     viscous_friction: float           # mm/s of command per mm/s of velocity
+    friction_smoothing_mm_s: float    # v_eps of the regularised sign (pre-sliding band)
+    stiction: bool                    # Karnopp stiction with a hard sign instead of the regularised one
     disturbance_step_mm_s: float
     disturbance_step_time_s: float
     disturbance_sine_mm_s: float
     disturbance_sine_hz: float
+    velocity_command_offset_v: float  # analog offset of the velocity command while enabled
     encoder_noise_mm: float           # standard deviation
     mismatch_gain: float              # real / nominal plant gain
     mismatch_pole_factor: float       # real / nominal pole radii
@@ -79,6 +97,7 @@ class AxisSpec:
     counts_per_mm: float                # encoder resolution
     limits: AxisLimits
     emulation: AxisEmulation
+    pid: PidSettings = PidSettings()
 
     @property
     def node_id(self) -> int:
@@ -196,14 +215,24 @@ def _axis_emulation(t: Table, period_s: float) -> AxisEmulation:
         static_friction_mm_s=nonneg("static_friction_mm_s", "mm/s"),
         stribeck_velocity_mm_s=t.number("stribeck_velocity_mm_s", 1.0, low=0.0, low_open=True, unit="mm/s"),
         viscous_friction=nonneg("viscous_friction", "mm/s per mm/s"),
+        friction_smoothing_mm_s=t.number("friction_smoothing_mm_s", 1.0, low=0.0, low_open=True, unit="mm/s"),
+        stiction=t.boolean("stiction", False),
         disturbance_step_mm_s=t.number("disturbance_step_mm_s", 0.0, unit="mm/s"),
         disturbance_step_time_s=nonneg("disturbance_step_time_s", "s"),
         disturbance_sine_mm_s=nonneg("disturbance_sine_mm_s", "mm/s"),
         disturbance_sine_hz=t.number("disturbance_sine_hz", 0.0, low=0.0, high=0.5 / period_s, unit="Hz"),
+        velocity_command_offset_v=t.number("velocity_command_offset_v", 0.0, low=-1.0, high=1.0, unit="V"),
         encoder_noise_mm=nonneg("encoder_noise_mm", "mm"),
         mismatch_gain=t.number("mismatch_gain", 1.0, low=0.0, low_open=True),
         mismatch_pole_factor=t.number("mismatch_pole_factor", 1.0, low=0.0, low_open=True),
     )
+    slope = max(em.static_friction_mm_s, em.coulomb_friction_mm_s) / em.friction_smoothing_mm_s + em.viscous_friction
+    if not em.stiction and slope > MAX_FRICTION_SLOPE:
+        raise t.fail("friction_smoothing_mm_s", em.friction_smoothing_mm_s,
+                     f"friction rises {slope:.3g} (mm/s)/(mm/s) near zero velocity, above {MAX_FRICTION_SLOPE:g}: "
+                     f"the emulated friction loop would chatter; widen the smoothing to at least "
+                     f"{max(em.static_friction_mm_s, em.coulomb_friction_mm_s) / (MAX_FRICTION_SLOPE - em.viscous_friction):.3g} mm/s "
+                     "or set stiction = true")
     t.finish()
     return em
 
@@ -254,6 +283,10 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
     if limits.max_velocity_mm_s > reach:
         raise lim_t.fail("max_velocity_mm_s", limits.max_velocity_mm_s,
                          f"exceeds what the D/A can command (range_v x velocity_scale = {reach:g} mm/s)")
+    pid_t = t.table("pid", {})
+    pid = PidSettings(**{k: pid_t.number(k, 0.0, low=0.0 if k in ("deadband_mm", "maxerror_mm", "maxoutput_mm_s") else None)
+                         for k in PidSettings.__dataclass_fields__})
+    pid_t.finish()
     em_t = t.table("emulator", {})
     emulation = _axis_emulation(em_t, period_s)
     if emulation.mismatch_pole_factor != 1.0 and len(den) > 1:
@@ -264,7 +297,7 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
     t.finish()
     return AxisSpec(name=name, index=index, velocity_num=num, velocity_den=den,
                     velocity_scale_mm_s_per_v=scale, dac=dac, counts_per_mm=counts_per_mm, limits=limits,
-                    emulation=emulation)
+                    emulation=emulation, pid=pid)
 
 
 def _velocity_model(t: Table) -> tuple[tuple[float, ...], tuple[float, ...]]:

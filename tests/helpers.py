@@ -45,12 +45,11 @@ class Rig:
         self.card = MotionCard(self.backend, self.machine)
 
     def cycle(self, volts=None, timeout_s: float = 0.0005):
-        """One cycle: SYNC, feedback, commands; the clock moves one period."""
+        """One cycle: SYNC (the simulated clock moves one period), feedback, commands."""
         self.card.sync()
         status = self.card.read_feedback(timeout_s)
         for i in range(len(self.machine.axes)):
             self.card.write_volts(i, 0.0 if volts is None else volts[i])
-        self.clock.advance(self.machine.period_s)
         self.card.service(0.0)
         return status
 
@@ -58,5 +57,4 @@ class Rig:
         self.card.start()
         if enable:
             self.card.enable()
-        self.clock.advance(self.machine.emulator.heartbeat_period_s)
-        self.card.service(0.0)
+        self.card.service(self.machine.emulator.heartbeat_period_s)

@@ -51,13 +51,14 @@ def test_matched_zero_phase_unit_dc_and_stable(vx, vy, damping, extra_order, ban
     r = [a.tf(T).freqresp(F) * t.freqresp(F) for a, t in zip(ff.axes, loops)]
     big = np.abs(r[0]) > 1e-6
     assume(big.sum() > 10)
-    # matched: R_x == R_y
-    assert np.max(np.abs(r[0][big] - r[1][big]) / np.abs(r[0][big])) < 1e-9
+    # Matched and zero phase to 1e-9 relative. Where |R| is tiny, float64 rounding in evaluating F and
+    # T (about 1e-14 of R(1)) dominates any relative bound, so an absolute floor of 1e-12 (100x that
+    # rounding, 1e9x smaller than R(1)) is allowed on top; a design error shows up as 1e-3 or more.
+    assert np.all(np.abs(r[0] - r[1]) <= 1e-9 * np.abs(r[0]) + 1e-12)
     for ri in r:
-        # zero phase: the response is real; where it is positive its phase is 0 (to 1e-9 rad)
-        assert np.max(np.abs(ri[big].imag) / np.abs(ri[big])) < 1e-9
-        pos_part = big & (ri.real > 0)
-        assert np.max(np.abs(np.angle(ri[pos_part]))) < 1e-9
+        assert np.all(np.abs(ri[big].imag) <= 1e-9 * np.abs(ri[big]) + 1e-12)
+        solid = ri.real > 1e-3
+        assert np.max(np.abs(np.angle(ri[solid]))) < 1e-9
         assert abs(ri[0] - 1.0) < 1e-9                                   # R(1) = 1
     for a, v in zip(pos.axes, (vx, vy)):
         assert a.closed_loop.is_stable()                                 # the closed loop is stable

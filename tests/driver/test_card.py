@@ -82,7 +82,6 @@ def test_watchdog_trip_is_seen_and_fault_reset_recovers():
     for _ in range(m.emulator.watchdog_misses + 1):     # the driver stops commanding
         rig.card.sync()
         rig.card.read_feedback(0.0005)
-        rig.clock.advance(m.period_s)
     rig.cycle()
     assert all(fb.status & StatusWord.FAULT for fb in rig.backend.feedback)
     assert [n.last_emcy[0] for n in rig.backend.nodes] == [EmcyCode.RPDO_TIMEOUT] * 2

@@ -33,11 +33,9 @@ def _capture():
     for _ in range(rig.machine.emulator.watchdog_misses + 2):   # trip the watchdog: EMCY 0x8250
         rig.card.sync()
         rig.card.read_feedback(0.0005)
-        rig.clock.advance(1e-3)
     rig.card.fault_reset()
     rig.cycle()
-    rig.clock.advance(0.2)
-    rig.card.service(0.0)
+    rig.card.service(0.2)
     return rig.bus.sent + received
 
 

@@ -70,9 +70,14 @@ def test_disabled_drive_commands_zero():
     assert plant.position_mm == 0.0
 
 
+def _with_emulation(m, **changes):
+    axes = tuple(dataclasses.replace(a, emulation=dataclasses.replace(a.emulation, **changes)) for a in m.axes)
+    return dataclasses.replace(m, axes=axes)
+
+
 def test_friction_opposes_motion_and_slows_the_axis():
     m = load_machine()
-    with_f = _plant(dataclasses.replace(m, emulator=dataclasses.replace(m.emulator, noise=False)))
+    with_f = _plant(dataclasses.replace(m, emulator=dataclasses.replace(m.emulator, noise=False, disturbance=False)))
     without = _plant(ideal())
     for _ in range(300):
         with_f.step(400, True)
@@ -81,12 +86,43 @@ def test_friction_opposes_motion_and_slows_the_axis():
     assert with_f.friction_mm_s(5.0) > 0 > with_f.friction_mm_s(-5.0)
     # Stribeck: friction near standstill exceeds the Coulomb level
     em = m.axes[0].emulation
-    assert with_f.friction_mm_s(0.2) > with_f.friction_mm_s(20.0) == pytest.approx(em.coulomb_friction_mm_s, rel=1e-3)
+    assert with_f.friction_mm_s(2.0) > with_f.friction_mm_s(20.0) == pytest.approx(em.coulomb_friction_mm_s, rel=1e-3)
+    # the regularised sign: friction passes smoothly through zero
+    assert with_f.friction_mm_s(0.0) == 0.0 and 0 < with_f.friction_mm_s(0.01) < 0.1
+
+
+def test_smooth_friction_lets_an_axis_come_to_rest_without_chatter():
+    m = load_machine()
+    p = _plant(dataclasses.replace(m, emulator=dataclasses.replace(m.emulator, noise=False, disturbance=False,
+                                                                  encoder_quantization=True)))
+    for _ in range(300):
+        p.step(2000, True)
+    for _ in range(500):
+        p.step(0, True)
+    counts = set()
+    for _ in range(300):
+        p.step(0, True)
+        counts.add(p.count)
+    assert len(counts) == 1 and abs(p.velocity_mm_s) < 1e-3
+
+
+def test_command_offset_acts_only_while_enabled():
+    m = load_machine()
+    m = dataclasses.replace(m, emulator=dataclasses.replace(m.emulator, friction=False, noise=False))
+    spec = m.axes[0]
+    on, off = _plant(m), _plant(m)
+    for _ in range(500):
+        on.step(0, True)
+        off.step(0, False)
+    assert off.position_mm == 0.0
+    expected_v = (
+        spec.emulation.velocity_command_offset_v * spec.velocity_scale_mm_s_per_v * sum(spec.velocity_num) / sum(spec.velocity_den))
+    assert on.velocity_mm_s == pytest.approx(expected_v, rel=1e-6)
 
 
 def test_stiction_holds_below_static_level_and_breaks_away_above():
-    m = load_machine()
-    m = dataclasses.replace(m, emulator=dataclasses.replace(m.emulator, noise=False))
+    m = _with_emulation(load_machine(), stiction=True)
+    m = dataclasses.replace(m, emulator=dataclasses.replace(m.emulator, noise=False, disturbance=False))
     spec = m.axes[0]
     fs = spec.emulation.static_friction_mm_s
     per_code = spec.dac.lsb_v * spec.velocity_scale_mm_s_per_v

@@ -1,0 +1,269 @@
+"""The 1 ms cyclic executive: SYNC, feedback, trajectory, feedforward, PID, DOB, D/A, log hand-off.
+
+Two modes share all code (DESIGN.md §3):
+
+* ``REALTIME``: SYNC k goes out at t0 + k T on an absolute grid (sleep, then a short spin). A late
+  tick is measured, counted and logged; it is never caught up in a burst: grid slots that have
+  passed are skipped, and the plant, which steps on SYNC, simply sees a longer cycle.
+* ``LOCKSTEP``: the next SYNC as soon as the cycle is done; deterministic and far faster than
+  real time.
+
+The loop stops at the end of the trajectory, on ``should_stop()`` (Ctrl-C / SIGTERM), on a
+following-error trip, or when a node is lost or reboots; every way out ends with zero outputs,
+disabled drives and the nodes back in PRE-OPERATIONAL.
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+from dataclasses import dataclass
+from enum import Enum
+from typing import Callable, Protocol
+
+import numpy as np
+
+from motioncard.errors import MotionCardError
+
+from .card import FeedbackStatus, MotionCard
+from .controller import Controller
+from .ids import NmtState
+from .trajectory import Trajectory
+
+
+class Mode(Enum):
+    REALTIME = "realtime"
+    LOCKSTEP = "lockstep"
+
+    @classmethod
+    def parse(cls, text: str) -> "Mode":
+        try:
+            return cls(text.lower())
+        except ValueError:
+            raise MotionCardError(f"mode {text!r}: must be 'realtime' or 'lockstep'") from None
+
+
+class RunStatus(Enum):
+    COMPLETED = "completed"
+    INTERRUPTED = "interrupted"            # Ctrl-C / SIGTERM
+    FOLLOWING_ERROR = "following_error"
+    NODE_LOST = "node_lost"
+    NODE_REBOOTED = "node_rebooted"
+    START_FAILED = "start_failed"
+
+    @property
+    def ok(self) -> bool:
+        return self is RunStatus.COMPLETED
+
+
+class TickSink(Protocol):
+    """Where the scheduler hands each tick's data (the recorder). Must never block."""
+
+    def tick(self, k: int, sched: "Scheduler") -> None: ...
+
+    def event(self, level: int, name: str, message: str) -> None: ...
+
+
+@dataclass
+class SchedulerConfig:
+    mode: Mode = Mode.LOCKSTEP
+    lockstep_timeout_s: float = 1.0         # bounded wait for feedback in lockstep
+    feedback_fraction: float = 0.7          # realtime: wait for feedback until planned + this x T
+    spin_s: float = 150e-6                  # realtime: busy-wait the last part before the deadline
+    start_timeout_s: float = 5.0
+    disable_gc: bool = True
+
+
+@dataclass
+class RunResult:
+    status: RunStatus
+    message: str
+    ticks: int                              # ticks run
+    positions_mm: np.ndarray                # (ticks, axes)
+    fresh: np.ndarray                       # (ticks,) all axes fresh
+    lateness_s: np.ndarray                  # (ticks,) actual - planned SYNC time (0 in lockstep)
+    compute_s: np.ndarray                   # (ticks,) feedback received -> commands sent
+    rtt_s: np.ndarray                       # (ticks,) SYNC sent -> all feedback (nan when stale)
+    missed_slots: int                       # realtime grid slots skipped because a tick ran late
+
+
+class Scheduler:
+    def __init__(self, card: MotionCard, controller: Controller, trajectory: Trajectory,
+                 config: SchedulerConfig | None = None, sink: TickSink | None = None,
+                 clock: Callable[[], float] = time.perf_counter, sleep: Callable[[float], None] = time.sleep):
+        self.card = card
+        self.controller = controller
+        self.trajectory = trajectory
+        self.config = config or SchedulerConfig()
+        self.sink = sink
+        self.clock = clock
+        self.sleep = sleep
+        n_ticks, n_axes = trajectory.ref_mm.shape
+        if n_axes != len(card.axis_names):
+            raise MotionCardError(f"trajectory has {n_axes} axes, the card {len(card.axis_names)}")
+        self.period_s = card.machine.period_s
+        self.ref = trajectory.ref_mm.copy()           # offset to the start position at run time
+        self.limits = [a.limits.following_error_mm for a in card.machine.axes]
+        self.positions = np.zeros((n_ticks, n_axes))
+        self.fresh = np.zeros(n_ticks, dtype=bool)
+        self.lateness = np.zeros(n_ticks)
+        self.compute = np.zeros(n_ticks)
+        self.rtt = np.full(n_ticks, np.nan)
+        self.missed_slots = 0
+        # per-tick timing of the tick being handed off (read by the sink)
+        self.t_planned = self.t_sync = self.t_feedback = self.t_commands = 0.0
+        self.feedback_status = FeedbackStatus.TIMEOUT
+        self.t0 = 0.0
+
+    # -- start / stop ------------------------------------------------------------------------------
+    def _emit(self, level: int, name: str, message: str) -> None:
+        if self.sink is not None:
+            self.sink.event(level, name, message)
+
+    def _start(self) -> str | None:
+        card = self.card
+        card.service(0.05)
+        card.start()
+        if not card.wait_for_state(NmtState.OPERATIONAL, self.config.start_timeout_s):
+            missing = [n.node_id for n in card.backend.nodes if n.state is not NmtState.OPERATIONAL]
+            return f"node(s) {missing} did not become OPERATIONAL within {self.config.start_timeout_s:g} s"
+        card.rehome()
+        # one priming cycle: read where the axes are, command nothing
+        card.sync()
+        status = card.read_feedback(max(self.config.lockstep_timeout_s, self.period_s))
+        if status is not FeedbackStatus.FRESH:
+            return f"no feedback from node(s) {[n for n, f in zip(card.backend.node_ids, card.fresh) if not f]}"
+        for i in range(len(card.axis_names)):
+            card.write_code(i, 0)
+        p0 = np.array(card.position_mm)
+        self.ref += p0 - self.ref[0]                  # the trajectory starts where the axes are
+        self.controller.reset(p0)
+        card.enable()
+        return None
+
+    def _shutdown(self) -> None:
+        card = self.card
+        card.disable()
+        for _ in range(2):                            # zero, disabled commands for two cycles
+            card.sync()
+            card.read_feedback(min(self.config.lockstep_timeout_s, 0.05))
+            for i in range(len(card.axis_names)):
+                card.write_code(i, 0)
+        card.stop()
+
+    # -- the loop ----------------------------------------------------------------------------------
+    def run(self, should_stop: Callable[[], bool] = lambda: False) -> RunResult:
+        problem = self._start()
+        if problem:
+            self._emit(4, "start", problem)
+            self.card.stop()
+            return self._result(RunStatus.START_FAILED, problem, 0)
+        gc_was = gc.isenabled()
+        if self.config.disable_gc:
+            gc.collect()
+            gc.disable()
+        try:
+            status, message, k = self._loop(should_stop)
+        finally:
+            if gc_was:
+                gc.enable()
+        self._emit(2 if status.ok else 4, "run", f"{status.value}: {message}")
+        self._shutdown()
+        return self._result(status, message, k)
+
+    def _wait_until(self, target: float) -> float:
+        clock = self.clock
+        now = clock()
+        coarse = target - now - self.config.spin_s
+        if coarse > 0:
+            self.sleep(coarse)
+        while True:                                   # spin the last stretch
+            now = clock()
+            if now >= target:
+                return now
+
+    def _loop(self, should_stop) -> tuple[RunStatus, str, int]:
+        card, ctl, ref = self.card, self.controller, self.ref
+        axes = ctl.axes
+        n_axes = len(axes)
+        n_ticks = ref.shape[0]
+        preview = ctl.preview
+        last = n_ticks - 1
+        T = self.period_s
+        realtime = self.config.mode is Mode.REALTIME
+        fb_window = self.config.feedback_fraction * T
+        clock = self.clock
+        positions, limits = card.position_mm, self.limits
+        self.t0 = clock() + (2 * T if realtime else 0.0)
+        slot = 0
+        for k in range(n_ticks):
+            if should_stop():
+                return RunStatus.INTERRUPTED, "stopped by signal", k
+            if realtime:
+                planned = self.t0 + slot * T
+                actual = self._wait_until(planned)
+                late = actual - planned
+                if late >= T:                         # whole slots passed: skip them, never burst
+                    skipped = int(late // T)
+                    self.missed_slots += skipped
+                    slot += skipped
+                deadline = planned + fb_window
+                slot += 1
+            else:
+                planned = actual = clock()
+                late = 0.0
+                deadline = actual + self.config.lockstep_timeout_s
+            self.t_planned = planned
+            card.sync()
+            t_sync = clock()
+            fstatus = card.read_feedback(max(0.0, deadline - clock()))
+            t_fb = clock()
+            fresh_all = fstatus is FeedbackStatus.FRESH
+            k_ahead = k + preview if k + preview < last else last
+            tripped = -1
+            for i in range(n_axes):
+                p = positions[i]
+                a = axes[i]
+                volts = a.update(ref[k, i], ref[k_ahead, i], p, card.fresh[i])
+                if abs(ref[k, i] - p) > limits[i]:
+                    tripped = i
+                code = card.volts_to_code(i, volts)
+                a.commit(code)
+                card.write_code(i, code)
+            t_cmd = clock()
+            self.t_sync, self.t_feedback, self.t_commands = t_sync, t_fb, t_cmd
+            self.feedback_status = fstatus
+            self.positions[k] = positions
+            self.fresh[k] = fresh_all
+            self.lateness[k] = late
+            self.compute[k] = t_cmd - t_fb
+            if fresh_all:
+                self.rtt[k] = t_fb - t_sync
+            if self.sink is not None:
+                self.sink.tick(k, self)
+            if tripped >= 0:
+                name = card.axis_names[tripped]
+                msg = (f"following error on axis {name}: {abs(ref[k, tripped] - positions[tripped]):.4f} mm "
+                       f"> limit {limits[tripped]:g} mm at tick {k}")
+                self._trip(msg)
+                return RunStatus.FOLLOWING_ERROR, msg, k + 1
+            lost = card.lost_nodes()
+            if lost:
+                return RunStatus.NODE_LOST, f"lost node(s) {lost}: no feedback or heartbeat", k + 1
+            rebooted = card.rebooted_nodes()
+            if rebooted:
+                return RunStatus.NODE_REBOOTED, (f"node(s) {rebooted} rebooted mid-run (boot-up message): "
+                                                 "positions are no longer valid; re-home before resuming"), k + 1
+        return RunStatus.COMPLETED, f"{n_ticks} ticks", n_ticks
+
+    def _trip(self, message: str) -> None:
+        card = self.card
+        card.disable()
+        for i in range(len(card.axis_names)):
+            card.write_code(i, 0)
+        self._emit(4, "following_error", message)
+
+    def _result(self, status: RunStatus, message: str, k: int) -> RunResult:
+        return RunResult(status=status, message=message, ticks=k, positions_mm=self.positions[:k],
+                         fresh=self.fresh[:k], lateness_s=self.lateness[:k], compute_s=self.compute[:k],
+                         rtt_s=self.rtt[:k], missed_slots=self.missed_slots)
