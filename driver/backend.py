@@ -52,7 +52,7 @@ class AxisFeedback:
 class NodeInfo:
     """What the backend knows of one node beyond its cycle data."""
     __slots__ = ("node_id", "state", "last_heartbeat_s", "boot_count", "rebooted", "expect_boot", "lost",
-                 "missing_cycles", "last_emcy", "emcy_count", "counters")
+                 "missing_cycles", "heard", "last_emcy", "emcy_count", "counters")
 
     def __init__(self, node_id: int) -> None:
         self.node_id = node_id
@@ -62,7 +62,8 @@ class NodeInfo:
         self.rebooted = False          # an unexpected boot-up was seen and not yet acknowledged
         self.expect_boot = False       # a reset was requested: its boot-up is not a surprise
         self.lost = False              # heartbeat or feedback missing beyond the limits
-        self.missing_cycles = 0        # consecutive cycles without fresh feedback
+        self.missing_cycles = 0        # consecutive cycles in which nothing at all came from the node
+        self.heard = False             # a frame from the node arrived in the current cycle
         self.last_emcy: tuple[int, int, int, int, int] | None = None
         self.emcy_count = 0
         self.counters: tuple[int, int, int, int, int] | None = None  # malformed, missed, trips, consecutive, state

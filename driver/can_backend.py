@@ -23,13 +23,19 @@ DEFAULT_HEARTBEAT_TIMEOUT_S = 0.35
 class CanBackend(CardBackend):
     def __init__(self, bus: can.BusABC, node_ids: list[int], clock: Callable[[], float] = time.monotonic, *,
                  exact_positions: bool = False, lost_after_cycles: int = DEFAULT_LOST_AFTER_CYCLES,
-                 heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S):
+                 lost_after_s: float = 0.0, heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S):
+        """A node is lost when nothing came from it for ``lost_after_cycles`` cycles and, in addition,
+        for at least ``lost_after_s`` seconds (0 in lockstep; real-time runs allow a few ms of
+        scheduling hiccup before they call a node lost), or when its heartbeat stops."""
         super().__init__(node_ids, clock)
         self.bus = bus
         self.exact_positions = exact_positions
         self.lost_after_cycles = lost_after_cycles
+        self.lost_after_s = lost_after_s
+        self._last_heard = [float("-inf")] * len(node_ids)
         self.heartbeat_timeout_s = heartbeat_timeout_s
         self.tx_errors = 0
+        self.tap: Callable[[can.Message, bool], None] | None = None   # sees every frame (recorder)
         self.frames_in = 0
         self.frames_out = 0
         self.malformed_in = 0
@@ -46,11 +52,15 @@ class CanBackend(CardBackend):
 
     # -- frames out ------------------------------------------------------------------------------
     def _send(self, can_id: int, data: bytes) -> None:
+        msg = can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
         try:
-            self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+            self.bus.send(msg)
             self.frames_out += 1
         except (can.CanError, OSError):
             self.tx_errors += 1
+            return
+        if self.tap is not None:
+            self.tap(msg, True)
 
     def nmt(self, command: NmtCommand, node_id: int = ids.NMT_ALL_NODES) -> None:
         self._send(ids.NMT_ID, protocol.encode_nmt(command, node_id))
@@ -84,10 +94,13 @@ class CanBackend(CardBackend):
     # -- frames in -------------------------------------------------------------------------------
     def _dispatch(self, msg: can.Message) -> None:
         self.frames_in += 1
+        if self.tap is not None:
+            self.tap(msg, False)
         route = self.routes.get(msg.arbitration_id)
         if route is None or msg.is_extended_id or msg.is_remote_frame:
             return                                   # SYNC/commands echoed, other nodes: not ours
         kind, i = route
+        self.nodes[i].heard = True
         data = bytes(msg.data)
         now = msg.timestamp if msg.timestamp else self.clock()
         if kind is FrameKind.FEEDBACK:
@@ -183,12 +196,16 @@ class CanBackend(CardBackend):
         for i, node in enumerate(self.nodes):
             if self._complete[i]:
                 fresh += 1
+            if node.heard:                            # fresh, late or any other frame: alive
                 node.missing_cycles = 0
+                node.heard = False
+                self._last_heard[i] = clock()
             else:
                 node.missing_cycles += 1
-                if node.missing_cycles >= self.lost_after_cycles and not node.lost:
+                if (node.missing_cycles >= self.lost_after_cycles and not node.lost
+                        and clock() - self._last_heard[i] >= self.lost_after_s):
                     node.lost = True
-                    self.emit(node.node_id, "lost", f"no feedback for {node.missing_cycles} cycles")
+                    self.emit(node.node_id, "lost", f"nothing received for {node.missing_cycles} cycles")
         self._check_heartbeats(clock())
         return fresh
 

@@ -6,6 +6,10 @@ observer. Case C: B plus the matched ZPETC feedforward F_i, fed with the traject
 Per tick and axis: ``update(r_now, r_ahead, p, fresh)`` returns the D/A voltage; after the D/A
 code is chosen, ``commit(code)`` tells the observer what was actually applied. No allocation: every
 signal is a slot, read by the logger after the tick.
+
+A tick without fresh feedback (the node answered late) has no new position: the controller
+extrapolates the last measured one with the last velocity, and the first fresh sample after such a
+gap divides its displacement by the cycles it spans, so the observer never sees a velocity spike.
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ class Case(Enum):
 
 
 class AxisController:
-    __slots__ = ("name", "case", "dt", "pid", "ff", "dob", "scale", "applied_per_code", "p_prev",
+    __slots__ = ("name", "case", "dt", "pid", "ff", "dob", "scale", "applied_per_code", "p_prev", "gap",
                  "reference", "shaped", "position", "error", "velocity", "output", "disturbance",
                  "volts", "applied")
 
@@ -65,7 +69,8 @@ class AxisController:
             self.ff.reset(position_mm)
         if self.dob is not None:
             self.dob.reset()
-        self.p_prev = position_mm
+        self.p_prev = position_mm                 # last measured position
+        self.gap = 0                              # ticks since it was measured
         self.reference = self.shaped = self.position = position_mm
         self.error = self.velocity = self.output = self.disturbance = self.volts = self.applied = 0.0
 
@@ -73,9 +78,15 @@ class AxisController:
         self.reference = r_now
         shaped = self.ff.step(r_ahead) if self.ff is not None else r_now
         self.shaped = shaped
+        if fresh:
+            v = (p - self.p_prev) / (self.dt * (self.gap + 1))
+            self.p_prev = p
+            self.gap = 0
+        else:                                     # no measurement this tick: extrapolate
+            self.gap += 1
+            v = self.velocity
+            p = self.p_prev + v * self.dt * self.gap
         self.position = p
-        v = (p - self.p_prev) / self.dt if fresh else self.velocity
-        self.p_prev = p
         self.velocity = v
         u = self.pid.update(shaped, p)
         self.error = self.pid.error

@@ -15,6 +15,11 @@ directory; sending a frame is one datagram to every other member. That gives Soc
 * members join and leave at any time; a dead or stuck member never blocks a sender: its frames
   are dropped (``MSG_DONTWAIT``) and counted in ``stats``.
 
+``spin_s`` (keyword, default 0): ``recv`` polls without sleeping for up to that long before it blocks.
+A sender whose receiver is asleep pays the kernel's wake-up (tens of microseconds on a VM); a
+receiver that expects a frame within microseconds (the controller waiting for feedback, the node
+waiting for the commands that follow it) spins instead, so neither side pays it.
+
 Directory: ``$MOTIONCARD_LOCALBUS_DIR/<channel>``, else ``$XDG_RUNTIME_DIR/motioncard-can/<channel>``,
 else ``<tmp>/motioncard-can-<uid>/<channel>``. Note the kernel limit ``net.unix.max_dgram_qlen``
 (often 10): a member that stops reading for that many frames starts losing them, and the senders
@@ -27,6 +32,7 @@ import errno
 import os
 import re
 import secrets
+import select
 import socket
 import stat
 import struct
@@ -137,7 +143,8 @@ class LocalBus(BusABC):
     """See the module docstring. Extra keyword: ``directory`` (overrides the root directory)."""
 
     def __init__(self, channel: Any = DEFAULT_CHANNEL, can_filters=None, receive_own_messages: bool = False,
-                 fd: bool = False, directory: str | os.PathLike | None = None, **kwargs: Any) -> None:
+                 fd: bool = False, directory: str | os.PathLike | None = None, spin_s: float = 0.0,
+                 **kwargs: Any) -> None:
         channel = DEFAULT_CHANNEL if channel in (None, "") else str(channel)
         self.channel_info = f"local bus channel {channel!r}"
         self._channel = channel
@@ -160,7 +167,8 @@ class LocalBus(BusABC):
         self._peers_mtime = -1
         self._peers_time = 0.0
         self._peers_stale = True
-        self._timeout = None
+        self._sock.setblocking(False)
+        self.spin_s = float(spin_s)
         super().__init__(channel=channel, can_filters=can_filters, **kwargs)
         self._announce(HELLO)
 
@@ -235,33 +243,44 @@ class LocalBus(BusABC):
         self.stats["sent"] += 1
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        """Poll for up to ``spin_s``, then wait in select(), whose timeout has microsecond resolution
+        (a socket timeout would be rounded up to whole milliseconds by poll())."""
         sock = self._sock
-        if timeout != self._timeout:
-            sock.settimeout(timeout)
-            self._timeout = timeout
-        deadline = None if timeout is None else time.monotonic() + timeout
+        now = time.perf_counter()
+        deadline = None if timeout is None else now + timeout
+        spin_end = now + (self.spin_s if deadline is None else min(self.spin_s, timeout))
         while True:
             try:
                 buf = sock.recv(CANFD_FRAME.size)
-            except (TimeoutError, BlockingIOError):
-                return None, False
-            if len(buf) == CONTROL.size and buf[:4] == MAGIC:
-                self._peers_stale = True
-            else:
-                msg = decode_frame(buf, time.time(), self._channel)
-                if msg is None:
-                    self.stats["malformed"] += 1
-                elif msg.is_fd and not self._fd:
-                    pass
-                else:
-                    self.stats["received"] += 1
-                    return msg, False
-            if deadline is not None:       # a control notice or a dropped frame: wait out the rest
-                left = deadline - time.monotonic()
-                if left <= 0:
+            except BlockingIOError:
+                now = time.perf_counter()
+                if now < spin_end:
+                    continue
+                if deadline is None:
+                    select.select((sock,), (), ())
+                    continue
+                left = deadline - now
+                if left <= 0.0:
                     return None, False
-                sock.settimeout(left)
-                self._timeout = left
+                select.select((sock,), (), (), left)
+                continue
+            msg = self._accept(buf)
+            if msg is not None:
+                return msg, False
+
+    def _accept(self, buf: bytes) -> can.Message | None:
+        """The frame in a datagram, or None for a membership notice, a malformed or an unwanted FD frame."""
+        if len(buf) == CONTROL.size and buf[:4] == MAGIC:
+            self._peers_stale = True
+            return None
+        msg = decode_frame(buf, time.time(), self._channel)
+        if msg is None:
+            self.stats["malformed"] += 1
+            return None
+        if msg.is_fd and not self._fd:
+            return None
+        self.stats["received"] += 1
+        return msg
 
     def fileno(self) -> int:
         return self._sock.fileno()

@@ -59,6 +59,8 @@ class RunStatus(Enum):
 class TickSink(Protocol):
     """Where the scheduler hands each tick's data (the recorder). Must never block."""
 
+    handoff: float        # set by the scheduler: duration of the latest hand-off, s
+
     def tick(self, k: int, sched: "Scheduler") -> None: ...
 
     def event(self, level: int, name: str, message: str) -> None: ...
@@ -84,6 +86,7 @@ class RunResult:
     lateness_s: np.ndarray                  # (ticks,) actual - planned SYNC time (0 in lockstep)
     compute_s: np.ndarray                   # (ticks,) feedback received -> commands sent
     rtt_s: np.ndarray                       # (ticks,) SYNC sent -> all feedback (nan when stale)
+    handoff_s: np.ndarray                   # (ticks,) time spent handing the tick to the logger
     missed_slots: int                       # realtime grid slots skipped because a tick ran late
 
 
@@ -109,6 +112,7 @@ class Scheduler:
         self.lateness = np.zeros(n_ticks)
         self.compute = np.zeros(n_ticks)
         self.rtt = np.full(n_ticks, np.nan)
+        self.handoff = np.zeros(n_ticks)
         self.missed_slots = 0
         # per-tick timing of the tick being handed off (read by the sink)
         self.t_planned = self.t_sync = self.t_feedback = self.t_commands = 0.0
@@ -214,8 +218,8 @@ class Scheduler:
                 late = 0.0
                 deadline = actual + self.config.lockstep_timeout_s
             self.t_planned = planned
+            t_sync = clock()                          # the SYNC leaves now
             card.sync()
-            t_sync = clock()
             fstatus = card.read_feedback(max(0.0, deadline - clock()))
             t_fb = clock()
             fresh_all = fstatus is FeedbackStatus.FRESH
@@ -240,7 +244,11 @@ class Scheduler:
             if fresh_all:
                 self.rtt[k] = t_fb - t_sync
             if self.sink is not None:
+                t_h = clock()
                 self.sink.tick(k, self)
+                h = clock() - t_h
+                self.handoff[k] = h
+                self.sink.handoff = h
             if tripped >= 0:
                 name = card.axis_names[tripped]
                 msg = (f"following error on axis {name}: {abs(ref[k, tripped] - positions[tripped]):.4f} mm "
@@ -266,4 +274,4 @@ class Scheduler:
     def _result(self, status: RunStatus, message: str, k: int) -> RunResult:
         return RunResult(status=status, message=message, ticks=k, positions_mm=self.positions[:k],
                          fresh=self.fresh[:k], lateness_s=self.lateness[:k], compute_s=self.compute[:k],
-                         rtt_s=self.rtt[:k], missed_slots=self.missed_slots)
+                         rtt_s=self.rtt[:k], handoff_s=self.handoff[:k], missed_slots=self.missed_slots)

@@ -20,6 +20,33 @@ from .node import ServoNode
 MAX_RECV_WAIT_S = 0.05
 
 
+class SyncPredictor:
+    """When the next SYNC is due, from the arrivals so far, locked to the earliest arrivals.
+
+    An arrival observed while sleeping is late by the wake-up latency, so the grid phase only ever
+    moves earlier with observations; it jumps to an arrival that is off by more than half a period
+    (a controller that restarted, lockstep pacing, or long silence).
+    """
+
+    def __init__(self, period_s: float):
+        self.period = period_s
+        self.due: float | None = None          # expected time of the next SYNC
+
+    def observe(self, t: float) -> None:
+        p = self.period
+        if self.due is None or abs(t - self.due) > 0.5 * p:
+            self.due = t + p
+        elif t < self.due:
+            self.due = t + p                   # earlier than expected: the true phase
+        else:
+            self.due += p                      # late by wake-up: keep the grid
+
+    def skip(self, now: float) -> None:
+        """Roll the prediction forward past ``now`` when SYNCs did not come."""
+        if self.due is not None and now > self.due + 0.5 * self.period:
+            self.due += self.period * (1 + int((now - self.due) / self.period))
+
+
 class Emulator:
     def __init__(self, bus: can.BusABC, machine: Machine, clock: Callable[[], float] = time.monotonic):
         self.bus = bus
@@ -78,14 +105,41 @@ class Emulator:
             if self.next_heartbeat_s <= now:      # fell behind (suspended): do not burst
                 self.next_heartbeat_s = now + period
 
-    def run(self, should_stop: Callable[[], bool]) -> None:
-        """Serve until ``should_stop()`` is true; then shut the nodes down cleanly."""
+    def run(self, should_stop: Callable[[], bool], anticipate_s: float = 0.0, command_window_s: float = 0.0) -> None:
+        """Serve until ``should_stop()`` is true; then shut the nodes down cleanly.
+
+        Waiting policy, for low latency without a busy core (a sleeping receiver costs its sender a
+        wake-up of tens of microseconds on a VM, see driver.localbus):
+
+        * ``command_window_s`` > 0: after a SYNC, poll (do not sleep) until every node has its command
+          for the cycle, or the window has passed;
+        * ``anticipate_s`` > 0: sleep until that long before the next SYNC is due, then poll until it
+          comes. Frames arriving while asleep still wake it at once.
+        """
         bus = self.bus
+        clock = self.clock
+        nodes = self.nodes
+        predictor = SyncPredictor(self.machine.period_s)
+        commands_until = 0.0
         try:
             while not should_stop():
-                wait = min(MAX_RECV_WAIT_S, max(0.0, self.next_heartbeat_s - self.clock()))
+                now = clock()
+                wait = min(MAX_RECV_WAIT_S, max(0.0, self.next_heartbeat_s - now))
+                if now < commands_until and not all(n.fresh for n in nodes):
+                    wait = 0.0                         # the cycle's commands are due any moment
+                elif anticipate_s > 0.0 and predictor.due is not None:
+                    predictor.skip(now)
+                    until_poll = predictor.due - anticipate_s - now
+                    if until_poll <= 0.0:
+                        wait = 0.0                     # the SYNC is due any moment
+                    elif until_poll < wait:
+                        wait = until_poll
                 msg = bus.recv(timeout=wait)
                 if msg is not None:
+                    if msg.arbitration_id == ids.SYNC_ID:
+                        t = clock()
+                        predictor.observe(t)
+                        commands_until = t + command_window_s
                     self.handle(msg)
                 self.poll_timers()
         finally:

@@ -14,6 +14,8 @@ COMMANDS = {
     "design": "design_cmd",
     "emulate": "emulate_cmd",
     "probe": "probe_cmd",
+    "run": "run_cmd",
+    "table1": "table1_cmd",
 }
 
 DESCRIPTION = """\

@@ -39,6 +39,15 @@ def add_parser(sub) -> None:
                    help="exact encoder positions (also sent as float64 mm, TPDO2)")
     g.add_argument("--seed", type=int, help="seed of the measurement noise")
     g.add_argument("--watchdog-misses", type=int, metavar="N", help="consecutive missed commands that trip a node")
+    r = p.add_argument_group("real-time measures")
+    r.add_argument("--rt", action="store_true",
+                   help="timer slack 1 ns, SCHED_FIFO and mlockall where permitted (said at start-up)")
+    r.add_argument("--anticipate-us", type=float, default=None, metavar="US",
+                   help="poll instead of sleeping from this long before the next SYNC is due "
+                        "(default: 250 with --rt, else 0)")
+    r.add_argument("--command-window-us", type=float, default=None, metavar="US",
+                   help="after a SYNC, poll up to this long for the cycle's commands before sleeping "
+                        "(default: 500 with --rt, else 0)")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=run)
 
@@ -69,14 +78,22 @@ def run(args: argparse.Namespace) -> int:
     from driver.busconfig import choose_bus, open_bus
     from driver.busload import bus_load, check_bus_load
     from emulator.server import Emulator
+    from motioncard.errors import MotionCardError
 
     machine = emulator_settings_from_args(load_machine_arg(args), args)
     load = bus_load(len(machine.axes), machine.period_s, machine.bitrate_bps,
                     high_resolution_position=not machine.emulator.encoder_quantization,
                     heartbeat_period_s=machine.emulator.heartbeat_period_s)
     warning = check_bus_load(load)
+    from driver import rt
+    anticipate = args.anticipate_us if args.anticipate_us is not None else (250.0 if args.rt else 0.0)
+    window = args.command_window_us if args.command_window_us is not None else (500.0 if args.rt else 0.0)
+    for flag, value in (("--anticipate-us", anticipate), ("--command-window-us", window)):
+        if not 0 <= value <= 1e6:
+            raise MotionCardError(f"{flag} {value:g}: must be in [0, 1000000]")
     choice = choose_bus(args)
     bus = open_bus(choice)
+    in_effect = rt.apply(fifo_priority=60, lock_memory=True) if args.rt else {}
     stop = {"flag": False}
 
     def _stop(signum, frame):
@@ -90,9 +107,11 @@ def run(args: argparse.Namespace) -> int:
               + f"; {load.describe()}", file=sys.stderr)
         if warning:
             print(warning, file=sys.stderr)
+        if in_effect:
+            print("real-time measures: " + ", ".join(f"{k} {v}" for k, v in in_effect.items()), file=sys.stderr)
         print("ready (Ctrl-C to stop)", file=sys.stderr, flush=True)
     try:
-        emu.run(lambda: stop["flag"])
+        emu.run(lambda: stop["flag"], anticipate_s=anticipate * 1e-6, command_window_s=window * 1e-6)
     finally:
         bus.shutdown()
     if not args.quiet:

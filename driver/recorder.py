@@ -1,0 +1,167 @@
+"""The recorder: the control loop's side of MCAP logging.
+
+``Recorder.start()`` forks the writer process (driver/log_writer.py) after building shared-memory
+rings; from then on the control loop hands each tick over with a few ``struct.pack_into`` calls
+(``tick``), raw frames with one (``frame``, the CanBackend's tap) and events with one (``event``).
+Nothing here waits, locks, allocates buffers or does I/O. ``close()`` asks the writer to drain and
+finish the file and waits for it. If this process dies, the writer notices, drains and finishes
+the file; if both are killed, the periodic chunk flushes leave all but the last moments readable.
+"""
+
+from __future__ import annotations
+
+import mmap
+import os
+import struct
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import can
+import numpy as np
+
+from .card import FeedbackStatus
+from .ring import ShmRing
+
+TICK = struct.Struct("<qqdddddqqq")
+TICK_DTYPE = np.dtype([("tick", "<i8"), ("sync", "<i8"), ("t_planned", "<f8"), ("t_sync", "<f8"),
+                       ("t_feedback", "<f8"), ("t_commands", "<f8"), ("handoff", "<f8"), ("fresh_axes", "<i8"),
+                       ("feedback", "<i8"), ("missed", "<i8")])
+AXIS = struct.Struct("<q9dqqq")
+AXIS_DTYPE = np.dtype([("tick", "<i8"), ("ref", "<f8"), ("shaped", "<f8"), ("pos", "<f8"), ("perr", "<f8"),
+                       ("vel", "<f8"), ("u", "<f8"), ("dhat", "<f8"), ("applied", "<f8"), ("volts", "<f8"),
+                       ("code", "<i8"), ("fresh", "<i8"), ("status", "<i8")])
+FRAME = struct.Struct("<qIBBBx64s")
+FRAME_DTYPE = np.dtype([("t_ns", "<i8"), ("id", "<u4"), ("flags", "u1"), ("dlc", "u1"), ("len", "u1"),
+                        ("pad", "u1"), ("data", "V64")])
+EVENT = struct.Struct("<qB7x32s216s")
+EVENT_DTYPE = np.dtype([("t_ns", "<i8"), ("level", "u1"), ("pad", "V7"), ("name", "S32"), ("message", "S216")])
+
+F_EXTENDED, F_REMOTE, F_ERROR, F_FD, F_BRS, F_ESI, F_TX = 1, 2, 4, 8, 16, 32, 64
+FEEDBACK_CODES = {FeedbackStatus.FRESH: 0, FeedbackStatus.PARTIAL: 1, FeedbackStatus.TIMEOUT: 2}
+
+# control block (shared): requests and the writer's report
+C_STOP, C_DONE, C_MESSAGES, C_LOST_TICKS, C_LOST_FRAMES, C_LOST_EVENTS, C_FLUSHES, C_ERROR = range(8)
+
+
+class Recorder:
+    def __init__(self, path: str | Path, axis_names: list[str], metadata: dict[str, dict[str, str]],
+                 trajectory=None, clock: Callable[[], float] = time.perf_counter, channel: str = "",
+                 tick_capacity: int = 1 << 16, frame_capacity: int = 1 << 19, flush_interval_s: float = 0.5,
+                 progress_label: str | None = None):
+        self.path = Path(path)
+        self.axis_names = list(axis_names)
+        self.metadata = metadata
+        self.trajectory = trajectory
+        self.clock = clock
+        self.channel = channel
+        self.flush_interval_s = flush_interval_s
+        self.progress_label = progress_label     # the writer shows progress on stderr (a terminal) when set
+        self.ticks = ShmRing(TICK, TICK_DTYPE, tick_capacity)
+        self.axes = [ShmRing(AXIS, AXIS_DTYPE, tick_capacity) for _ in axis_names]
+        self.frames = ShmRing(FRAME, FRAME_DTYPE, frame_capacity)
+        self.events = ShmRing(EVENT, EVENT_DTYPE, 4096)
+        self._control_mem = mmap.mmap(-1, 64, flags=mmap.MAP_SHARED | mmap.MAP_ANONYMOUS)
+        self.control = np.frombuffer(self._control_mem, dtype=np.int64, count=8)
+        self.wall0_ns = time.time_ns()
+        self.clock0 = clock()
+        self.pid: int | None = None
+        self.handoff = 0.0                       # duration of the latest tick hand-off, s
+        self._backend_events = None
+
+    def epoch_ns(self, t: float) -> int:
+        return self.wall0_ns + int(round((t - self.clock0) * 1e9))
+
+    # -- life cycle -------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Fork the writer process. Call before anything starts threads."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.path, "wb"):
+            pass                                   # fail here, in the parent, if it cannot be created
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:                               # the writer
+            code = 1
+            try:
+                from .log_writer import writer_main
+                code = writer_main(self, os.getppid())
+            finally:
+                os._exit(code)
+        self.pid = pid
+
+    def attach_backend(self, backend) -> None:
+        """Record every frame the backend sends and receives, and forward its events."""
+        backend.tap = self.frame
+        self._backend_events = backend.events
+
+    def close(self, timeout_s: float = 30.0) -> dict[str, int]:
+        """Ask the writer to drain and finish the file; wait for it; return its counters."""
+        if self.pid is None:
+            return {}
+        self._forward_backend_events()
+        self.control[C_STOP] = 1
+        deadline = time.monotonic() + timeout_s
+        status = None
+        while time.monotonic() < deadline:
+            done, status = os.waitpid(self.pid, os.WNOHANG)
+            if done:
+                break
+            time.sleep(0.01)
+        else:
+            os.kill(self.pid, 9)
+            os.waitpid(self.pid, 0)
+        self.pid = None
+        return {"messages": int(self.control[C_MESSAGES]), "lost_ticks": int(self.control[C_LOST_TICKS]),
+                "lost_frames": int(self.control[C_LOST_FRAMES]), "lost_events": int(self.control[C_LOST_EVENTS]),
+                "flushes": int(self.control[C_FLUSHES]), "finished": int(self.control[C_DONE]),
+                "writer_exit": -1 if status is None else os.waitstatus_to_exitcode(status)}
+
+    # -- hand-off (the control loop) --------------------------------------------------------------
+    def tick(self, k: int, sched) -> None:
+        card = sched.card
+        fresh = card.fresh
+        self.ticks.put(k, card.cycle, sched.t_planned, sched.t_sync, sched.t_feedback, sched.t_commands,
+                       self.handoff, sum(fresh), FEEDBACK_CODES[sched.feedback_status], sched.missed_slots)
+        fb = card.backend.feedback
+        codes = card.codes
+        for i, a in enumerate(sched.controller.axes):
+            self.axes[i].put(k, a.reference, a.shaped, a.position, a.error, a.velocity, a.output, a.disturbance,
+                             a.applied, a.volts, codes[i], fresh[i], fb[i].status)
+        if self._backend_events:
+            self._forward_backend_events()
+
+    def frame(self, msg: can.Message, tx: bool) -> None:
+        flags = ((F_EXTENDED if msg.is_extended_id else 0) | (F_REMOTE if msg.is_remote_frame else 0)
+                 | (F_ERROR if msg.is_error_frame else 0) | (F_FD if msg.is_fd else 0)
+                 | (F_BRS if msg.bitrate_switch else 0) | (F_ESI if msg.error_state_indicator else 0)
+                 | (F_TX if tx else 0))
+        t_ns = int(msg.timestamp * 1e9) if (msg.timestamp and not tx) else self.epoch_ns(self.clock())
+        data = bytes(msg.data)
+        self.frames.put(t_ns, msg.arbitration_id, flags, msg.dlc, len(data), data)
+
+    def event(self, level: int, name: str, message: str) -> None:
+        self.events.put(self.epoch_ns(self.clock()), level, name.encode()[:32], message.encode()[:216])
+
+    def _forward_backend_events(self) -> None:
+        q = self._backend_events
+        while q:
+            e = q.popleft()
+            level = 4 if e.kind in ("lost", "emcy") else (3 if e.kind in ("boot_up",) else 2)
+            self.event(level, f"node{e.node_id}.{e.kind}", e.detail)
+
+
+def software_versions() -> dict[str, str]:
+    import platform
+
+    import mcap
+    import scipy
+
+    from motioncard import __version__
+    return {"motioncard": __version__, "python": platform.python_version(), "python-can": can.__version__,
+            "mcap": getattr(mcap, "__version__", "unknown"), "numpy": np.__version__, "scipy": scipy.__version__}
+
+
+def metadata_strings(values: dict[str, Any]) -> dict[str, str]:
+    return {k: v if isinstance(v, str) else repr(v) for k, v in values.items()}

@@ -1,0 +1,79 @@
+"""``motioncard run``: one control case against the emulated servo packs, logged to MCAP."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .common import load_machine_arg
+from .run_common import DEFAULT_LOG_DIR, add_run_args, explicit_channel, load_design, stamp, timing_measures
+
+HELP = "run one control case (circular test or G-code) against the emulator over the bus, log to MCAP"
+
+EPILOG = """\
+Starts `motioncard emulate` as a separate process on the bus (default: vcan0 if present, else a
+private channel of the local bus), runs the trajectory through the 1 ms scheduler, prints contour
+and tracking error (RMS and max, mm) over the measured part, and writes every signal, the timing and
+every raw CAN frame to an MCAP file (default logs/<time>-<case>-<feed>.mcap). Exit status: 0 when
+the run completed, 1 on a following-error trip or a lost/rebooted node, 130 when interrupted.
+
+examples:
+  motioncard run --case C --feed 5000
+  motioncard run --case A --feed 600 --mode lockstep --json
+  motioncard run --case B --gcode part.ngc
+  motioncard emulate -i local -c mc0 &  motioncard run --attach -i local -c mc0
+"""
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("run", help=HELP, description=HELP, epilog=EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--case", default="C", help="A (position control), B (A + DOB), C (B + matched ZPETC); default C")
+    p.add_argument("--feed", type=float, default=5000.0, metavar="MM_PER_MIN", help="circle feed (default 5000)")
+    p.add_argument("--gcode", metavar="FILE", help="run this G-code program instead of a circle")
+    p.add_argument("--log", metavar="PATH", help="MCAP file to write")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_run_args(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from driver.busconfig import choose_bus
+    from driver.controller import Case
+    from driver.gcode import gcode_trajectory
+    from driver.runner import RunSpec, StopFlag, exit_code_for, private_channel, run_case
+    from driver.scheduler import Mode
+    from driver.trajectory import circle_test
+
+    machine = load_machine_arg(args)
+    case = Case.parse(args.case)
+    mode = Mode.parse(args.mode)
+    doc = load_design(machine, args.design)
+    if args.gcode:
+        traj = gcode_trajectory(machine, args.gcode)
+        tag = Path(args.gcode).stem
+    else:
+        traj = circle_test(machine, args.radius, args.feed, args.direction, turns=args.turns)
+        tag = f"{args.feed:g}"
+    log = Path(args.log) if args.log else DEFAULT_LOG_DIR / f"{stamp()}-{case.value}-{tag}.mcap"
+    choice = choose_bus(args)
+    if not args.attach:
+        choice = private_channel(choice, explicit_channel(args))
+    if not args.json:
+        print(choice.describe(), file=sys.stderr)
+    spec = RunSpec(case=case, trajectory=traj, mode=mode, log_path=log, attach=args.attach,
+                   label=f"case {case.value} {traj.description}", timing=timing_measures(args))
+    with StopFlag() as stop:
+        outcome = run_case(spec, machine, doc, choice, stop, {"label": spec.label})
+    s = outcome.summary()
+    if args.json:
+        print(json.dumps(s))
+    else:
+        print(f"case {case.value}, {traj.description}, {mode.value}: {outcome.result.status.value}"
+              + ("" if outcome.ok else f" ({outcome.result.message})"))
+        print(f"  contour error  RMS {s['contour_rms_mm']:.4f} mm   max {s['contour_max_mm']:.4f} mm")
+        print(f"  tracking error RMS {s['tracking_rms_mm']:.4f} mm   max {s['tracking_max_mm']:.4f} mm")
+        print(f"  log: {outcome.log_path}")
+    return exit_code_for(outcome.result.status)

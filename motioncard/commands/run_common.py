@@ -1,0 +1,53 @@
+"""What ``motioncard run`` and ``motioncard table1`` share: arguments, design loading, log paths."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from .common import add_machine_arg
+
+DEFAULT_RADIUS_MM = 30.0
+DEFAULT_LOG_DIR = Path("logs")
+
+
+def add_run_args(p: argparse.ArgumentParser) -> None:
+    from driver.busconfig import add_bus_args
+    add_machine_arg(p)
+    p.add_argument("--design", metavar="FILE", help="design document from `motioncard design --json` "
+                                                    "(default: designed now from the machine file)")
+    p.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime",
+                   help="realtime: SYNC on an absolute 1 ms grid; lockstep: next SYNC as soon as a cycle is "
+                        "done (deterministic, faster than real time). Default realtime")
+    p.add_argument("--radius", type=float, default=DEFAULT_RADIUS_MM, metavar="MM",
+                   help=f"circle radius in mm (the paper does not give it; default {DEFAULT_RADIUS_MM:g})")
+    p.add_argument("--direction", choices=("ccw", "cw"), default="ccw", help="circle direction (default ccw)")
+    p.add_argument("--turns", type=float, default=1.0, help="measured turns of the circle (default 1)")
+    p.add_argument("--attach", action="store_true",
+                   help="use the emulator (or the real nodes) already running on the given bus instead of starting one")
+    p.add_argument("--no-rt", action="store_true",
+                   help="realtime mode without SCHED_FIFO, CPU affinity and mlockall (timer slack and gc stay)")
+    add_bus_args(p)
+
+
+def load_design(machine, path: str | None) -> dict:
+    from design import document
+    from design.machine_design import design_machine
+    if path:
+        return document.load_document(path)
+    return document.build_document(design_machine(machine))
+
+
+def timing_measures(args) -> dict:
+    if args.no_rt:
+        return {"timer_slack": True}
+    return {"timer_slack": True, "fifo_priority": 50, "cpu": None, "lock_memory": True}
+
+
+def stamp() -> str:
+    return time.strftime("%Y%m%d-%H%M%S")
+
+
+def explicit_channel(args) -> bool:
+    return "channel" in args

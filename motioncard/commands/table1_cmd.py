@@ -1,0 +1,110 @@
+"""``motioncard table1``: the paper's circular tests, both feeds x cases A, B, C, next to Table I."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+from .common import load_machine_arg
+from .run_common import DEFAULT_LOG_DIR, add_run_args, explicit_channel, load_design, stamp, timing_measures
+
+HELP = "reproduce the paper's Table I: circular tests at 5000 and 600 mm/min for cases A, B and C"
+
+EPILOG = """\
+Runs six circular tests (each with its own emulator process, so every run starts from rest at the
+origin), writes one MCAP file per run under logs/<time>-table1/, and prints the RMS contour and
+tracking errors next to the paper's Table I (Yeh & Sun 2013). The paper does not give the circle
+radius; --radius sets it (default 30 mm).
+
+examples:
+  motioncard table1
+  motioncard table1 --mode lockstep --json
+"""
+
+FEEDS = (5000.0, 600.0)
+CASES = ("A", "B", "C")
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("table1", help=HELP, description=HELP, epilog=EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--log-dir", metavar="DIR", help="where the six MCAP files go (default logs/<time>-table1)")
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    add_run_args(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from driver.busconfig import choose_bus
+    from driver.controller import Case
+    from driver.runner import RunSpec, StopFlag, private_channel, run_case
+    from driver.scheduler import Mode
+    from driver.trajectory import circle_test
+    from motioncard.paper import TABLE_I
+
+    machine = load_machine_arg(args)
+    mode = Mode.parse(args.mode)
+    doc = load_design(machine, args.design)
+    log_dir = Path(args.log_dir) if args.log_dir else DEFAULT_LOG_DIR / f"{stamp()}-table1"
+    base_choice = choose_bus(args)
+    if not args.json:
+        print(base_choice.describe(), file=sys.stderr)
+    results, outcomes = [], []
+    t_start = time.monotonic()
+    total = len(FEEDS) * len(CASES)
+    with StopFlag() as stop:
+        for feed in FEEDS:
+            traj = circle_test(machine, args.radius, feed, args.direction, turns=args.turns)
+            for case_name in CASES:
+                n = len(outcomes) + 1
+                label = f"[{n}/{total}] case {case_name} {feed:g} mm/min"
+                if not args.json:
+                    print(f"{label}: {traj.duration_s:.1f} s of trajectory ...", file=sys.stderr, flush=True)
+                choice = base_choice if args.attach else private_channel(base_choice, explicit_channel(args))
+                spec = RunSpec(case=Case(case_name), trajectory=traj, mode=mode,
+                               log_path=log_dir / f"{case_name}-{feed:g}.mcap", attach=args.attach, label=label,
+                               timing=timing_measures(args))
+                outcome = run_case(spec, machine, doc, choice, stop, {"label": label, "table1": "true"})
+                outcomes.append(outcome)
+                s = outcome.summary()
+                results.append({"case": case_name, "feed_mm_min": feed, "contour_rms_mm": s["contour_rms_mm"],
+                                "tracking_rms_mm": s["tracking_rms_mm"], "contour_max_mm": s["contour_max_mm"],
+                                "tracking_max_mm": s["tracking_max_mm"], "status": s["status"], "log": s["log"],
+                                "paper_contour_rms_mm": TABLE_I[(feed, case_name)][0],
+                                "paper_tracking_rms_mm": TABLE_I[(feed, case_name)][1]})
+                if stop():
+                    break
+            if stop():
+                break
+    elapsed = time.monotonic() - t_start
+    if args.json:
+        print(json.dumps({"results": results, "radius_mm": args.radius, "mode": mode.value,
+                          "elapsed_s": elapsed, "log_dir": str(log_dir)}))
+    else:
+        _print_table(results, args.radius, mode.value, elapsed, log_dir)
+    if stop():
+        return 130
+    return 0 if all(o.ok for o in outcomes) and len(outcomes) == total else 1
+
+
+def _print_table(results, radius, mode, elapsed, log_dir) -> None:
+    print(f"Table I, circular tests, radius {radius:g} mm, {mode} mode ({elapsed:.0f} s); RMS errors in mm, "
+          "this run / paper")
+    print(f"{'feed':>13} {'metric':<9} " + " ".join(f"{'case ' + c:>19}" for c in CASES))
+    for feed in FEEDS:
+        rows = {r["case"]: r for r in results if r["feed_mm_min"] == feed}
+        for metric in ("contour", "tracking"):
+            cells = []
+            for c in CASES:
+                r = rows.get(c)
+                cells.append(f"{'-':>19}" if r is None else
+                             f"{r[metric + '_rms_mm']:9.4f} / {r['paper_' + metric + '_rms_mm']:7.4f}")
+            print(f"{feed:>6g} mm/min {metric:<9} " + " ".join(cells))
+    bad = [r for r in results if r["status"] != "completed"]
+    for r in bad:
+        print(f"case {r['case']} at {r['feed_mm_min']:g} mm/min did not complete: {r['status']}")
+    print(f"logs: {log_dir}/")
