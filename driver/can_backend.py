@@ -30,6 +30,8 @@ class CanBackend(CardBackend):
         super().__init__(node_ids, clock)
         self.bus = bus
         self.exact_positions = exact_positions
+        # a node that has sent an exact-position frame (TPDO2) sends one every cycle: wait for it too
+        self._expect_exact = [exact_positions] * len(node_ids)
         self.lost_after_cycles = lost_after_cycles
         self.lost_after_s = lost_after_s
         self._last_heard = [float("-inf")] * len(node_ids)
@@ -112,7 +114,7 @@ class CanBackend(CardBackend):
             fb.count, fb.status, fb.echo, fb.misses = v
             fb.stamp_s = self.clock()
             fb.fresh = fb.echo == self._cycle
-            if fb.fresh and not self.exact_positions:
+            if fb.fresh and not self._expect_exact[i]:
                 self._mark_complete(i)
         elif kind is FrameKind.POSITION:
             p = protocol.decode_position(data)
@@ -122,6 +124,7 @@ class CanBackend(CardBackend):
             fb = self.feedback[i]
             fb.position_mm_exact = p
             fb.has_exact = True
+            self._expect_exact[i] = True
             if fb.fresh:                              # same sender: follows its feedback frame
                 self._mark_complete(i)
         elif kind is FrameKind.HEARTBEAT:

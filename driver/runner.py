@@ -44,6 +44,7 @@ class RunSpec:
     attach: bool = False                  # use an emulator (or real nodes) already on the bus
     label: str = ""
     timing: dict[str, Any] = field(default_factory=dict)   # rt.apply keyword arguments (realtime)
+    emulator_args: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -65,7 +66,8 @@ class RunOutcome:
         return {"contour_rms_mm": e.contour_rms_mm, "contour_max_mm": e.contour_max_mm,
                 "tracking_rms_mm": e.tracking_rms_mm, "tracking_max_mm": e.tracking_max_mm,
                 "log": str(self.log_path), "status": self.result.status.value, "message": self.result.message,
-                "samples": e.samples, "stale_samples": e.stale}
+                "samples": e.samples, "stale_samples": e.stale,
+                "log_lost_ticks": self.log_stats.get("lost_ticks", 0), "log_lost_frames": self.log_stats.get("lost_frames", 0)}
 
 
 class StopFlag:
@@ -130,7 +132,7 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
         recorder.attach_backend(backend)
         if not spec.attach:
             rt_args = ["--rt"] if spec.mode is Mode.REALTIME and spec.timing.get("fifo_priority") else []
-            emulator = EmulatorProcess(choice, machine.source, rt_args)
+            emulator = EmulatorProcess(choice, machine.source, rt_args + list(spec.emulator_args))
             emulator.wait_ready(card, EMULATOR_START_TIMEOUT_S)
         in_effect = rt.apply(**spec.timing) if spec.mode is Mode.REALTIME else {}
         config = SchedulerConfig(mode=spec.mode)

@@ -34,9 +34,9 @@ def ideal(machine: Machine | None = None, **emulator_changes) -> Machine:
 class Rig:
     """MotionCard -> CanBackend -> LoopbackBus -> Emulator, all on one simulated clock."""
 
-    def __init__(self, machine: Machine | None = None, exact: bool | None = None, **backend_kw):
+    def __init__(self, machine: Machine | None = None, exact: bool | None = None, clock=None, **backend_kw):
         self.machine = machine or load_machine()
-        self.clock = SimClock()
+        self.clock = clock or SimClock()
         self.bus = LoopbackBus(self.machine, self.clock)
         self.emulator = self.bus.emulator
         exact = (not self.machine.emulator.encoder_quantization) if exact is None else exact
@@ -58,3 +58,24 @@ class Rig:
         if enable:
             self.card.enable()
         self.card.service(self.machine.emulator.heartbeat_period_s)
+
+
+def run_scheduler(machine: Machine | None = None, case: str = "C", feed: float = 5000.0, radius: float = 30.0,
+                  turns: float = 1.0, sink=None, rig: "Rig | None" = None, should_stop=lambda: False,
+                  trajectory=None, design_doc=None, **traj_kw):
+    """A lockstep run of the real scheduler over the in-process loopback, on the simulated clock."""
+    from design.document import build_document
+    from design.machine_design import design_machine
+    from driver.controller import Case, Controller
+    from driver.metrics import path_errors
+    from driver.scheduler import Mode, Scheduler, SchedulerConfig
+    from driver.trajectory import circle_test
+    rig = rig or Rig(machine)
+    m = rig.machine
+    traj = trajectory or circle_test(m, radius, feed, turns=turns, **traj_kw)
+    doc = design_doc or build_document(design_machine(m))
+    sched = Scheduler(rig.card, Controller(m, doc, Case(case)), traj,
+                      SchedulerConfig(mode=Mode.LOCKSTEP, lockstep_timeout_s=0.0005, disable_gc=False),
+                      sink=sink, clock=rig.clock)
+    result = sched.run(should_stop)
+    return rig, sched, result, path_errors(traj, result.positions_mm, sched.ref, result.fresh)

@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.json:
         print(choice.describe(), file=sys.stderr)
     spec = RunSpec(case=case, trajectory=traj, mode=mode, log_path=log, attach=args.attach,
-                   label=f"case {case.value} {traj.description}", timing=timing_measures(args))
+                   label=f"case {case.value} {traj.description}", timing=timing_measures(args), emulator_args=args.emulator_arg)
     with StopFlag() as stop:
         outcome = run_case(spec, machine, doc, choice, stop, {"label": spec.label})
     s = outcome.summary()
@@ -76,4 +76,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"  contour error  RMS {s['contour_rms_mm']:.4f} mm   max {s['contour_max_mm']:.4f} mm")
         print(f"  tracking error RMS {s['tracking_rms_mm']:.4f} mm   max {s['tracking_max_mm']:.4f} mm")
         print(f"  log: {outcome.log_path}")
+        if s["log_lost_ticks"] or s["log_lost_frames"]:
+            print(f"  warning: the log writer fell behind and lost {s['log_lost_ticks']} ticks and "
+                  f"{s['log_lost_frames']} frames", file=sys.stderr)
+        if s["stale_samples"]:
+            print(f"  note: {s['stale_samples']} of {s['samples'] + s['stale_samples']} measured ticks had no fresh "
+                  "feedback (late answers) and are not in the metrics", file=sys.stderr)
     return exit_code_for(outcome.result.status)

@@ -26,6 +26,8 @@ def add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--turns", type=float, default=1.0, help="measured turns of the circle (default 1)")
     p.add_argument("--attach", action="store_true",
                    help="use the emulator (or the real nodes) already running on the given bus instead of starting one")
+    p.add_argument("--emulator-arg", action="append", default=[], metavar="ARG",
+                   help="extra argument for the emulator process, repeatable (e.g. --emulator-arg=--ideal)")
     p.add_argument("--no-rt", action="store_true",
                    help="realtime mode without SCHED_FIFO, CPU affinity and mlockall (timer slack and gc stay)")
     add_bus_args(p)

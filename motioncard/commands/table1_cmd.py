@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
                 choice = base_choice if args.attach else private_channel(base_choice, explicit_channel(args))
                 spec = RunSpec(case=Case(case_name), trajectory=traj, mode=mode,
                                log_path=log_dir / f"{case_name}-{feed:g}.mcap", attach=args.attach, label=label,
-                               timing=timing_measures(args))
+                               timing=timing_measures(args), emulator_args=args.emulator_arg)
                 outcome = run_case(spec, machine, doc, choice, stop, {"label": label, "table1": "true"})
                 outcomes.append(outcome)
                 s = outcome.summary()

@@ -1,0 +1,108 @@
+"""Runtime control blocks: PID semantics, the feedforward's preview, the observer, stale feedback."""
+
+import numpy as np
+import pytest
+
+from design.machine_design import design_machine
+from design.document import build_document
+from driver.blocks import DisturbanceObserver, Feedforward
+from driver.controller import AxisController, Case, Controller
+from driver.pid import Pid, PidGains
+from motioncard.errors import DesignError, MotionCardError
+from motioncard.machine import load_machine
+
+T = 1e-3
+
+
+@pytest.fixture(scope="module")
+def doc():
+    return build_document(design_machine(load_machine()))
+
+
+def test_pid_proportional_deadband_maxerror():
+    pid = Pid(PidGains(pgain=10.0, deadband_mm=0.1, maxerror_mm=1.0), T)
+    assert pid.update(0.05, 0.0) == 0.0                      # inside the deadband
+    assert pid.update(0.6, 0.0) == pytest.approx(5.0)        # (0.6 - 0.1) * 10
+    assert pid.update(5.0, 0.0) == pytest.approx(9.0)        # error limited to 1.0, then deadband
+
+
+def test_pid_integrator_holds_while_saturated():
+    pid = Pid(PidGains(pgain=1.0, igain=100.0, maxoutput_mm_s=2.0), T)
+    for _ in range(100):
+        out = pid.update(10.0, 0.0)
+    assert out == 2.0 and pid.saturated
+    held = pid.error_i
+    pid.update(10.0, 0.0)
+    assert pid.error_i == held                               # no wind-up while saturated
+    pid2 = Pid(PidGains(pgain=1.0, igain=100.0), T)
+    for _ in range(100):
+        pid2.update(10.0, 0.0)
+    assert pid2.error_i == pytest.approx(100 * 10.0 * T)
+
+
+def test_pid_feedforward_terms():
+    pid = Pid(PidGains(pgain=0.0, ff0=2.0, ff1=0.5, ff2=0.1), T)
+    pid.reset(0.0)
+    pid.update(0.0, 0.0)
+    out = pid.update(1e-3, 0.0)                              # command ramp of 1 mm/s
+    assert out == pytest.approx(2.0 * 1e-3 + 0.5 * 1.0 + 0.1 * (1.0 / T))
+
+
+def test_feedforward_with_preview_has_no_lag_on_a_ramp(doc):
+    ax = doc["axes"]["x"]
+    ff = Feedforward(ax["feedforward"]["num"], ax["feedforward"]["den"], ax["feedforward"]["preview"])
+    ff.reset(0.0)
+    L = ff.preview
+    r = np.arange(2000) * 0.05                               # 50 mm/s ramp
+    out = [ff.step(r[min(k + L, len(r) - 1)]) for k in range(1500)]
+    # R(1) = 1 and a zero-phase (symmetric) R: the shaped reference through T reproduces r without lag
+    t_loop = ax["closed_loop"]
+    from scipy import signal
+    p = signal.lfilter(t_loop["num"], t_loop["den"], out)
+    assert np.max(np.abs(p[500:1400] - r[500:1400])) < 1e-6
+
+
+def test_observer_rejects_a_constant_input_disturbance(doc):
+    """Case B: a constant disturbance at the plant input is estimated exactly (Q N_n(1) = 1)."""
+    ax = doc["axes"]["x"]
+    dob = DisturbanceObserver(ax["dob"]["q_num"], ax["dob"]["q_den"], ax["velocity_num"], ax["velocity_den"])
+    from design.filters import Filter
+    plant = Filter(ax["velocity_num"][1:], ax["velocity_den"])
+    v = 0.0
+    eps = 0.0
+    for _ in range(3000):
+        v = plant.step(eps + 3.0)                            # disturbance d = 3 mm/s, command u = 0
+        d_hat = dob.estimate_disturbance(v)
+        eps = 0.0 - d_hat
+        dob.commit(eps)
+    assert d_hat == pytest.approx(3.0, rel=1e-6)
+    assert abs(v) < 1e-6                                     # the disturbance no longer moves the axis
+
+
+def test_observer_needs_a_strictly_proper_nominal_plant():
+    with pytest.raises(DesignError, match="z\\^-1"):
+        DisturbanceObserver([1.0], [1.0], [0.5, 0.1], [1.0, -0.5])
+
+
+def test_stale_tick_extrapolates_and_spreads_the_velocity(doc):
+    m = load_machine()
+    a = AxisController(m.axes[0], doc["axes"]["x"], Case.B, T)
+    a.reset(0.0)
+    a.update(0.0, 0.0, 0.0, True)
+    a.update(0.01, 0.01, 0.01, True)                         # 10 mm/s
+    a.update(0.02, 0.02, 0.01, False)                        # stale: value not new
+    assert a.position == pytest.approx(0.02) and a.velocity == pytest.approx(10.0)
+    a.update(0.03, 0.03, 0.03, True)                         # two cycles of motion in one sample
+    assert a.velocity == pytest.approx(10.0)
+
+
+def test_controller_checks_the_design_document(doc):
+    m = load_machine()
+    bad = dict(doc, axes={"x": doc["axes"]["x"]})
+    with pytest.raises(MotionCardError, match="no axis 'y'"):
+        Controller(m, bad, Case.A)
+    with pytest.raises(MotionCardError, match="case 'D'"):
+        Case.parse("D")
+    c = Controller(m, doc, Case.C)
+    assert c.preview == doc["axes"]["x"]["feedforward"]["preview"]
+    assert Controller(m, doc, Case.A).preview == 0

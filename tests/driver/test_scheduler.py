@@ -1,0 +1,159 @@
+"""The scheduler on the in-process loopback (lockstep, simulated clock): cases, trips, losses, stops."""
+
+import dataclasses
+
+import pytest
+
+from driver.ids import NmtState
+from driver.scheduler import Mode, RunStatus, Scheduler, SchedulerConfig
+from motioncard.machine import load_machine
+from motioncard.paper import TABLE_I
+from tests.helpers import Rig, ideal, run_scheduler
+
+
+@pytest.fixture(scope="module")
+def table():
+    out = {}
+    for feed in (5000.0, 600.0):
+        for case in "ABC":
+            _, _, result, errors = run_scheduler(case=case, feed=feed)
+            assert result.status is RunStatus.COMPLETED
+            out[(feed, case)] = errors
+    return out
+
+
+def test_case_a_reproduces_table_i_within_30_percent(table):
+    for feed in (5000.0, 600.0):
+        contour, tracking = TABLE_I[(feed, "A")]
+        e = table[(feed, "A")]
+        assert e.contour_rms_mm == pytest.approx(contour, rel=0.3)
+        assert e.tracking_rms_mm == pytest.approx(tracking, rel=0.3)
+
+
+def test_paper_orderings_hold(table):
+    a5, b5, c5 = (table[(5000.0, c)] for c in "ABC")
+    assert c5.contour_rms_mm < b5.contour_rms_mm < a5.contour_rms_mm
+    assert c5.tracking_rms_mm <= 0.01 * a5.tracking_rms_mm
+    a6, b6, c6 = (table[(600.0, c)] for c in "ABC")
+    assert b6.contour_rms_mm < 0.2 * a6.contour_rms_mm and c6.contour_rms_mm < 0.2 * a6.contour_rms_mm
+
+
+def test_case_c_beyond_the_paper(table):
+    assert table[(5000.0, "C")].contour_rms_mm <= 0.002
+    assert table[(600.0, "C")].contour_rms_mm <= 0.0016
+
+
+def test_lockstep_is_bit_identical_run_to_run():
+    _, _, r1, _ = run_scheduler(case="C", feed=5000.0, turns=0.25)
+    _, _, r2, _ = run_scheduler(case="C", feed=5000.0, turns=0.25)
+    assert (r1.positions_mm == r2.positions_mm).all()
+
+
+def test_integration_invariant_through_the_scheduler():
+    """With every effect off, the positions the scheduler saw are the loop model's response to the
+    commands it applied (DESIGN.md §3), to 1e-9 mm."""
+    import numpy as np
+    from design.timing import loop_model, velocity_model
+
+    class Capture:
+        handoff = 0.0
+
+        def __init__(self):
+            self.codes, self.pos = [], []
+
+        def tick(self, k, s):
+            self.codes.append(list(s.card.codes))
+            self.pos.append(list(s.card.position_mm))
+
+        def event(self, *a):
+            pass
+    cap = Capture()
+    rig, sched, result, _ = run_scheduler(ideal(), case="C", feed=5000.0, turns=0.25, sink=cap)
+    codes, pos = np.array(cap.codes), np.array(cap.pos)
+    for i, spec in enumerate(rig.machine.axes):
+        u = codes[:, i] * spec.dac.lsb_v * spec.velocity_scale_mm_s_per_v
+        model = loop_model(velocity_model(spec.velocity_num, spec.velocity_den, rig.machine.period_s))
+        # the priming cycle commanded zero, so tick k's position answers the commands of ticks < k
+        expected = model.simulate(u)
+        assert np.max(np.abs(pos[:, i] - pos[0, i] - expected)) < 1e-9
+
+
+def test_following_error_trip_disables_and_zeroes():
+    m = load_machine()
+    axes = tuple(dataclasses.replace(a, limits=dataclasses.replace(a.limits, following_error_mm=0.5)) for a in m.axes)
+    rig, sched, result, _ = run_scheduler(dataclasses.replace(m, axes=axes), case="A", feed=5000.0)
+    assert result.status is RunStatus.FOLLOWING_ERROR and "following error on axis" in result.message
+    assert all(n.code == 0 and not n.enabled for n in rig.emulator.nodes)
+    assert all(n.state is NmtState.PRE_OPERATIONAL for n in rig.emulator.nodes)
+
+
+def test_lost_node_ends_the_run():
+    rig = Rig()
+    calls = {"n": 0}
+
+    def stop():
+        calls["n"] += 1
+        if calls["n"] == 200:
+            rig.bus.connected = False             # the emulator goes silent mid-run
+        return False
+    _, _, result, _ = run_scheduler(rig=rig, should_stop=stop)
+    assert result.status is RunStatus.NODE_LOST
+    assert result.ticks == 200 + 2                 # detected within three cycles
+
+
+def test_rebooted_node_refuses_to_continue():
+    rig = Rig()
+    calls = {"n": 0}
+
+    def stop():
+        calls["n"] += 1
+        if calls["n"] == 100:
+            rig.emulator.nodes[1].boot()           # node 2 power-cycles
+        return False
+    _, _, result, _ = run_scheduler(rig=rig, should_stop=stop)
+    assert result.status is RunStatus.NODE_REBOOTED and "re-home" in result.message
+
+
+def test_stop_request_ends_with_zero_outputs():
+    rig = Rig()
+    calls = {"n": 0}
+
+    def stop():
+        calls["n"] += 1
+        return calls["n"] > 300
+    _, _, result, _ = run_scheduler(rig=rig, should_stop=stop)
+    assert result.status is RunStatus.INTERRUPTED and result.ticks == 300
+    assert all(n.code == 0 and not n.enabled for n in rig.emulator.nodes)
+
+
+def test_realtime_mode_measures_lateness_and_skips_slots_without_bursting():
+    """A simulated clock whose sleeps overshoot: late ticks are measured and the grid is not caught up."""
+    from design.document import build_document
+    from design.machine_design import design_machine
+    from driver.controller import Case, Controller
+    from driver.trajectory import circle_test
+
+    class WallClock:                               # no advance(): only sleeping and spinning move it
+        t = 1000.0
+
+        def __call__(self):
+            self.t += 1e-6                         # time moves while the loop spins
+            return self.t
+    clock = WallClock()
+    rig = Rig(clock=clock)
+    overshoot = {3: 2.5e-3, 7: 0.4e-3}             # sleep number -> how late it wakes up
+    state = {"sleeps": 0}
+
+    def sleep(dt):
+        state["sleeps"] += 1
+        clock.t += dt + overshoot.get(state["sleeps"], 0.0)
+    fine_clock = clock
+    traj = circle_test(rig.machine, 30.0, 600.0, turns=0.01)
+    sched = Scheduler(rig.card, Controller(rig.machine, build_document(design_machine(rig.machine)), Case.A), traj,
+                      SchedulerConfig(mode=Mode.REALTIME, spin_s=50e-6, disable_gc=False), clock=fine_clock, sleep=sleep)
+    result = sched.run()
+    assert result.status is RunStatus.COMPLETED
+    late = result.lateness_s
+    assert late[2] > 2e-3 and 0.3e-3 < late[6] < 1e-3       # the overshooting sleeps show up
+    assert result.missed_slots == 2                           # 2.5 ms late: two whole slots skipped
+    assert (late[7:] < 1e-4).all()                            # and no burst: back on the grid

@@ -1,0 +1,99 @@
+import math
+
+import numpy as np
+import pytest
+
+from driver.gcode import parse_gcode
+from driver.paths import Arc, Line
+from driver.trajectory import circle_test, path_trajectory, ramp_profile
+from motioncard.errors import MotionCardError
+from motioncard.machine import load_machine
+
+M = load_machine()
+
+
+def test_ramp_profile_respects_feed_and_acceleration():
+    s, v = ramp_profile(100.0, 80.0, 2000.0, 1e-3)
+    vel = np.diff(s) / 1e-3
+    acc = np.diff(vel) / 1e-3
+    assert v == 80.0 and s[0] == 0.0 and s[-1] == pytest.approx(100.0)
+    assert vel.max() <= 80.0 + 1e-9 and np.abs(acc).max() <= 2000.0 * 1.01
+    short, vpeak = ramp_profile(1.0, 80.0, 2000.0, 1e-3)
+    assert vpeak < 80.0 and short[-1] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("direction", ["ccw", "cw"])
+def test_circle_starts_at_origin_at_rest_and_measures_only_at_feed(direction):
+    t = circle_test(M, 30.0, 5000.0, direction)
+    ref = t.ref_mm
+    assert np.allclose(ref[0], 0.0, atol=1e-12)
+    r = np.linalg.norm(ref[:, :2] - np.array(t.circle.center), axis=1)
+    assert np.allclose(r, 30.0, atol=1e-9)                       # the whole path lies on the circle
+    speed = np.linalg.norm(np.diff(ref, axis=0), axis=1) / 1e-3
+    m = t.measured[1:]
+    assert np.allclose(speed[m], 5000 / 60, rtol=1e-6)           # constant feed where measured
+    ang = np.unwrap(np.arctan2(ref[t.measured, 1] - t.circle.center[1], ref[t.measured, 0] - t.circle.center[0]))
+    assert abs(ang[-1] - ang[0]) == pytest.approx(2 * math.pi, rel=2e-3)
+    assert np.sign(ang[-1] - ang[0]) == (1 if direction == "ccw" else -1)
+    assert not t.measured[0] and not t.measured[-1]              # lead-in and lead-out excluded
+
+
+def test_circle_refuses_impossible_requests():
+    with pytest.raises(MotionCardError, match="centripetal"):
+        circle_test(M, 1.0, 5000.0)
+    with pytest.raises(MotionCardError, match="feed"):
+        circle_test(M, 30.0, 50000.0)
+    with pytest.raises(MotionCardError, match="radius"):
+        circle_test(M, -1.0, 600.0)
+
+
+def test_contour_error_of_a_circle_is_signed_radial():
+    t = circle_test(M, 30.0, 600.0)
+    c = np.array(t.circle.center)
+    p = c + np.array([[30.01, 0.0], [0.0, 29.99]])
+    assert np.allclose(t.contour_error_mm(p), [0.01, -0.01])
+
+
+GCODE = """
+(a square with a rounded corner)
+G21 G90
+G0 X0 Y0
+G1 X20 F1200 ; a line
+G1 Y10
+G3 X10 Y20 I-10 J0     (quarter arc, centre by offset)
+G2 X0 Y10 R10
+G1 X0 Y0
+M30
+G1 X99 (after the end: ignored)
+"""
+
+
+def test_gcode_subset_parses_lines_and_arcs():
+    moves = parse_gcode(GCODE, M)
+    kinds = [type(s).__name__ for s, _ in moves]
+    assert kinds == ["Line", "Line", "Arc", "Arc", "Line"]
+    arc = moves[2][0]
+    assert arc.center == (10.0, 10.0) and arc.radius == pytest.approx(10.0) and arc.sweep > 0
+    cw = moves[3][0]
+    assert cw.sweep < 0 and cw.radius == pytest.approx(10.0)
+    assert moves[0][1] == pytest.approx(20.0)                    # F1200 mm/min
+
+
+@pytest.mark.parametrize("text,match", [
+    ("G91\nG1 X1 F100", "G91"), ("G20\n", "G20"), ("G1 X1", "before any feed"), ("G17\n", "G17"),
+    ("G1 X1 Z2 F100", "unsupported word Z"), ("G2 X10 Y0 F100", "needs I/J or R"),
+    ("G2 X10 Y0 I3 F100", "off the circle"), ("G1 X1 X2 F100", "X given twice"), ("G1 X1 @ F100", "cannot parse")])
+def test_gcode_errors_name_the_line(text, match):
+    with pytest.raises(MotionCardError, match=match):
+        parse_gcode(text, M, "part.ngc")
+
+
+def test_path_trajectory_respects_axis_limits():
+    moves = [(Line((0, 0), (100, 50)), 1e6), (Arc((100, 60), 10, -math.pi / 2, math.pi), 1e6)]
+    t = path_trajectory(M, moves, "test")
+    v = np.diff(t.ref_mm, axis=0) / 1e-3
+    assert np.abs(v).max() <= M.axes[0].limits.max_velocity_mm_s * 1.001
+    acc = np.diff(v, axis=0) / 1e-3
+    assert np.abs(acc).max() <= M.axes[0].limits.max_acceleration_mm_s2 * 1.05
+    on_path = t.contour_error_mm(t.ref_mm)
+    assert np.max(on_path) < 1e-9

@@ -1,0 +1,132 @@
+"""`motioncard run` and `motioncard table1` end to end: emulator process, local bus, MCAP file."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from design.timing import loop_model, velocity_model
+from driver.logreader import read_log
+from motioncard.machine import load_machine
+
+pytestmark = [pytest.mark.integration]
+
+
+@pytest.fixture
+def env(tmp_path):
+    e = dict(os.environ, MOTIONCARD_LOCALBUS_DIR=str(tmp_path / "lb"))
+    e.pop("CAN_INTERFACE", None)
+    return e
+
+
+def motioncard(env, *args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "motioncard.cli", *args], capture_output=True, text=True,
+                          env=env, timeout=timeout)
+
+
+def test_lockstep_runs_are_deterministic_and_print_json(env, tmp_path):
+    logs = []
+    for name in ("a", "b"):
+        log = tmp_path / f"{name}.mcap"
+        proc = motioncard(env, "run", "-i", "local", "--case", "C", "--feed", "5000", "--turns", "0.3",
+                          "--mode", "lockstep", "--json", "--log", str(log))
+        assert proc.returncode == 0, proc.stderr
+        out = json.loads(proc.stdout)
+        assert set(out) >= {"contour_rms_mm", "contour_max_mm", "tracking_rms_mm", "tracking_max_mm", "log"}
+        assert out["log"] == str(log) and out["contour_rms_mm"] < 0.01
+        logs.append(read_log(log))
+    for topic in ("/axis/x", "/axis/y", "/path"):
+        assert [m.data for m in logs[0].topic(topic)] == [m.data for m in logs[1].topic(topic)]
+
+
+def test_table1_lockstep_orderings_and_json(env, tmp_path):
+    proc = motioncard(env, "table1", "--mode", "lockstep", "--json", "--turns", "0.5", "--log-dir", str(tmp_path / "t1"))
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["radius_mm"] == 30.0
+    r = {(x["feed_mm_min"], x["case"]): x for x in out["results"]}
+    assert len(r) == 6 and all({"case", "feed_mm_min", "contour_rms_mm", "tracking_rms_mm"} <= set(x) for x in r.values())
+    c = {k: v["contour_rms_mm"] for k, v in r.items()}
+    t = {k: v["tracking_rms_mm"] for k, v in r.items()}
+    assert c[(5000.0, "C")] < c[(5000.0, "B")] < c[(5000.0, "A")]
+    assert t[(5000.0, "C")] <= 0.01 * t[(5000.0, "A")]
+    assert c[(600.0, "B")] < 0.2 * c[(600.0, "A")] and c[(600.0, "C")] < 0.2 * c[(600.0, "A")]
+    assert sorted(p.name for p in (tmp_path / "t1").iterdir()) == sorted(
+        f"{case}-{feed}.mcap" for feed in ("5000", "600") for case in "ABC")
+
+
+def test_invariant_holds_through_the_whole_stack(env, tmp_path):
+    log = tmp_path / "ideal.mcap"
+    proc = motioncard(env, "run", "-i", "local", "--case", "C", "--turns", "0.2", "--mode", "lockstep",
+                      "--emulator-arg=--ideal", "--json", "--log", str(log))
+    assert proc.returncode == 0, proc.stderr
+    c = read_log(log)
+    m = load_machine()
+    for spec in m.axes:
+        samples = c.decoded(f"/axis/{spec.name}")
+        pos = np.array([s["position_mm"] for s in samples])
+        codes = np.array([s["dac_code"] for s in samples])
+        u = codes * spec.dac.lsb_v * spec.velocity_scale_mm_s_per_v
+        model = loop_model(velocity_model(spec.velocity_num, spec.velocity_den, m.period_s))
+        assert np.max(np.abs(pos - pos[0] - model.simulate(u))) < 1e-9
+
+
+def _start_run(env, log, *extra):
+    return subprocess.Popen([sys.executable, "-m", "motioncard.cli", "run", "-i", "local", "--case", "B",
+                             "--feed", "600", "--log", str(log), *extra], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def _wait_for_ticks(log, seconds, proc):
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        if log.exists() and log.stat().st_size > 0:
+            try:
+                ticks = read_log(log, {"/timing"}).topic("/timing")
+            except Exception:
+                ticks = []
+            if ticks and (ticks[-1].publish_time_ns - ticks[0].publish_time_ns) / 1e9 >= seconds:
+                return
+        time.sleep(0.2)
+    raise AssertionError("the run did not get going")
+
+
+def test_sigint_mid_run_zeroes_outputs_and_finishes_the_file(env, tmp_path):
+    log = tmp_path / "int.mcap"
+    proc = _start_run(env, log, "--mode", "realtime", "--no-rt")
+    _wait_for_ticks(log, 1.0, proc)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    c = read_log(log)
+    assert c.recovery.complete
+    tx = [m for m in c.decoded("/can") if m["direction"] == "tx" and m["id"] in (0x201, 0x202)]
+    last = {m["id"]: m for m in tx}
+    for m in last.values():
+        code = int.from_bytes(bytes.fromhex(m["data"])[:4], "little", signed=True)
+        control = int.from_bytes(bytes.fromhex(m["data"])[4:6], "little")
+        assert code == 0 and control == 0                 # zero output, drive disabled
+    assert any(e["message"].startswith("interrupted") for e in c.decoded("/events"))
+    nmt = [m for m in c.decoded("/can") if m["id"] == 0 and m["direction"] == "tx"]
+    assert nmt[-1]["data"] == "8000"                      # nodes sent back to PRE-OPERATIONAL
+
+
+def test_sigkill_leaves_all_but_the_last_second_readable(env, tmp_path):
+    log = tmp_path / "kill.mcap"
+    proc = _start_run(env, log, "--mode", "realtime", "--no-rt")
+    _wait_for_ticks(log, 2.0, proc)
+    time.sleep(1.0)
+    killed_at_ns = time.time_ns()
+    os.killpg(proc.pid, signal.SIGKILL)                  # controller, writer and emulator at once
+    proc.communicate(timeout=60)
+    c = read_log(log)
+    assert not c.recovery.complete and c.recovery.chunks > 0
+    ticks = c.topic("/timing")
+    assert (killed_at_ns - ticks[-1].log_time_ns) / 1e9 < 1.0
+    assert [m["tick"] for m in c.decoded("/timing")] == list(range(len(ticks)))
