@@ -10,13 +10,13 @@ SYNC counter it echoes). Expected faults are counters and statuses: a timeout re
 
 from __future__ import annotations
 
-import math
 from enum import Enum
 
 from motioncard.errors import MotionCardError
 from motioncard.machine import Machine
 
 from .backend import CardBackend, NodeInfo
+from .dac import DacConverter
 from .ids import ControlWord, NmtState, next_sync_counter
 from .protocol import wrap_int32
 
@@ -35,10 +35,7 @@ class MotionCard:
         self.machine = machine
         n = len(machine.axes)
         self.axis_names = machine.axis_names
-        self._lsb_v = [a.dac.lsb_v for a in machine.axes]
-        self._range_v = [a.dac.range_v for a in machine.axes]
-        self._min_code = [a.dac.min_code for a in machine.axes]
-        self._max_code = [a.dac.max_code for a in machine.axes]
+        self.dacs = [DacConverter(a.dac) for a in machine.axes]
         self._cpm = [a.counts_per_mm for a in machine.axes]
         self.cycle = 0
         self.control = int(ControlWord.NONE)
@@ -47,7 +44,6 @@ class MotionCard:
         self.position_mm = [0.0] * n
         self.fresh = [False] * n
         self.codes = [0] * n                  # last D/A code written
-        self.clamped = [0] * n                # writes clamped to the D/A range
         self._raw = [0] * n
         self._have_raw = [False] * n
         self.cycles = 0
@@ -123,17 +119,13 @@ class MotionCard:
         return FeedbackStatus.PARTIAL
 
     def volts_to_code(self, axis: int, volts: float) -> int:
-        """Clamp to the D/A range (counted) and round to the nearest code."""
-        r = self._range_v[axis]
-        if not volts <= r or not volts >= -r:      # also catches NaN
-            self.clamped[axis] += 1
-            volts = 0.0 if volts != volts else math.copysign(r, volts)
-        code = round(volts / self._lsb_v[axis])
-        if code > self._max_code[axis]:
-            code = self._max_code[axis]
-        elif code < self._min_code[axis]:
-            code = self._min_code[axis]
-        return code
+        """Clamp to the D/A range (counted in ``clamped``) and round to the nearest code."""
+        return self.dacs[axis].code(volts)
+
+    @property
+    def clamped(self) -> list[int]:
+        """Writes clamped to the D/A range, per axis."""
+        return [d.clamped for d in self.dacs]
 
     def write_code(self, axis: int, code: int) -> None:
         control = self.control

@@ -129,5 +129,11 @@ def gcode_trajectory(machine: Machine, path: str | Path) -> Trajectory:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise MotionCardError(f"{path}: cannot read G-code: {exc.strerror or exc}") from None
-    moves = parse_gcode(text, machine, str(path))
-    return path_trajectory(machine, moves, f"G-code {Path(path).name}, {len(moves)} moves")
+    return gcode_text_trajectory(machine, text, str(path))
+
+
+def gcode_text_trajectory(machine: Machine, text: str, source: str = "<gcode>") -> Trajectory:
+    moves = parse_gcode(text, machine, source)
+    traj = path_trajectory(machine, moves, f"G-code {Path(source).name}, {len(moves)} moves")
+    traj.params.update(kind="gcode", source=source, text=text)       # enough to rebuild it (replay check)
+    return traj

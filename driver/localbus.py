@@ -1,12 +1,15 @@
 """A local inter-process CAN bus with SocketCAN semantics, for machines without SocketCAN.
 
 python-can interface ``local`` (entry point group ``can.interface``): ``can.Bus(interface="local",
-channel="mc0")``. Every member of a channel binds one AF_UNIX datagram socket in the channel's
-directory; sending a frame is one datagram to every other member. That gives SocketCAN's semantics:
+channel="mc0")``. Every member of a channel listens on one AF_UNIX ``SOCK_SEQPACKET`` socket in the
+channel's directory and holds one connection to each other member; sending a frame is one datagram
+on each of those connections. That gives SocketCAN's semantics:
 
 * every frame reaches every other member; a member's own frames come back only with
   ``receive_own_messages=True``;
-* frames from one sender arrive in the order they were sent (AF_UNIX datagrams are ordered);
+* frames from one sender arrive in the order they were sent (each connection is ordered), and a
+  receiver may fall behind by thousands of frames before anything is lost (the sender's 1 MiB socket
+  buffer; plain datagram sockets would stop at ``net.unix.max_dgram_qlen``, often 10);
 * classic frames travel as ``struct can_frame`` (16 bytes), FD frames as ``struct canfd_frame``
   (72 bytes); a member opened without ``fd=True`` ignores FD frames, as a SocketCAN socket without
   CAN_RAW_FD_FRAMES does;
@@ -21,15 +24,15 @@ receiver that expects a frame within microseconds (the controller waiting for fe
 waiting for the commands that follow it) spins instead, so neither side pays it.
 
 Directory: ``$MOTIONCARD_LOCALBUS_DIR/<channel>``, else ``$XDG_RUNTIME_DIR/motioncard-can/<channel>``,
-else ``<tmp>/motioncard-can-<uid>/<channel>``. Note the kernel limit ``net.unix.max_dgram_qlen``
-(often 10): a member that stops reading for that many frames starts losing them, and the senders
-count the loss.
+else ``<tmp>/motioncard-can-<uid>/<channel>``. Connections from another user are refused
+(SO_PEERCRED), in addition to the directory's permissions.
 """
 
 from __future__ import annotations
 
 import errno
 import os
+from collections import deque
 import re
 import secrets
 import select
@@ -46,9 +49,6 @@ from can.bus import BusABC, CanProtocol
 
 CAN_FRAME = struct.Struct("<IBBBB8s")        # struct can_frame
 CANFD_FRAME = struct.Struct("<IBBBB64s")     # struct canfd_frame
-CONTROL = struct.Struct("<4sB3x")            # member join / leave notices
-MAGIC = b"MCLB"
-HELLO, BYE = 1, 2
 
 CAN_EFF_FLAG = 0x80000000
 CAN_RTR_FLAG = 0x40000000
@@ -140,7 +140,7 @@ def decode_frame(buf: bytes, timestamp: float, channel: str) -> can.Message | No
 
 
 class LocalBus(BusABC):
-    """See the module docstring. Extra keyword: ``directory`` (overrides the root directory)."""
+    """See the module docstring. Extra keywords: ``directory`` (overrides the root), ``spin_s``."""
 
     def __init__(self, channel: Any = DEFAULT_CHANNEL, can_filters=None, receive_own_messages: bool = False,
                  fd: bool = False, directory: str | os.PathLike | None = None, spin_s: float = 0.0,
@@ -152,25 +152,29 @@ class LocalBus(BusABC):
         self._own_messages = bool(receive_own_messages)
         self._can_protocol = CanProtocol.CAN_FD if fd else CanProtocol.CAN_20
         self._fd = bool(fd)
-        self.stats = {"sent": 0, "received": 0, "dropped_full": 0, "dropped_gone": 0, "malformed": 0}
-        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC)
+        self.spin_s = float(spin_s)
+        self.stats = {"sent": 0, "received": 0, "dropped_full": 0, "dropped_gone": 0, "malformed": 0, "rejected": 0}
+        self._srv = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET | socket.SOCK_NONBLOCK | socket.SOCK_CLOEXEC)
         self._path = str(self._dir / f"{os.getpid()}-{secrets.token_hex(4)}.sock")
         try:
-            self._sock.bind(self._path)
+            self._srv.bind(self._path)
             os.chmod(self._path, 0o600)
-            for opt in (socket.SO_SNDBUF, socket.SO_RCVBUF):
-                self._sock.setsockopt(socket.SOL_SOCKET, opt, SOCKET_BUFFER_BYTES)
+            self._srv.listen(128)
         except OSError as exc:
-            self._sock.close()
-            raise can.CanInitializationError(f"{self.channel_info}: cannot bind {self._path}: {exc}") from None
+            self._srv.close()
+            raise can.CanInitializationError(f"{self.channel_info}: cannot listen on {self._path}: {exc}") from None
+        self._out: dict[str, socket.socket] = {}        # peer listening path -> our connection to it
+        self._in: list[socket.socket] = []              # connections peers made to us
+        self._pending: deque[bytes] = deque()           # received, not yet returned
+        self._own: deque[bytes] = deque()
+        self._ep = select.epoll()                       # for fileno(): readable when anything is
+        self._ep.register(self._srv.fileno(), select.EPOLLIN)
         self._peers: list[str] = []
         self._peers_mtime = -1
         self._peers_time = 0.0
         self._peers_stale = True
-        self._sock.setblocking(False)
-        self.spin_s = float(spin_s)
         super().__init__(channel=channel, can_filters=can_filters, **kwargs)
-        self._announce(HELLO)
+        self._connect_all()                             # join: the others accept us
 
     # -- membership ----------------------------------------------------------------------------
     def _refresh_peers(self) -> None:
@@ -180,6 +184,8 @@ class LocalBus(BusABC):
                 self._peers = [e.path for e in it if e.name.endswith(".sock") and e.path != self._path]
         except OSError:
             self._peers = []
+        for gone in [p for p in self._out if p not in self._peers]:
+            self._out.pop(gone).close()
         self._peers_time = time.monotonic()
         self._peers_stale = False
 
@@ -194,18 +200,33 @@ class LocalBus(BusABC):
                 self._peers = []
         return self._peers
 
-    def _announce(self, op: int) -> None:
-        note = CONTROL.pack(MAGIC, op)
+    def _connect(self, peer: str) -> socket.socket | None:
+        s = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET | socket.SOCK_NONBLOCK | socket.SOCK_CLOEXEC)
+        try:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SOCKET_BUFFER_BYTES)
+            s.connect(peer)
+        except BlockingIOError:                         # its accept backlog is full: try again later
+            s.close()
+            return None
+        except OSError:
+            s.close()
+            self._peer_gone(peer)
+            return None
+        self._out[peer] = s
+        return s
+
+    def _connect_all(self) -> None:
         for peer in self._peers_now():
-            try:
-                self._sock.sendto(note, socket.MSG_DONTWAIT, peer)
-            except OSError:
-                pass
+            if peer not in self._out:
+                self._connect(peer)
 
     def _peer_gone(self, peer: str) -> None:
-        """A member that no longer reads: remove its socket file if its process is dead."""
+        """A member that no longer listens: drop it, and remove its socket file if its process is dead."""
         self.stats["dropped_gone"] += 1
         self._peers_stale = True
+        s = self._out.pop(peer, None)
+        if s is not None:
+            s.close()
         try:
             pid = int(os.path.basename(peer).split("-", 1)[0])
             os.kill(pid, 0)
@@ -217,62 +238,100 @@ class LocalBus(BusABC):
         except (ValueError, OSError):
             pass
 
+    def _accept_pending(self) -> None:
+        while True:
+            try:
+                conn, _ = self._srv.accept()
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            creds = conn.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
+            _, uid, _ = struct.unpack("3i", creds)
+            if uid != os.geteuid():
+                self.stats["rejected"] += 1              # another user: no frames from it
+                conn.close()
+                continue
+            conn.setblocking(False)
+            self._in.append(conn)
+            self._ep.register(conn.fileno(), select.EPOLLIN)
+            self._peers_stale = True                     # a new member: connect back to it on the next send
+
     # -- BusABC ----------------------------------------------------------------------------------
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         if msg.is_fd and not self._fd:
             raise can.CanOperationError(f"{self.channel_info}: CAN FD frame on a bus opened without fd=True")
         data = encode_frame(msg)
-        sock = self._sock
+        out = self._out
         for peer in self._peers_now():
+            s = out.get(peer) or self._connect(peer)
+            if s is None:
+                continue
             try:
-                sock.sendto(data, socket.MSG_DONTWAIT, peer)
+                s.send(data, socket.MSG_DONTWAIT)
             except BlockingIOError:
-                self.stats["dropped_full"] += 1
-            except (ConnectionRefusedError, FileNotFoundError):
-                self._peer_gone(peer)
+                self.stats["dropped_full"] += 1          # that member is not reading: never wait for it
             except OSError as exc:
-                if exc.errno in (errno.ECONNREFUSED, errno.ENOENT, errno.ENOTSOCK):
+                if exc.errno in (errno.EPIPE, errno.ECONNRESET, errno.ECONNREFUSED, errno.ENOTCONN):
                     self._peer_gone(peer)
                 else:
                     self.stats["dropped_full"] += 1
         if self._own_messages:
-            try:
-                sock.sendto(data, socket.MSG_DONTWAIT, self._path)
-            except OSError:
-                self.stats["dropped_full"] += 1
+            self._own.append(data)
         self.stats["sent"] += 1
 
+    def _gather(self, wait: float | None) -> None:
+        """Move what is readable into the pending queue, waiting up to ``wait`` (None: forever)."""
+        socks = [self._srv, *self._in]
+        try:
+            ready = select.select(socks, (), (), wait)[0] if wait is None or wait > 0 else select.select(socks, (), (), 0)[0]
+        except (OSError, ValueError):
+            return
+        for s in ready:
+            if s is self._srv:
+                self._accept_pending()
+                continue
+            try:
+                buf = s.recv(CANFD_FRAME.size)
+            except (BlockingIOError, InterruptedError):
+                continue
+            except OSError:
+                buf = b""
+            if buf:
+                self._pending.append(buf)
+            else:                                        # the member left
+                self._ep.unregister(s.fileno())
+                self._in.remove(s)
+                s.close()
+
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        """Poll for up to ``spin_s``, then wait in select(), whose timeout has microsecond resolution
-        (a socket timeout would be rounded up to whole milliseconds by poll())."""
-        sock = self._sock
+        """Poll for up to ``spin_s``, then wait in select(), whose timeout has microsecond resolution."""
         now = time.perf_counter()
         deadline = None if timeout is None else now + timeout
         spin_end = now + (self.spin_s if deadline is None else min(self.spin_s, timeout))
         while True:
-            try:
-                buf = sock.recv(CANFD_FRAME.size)
-            except BlockingIOError:
-                now = time.perf_counter()
-                if now < spin_end:
-                    continue
-                if deadline is None:
-                    select.select((sock,), (), ())
-                    continue
-                left = deadline - now
-                if left <= 0.0:
-                    return None, False
-                select.select((sock,), (), (), left)
+            while self._own or self._pending:
+                buf = self._own.popleft() if self._own else self._pending.popleft()
+                msg = self._accept(buf)
+                if msg is not None:
+                    return msg, False
+            now = time.perf_counter()
+            if now < spin_end:
+                self._gather(0.0)
                 continue
-            msg = self._accept(buf)
-            if msg is not None:
-                return msg, False
+            if deadline is None:
+                self._gather(None)
+                continue
+            left = deadline - now
+            if left <= 0.0:
+                self._gather(0.0)
+                if not self._pending:
+                    return None, False
+                continue
+            self._gather(left)
 
     def _accept(self, buf: bytes) -> can.Message | None:
-        """The frame in a datagram, or None for a membership notice, a malformed or an unwanted FD frame."""
-        if len(buf) == CONTROL.size and buf[:4] == MAGIC:
-            self._peers_stale = True
-            return None
+        """The frame in a datagram, or None for a malformed or an unwanted FD frame."""
         msg = decode_frame(buf, time.time(), self._channel)
         if msg is None:
             self.stats["malformed"] += 1
@@ -283,19 +342,22 @@ class LocalBus(BusABC):
         return msg
 
     def fileno(self) -> int:
-        return self._sock.fileno()
+        """An epoll descriptor that is readable whenever a frame or a new member is waiting."""
+        return self._ep.fileno()
 
     def shutdown(self) -> None:
         if self._is_shutdown:
             return
         try:
-            self._announce(BYE)
-        finally:
-            self._sock.close()
+            for s in [*self._out.values(), *self._in]:
+                s.close()
+            self._srv.close()
+            self._ep.close()
             try:
                 os.unlink(self._path)
             except OSError:
                 pass
+        finally:
             super().shutdown()
 
     @staticmethod

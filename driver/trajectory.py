@@ -169,6 +169,18 @@ def path_trajectory(machine: Machine, moves: Sequence[tuple[Segment, float]], de
                       None, description, {"kind": "path", "moves": len(moves)})
 
 
+def trajectory_from_params(machine: Machine, params: dict) -> Trajectory:
+    """Rebuild a trajectory from the ``params`` it recorded (a log's run metadata)."""
+    kind = params.get("kind")
+    if kind == "circle":
+        return circle_test(machine, params["radius_mm"], params["feed_mm_min"], params["direction"],
+                           params.get("start_angle_deg", 0.0), params.get("turns", 1.0), params.get("settle_s", 0.3))
+    if kind == "gcode":
+        from .gcode import gcode_text_trajectory
+        return gcode_text_trajectory(machine, params["text"], params.get("source", "<gcode>"))
+    raise MotionCardError(f"cannot rebuild a trajectory of kind {kind!r} (known: circle, gcode)")
+
+
 def _segment_speed_limit(seg: Segment, vmax_axes: list[float]) -> float:
     """Largest path speed that keeps every axis within its velocity limit on this segment."""
     if isinstance(seg, Arc):

@@ -16,6 +16,9 @@ COMMANDS = {
     "probe": "probe_cmd",
     "run": "run_cmd",
     "table1": "table1_cmd",
+    "report": "report_cmd",
+    "replay": "replay_cmd",
+    "export": "export_cmd",
 }
 
 DESCRIPTION = """\

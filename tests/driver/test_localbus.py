@@ -98,9 +98,9 @@ def test_dead_member_never_blocks_a_sender_and_is_counted(root):
     try:
         # a member that never reads: its queue fills and further frames are dropped, not waited for
         t0 = time.monotonic()
-        for i in range(2000):
+        for i in range(20000):
             a.send(msg(i % 0x7FF))
-        assert time.monotonic() - t0 < 5.0
+        assert time.monotonic() - t0 < 10.0
         assert a.stats["dropped_full"] > 0
         # a member whose process died without closing: ECONNREFUSED, counted, file cleaned up
         proc = subprocess.run([sys.executable, "-c",
@@ -156,8 +156,23 @@ def test_bad_channel_name_is_refused(root):
 
 
 def test_loopback_only_by_construction(root):
-    with bus() as b:
-        assert b._sock.family == socket.AF_UNIX
+    with bus() as a, bus() as b:
+        a.send(msg(1))
+        assert b.recv(1.0) is not None
+        socks = [a._srv, *a._out.values(), b._srv, *b._in]
+        assert socks and all(s.family == socket.AF_UNIX for s in socks)
+
+
+def test_a_reader_that_falls_behind_by_thousands_of_frames_loses_none(root):
+    a, b = bus(), bus()
+    try:
+        for i in range(2000):                        # b reads nothing meanwhile
+            a.send(msg(i % 0x7FF))
+        got = [b.recv(1.0).arbitration_id for _ in range(2000)]
+        assert got == [i % 0x7FF for i in range(2000)] and a.stats["dropped_full"] == 0
+    finally:
+        a.shutdown()
+        b.shutdown()
 
 
 def test_recv_timeout_is_honoured(root):

@@ -1,0 +1,97 @@
+"""``motioncard replay``: a recording's frames onto a bus, or its controller re-run offline."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+HELP = "replay a recording: frames onto a bus (--to-bus) or the controller offline (--check)"
+
+EPILOG = """\
+--to-bus re-emits the recorded frames with their original relative timing divided by --rate, like
+canplayer; by default the frames the controller sent (NMT, SYNC, commands), which drive an emulator;
+--direction both also replays the nodes' answers, for a monitor.
+
+--check re-runs the controller from the log's own metadata (machine, design, case, trajectory)
+against the recorded feedback and verifies every recorded D/A code and voltage bit for bit. On a
+divergence it names the first tick, the axis, the recorded and recomputed values, and exits 1.
+--design FILE checks against another design document instead of the recorded one.
+
+examples:
+  motioncard replay logs/run.mcap --check
+  motioncard replay logs/run.mcap --to-bus -i local -c mc0 --rate 0.5
+"""
+
+
+def add_parser(sub) -> None:
+    from driver.busconfig import add_bus_args
+    p = sub.add_parser("replay", help=HELP, description=HELP, epilog=EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("log", metavar="LOG", help="MCAP recording")
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--to-bus", action="store_true", help="re-emit the recorded frames onto the bus")
+    what.add_argument("--check", action="store_true", help="re-run the controller and compare its commands")
+    p.add_argument("--rate", type=float, default=1.0, help="--to-bus: speed factor (2 = twice as fast; default 1)")
+    p.add_argument("--loop", action="store_true", help="--to-bus: start again at the end, until Ctrl-C")
+    p.add_argument("--direction", choices=("tx", "rx", "both"), default="tx",
+                   help="--to-bus: which recorded frames to send (default tx: what the controller sent)")
+    p.add_argument("--design", metavar="FILE", help="--check: use this design document instead of the recorded one")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_bus_args(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from driver.logreader import read_log
+    from motioncard.errors import MotionCardError
+
+    contents = read_log(args.log)
+    if not contents.recovery.complete and not args.json:
+        print(f"{args.log}: {contents.recovery.describe()}", file=sys.stderr)
+    if args.check:
+        return _check(args, contents)
+    if not args.rate > 0:
+        raise MotionCardError(f"--rate {args.rate:g}: must be > 0")
+    return _to_bus(args, contents)
+
+
+def _check(args, contents) -> int:
+    from design.document import load_document
+    from driver.replay import check
+    from driver.runlog import RunLog
+
+    result = check(RunLog(contents), load_document(args.design) if args.design else None)
+    if args.json:
+        d = result.divergence
+        print(json.dumps({"ok": result.ok, "ticks_checked": result.ticks,
+                          "divergence": None if d is None else d.__dict__}))
+    elif result.ok:
+        print(f"replay check passed: {result.ticks} ticks, every D/A code and voltage reproduced bit for bit")
+    else:
+        print(f"replay check FAILED: {result.divergence.describe()}")
+    return 0 if result.ok else 1
+
+
+def _to_bus(args, contents) -> int:
+    from driver.busconfig import choose_bus, open_bus
+    from driver.replay import recorded_frames, replay_to_bus
+    from driver.runner import StopFlag
+
+    dirs = ("rx", "tx") if args.direction == "both" else (args.direction,)
+    frames = recorded_frames(contents, dirs)
+    choice = choose_bus(args)
+    print(choice.describe(), file=sys.stderr)
+    bus = open_bus(choice)
+    duration = (frames[-1][0] - frames[0][0]) / 1e9 / args.rate if frames else 0.0
+    print(f"replaying {len(frames)} frames ({duration:.1f} s){' in a loop' if args.loop else ''}", file=sys.stderr)
+    try:
+        with StopFlag() as stop:
+            stats = replay_to_bus(frames, bus, args.rate, args.loop, stop)
+    finally:
+        bus.shutdown()
+    summary = {"sent": stats.sent, "passes": stats.passes, "errors": stats.errors, "max_late_ms": stats.max_late_s * 1e3}
+    print(json.dumps(summary) if args.json else
+          f"sent {stats.sent} frames in {stats.passes} pass(es), {stats.errors} send errors, "
+          f"latest frame {stats.max_late_s * 1e3:.2f} ms behind its time")
+    return 0 if stats.errors == 0 else 1
