@@ -171,9 +171,10 @@ def test_candump_export_plays_with_canplayer(env, run_log, tmp_path):
     want = [line.split()[2] for line in dump.read_text().splitlines()]
     cap = tmp_path / "cap.log"
     with open(cap, "w") as f:
-        dumper = subprocess.Popen(["candump", "-L", "vcan0"], stdout=f)
+        # a big receive buffer and 2 ms gaps: the VM has one slow CPU shared with the test itself
+        dumper = subprocess.Popen(["candump", "-L", "-r", "8000000", "vcan0"], stdout=f)
         time.sleep(1.0)
-        subprocess.run(["canplayer", "-I", str(dump), "-t", "vcan0=vcan0"], check=True, timeout=600)
+        subprocess.run(["canplayer", "-I", str(dump), "-t", "-g", "2", "vcan0=vcan0"], check=True, timeout=600)
         time.sleep(1.0)
         dumper.send_signal(signal.SIGINT)
         dumper.wait(timeout=30)
