@@ -85,9 +85,12 @@ class CardBackend(ABC):
         self.feedback = [AxisFeedback() for _ in node_ids]
         self.nodes = [NodeInfo(n) for n in node_ids]
         self.events: deque[Event] = deque(maxlen=EVENT_QUEUE_LENGTH)
+        self.alarm = False             # a node was lost or booted unexpectedly: look at ``nodes``
 
     def emit(self, node_id: int, kind: str, detail: str) -> None:
         self.events.append(Event(self.clock(), node_id, kind, detail))
+        if kind in ("lost", "boot_up"):
+            self.alarm = True
 
     @abstractmethod
     def _start(self) -> None: ...

@@ -17,7 +17,7 @@ from motioncard.machine import Machine
 
 from .backend import CardBackend, NodeInfo
 from .dac import DacConverter
-from .ids import ControlWord, NmtState, next_sync_counter
+from .ids import CW_FAULT_RESET, ControlWord, NmtState, next_sync_counter
 from .protocol import wrap_int32
 
 
@@ -130,7 +130,7 @@ class MotionCard:
     def write_code(self, axis: int, code: int) -> None:
         control = self.control
         if self._reset_pending[axis]:
-            control |= int(ControlWord.FAULT_RESET)
+            control |= CW_FAULT_RESET
             self._reset_pending[axis] = False
         self.codes[axis] = code
         self.backend._output(axis, code, control, self.cycle)

@@ -62,6 +62,9 @@ class ControlWord(IntFlag):
 
 
 CONTROL_WORD_KNOWN = int(ControlWord.ENABLE | ControlWord.FAULT_RESET)
+# plain ints for the per-tick paths (IntFlag arithmetic costs a microsecond a time)
+CW_ENABLE = int(ControlWord.ENABLE)
+CW_FAULT_RESET = int(ControlWord.FAULT_RESET)
 
 
 class StatusWord(IntFlag):
@@ -73,6 +76,14 @@ class StatusWord(IntFlag):
     SATURATED = 0x0008           # the D/A code was outside the converter's range and was clipped
     RAMPING = 0x0010             # output ramping to zero after a watchdog trip
     MALFORMED_SEEN = 0x0020      # a malformed frame arrived since the previous feedback frame
+
+
+SW_ENABLED = int(StatusWord.ENABLED)
+SW_FAULT = int(StatusWord.FAULT)
+SW_COMMAND_HELD = int(StatusWord.COMMAND_HELD)
+SW_SATURATED = int(StatusWord.SATURATED)
+SW_RAMPING = int(StatusWord.RAMPING)
+SW_MALFORMED_SEEN = int(StatusWord.MALFORMED_SEEN)
 
 
 class EmcyCode(IntEnum):

@@ -31,11 +31,17 @@ class PidGains:
 
 
 class Pid:
-    __slots__ = ("g", "dt", "error_i", "prev_error", "prev_cmd", "prev_cmd_d", "saturated", "error", "output")
+    __slots__ = ("g", "dt", "error_i", "prev_error", "prev_cmd", "prev_cmd_d", "saturated", "error", "output",
+                 "_p_only", "_pgain")
 
     def __init__(self, gains: PidGains, dt_s: float):
         self.g = gains
         self.dt = dt_s
+        g = gains
+        # the paper's position controller is P only: a short path for it (same result as the full one)
+        self._p_only = not any((g.igain, g.dgain, g.bias, g.ff0, g.ff1, g.ff2, g.deadband_mm, g.maxerror_mm,
+                                g.maxoutput_mm_s))
+        self._pgain = g.pgain
         self.reset(0.0)
 
     def reset(self, command_mm: float) -> None:
@@ -48,6 +54,12 @@ class Pid:
         self.output = 0.0
 
     def update(self, command_mm: float, feedback_mm: float) -> float:
+        if self._p_only:
+            e = command_mm - feedback_mm
+            self.error = e
+            out = self._pgain * e
+            self.output = out
+            return out
         g = self.g
         dt = self.dt
         e = command_mm - feedback_mm

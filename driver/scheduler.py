@@ -107,12 +107,13 @@ class Scheduler:
         self.period_s = card.machine.period_s
         self.ref = trajectory.ref_mm.copy()           # offset to the start position at run time
         self.limits = [a.limits.following_error_mm for a in card.machine.axes]
-        self.positions = np.zeros((n_ticks, n_axes))
-        self.fresh = np.zeros(n_ticks, dtype=bool)
-        self.lateness = np.zeros(n_ticks)
-        self.compute = np.zeros(n_ticks)
-        self.rtt = np.full(n_ticks, np.nan)
-        self.handoff = np.zeros(n_ticks)
+        # per-tick records, as preallocated Python lists (cheap to fill in the loop; arrays in the result)
+        self._pos_rec = [[0.0] * n_ticks for _ in range(n_axes)]
+        self._fresh_rec = [False] * n_ticks
+        self._late_rec = [0.0] * n_ticks
+        self._compute_rec = [0.0] * n_ticks
+        self._rtt_rec = [float("nan")] * n_ticks
+        self._handoff_rec = [0.0] * n_ticks
         self.missed_slots = 0
         # per-tick timing of the tick being handed off (read by the sink)
         self.t_planned = self.t_sync = self.t_feedback = self.t_commands = 0.0
@@ -187,17 +188,25 @@ class Scheduler:
                 return now
 
     def _loop(self, should_stop) -> tuple[RunStatus, str, int]:
-        card, ctl, ref = self.card, self.controller, self.ref
+        card, ctl = self.card, self.controller
+        backend = card.backend
         axes = ctl.axes
         n_axes = len(axes)
-        n_ticks = ref.shape[0]
+        n_ticks = self.ref.shape[0]
+        ref = [self.ref[:, i].tolist() for i in range(n_axes)]     # Python floats: no numpy scalars per tick
         preview = ctl.preview
         last = n_ticks - 1
         T = self.period_s
         realtime = self.config.mode is Mode.REALTIME
         fb_window = self.config.feedback_fraction * T
+        lockstep_timeout = self.config.lockstep_timeout_s
         clock = self.clock
-        positions, limits = card.position_mm, self.limits
+        positions, fresh, limits, dacs = card.position_mm, card.fresh, self.limits, card.dacs
+        pos_rec, fresh_rec, late_rec = self._pos_rec, self._fresh_rec, self._late_rec
+        compute_rec, rtt_rec, handoff_rec = self._compute_rec, self._rtt_rec, self._handoff_rec
+        sink = self.sink
+        axis_range = range(n_axes)
+        FRESH = FeedbackStatus.FRESH
         self.t0 = clock() + (2 * T if realtime else 0.0)
         slot = 0
         for k in range(n_ticks):
@@ -216,52 +225,57 @@ class Scheduler:
             else:
                 planned = actual = clock()
                 late = 0.0
-                deadline = actual + self.config.lockstep_timeout_s
+                deadline = actual + lockstep_timeout
             self.t_planned = planned
             t_sync = clock()                          # the SYNC leaves now
             card.sync()
-            fstatus = card.read_feedback(max(0.0, deadline - clock()))
+            left = deadline - clock()
+            fstatus = card.read_feedback(left if left > 0.0 else 0.0)
             t_fb = clock()
-            fresh_all = fstatus is FeedbackStatus.FRESH
             k_ahead = k + preview if k + preview < last else last
             tripped = -1
-            for i in range(n_axes):
+            for i in axis_range:
                 p = positions[i]
                 a = axes[i]
-                volts = a.update(ref[k, i], ref[k_ahead, i], p, card.fresh[i])
-                if abs(ref[k, i] - p) > limits[i]:
+                r_i = ref[i]
+                r = r_i[k]
+                volts = a.update(r, r_i[k_ahead], p, fresh[i])
+                if abs(r - p) > limits[i]:
                     tripped = i
-                code = card.volts_to_code(i, volts)
+                code = dacs[i].code(volts)
                 a.commit(code)
                 card.write_code(i, code)
+                pos_rec[i][k] = p
             t_cmd = clock()
             self.t_sync, self.t_feedback, self.t_commands = t_sync, t_fb, t_cmd
             self.feedback_status = fstatus
-            self.positions[k] = positions
-            self.fresh[k] = fresh_all
-            self.lateness[k] = late
-            self.compute[k] = t_cmd - t_fb
+            fresh_all = fstatus is FRESH
+            fresh_rec[k] = fresh_all
+            late_rec[k] = late
+            compute_rec[k] = t_cmd - t_fb
             if fresh_all:
-                self.rtt[k] = t_fb - t_sync
-            if self.sink is not None:
+                rtt_rec[k] = t_fb - t_sync
+            if sink is not None:
                 t_h = clock()
-                self.sink.tick(k, self)
+                sink.tick(k, self)
                 h = clock() - t_h
-                self.handoff[k] = h
-                self.sink.handoff = h
+                handoff_rec[k] = h
+                sink.handoff = h
             if tripped >= 0:
                 name = card.axis_names[tripped]
-                msg = (f"following error on axis {name}: {abs(ref[k, tripped] - positions[tripped]):.4f} mm "
+                msg = (f"following error on axis {name}: {abs(ref[tripped][k] - positions[tripped]):.4f} mm "
                        f"> limit {limits[tripped]:g} mm at tick {k}")
                 self._trip(msg)
                 return RunStatus.FOLLOWING_ERROR, msg, k + 1
-            lost = card.lost_nodes()
-            if lost:
-                return RunStatus.NODE_LOST, f"lost node(s) {lost}: no feedback or heartbeat", k + 1
-            rebooted = card.rebooted_nodes()
-            if rebooted:
-                return RunStatus.NODE_REBOOTED, (f"node(s) {rebooted} rebooted mid-run (boot-up message): "
-                                                 "positions are no longer valid; re-home before resuming"), k + 1
+            if backend.alarm:                         # set by the backend on a loss or an unexpected boot-up
+                lost = card.lost_nodes()
+                if lost:
+                    return RunStatus.NODE_LOST, f"lost node(s) {lost}: no feedback or heartbeat", k + 1
+                rebooted = card.rebooted_nodes()
+                if rebooted:
+                    return RunStatus.NODE_REBOOTED, (f"node(s) {rebooted} rebooted mid-run (boot-up message): "
+                                                     "positions are no longer valid; re-home before resuming"), k + 1
+                backend.alarm = False                 # cleared meanwhile (found again, acknowledged)
         return RunStatus.COMPLETED, f"{n_ticks} ticks", n_ticks
 
     def _trip(self, message: str) -> None:
@@ -272,6 +286,8 @@ class Scheduler:
         self._emit(4, "following_error", message)
 
     def _result(self, status: RunStatus, message: str, k: int) -> RunResult:
-        return RunResult(status=status, message=message, ticks=k, positions_mm=self.positions[:k],
-                         fresh=self.fresh[:k], lateness_s=self.lateness[:k], compute_s=self.compute[:k],
-                         rtt_s=self.rtt[:k], handoff_s=self.handoff[:k], missed_slots=self.missed_slots)
+        positions = np.array(self._pos_rec).T[:k] if self._pos_rec else np.zeros((k, 0))
+        return RunResult(status=status, message=message, ticks=k, positions_mm=positions,
+                         fresh=np.array(self._fresh_rec[:k], dtype=bool), lateness_s=np.array(self._late_rec[:k]),
+                         compute_s=np.array(self._compute_rec[:k]), rtt_s=np.array(self._rtt_rec[:k]),
+                         handoff_s=np.array(self._handoff_rec[:k]), missed_slots=self.missed_slots)

@@ -11,8 +11,7 @@ from __future__ import annotations
 from typing import Callable
 
 from driver.backend import CardBackend
-from driver.ids import ControlWord, NmtState
-from driver.protocol import wrap_int32
+from driver.ids import CW_ENABLE, NmtState
 from motioncard.machine import Machine
 
 from .plant import AxisPlant
@@ -50,7 +49,7 @@ class DirectBackend(CardBackend):
         for i, p in enumerate(self.plants):
             p.step(self._codes[i], self._enabled[i] and self._operational)
             f = fb[i]
-            f.count = wrap_int32(p.count)
+            f.count = p.count                      # already wrapped to int32 by the encoder
             f.echo = cycle
             f.fresh = self._operational
             if self.exact:
@@ -63,7 +62,7 @@ class DirectBackend(CardBackend):
 
     def _output(self, axis: int, code: int, control: int, cycle: int) -> None:
         self._codes[axis] = code
-        self._enabled[axis] = bool(control & ControlWord.ENABLE)
+        self._enabled[axis] = bool(control & CW_ENABLE)
 
     def _service(self, deadline_s: float) -> None:
         pass

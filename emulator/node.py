@@ -18,7 +18,8 @@ from enum import Enum
 from typing import Callable
 
 from driver import ids, protocol
-from driver.ids import ControlWord, EmcyCode, ErrorRegister, NmtCommand, NmtState, StatusWord
+from driver.ids import (CW_ENABLE, CW_FAULT_RESET, SW_COMMAND_HELD, SW_ENABLED, SW_FAULT, SW_MALFORMED_SEEN,
+                        SW_RAMPING, SW_SATURATED, EmcyCode, ErrorRegister, NmtCommand, NmtState)
 from motioncard.machine import AxisSpec, EmulatorSettings
 
 from .plant import AxisPlant
@@ -138,7 +139,7 @@ class ServoNode:
             return
         if self.state is not NmtState.OPERATIONAL:
             return
-        rising_reset = control & ControlWord.FAULT_RESET and not self.control & ControlWord.FAULT_RESET
+        rising_reset = control & CW_FAULT_RESET and not self.control & CW_FAULT_RESET
         self.control = control
         if self.watchdog is WatchdogState.TRIPPED:
             if rising_reset:
@@ -154,7 +155,7 @@ class ServoNode:
             return                                        # late: meant for an earlier cycle, not applied
         self.commands += 1
         self.code = code
-        self.enabled = bool(control & ControlWord.ENABLE)
+        self.enabled = bool(control & CW_ENABLE)
         self.fresh = True
         if self.watchdog is WatchdogState.DISARMED:
             self.watchdog = WatchdogState.ARMED
@@ -172,16 +173,16 @@ class ServoNode:
             else:
                 self.consecutive_misses += 1
                 self.missed_total += 1
-                status |= StatusWord.COMMAND_HELD
+                status |= SW_COMMAND_HELD
                 if self.consecutive_misses >= self.settings.watchdog_misses:
                     self._trip()
         self.fresh = False
         plant = self.plant
         if self.watchdog is WatchdogState.TRIPPED:
-            status |= StatusWord.FAULT
+            status |= SW_FAULT
             if self.ramp_left > 0:
                 self.ramp_left -= 1
-                status |= StatusWord.RAMPING
+                status |= SW_RAMPING
                 plant.step_velocity_command(self.ramp_from_mm_s * self.ramp_left / self.ramp_cycles)
             else:
                 plant.step_velocity_command(0.0, enabled=False)     # ramp done: drive off
@@ -189,13 +190,13 @@ class ServoNode:
             active = self.enabled and self.state is NmtState.OPERATIONAL
             plant.step(self.code, active)
             if active:
-                status |= StatusWord.ENABLED
+                status |= SW_ENABLED
                 if plant.saturated:
-                    status |= StatusWord.SATURATED
+                    status |= SW_SATURATED
         self.last_sync = counter
         if self.state is NmtState.OPERATIONAL:
             if self.malformed_since_feedback:
-                status |= StatusWord.MALFORMED_SEEN
+                status |= SW_MALFORMED_SEEN
                 self.malformed_since_feedback = False
             self._send(self.feedback_id, protocol.encode_feedback(plant.count, status, counter,
                                                                   self.consecutive_misses))

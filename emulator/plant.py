@@ -136,8 +136,13 @@ class AxisPlant:
             w_mm_s += self.disturbance_mm_s(self.time_s)
         if self.friction_on and self.stiction:
             v = self._step_with_stiction(w_mm_s)
-        elif self.friction_on:
-            v = self.loop.step(w_mm_s - self.friction_mm_s(self.velocity_mm_s))
+        elif self.friction_on:                       # friction_mm_s(), inlined: this runs every cycle
+            v = self.velocity_mm_s
+            if v != 0.0:
+                r = v / self.vs
+                w_mm_s -= ((self.fc + self.fs_minus_fc * math.exp(-r * r)) * math.tanh(v / self.veps)
+                           + self.viscous * v)
+            v = self.loop.step(w_mm_s)
         else:
             v = self.loop.step(w_mm_s)
         self.velocity_mm_s = v
@@ -147,7 +152,8 @@ class AxisPlant:
         if self.noise_sd:
             measured += self.rng.gauss(0.0, self.noise_sd)
         self.measured_mm = measured          # what an exact encoder reads (sent as TPDO2 when unquantized)
-        self.count = wrap_int32(round(measured * self.cpm))
+        count = round(measured * self.cpm)
+        self.count = count if -2147483648 <= count <= 2147483647 else wrap_int32(count)
 
     def _step_with_stiction(self, w: float) -> float:
         fs = self.fs
