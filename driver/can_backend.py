@@ -48,13 +48,18 @@ class CanBackend(CardBackend):
                                (ids.HEARTBEAT_BASE, FrameKind.HEARTBEAT)):
                 self.routes[ids.cob_id(base, n)] = (kind, i)
         self.command_ids = [ids.cob_id(ids.RPDO1_BASE, n) for n in node_ids]
+        self._tx: dict[int, can.Message] = {}
         self._pending = 0
         self._complete = [False] * len(node_ids)
         self._cycle = 0
 
     # -- frames out ------------------------------------------------------------------------------
     def _send(self, can_id: int, data: bytes) -> None:
-        msg = can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
+        msg = self._tx.get(can_id)
+        if msg is None:
+            msg = self._tx[can_id] = can.Message(arbitration_id=can_id, is_extended_id=False)
+        msg.data = data                               # reused: one Message per identifier, no per-frame objects
+        msg.dlc = len(data)
         try:
             self.bus.send(msg)
             self.frames_out += 1

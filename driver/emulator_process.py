@@ -22,8 +22,10 @@ class EmulatorProcess:
             cmd += ["--machine", machine_path]
         cmd += extra or []
         self.cmd = cmd
+        from .rt import reset_inherited
+        # a real-time, pinned controller must not hand its policy and CPU to the emulator
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.PIPE, text=True)
+                                     stderr=subprocess.PIPE, text=True, preexec_fn=reset_inherited)
 
     def wait_ready(self, card: MotionCard, timeout_s: float) -> None:
         """Until every node has sent a heartbeat (its boot-up counts)."""

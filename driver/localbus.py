@@ -31,6 +31,8 @@ else ``<tmp>/motioncard-can-<uid>/<channel>``. Connections from another user are
 from __future__ import annotations
 
 import errno
+import fcntl
+import mmap
 import os
 from collections import deque
 import re
@@ -170,16 +172,16 @@ class LocalBus(BusABC):
         self._ep = select.epoll()                       # for fileno(): readable when anything is
         self._ep.register(self._srv.fileno(), select.EPOLLIN)
         self._peers: list[str] = []
-        self._peers_mtime = -1
         self._peers_time = 0.0
+        self._open_generation()
         self._peers_stale = True
         super().__init__(channel=channel, can_filters=can_filters, **kwargs)
-        self._connect_all()                             # join: the others accept us
+        self._bump_generation()                         # join: the others re-read the member list
+        self._connect_all()
 
     # -- membership ----------------------------------------------------------------------------
     def _refresh_peers(self) -> None:
         try:
-            self._peers_mtime = os.stat(self._dir).st_mtime_ns
             with os.scandir(self._dir) as it:
                 self._peers = [e.path for e in it if e.name.endswith(".sock") and e.path != self._path]
         except OSError:
@@ -190,15 +192,35 @@ class LocalBus(BusABC):
         self._peers_stale = False
 
     def _peers_now(self) -> list[str]:
-        if self._peers_stale or time.monotonic() - self._peers_time > PEER_REFRESH_S:
+        """The other members: re-read when the channel's membership generation moved (a shared,
+        memory-mapped counter every join and leave bumps: one memory read per send, no system call),
+        when a connection broke, and every PEER_REFRESH_S anyway."""
+        if (self._peers_stale or self._generation[0] != self._seen_generation
+                or time.monotonic() - self._peers_time > PEER_REFRESH_S):
+            self._seen_generation = int(self._generation[0])
             self._refresh_peers()
-        else:
-            try:
-                if os.stat(self._dir).st_mtime_ns != self._peers_mtime:
-                    self._refresh_peers()
-            except OSError:
-                self._peers = []
         return self._peers
+
+    def _open_generation(self) -> None:
+        path = self._dir / ".generation"
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
+        try:
+            if os.fstat(fd).st_size < 8:
+                os.ftruncate(fd, 8)
+            self._gen_map = mmap.mmap(fd, 8)
+        finally:
+            os.close(fd)
+        self._generation = memoryview(self._gen_map).cast("Q")
+        self._seen_generation = -1
+
+    def _bump_generation(self) -> None:
+        fd = os.open(self._dir / ".generation", os.O_RDWR | os.O_CLOEXEC)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            self._generation[0] = self._generation[0] + 1
+            fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            os.close(fd)
 
     def _connect(self, peer: str) -> socket.socket | None:
         s = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET | socket.SOCK_NONBLOCK | socket.SOCK_CLOEXEC)
@@ -357,6 +379,12 @@ class LocalBus(BusABC):
                 os.unlink(self._path)
             except OSError:
                 pass
+            try:
+                self._bump_generation()                 # leave
+            except OSError:
+                pass
+            self._generation.release()
+            self._gen_map.close()
         finally:
             super().shutdown()
 

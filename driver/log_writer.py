@@ -33,6 +33,11 @@ def writer_main(rec: Recorder, parent_pid: int) -> int:
     def _term(signum, frame):
         stop["term"] = True
     signal.signal(signal.SIGTERM, _term)
+    from .rt import all_cpus
+    try:
+        os.sched_setaffinity(0, all_cpus())               # not pinned with the controller
+    except OSError:
+        pass
     try:                                                  # never compete with the control loop
         os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
     except (OSError, AttributeError):
@@ -103,9 +108,6 @@ class _Writer:
         for name, data in rec.metadata.items():
             self.mcap.add_metadata(name, data)
         self.seen_ticks = 0
-        self.seen_axes = [0] * len(rec.axes)
-        self.pending_ticks: list = []                      # tick rows whose axis rows are not all in yet
-        self.pending_axes: list[dict] = [{} for _ in rec.axes]
         self.seen_frames = 0
         self.seen_events = 0
         self.messages = 0
@@ -121,13 +123,8 @@ class _Writer:
         rec = self.rec
         ticks, self.seen_ticks, lost = rec.ticks.read_since(self.seen_ticks)
         rec.control[C_LOST_TICKS] += lost
-        self.pending_ticks.extend(ticks)
-        for i, ring in enumerate(rec.axes):
-            rows, self.seen_axes[i], _ = ring.read_since(self.seen_axes[i])
-            for r in rows:
-                self.pending_axes[i][int(r["tick"])] = r
-        if self.pending_ticks:
-            self._ticks()
+        if len(ticks):
+            self._ticks(ticks)
         frames, self.seen_frames, lost_f = rec.frames.read_since(self.seen_frames)
         rec.control[C_LOST_FRAMES] += lost_f
         for fr in frames:
@@ -138,19 +135,14 @@ class _Writer:
             self._event(ev)
         rec.control[C_MESSAGES] = self.messages
 
-    def _ticks(self) -> None:
-        """Write every pending tick whose axis rows have all arrived (they are published after it)."""
+    def _ticks(self, ticks: np.ndarray) -> None:
         rec = self.rec
         epoch = rec.epoch_ns
         n_axes = len(rec.axis_names)
         traj = rec.trajectory
-        keep = []
-        for t in self.pending_ticks:
+        for t in ticks:
             k = int(t["tick"])
-            if any(k not in pa for pa in self.pending_axes):
-                keep.append(t)
-                continue
-            rows = [pa.pop(k) for pa in self.pending_axes]
+            rows = t["axes"]
             planned, fb_ns = epoch(float(t["t_planned"])), epoch(float(t["t_feedback"]))
             for i in range(n_axes):
                 r = rows[i]
@@ -181,11 +173,6 @@ class _Writer:
             self._add(self.channels[logschema.PATH_TOPIC], fb_ns, planned, {
                 "tick": k, "contour_error_mm": contour, "tracking_error_mm": float(np.linalg.norm(ref - pos)),
                 "measured": measured})
-        # rows of ticks that will never complete (axis rows lost to overrun) must not pile up
-        if len(keep) > 4:
-            rec.control[C_LOST_TICKS] += len(keep) - 4
-            keep = keep[-4:]
-        self.pending_ticks = keep
 
     def _frame(self, fr) -> None:
         flags = int(fr["flags"])

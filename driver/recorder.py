@@ -24,14 +24,21 @@ import numpy as np
 from .card import FeedbackStatus
 from .ring import ShmRing
 
-TICK = struct.Struct("<qqdddddqqq")
-TICK_DTYPE = np.dtype([("tick", "<i8"), ("sync", "<i8"), ("t_planned", "<f8"), ("t_sync", "<f8"),
-                       ("t_feedback", "<f8"), ("t_commands", "<f8"), ("handoff", "<f8"), ("fresh_axes", "<i8"),
-                       ("feedback", "<i8"), ("missed", "<i8")])
-AXIS = struct.Struct("<q9dqqq")
-AXIS_DTYPE = np.dtype([("tick", "<i8"), ("ref", "<f8"), ("shaped", "<f8"), ("pos", "<f8"), ("perr", "<f8"),
-                       ("vel", "<f8"), ("u", "<f8"), ("dhat", "<f8"), ("applied", "<f8"), ("volts", "<f8"),
-                       ("code", "<i8"), ("fresh", "<i8"), ("status", "<i8")])
+# One record per tick: the scheduler's timing, then every axis (one struct.pack_into per tick).
+TICK_FORMAT = "<qqdddddqqq"
+TICK_FIELDS = [("tick", "<i8"), ("sync", "<i8"), ("t_planned", "<f8"), ("t_sync", "<f8"), ("t_feedback", "<f8"),
+               ("t_commands", "<f8"), ("handoff", "<f8"), ("fresh_axes", "<i8"), ("feedback", "<i8"), ("missed", "<i8")]
+AXIS_FORMAT = "9dqqq"
+AXIS_DTYPE = np.dtype([("ref", "<f8"), ("shaped", "<f8"), ("pos", "<f8"), ("perr", "<f8"), ("vel", "<f8"),
+                       ("u", "<f8"), ("dhat", "<f8"), ("applied", "<f8"), ("volts", "<f8"), ("code", "<i8"),
+                       ("fresh", "<i8"), ("status", "<i8")])
+N_TICK_VALUES = len(TICK_FIELDS)
+N_AXIS_VALUES = len(AXIS_DTYPE.names)
+
+
+def tick_layout(n_axes: int) -> tuple[struct.Struct, np.dtype]:
+    return (struct.Struct(TICK_FORMAT + AXIS_FORMAT * n_axes),
+            np.dtype(TICK_FIELDS + [("axes", AXIS_DTYPE, (n_axes,))]))
 FRAME = struct.Struct("<qIBBBx64s")
 FRAME_DTYPE = np.dtype([("t_ns", "<i8"), ("id", "<u4"), ("flags", "u1"), ("dlc", "u1"), ("len", "u1"),
                         ("pad", "u1"), ("data", "V64")])
@@ -58,8 +65,9 @@ class Recorder:
         self.channel = channel
         self.flush_interval_s = flush_interval_s
         self.progress_label = progress_label     # the writer shows progress on stderr (a terminal) when set
-        self.ticks = ShmRing(TICK, TICK_DTYPE, tick_capacity)
-        self.axes = [ShmRing(AXIS, AXIS_DTYPE, tick_capacity) for _ in axis_names]
+        layout, dtype = tick_layout(len(self.axis_names))
+        self.ticks = ShmRing(layout, dtype, tick_capacity)
+        self._values = [0] * (N_TICK_VALUES + N_AXIS_VALUES * len(self.axis_names))   # reused every tick
         self.frames = ShmRing(FRAME, FRAME_DTYPE, frame_capacity)
         self.events = ShmRing(EVENT, EVENT_DTYPE, 4096)
         self._control_mem = mmap.mmap(-1, 64, flags=mmap.MAP_SHARED | mmap.MAP_ANONYMOUS)
@@ -122,22 +130,48 @@ class Recorder:
     def tick(self, k: int, sched) -> None:
         card = sched.card
         fresh = card.fresh
-        self.ticks.put(k, card.cycle, sched.t_planned, sched.t_sync, sched.t_feedback, sched.t_commands,
-                       self.handoff, sum(fresh), FEEDBACK_CODES[sched.feedback_status], sched.missed_slots)
+        v = self._values
+        v[0] = k
+        v[1] = card.cycle
+        v[2] = sched.t_planned
+        v[3] = sched.t_sync
+        v[4] = sched.t_feedback
+        v[5] = sched.t_commands
+        v[6] = self.handoff
+        v[7] = sum(fresh)
+        v[8] = FEEDBACK_CODES[sched.feedback_status]
+        v[9] = sched.missed_slots
         fb = card.backend.feedback
         codes = card.codes
+        j = N_TICK_VALUES
         for i, a in enumerate(sched.controller.axes):
-            self.axes[i].put(k, a.reference, a.shaped, a.position, a.error, a.velocity, a.output, a.disturbance,
-                             a.applied, a.volts, codes[i], fresh[i], fb[i].status)
+            v[j] = a.reference
+            v[j + 1] = a.shaped
+            v[j + 2] = a.position
+            v[j + 3] = a.error
+            v[j + 4] = a.velocity
+            v[j + 5] = a.output
+            v[j + 6] = a.disturbance
+            v[j + 7] = a.applied
+            v[j + 8] = a.volts
+            v[j + 9] = codes[i]
+            v[j + 10] = fresh[i]
+            v[j + 11] = fb[i].status
+            j += N_AXIS_VALUES
+        self.ticks.put(*v)
         if self._backend_events:
             self._forward_backend_events()
 
     def frame(self, msg: can.Message, tx: bool) -> None:
+        if tx:                                    # our own frames: classic data frames, stamped now
+            data = msg.data
+            self.frames.put(self.wall0_ns + int((self.clock() - self.clock0) * 1e9), msg.arbitration_id, F_TX,
+                            len(data), len(data), data)
+            return
         flags = ((F_EXTENDED if msg.is_extended_id else 0) | (F_REMOTE if msg.is_remote_frame else 0)
                  | (F_ERROR if msg.is_error_frame else 0) | (F_FD if msg.is_fd else 0)
-                 | (F_BRS if msg.bitrate_switch else 0) | (F_ESI if msg.error_state_indicator else 0)
-                 | (F_TX if tx else 0))
-        t_ns = int(msg.timestamp * 1e9) if (msg.timestamp and not tx) else self.epoch_ns(self.clock())
+                 | (F_BRS if msg.bitrate_switch else 0) | (F_ESI if msg.error_state_indicator else 0))
+        t_ns = int(msg.timestamp * 1e9) if msg.timestamp else self.epoch_ns(self.clock())
         data = bytes(msg.data)
         self.frames.put(t_ns, msg.arbitration_id, flags, msg.dlc, len(data), data)
 

@@ -24,6 +24,38 @@ def _libc():
         return None
 
 
+def all_cpus() -> set[int]:
+    """Every online CPU (not just this process's current affinity, which a pinned parent narrows)."""
+    try:
+        with open("/sys/devices/system/cpu/online") as f:
+            spec = f.read().strip()
+        cpus: set[int] = set()
+        for part in spec.split(","):
+            lo, _, hi = part.partition("-")
+            cpus.update(range(int(lo), int(hi or lo) + 1))
+        return cpus
+    except (OSError, ValueError):
+        return set(range(os.cpu_count() or 1))
+
+
+def cpu_split() -> tuple[int | None, int | None]:
+    """(controller CPU, emulator CPU): the two highest online CPUs, or (None, None) with fewer than two."""
+    cpus = sorted(all_cpus())
+    return (cpus[-1], cpus[-2]) if len(cpus) >= 2 else (None, None)
+
+
+def reset_inherited() -> None:
+    """For a child of a real-time parent: back to normal scheduling on every CPU (it applies its own)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (OSError, AttributeError):
+        pass
+    try:
+        os.sched_setaffinity(0, all_cpus())
+    except OSError:
+        pass
+
+
 def apply(*, timer_slack: bool = True, fifo_priority: int | None = None, cpu: int | None = None,
           lock_memory: bool = False, freeze_gc: bool = True) -> dict[str, str]:
     """Apply the measures asked for; return {measure: "on" | "off: reason"}."""
@@ -42,9 +74,6 @@ def apply(*, timer_slack: bool = True, fifo_priority: int | None = None, cpu: in
             done["sched_fifo"] = f"off: {getattr(exc, 'strerror', None) or exc}"
     if cpu is not None:
         try:
-            allowed = os.sched_getaffinity(0)
-            if cpu not in allowed:
-                raise OSError(f"cpu {cpu} not in {sorted(allowed)}")
             os.sched_setaffinity(0, {cpu})
             done["cpu_affinity"] = f"on (cpu {cpu})"
         except OSError as exc:

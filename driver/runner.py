@@ -131,10 +131,14 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
         recorder.start()
         recorder.attach_backend(backend)
         if not spec.attach:
-            rt_args = ["--rt"] if spec.mode is Mode.REALTIME and spec.timing.get("fifo_priority") else []
+            rt_args = ["--idle-poll-us", "300"] if spec.mode is Mode.LOCKSTEP else []   # next SYNC follows at once
+            if spec.mode is Mode.REALTIME and spec.timing.get("fifo_priority"):
+                rt_args = ["--rt"] + (["--cpu", str(spec.timing["emulator_cpu"])]
+                                      if spec.timing.get("emulator_cpu") is not None else [])
             emulator = EmulatorProcess(choice, machine.source, rt_args + list(spec.emulator_args))
             emulator.wait_ready(card, EMULATOR_START_TIMEOUT_S)
-        in_effect = rt.apply(**spec.timing) if spec.mode is Mode.REALTIME else {}
+        in_effect = rt.apply(**{k: v for k, v in spec.timing.items() if k != "emulator_cpu"}) \
+            if spec.mode is Mode.REALTIME else {}
         config = SchedulerConfig(mode=spec.mode)
         sched = Scheduler(card, controller, spec.trajectory, config, sink=recorder)
         result = sched.run(stop)

@@ -87,7 +87,9 @@ class RunResult:
     compute_s: np.ndarray                   # (ticks,) feedback received -> commands sent
     rtt_s: np.ndarray                       # (ticks,) SYNC sent -> all feedback (nan when stale)
     handoff_s: np.ndarray                   # (ticks,) time spent handing the tick to the logger
+    command_delay_s: np.ndarray             # (ticks,) planned SYNC time -> last command sent
     missed_slots: int                       # realtime grid slots skipped because a tick ran late
+    loop_s: float = 0.0                     # wall time of the loop (start and shutdown excluded)
 
 
 class Scheduler:
@@ -114,11 +116,13 @@ class Scheduler:
         self._compute_rec = [0.0] * n_ticks
         self._rtt_rec = [float("nan")] * n_ticks
         self._handoff_rec = [0.0] * n_ticks
+        self._delay_rec = [0.0] * n_ticks
         self.missed_slots = 0
         # per-tick timing of the tick being handed off (read by the sink)
         self.t_planned = self.t_sync = self.t_feedback = self.t_commands = 0.0
         self.feedback_status = FeedbackStatus.TIMEOUT
         self.t0 = 0.0
+        self.loop_s = 0.0
 
     # -- start / stop ------------------------------------------------------------------------------
     def _emit(self, level: int, name: str, message: str) -> None:
@@ -167,9 +171,11 @@ class Scheduler:
         if self.config.disable_gc:
             gc.collect()
             gc.disable()
+        t_loop = self.clock()
         try:
             status, message, k = self._loop(should_stop)
         finally:
+            self.loop_s = self.clock() - t_loop
             if gc_was:
                 gc.enable()
         self._emit(2 if status.ok else 4, "run", f"{status.value}: {message}")
@@ -203,7 +209,7 @@ class Scheduler:
         clock = self.clock
         positions, fresh, limits, dacs = card.position_mm, card.fresh, self.limits, card.dacs
         pos_rec, fresh_rec, late_rec = self._pos_rec, self._fresh_rec, self._late_rec
-        compute_rec, rtt_rec, handoff_rec = self._compute_rec, self._rtt_rec, self._handoff_rec
+        compute_rec, rtt_rec, handoff_rec, delay_rec = self._compute_rec, self._rtt_rec, self._handoff_rec, self._delay_rec
         sink = self.sink
         axis_range = range(n_axes)
         FRESH = FeedbackStatus.FRESH
@@ -253,6 +259,7 @@ class Scheduler:
             fresh_rec[k] = fresh_all
             late_rec[k] = late
             compute_rec[k] = t_cmd - t_fb
+            delay_rec[k] = t_cmd - planned
             if fresh_all:
                 rtt_rec[k] = t_fb - t_sync
             if sink is not None:
@@ -290,4 +297,5 @@ class Scheduler:
         return RunResult(status=status, message=message, ticks=k, positions_mm=positions,
                          fresh=np.array(self._fresh_rec[:k], dtype=bool), lateness_s=np.array(self._late_rec[:k]),
                          compute_s=np.array(self._compute_rec[:k]), rtt_s=np.array(self._rtt_rec[:k]),
-                         handoff_s=np.array(self._handoff_rec[:k]), missed_slots=self.missed_slots)
+                         handoff_s=np.array(self._handoff_rec[:k]), command_delay_s=np.array(self._delay_rec[:k]),
+                         missed_slots=self.missed_slots, loop_s=self.loop_s)

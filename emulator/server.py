@@ -105,7 +105,8 @@ class Emulator:
             if self.next_heartbeat_s <= now:      # fell behind (suspended): do not burst
                 self.next_heartbeat_s = now + period
 
-    def run(self, should_stop: Callable[[], bool], anticipate_s: float = 0.0, command_window_s: float = 0.0) -> None:
+    def run(self, should_stop: Callable[[], bool], anticipate_s: float = 0.0, command_window_s: float = 0.0,
+            idle_poll_s: float = 0.0) -> None:
         """Serve until ``should_stop()`` is true; then shut the nodes down cleanly.
 
         Waiting policy, for low latency without a busy core (a sleeping receiver costs its sender a
@@ -114,18 +115,23 @@ class Emulator:
         * ``command_window_s`` > 0: after a SYNC, poll (do not sleep) until every node has its command
           for the cycle, or the window has passed;
         * ``anticipate_s`` > 0: sleep until that long before the next SYNC is due, then poll until it
-          comes. Frames arriving while asleep still wake it at once.
+          comes. Frames arriving while asleep still wake it at once;
+        * ``idle_poll_s`` > 0: after any frame, poll that long before sleeping (lockstep pacing, where
+          the next SYNC follows the commands at once).
         """
         bus = self.bus
         clock = self.clock
         nodes = self.nodes
         predictor = SyncPredictor(self.machine.period_s)
         commands_until = 0.0
+        linger_until = 0.0
         try:
             while not should_stop():
                 now = clock()
                 wait = min(MAX_RECV_WAIT_S, max(0.0, self.next_heartbeat_s - now))
-                if now < commands_until and not all(n.fresh for n in nodes):
+                if now < linger_until:
+                    wait = 0.0                         # more frames follow at once (lockstep)
+                elif now < commands_until and not all(n.fresh for n in nodes):
                     wait = 0.0                         # the cycle's commands are due any moment
                 elif anticipate_s > 0.0 and predictor.due is not None:
                     predictor.skip(now)
@@ -136,6 +142,8 @@ class Emulator:
                         wait = until_poll
                 msg = bus.recv(timeout=wait)
                 if msg is not None:
+                    if idle_poll_s:
+                        linger_until = clock() + idle_poll_s
                     if msg.arbitration_id == ids.SYNC_ID:
                         t = clock()
                         predictor.observe(t)

@@ -19,6 +19,7 @@ COMMANDS = {
     "report": "report_cmd",
     "replay": "replay_cmd",
     "export": "export_cmd",
+    "bench": "bench_cmd",
 }
 
 DESCRIPTION = """\

@@ -42,9 +42,12 @@ def add_parser(sub) -> None:
     r = p.add_argument_group("real-time measures")
     r.add_argument("--rt", action="store_true",
                    help="timer slack 1 ns, SCHED_FIFO and mlockall where permitted (said at start-up)")
+    r.add_argument("--cpu", type=int, default=None, metavar="N", help="with --rt: pin the emulator to CPU N")
     r.add_argument("--anticipate-us", type=float, default=None, metavar="US",
                    help="poll instead of sleeping from this long before the next SYNC is due "
                         "(default: 250 with --rt, else 0)")
+    r.add_argument("--idle-poll-us", type=float, default=0.0, metavar="US",
+                   help="after any frame, poll this long before sleeping (for lockstep pacing; default 0)")
     r.add_argument("--command-window-us", type=float, default=None, metavar="US",
                    help="after a SYNC, poll up to this long for the cycle's commands before sleeping "
                         "(default: 500 with --rt, else 0)")
@@ -88,12 +91,13 @@ def run(args: argparse.Namespace) -> int:
     from driver import rt
     anticipate = args.anticipate_us if args.anticipate_us is not None else (250.0 if args.rt else 0.0)
     window = args.command_window_us if args.command_window_us is not None else (500.0 if args.rt else 0.0)
-    for flag, value in (("--anticipate-us", anticipate), ("--command-window-us", window)):
+    for flag, value in (("--anticipate-us", anticipate), ("--command-window-us", window),
+                        ("--idle-poll-us", args.idle_poll_us)):
         if not 0 <= value <= 1e6:
             raise MotionCardError(f"{flag} {value:g}: must be in [0, 1000000]")
     choice = choose_bus(args)
     bus = open_bus(choice)
-    in_effect = rt.apply(fifo_priority=60, lock_memory=True) if args.rt else {}
+    in_effect = rt.apply(fifo_priority=60, lock_memory=True, cpu=args.cpu) if args.rt else {}
     stop = {"flag": False}
 
     def _stop(signum, frame):
@@ -111,7 +115,8 @@ def run(args: argparse.Namespace) -> int:
             print("real-time measures: " + ", ".join(f"{k} {v}" for k, v in in_effect.items()), file=sys.stderr)
         print("ready (Ctrl-C to stop)", file=sys.stderr, flush=True)
     try:
-        emu.run(lambda: stop["flag"], anticipate_s=anticipate * 1e-6, command_window_s=window * 1e-6)
+        emu.run(lambda: stop["flag"], anticipate_s=anticipate * 1e-6, command_window_s=window * 1e-6,
+                idle_poll_s=args.idle_poll_us * 1e-6)
     finally:
         bus.shutdown()
     if not args.quiet:

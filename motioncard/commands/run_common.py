@@ -42,9 +42,12 @@ def load_design(machine, path: str | None) -> dict:
 
 
 def timing_measures(args) -> dict:
+    """rt.apply arguments for a real-time run (and the emulator CPU for its --rt)."""
     if args.no_rt:
         return {"timer_slack": True}
-    return {"timer_slack": True, "fifo_priority": 50, "cpu": None, "lock_memory": True}
+    from driver.rt import cpu_split
+    ctl_cpu, emu_cpu = cpu_split()
+    return {"timer_slack": True, "fifo_priority": 50, "cpu": ctl_cpu, "lock_memory": True, "emulator_cpu": emu_cpu}
 
 
 def stamp() -> str:

@@ -1,0 +1,79 @@
+"""``motioncard bench``: real-time performance and lockstep throughput, measured in one run."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from .common import add_machine_arg, load_machine_arg
+
+HELP = "measure tick lateness, round trip, compute, log hand-off (against a bare loop) and lockstep throughput"
+
+EPILOG = """\
+One run measures: a bare loop (the same absolute-grid waiting, no bus, no work) for --seconds; the
+real-time run (case circles, the emulator as a separate process on the local bus, MCAP logging on)
+for --seconds; then lockstep throughput over the local bus, over python-can's virtual bus in process,
+and for the pure simulation. The machine is shared and noisy: compare medians of repeated runs, and
+our lateness against the bare loop's (overhead_ratio). The real-time measures in effect are listed
+(SCHED_FIFO and mlockall only where the kernel permits; --no-rt asks for none of them).
+
+examples:
+  motioncard bench --seconds 60 --json
+  motioncard bench --axes 3 --seconds 20
+"""
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("bench", help=HELP, description=HELP, epilog=EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_machine_arg(p)
+    p.add_argument("--seconds", type=float, default=60.0, help="length of the bare and real-time parts (default 60)")
+    p.add_argument("--axes", type=int, choices=(2, 3), default=2, help="axes (3 adds a z axis that holds still)")
+    p.add_argument("--case", default="C", help="control case (default C)")
+    p.add_argument("--lockstep-seconds", type=float, default=5.0, help="trajectory length of each lockstep part")
+    p.add_argument("--no-rt", action="store_true", help="no SCHED_FIFO / mlockall (timer slack and gc stay)")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from design.document import build_document
+    from design.machine_design import design_machine
+    from driver.bench import run_bench, with_axes
+    from driver.controller import Case
+    from motioncard.errors import MotionCardError
+
+    if not 0.5 <= args.seconds <= 3600:
+        raise MotionCardError(f"--seconds {args.seconds:g}: must be in [0.5, 3600]")
+    if not 0.2 <= args.lockstep_seconds <= 600:
+        raise MotionCardError(f"--lockstep-seconds {args.lockstep_seconds:g}: must be in [0.2, 600]")
+    machine = with_axes(load_machine_arg(args), args.axes)
+    doc = build_document(design_machine(machine))
+
+    def progress(text: str) -> None:
+        if not args.json:
+            print(f"bench: {text} ...", file=sys.stderr, flush=True)
+    r = run_bench(machine, doc, args.seconds, Case.parse(args.case), fifo=not args.no_rt, progress=progress,
+                  lockstep_s=args.lockstep_seconds)
+    if args.json:
+        print(json.dumps(r))
+        return 0 if r["status"] == "completed" else 1
+    lat, bare = r["lateness_us"], r["bare_lateness_us"]
+    print(f"{r['axes']} axes, case {r['case']}, {r['seconds']:g} s real time ({r['ticks']} ticks, {r['status']})")
+    print(f"  lateness     p50 {lat['p50']:7.1f}  p99 {lat['p99']:7.1f}  p99.9 {lat['p999']:7.1f}  max {lat['max']:8.1f} us")
+    print(f"  bare loop    p50 {bare['p50']:7.1f}  p99 {bare['p99']:7.1f}  p99.9 {bare['p999']:7.1f}  max {bare['max']:8.1f} us")
+    print(f"  ours / bare  p50 {r['overhead_ratio']['p50']:.2f}x  p99 {r['overhead_ratio']['p99']:.2f}x")
+    print(f"  later than 500 us: {100 * r['late_500us_fraction']:.3f} % of ticks; missed deadlines "
+          f"{r['missed_deadlines']}, longest run {r['max_consecutive_misses']}")
+    for name in ("rtt_us", "compute_us", "log_handoff_us"):
+        print(f"  {name[:-3]:12s} p50 {r[name]['p50']:7.1f}  p99 {r[name]['p99']:7.1f} us")
+    c = r["lockstep_cps"]
+    print(f"  lockstep cycles/s: local bus {c['local_bus']:.0f}, in process (virtual) {c['in_process']:.0f}, "
+          f"simulation {c['simulation']:.0f}")
+    n = r["host_noise"]
+    print(f"  host noise: {n['gaps_per_s_over_5us']:.0f} interruptions/s of a busy loop (median {n['median_gap_us']:.0f} us, "
+          f"{n['gaps_per_s_over_100us']:.0f}/s over 100 us, max {n['max_gap_us']:.0f} us, {n['time_lost_percent']:.2f} % lost)")
+    print("  in effect: " + ", ".join(f"{k} {v}" for k, v in r["in_effect"]["controller"].items()))
+    print(f"  logs: {r['logs']}")
+    return 0 if r["status"] == "completed" else 1
