@@ -52,7 +52,7 @@ class AxisFeedback:
 class NodeInfo:
     """What the backend knows of one node beyond its cycle data."""
     __slots__ = ("node_id", "state", "last_heartbeat_s", "boot_count", "rebooted", "expect_boot", "lost",
-                 "missing_cycles", "heard", "last_emcy", "emcy_count", "counters")
+                 "missing_cycles", "heard", "last_emcy", "emcy_count", "counters", "faulted")
 
     def __init__(self, node_id: int) -> None:
         self.node_id = node_id
@@ -67,6 +67,7 @@ class NodeInfo:
         self.last_emcy: tuple[int, int, int, int, int] | None = None
         self.emcy_count = 0
         self.counters: tuple[int, int, int, int, int] | None = None  # malformed, missed, trips, consecutive, state
+        self.faulted = False           # an emergency (EMCY) that no error reset has cleared
 
 
 @dataclass(frozen=True)
@@ -89,7 +90,7 @@ class CardBackend(ABC):
 
     def emit(self, node_id: int, kind: str, detail: str) -> None:
         self.events.append(Event(self.clock(), node_id, kind, detail))
-        if kind in ("lost", "boot_up"):
+        if kind in ("lost", "boot_up", "emcy", "fault"):
             self.alarm = True
 
     @abstractmethod

@@ -118,6 +118,9 @@ class CanBackend(CardBackend):
             fb = self.feedback[i]
             fb.count, fb.status, fb.echo, fb.misses = v
             fb.stamp_s = self.clock()
+            if fb.status & ids.SW_FAULT and not self.nodes[i].faulted:
+                self.nodes[i].faulted = True          # its EMCY may have been lost: the status says it too
+                self.emit(self.nodes[i].node_id, "fault", f"status word 0x{fb.status:04X}: drive fault")
             fb.fresh = fb.echo == self._cycle
             if fb.fresh and not self._expect_exact[i]:
                 self._mark_complete(i)
@@ -142,6 +145,8 @@ class CanBackend(CardBackend):
             node = self.nodes[i]
             node.last_emcy = v
             node.emcy_count += 1
+            node.faulted = v[0] != ids.EmcyCode.NO_ERROR and v[0] != ids.EmcyCode.PDO_LENGTH and \
+                v[0] != ids.EmcyCode.PROTOCOL                  # bad frames are reported, the drive runs on
             kind_name = "emcy_reset" if v[0] == ids.EmcyCode.NO_ERROR else "emcy"
             self.emit(node.node_id, kind_name, f"code 0x{v[0]:04X} register 0x{v[1]:02X} detail {v[2]} count {v[3]}")
         elif kind is FrameKind.COUNTERS:

@@ -46,6 +46,7 @@ class MotionCard:
         self.codes = [0] * n                  # last D/A code written
         self._raw = [0] * n
         self._have_raw = [False] * n
+        self.offset_mm = [0.0] * n            # home offset: added to every position reading
         self.cycles = 0
         self.timeouts = 0
         self.partial = 0
@@ -86,6 +87,10 @@ class MotionCard:
         for node in self.backend.nodes:
             node.rebooted = False
 
+    def set_home(self, axis: int, reading_mm: float, position_mm: float) -> None:
+        """Home an axis: the encoder reading ``reading_mm`` (without offset) is position ``position_mm``."""
+        self.offset_mm[axis] = position_mm - reading_mm
+
     # -- the cycle --------------------------------------------------------------------------------
     def sync(self) -> int:
         self.cycle = next_sync_counter(self.cycle)
@@ -109,7 +114,7 @@ class MotionCard:
                 self.counts[i] = raw
                 self._have_raw[i] = True
             self._raw[i] = raw
-            self.position_mm[i] = f.position_mm_exact if f.has_exact else self.counts[i] / self._cpm[i]
+            self.position_mm[i] = (f.position_mm_exact if f.has_exact else self.counts[i] / self._cpm[i]) + self.offset_mm[i]
         if n_fresh == len(fb):
             return FeedbackStatus.FRESH
         if n_fresh == 0:
@@ -152,6 +157,10 @@ class MotionCard:
 
     def rebooted_nodes(self) -> list[int]:
         return [n.node_id for n in self.backend.nodes if n.rebooted]
+
+    def faulted_nodes(self) -> list[int]:
+        """Nodes that reported a drive fault (watchdog trip) by EMCY and were not reset since."""
+        return [n.node_id for n in self.backend.nodes if n.faulted]
 
     def service(self, duration_s: float) -> None:
         """Handle heartbeats, emergencies and boot-ups for ``duration_s`` (between cycles)."""

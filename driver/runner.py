@@ -45,6 +45,8 @@ class RunSpec:
     label: str = ""
     timing: dict[str, Any] = field(default_factory=dict)   # rt.apply keyword arguments (realtime)
     emulator_args: list[str] = field(default_factory=list)
+    inject: str = ""                      # FaultBus spec (driver/faultbus.py): faults on the driver's bus
+    resume_after_reboot: bool = False     # re-home and go on when a node reboots mid-run
 
 
 @dataclass
@@ -56,6 +58,7 @@ class RunOutcome:
     log_stats: dict[str, int]
     in_effect: dict[str, str]
     emulator_exit: int | None
+    fault_stats: dict[str, int] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -67,7 +70,8 @@ class RunOutcome:
                 "tracking_rms_mm": e.tracking_rms_mm, "tracking_max_mm": e.tracking_max_mm,
                 "log": str(self.log_path), "status": self.result.status.value, "message": self.result.message,
                 "samples": e.samples, "stale_samples": e.stale,
-                "log_lost_ticks": self.log_stats.get("lost_ticks", 0), "log_lost_frames": self.log_stats.get("lost_frames", 0)}
+                "log_lost_ticks": self.log_stats.get("lost_ticks", 0), "log_lost_frames": self.log_stats.get("lost_frames", 0),
+                **({"injected_faults": self.fault_stats} if self.spec.inject else {})}
 
 
 class StopFlag:
@@ -105,6 +109,16 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
              stop: Callable[[], bool], run_info: dict[str, Any] | None = None) -> RunOutcome:
     controller = Controller(machine, design_doc, spec.case)
     bus = open_bus(choice, **({"spin_s": SPIN_S} if choice.interface == "local" else {}))
+    faults = None
+    if spec.inject:
+        from .faultbus import FaultBus, parse_spec
+        try:
+            opts = parse_spec(spec.inject)
+        except ValueError as exc:
+            bus.shutdown()
+            raise MotionCardError(f"--inject: {exc}") from None
+        outages = opts.pop("outages")
+        bus = faults = FaultBus(bus, **opts)
     backend = CanBackend(bus, [a.node_id for a in machine.axes],
                          lost_after_s=REALTIME_LOST_AFTER_S if spec.mode is Mode.REALTIME else 0.0)
     card = MotionCard(backend, machine)
@@ -130,8 +144,15 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
                             channel=f"{choice.interface}:{choice.channel}")
         recorder.start()
         recorder.attach_backend(backend)
+        if faults is not None:
+            faults.on_fault = lambda kind, direction, msg: recorder.event(
+                3, f"fault.{kind}", f"{direction} 0x{msg.arbitration_id:03X} {bytes(msg.data).hex()}")
+            t0 = time.monotonic()
+            for start, duration in outages:
+                faults.outage(t0 + start, duration)
         if not spec.attach:
-            rt_args = ["--idle-poll-us", "300"] if spec.mode is Mode.LOCKSTEP else []   # next SYNC follows at once
+            # lockstep: the next SYNC follows at once, and pauses of the controller are not deaths
+            rt_args = ["--idle-poll-us", "300", "--sync-timeout-ms", "10000"] if spec.mode is Mode.LOCKSTEP else []
             if spec.mode is Mode.REALTIME and spec.timing.get("fifo_priority"):
                 rt_args = ["--rt"] + (["--cpu", str(spec.timing["emulator_cpu"])]
                                       if spec.timing.get("emulator_cpu") is not None else [])
@@ -142,13 +163,16 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
         config = SchedulerConfig(mode=spec.mode)
         sched = Scheduler(card, controller, spec.trajectory, config, sink=recorder)
         result = sched.run(stop)
+        while result.status is RunStatus.NODE_REBOOTED and spec.resume_after_reboot and not stop():
+            result = sched.resume(stop)
         errors = path_errors(spec.trajectory, result.positions_mm, sched.ref, result.fresh)
     finally:
         stats = recorder.close() if recorder is not None else {}
         exit_code = emulator.stop() if emulator is not None else None
         bus.shutdown()
     return RunOutcome(spec=spec, result=result, errors=errors, log_path=spec.log_path, log_stats=stats,
-                      in_effect=in_effect, emulator_exit=exit_code)
+                      in_effect=in_effect, emulator_exit=exit_code,
+                      fault_stats={k: v for k, v in faults.stats.items() if v} if faults is not None else {})
 
 
 def exit_code_for(status: RunStatus) -> int:

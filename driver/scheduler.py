@@ -30,6 +30,11 @@ from .controller import Controller
 from .ids import NmtState
 from .trajectory import Trajectory
 
+START_RETRY_S = 0.25          # NMT start again if the nodes are not OPERATIONAL by then (a lost frame)
+LOCKSTEP_RTT_FACTOR = 50.0    # lockstep waits for feedback up to this many average round trips ...
+LOCKSTEP_MIN_WAIT_S = 0.005   # ... but at least this long
+PRIMING_TRIES = 3
+
 
 class Mode(Enum):
     REALTIME = "realtime"
@@ -49,6 +54,7 @@ class RunStatus(Enum):
     FOLLOWING_ERROR = "following_error"
     NODE_LOST = "node_lost"
     NODE_REBOOTED = "node_rebooted"
+    NODE_FAULT = "node_fault"                # a drive tripped (EMCY): it refuses commands until a reset
     START_FAILED = "start_failed"
 
     @property
@@ -123,32 +129,64 @@ class Scheduler:
         self.feedback_status = FeedbackStatus.TIMEOUT
         self.t0 = 0.0
         self.loop_s = 0.0
+        self._stopped_at = 0
 
     # -- start / stop ------------------------------------------------------------------------------
     def _emit(self, level: int, name: str, message: str) -> None:
         if self.sink is not None:
             self.sink.event(level, name, message)
 
-    def _start(self) -> str | None:
+    def _bring_up(self) -> str | None:
+        """NMT start (repeated, in case a frame is lost) until every node is OPERATIONAL; a priming
+        cycle that reads every axis. Returns a problem, or None."""
         card = self.card
         card.service(0.05)
-        card.start()
-        if not card.wait_for_state(NmtState.OPERATIONAL, self.config.start_timeout_s):
-            missing = [n.node_id for n in card.backend.nodes if n.state is not NmtState.OPERATIONAL]
-            return f"node(s) {missing} did not become OPERATIONAL within {self.config.start_timeout_s:g} s"
+        deadline = self.clock() + self.config.start_timeout_s
+        while True:
+            card.start()
+            if card.wait_for_state(NmtState.OPERATIONAL, min(START_RETRY_S, max(0.0, deadline - self.clock()))):
+                break
+            if self.clock() >= deadline:
+                missing = [n.node_id for n in card.backend.nodes if n.state is not NmtState.OPERATIONAL]
+                return f"node(s) {missing} did not become OPERATIONAL within {self.config.start_timeout_s:g} s"
         card.rehome()
-        # one priming cycle: read where the axes are, command nothing
-        card.sync()
-        status = card.read_feedback(max(self.config.lockstep_timeout_s, self.period_s))
-        if status is not FeedbackStatus.FRESH:
-            return f"no feedback from node(s) {[n for n, f in zip(card.backend.node_ids, card.fresh) if not f]}"
-        for i in range(len(card.axis_names)):
-            card.write_code(i, 0)
-        p0 = np.array(card.position_mm)
+        for _ in range(PRIMING_TRIES):                # read where the axes are, command nothing
+            card.sync()
+            status = card.read_feedback(max(self.config.lockstep_timeout_s, self.period_s))
+            for i in range(len(card.axis_names)):
+                card.write_code(i, 0)
+            if status is FeedbackStatus.FRESH:
+                return None
+        return f"no feedback from node(s) {[n for n, f in zip(card.backend.node_ids, card.fresh) if not f]}"
+
+    def _start(self) -> str | None:
+        problem = self._bring_up()
+        if problem:
+            return problem
+        p0 = np.array(self.card.position_mm)
         self.ref += p0 - self.ref[0]                  # the trajectory starts where the axes are
         self.controller.reset(p0)
-        card.enable()
+        self.card.enable()
         return None
+
+    def resume(self, should_stop: Callable[[], bool] = lambda: False) -> RunResult:
+        """After NODE_REBOOTED: start the nodes again, re-home every rebooted axis at the position it
+        had when it went away (its encoder restarted at zero), and go on with the trajectory from the
+        tick where the run stopped."""
+        card = self.card
+        k0 = self._stopped_at
+        rebooted = [i for i, n in enumerate(card.backend.nodes) if n.rebooted]
+        last = [self._pos_rec[i][k0 - 1] if k0 > 0 else self.ref[0, i] for i in range(len(card.axis_names))]
+        self._emit(3, "resume", f"re-homing node(s) {[card.backend.node_ids[i] for i in rebooted]} and resuming at tick {k0}")
+        problem = self._bring_up()
+        if problem:
+            self._emit(4, "resume", problem)
+            card.stop()
+            return self._result(RunStatus.START_FAILED, problem, k0)
+        for i in rebooted:
+            card.set_home(i, card.position_mm[i] - card.offset_mm[i], last[i])
+        card.enable()
+        return self._run_loop(should_stop, k0)
 
     def _shutdown(self) -> None:
         card = self.card
@@ -162,24 +200,29 @@ class Scheduler:
 
     # -- the loop ----------------------------------------------------------------------------------
     def run(self, should_stop: Callable[[], bool] = lambda: False) -> RunResult:
+        if self.config.disable_gc:
+            gc.collect()                              # now, not once the nodes hold a command
         problem = self._start()
         if problem:
             self._emit(4, "start", problem)
             self.card.stop()
             return self._result(RunStatus.START_FAILED, problem, 0)
+        return self._run_loop(should_stop, 0)
+
+    def _run_loop(self, should_stop: Callable[[], bool], k0: int) -> RunResult:
         gc_was = gc.isenabled()
         if self.config.disable_gc:
-            gc.collect()
             gc.disable()
         t_loop = self.clock()
         try:
-            status, message, k = self._loop(should_stop)
+            status, message, k = self._loop(should_stop, k0)
         finally:
-            self.loop_s = self.clock() - t_loop
+            self.loop_s += self.clock() - t_loop
             if gc_was:
                 gc.enable()
         self._emit(2 if status.ok else 4, "run", f"{status.value}: {message}")
-        self._shutdown()
+        self._stopped_at = k
+        self._shutdown()                              # zero and disabled; resume() starts them again
         return self._result(status, message, k)
 
     def _wait_until(self, target: float) -> float:
@@ -193,7 +236,7 @@ class Scheduler:
             if now >= target:
                 return now
 
-    def _loop(self, should_stop) -> tuple[RunStatus, str, int]:
+    def _loop(self, should_stop, k0: int = 0) -> tuple[RunStatus, str, int]:
         card, ctl = self.card, self.controller
         backend = card.backend
         axes = ctl.axes
@@ -214,8 +257,9 @@ class Scheduler:
         axis_range = range(n_axes)
         FRESH = FeedbackStatus.FRESH
         self.t0 = clock() + (2 * T if realtime else 0.0)
+        rtt_avg = lockstep_timeout / LOCKSTEP_RTT_FACTOR         # until measured: the full timeout
         slot = 0
-        for k in range(n_ticks):
+        for k in range(k0, n_ticks):
             if should_stop():
                 return RunStatus.INTERRUPTED, "stopped by signal", k
             if realtime:
@@ -231,7 +275,12 @@ class Scheduler:
             else:
                 planned = actual = clock()
                 late = 0.0
-                deadline = actual + lockstep_timeout
+                # bounded wait: many times the usual round trip (a lost frame costs little), never more
+                # than the configured timeout (slow machines, first cycles)
+                wait = LOCKSTEP_RTT_FACTOR * rtt_avg
+                if wait < LOCKSTEP_MIN_WAIT_S:
+                    wait = LOCKSTEP_MIN_WAIT_S
+                deadline = actual + (lockstep_timeout if wait > lockstep_timeout else wait)
             self.t_planned = planned
             t_sync = clock()                          # the SYNC leaves now
             card.sync()
@@ -261,19 +310,15 @@ class Scheduler:
             compute_rec[k] = t_cmd - t_fb
             delay_rec[k] = t_cmd - planned
             if fresh_all:
-                rtt_rec[k] = t_fb - t_sync
+                rtt = t_fb - t_sync
+                rtt_rec[k] = rtt
+                rtt_avg += 0.05 * (rtt - rtt_avg)
             if sink is not None:
                 t_h = clock()
                 sink.tick(k, self)
                 h = clock() - t_h
                 handoff_rec[k] = h
                 sink.handoff = h
-            if tripped >= 0:
-                name = card.axis_names[tripped]
-                msg = (f"following error on axis {name}: {abs(ref[tripped][k] - positions[tripped]):.4f} mm "
-                       f"> limit {limits[tripped]:g} mm at tick {k}")
-                self._trip(msg)
-                return RunStatus.FOLLOWING_ERROR, msg, k + 1
             if backend.alarm:                         # set by the backend on a loss or an unexpected boot-up
                 lost = card.lost_nodes()
                 if lost:
@@ -282,7 +327,19 @@ class Scheduler:
                 if rebooted:
                     return RunStatus.NODE_REBOOTED, (f"node(s) {rebooted} rebooted mid-run (boot-up message): "
                                                      "positions are no longer valid; re-home before resuming"), k + 1
+                faulted = card.faulted_nodes()
+                if faulted:
+                    codes = ", ".join(f"node {n.node_id} " + (f"EMCY 0x{n.last_emcy[0]:04X}" if n.last_emcy and n.last_emcy[0]
+                                                              else "status FAULT") for n in backend.nodes if n.faulted)
+                    return RunStatus.NODE_FAULT, (f"drive fault ({codes}): the node tripped its watchdog and refuses "
+                                                  "commands until a fault reset"), k + 1
                 backend.alarm = False                 # cleared meanwhile (found again, acknowledged)
+            if tripped >= 0:
+                name = card.axis_names[tripped]
+                msg = (f"following error on axis {name}: {abs(ref[tripped][k] - positions[tripped]):.4f} mm "
+                       f"> limit {limits[tripped]:g} mm at tick {k}")
+                self._trip(msg)
+                return RunStatus.FOLLOWING_ERROR, msg, k + 1
         return RunStatus.COMPLETED, f"{n_ticks} ticks", n_ticks
 
     def _trip(self, message: str) -> None:

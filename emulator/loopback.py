@@ -42,10 +42,11 @@ class LoopbackBus(BusABC):
     """The driver's side. ``emulator`` is the in-process emulator behind it."""
 
     def __init__(self, machine: Machine, clock: Callable[[], float] = time.monotonic, *,
-                 receive_own_messages: bool = False, **kwargs: Any):
+                 receive_own_messages: bool = False, advance_on_sync: bool = True, **kwargs: Any):
         self._rx: deque[can.Message] = deque()
         self._clock = clock
         self._advance = getattr(clock, "advance", None)
+        self._advance_on_sync = advance_on_sync      # False: the caller moves time per cycle itself
         self._period_s = machine.period_s
         self.channel_info = "loopback (driver side)"
         self.emulator = Emulator(_EmulatorSide(self._rx), machine, clock)
@@ -59,7 +60,7 @@ class LoopbackBus(BusABC):
             self.sent.append(msg)
         if self._own:
             self._rx.append(msg)
-        if self._advance is not None and msg.arbitration_id == ids.SYNC_ID:
+        if self._advance is not None and self._advance_on_sync and msg.arbitration_id == ids.SYNC_ID:
             self._advance(self._period_s)
         if self.connected:
             self.emulator.handle(msg, self._clock())
@@ -85,7 +86,10 @@ class LoopbackBus(BusABC):
 
     def _recv_internal(self, timeout: float | None):
         if self.connected:
-            self.emulator.poll_timers(self._clock())
+            now = self._clock()
+            self.emulator.poll_timers(now)
+            if not self._rx:
+                self.emulator.check_sync_timeout(now)
         else:
             self._rx.clear()
         if self._rx:

@@ -27,6 +27,9 @@ from .plant import AxisPlant
 Send = Callable[[int, bytes], None]
 
 
+REST_VELOCITY_MM_S = 1e-4      # a tripped axis free-runs until it is this slow: it coasts to rest in real time
+
+
 class WatchdogState(Enum):
     DISARMED = "disarmed"        # no command received since the node became operational
     ARMED = "armed"
@@ -166,6 +169,26 @@ class ServoNode:
             self.note_malformed(now_s)
             return
         self.syncs += 1
+        self._cycle(counter, True)
+
+    @property
+    def needs_free_running(self) -> bool:
+        """Operational with a command being held, or ramping down: it must not wait for SYNCs forever."""
+        return self.state is NmtState.OPERATIONAL and (
+            self.watchdog is WatchdogState.ARMED or (self.watchdog is WatchdogState.TRIPPED and (
+                self.ramp_left > 0 or abs(self.plant.velocity_mm_s) > REST_VELOCITY_MM_S)))
+
+    def on_sync_timeout(self) -> None:
+        """No SYNC for longer than the SYNC timeout: the controller is gone. A real drive goes on at
+        its last analog command; this one trips its watchdog at once (EMCY), then ramps to zero, one
+        period per call, without sending feedback (there is no SYNC to answer)."""
+        if self.watchdog is WatchdogState.ARMED:
+            self.consecutive_misses = max(self.consecutive_misses, self.settings.watchdog_misses)
+            self.missed_total += 1
+            self._trip()
+        self._cycle(self.last_sync, False)
+
+    def _cycle(self, counter: int, send_feedback: bool) -> None:
         status = 0
         if self.watchdog is WatchdogState.ARMED and self.state is NmtState.OPERATIONAL:
             if self.fresh:
@@ -194,7 +217,7 @@ class ServoNode:
                 if plant.saturated:
                     status |= SW_SATURATED
         self.last_sync = counter
-        if self.state is NmtState.OPERATIONAL:
+        if send_feedback and self.state is NmtState.OPERATIONAL:
             if self.malformed_since_feedback:
                 status |= SW_MALFORMED_SEEN
                 self.malformed_since_feedback = False

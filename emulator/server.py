@@ -15,7 +15,7 @@ import can
 from driver import ids
 from motioncard.machine import Machine
 
-from .node import ServoNode
+from .node import ServoNode, WatchdogState
 
 MAX_RECV_WAIT_S = 0.05
 
@@ -64,6 +64,8 @@ class Emulator:
             self.routes[node.command_id] = node.on_command
         self._own_ids = set(self.routes)
         self.next_heartbeat_s = self.clock() + machine.emulator.heartbeat_period_s
+        self.last_sync_s = self.clock()             # when the last SYNC (or free-running cycle) happened
+        self.sync_timeouts = 0
 
     # -- the two seams ----------------------------------------------------------------------------
     def _send(self, can_id: int, data: bytes) -> None:
@@ -91,8 +93,29 @@ class Emulator:
             node.on_nmt(data, now_s)
 
     def _on_sync(self, data: bytes, now_s: float) -> None:
+        self.last_sync_s = now_s
         for node in self.nodes:
             node.on_sync(data, now_s)
+
+    def check_sync_timeout(self, now_s: float) -> None:
+        """Nothing arrived and SYNCs have stopped for longer than the SYNC timeout: free-run the nodes
+        that hold a command (watchdog trip, EMCY, ramp to zero), one cycle per period that passed."""
+        timeout = self.machine.emulator.sync_timeout_s
+        if timeout <= 0.0 or now_s - self.last_sync_s <= timeout:
+            return
+        period = self.machine.period_s
+        due = [n for n in self.nodes if n.needs_free_running]
+        if not due:
+            self.last_sync_s = now_s
+            return
+        if any(n.watchdog is WatchdogState.ARMED for n in due):
+            self.sync_timeouts += 1
+        cycles = min(int((now_s - self.last_sync_s) / period), 10_000)
+        for _ in range(cycles):
+            for n in due:
+                if n.needs_free_running:
+                    n.on_sync_timeout()
+        self.last_sync_s += cycles * period
 
     # -- time ---------------------------------------------------------------------------------------
     def poll_timers(self, now_s: float | None = None) -> None:
@@ -128,7 +151,10 @@ class Emulator:
         try:
             while not should_stop():
                 now = clock()
-                wait = min(MAX_RECV_WAIT_S, max(0.0, self.next_heartbeat_s - now))
+                wait = min(MAX_RECV_WAIT_S, max(0.0, self.next_heartbeat_s - now),
+                           max(0.0, self.last_sync_s + self.machine.emulator.sync_timeout_s - now)
+                           if self.machine.emulator.sync_timeout_s > 0 and any(n.needs_free_running for n in nodes)
+                           else MAX_RECV_WAIT_S)
                 if now < linger_until:
                     wait = 0.0                         # more frames follow at once (lockstep)
                 elif now < commands_until and not all(n.fresh for n in nodes):
@@ -141,7 +167,9 @@ class Emulator:
                     elif until_poll < wait:
                         wait = until_poll
                 msg = bus.recv(timeout=wait)
-                if msg is not None:
+                if msg is None:
+                    self.check_sync_timeout(clock())
+                else:
                     if idle_poll_s:
                         linger_until = clock() + idle_poll_s
                     if msg.arbitration_id == ids.SYNC_ID:

@@ -120,6 +120,7 @@ class EmulatorSettings:
     seed: int
     watchdog_misses: int              # consecutive missed commands that trip the watchdog
     watchdog_ramp_s: float            # time for the output to ramp to zero after a trip
+    sync_timeout_s: float             # no SYNC this long while a command is held: trip (0: never)
     heartbeat_period_s: float
     friction: bool                    # switches: False turns the effect off on every axis
     disturbance: bool
@@ -196,6 +197,7 @@ def _emulator_settings(t: Table, period_s: float) -> EmulatorSettings:
         seed=t.integer("seed", 0, low=0, high=2**63 - 1),
         watchdog_misses=t.integer("watchdog_misses", 5, low=1, high=1000),
         watchdog_ramp_s=t.number("watchdog_ramp_s", 0.02, low=0.0, high=10.0, unit="s"),
+        sync_timeout_s=t.number("sync_timeout_s", 0.01, low=0.0, high=3600.0, unit="s"),
         heartbeat_period_s=t.number("heartbeat_period_s", 0.1, low=period_s, high=60.0, unit="s"),
         friction=t.boolean("friction", True),
         disturbance=t.boolean("disturbance", True),

@@ -79,3 +79,28 @@ def run_scheduler(machine: Machine | None = None, case: str = "C", feed: float =
                       sink=sink, clock=rig.clock)
     result = sched.run(should_stop)
     return rig, sched, result, path_errors(traj, result.positions_mm, sched.ref, result.fresh)
+
+
+class FaultRig(Rig):
+    """A Rig whose driver side goes through a fault-injecting bus."""
+
+    def __init__(self, machine: Machine | None = None, lost_after_s: float = 0.0, **faults):
+        from driver.faultbus import FaultBus
+        self.machine = machine or load_machine()
+        self.clock = SimClock()
+        # time must pass even when the fault bus swallows a SYNC: the driver's SYNC attempts move it,
+        # not the emulator's receipt of them
+        self.loop = LoopbackBus(self.machine, self.clock, advance_on_sync=False)
+        self.emulator = self.loop.emulator
+        self.faults = []
+        self.bus = FaultBus(self.loop, clock=self.clock, on_fault=lambda k, d, m: self.faults.append((k, d)), **faults)
+        self.backend = CanBackend(self.bus, [a.node_id for a in self.machine.axes], self.clock,
+                                  lost_after_s=lost_after_s)
+        self.card = MotionCard(self.backend, self.machine)
+        latch = self.backend._latch
+
+        def timed_latch(cycle):
+            self.clock.advance(self.machine.period_s)
+            return latch(cycle)
+        self.backend._latch = timed_latch
+        self.card = MotionCard(self.backend, self.machine)

@@ -39,6 +39,8 @@ def add_parser(sub) -> None:
                    help="exact encoder positions (also sent as float64 mm, TPDO2)")
     g.add_argument("--seed", type=int, help="seed of the measurement noise")
     g.add_argument("--watchdog-misses", type=int, metavar="N", help="consecutive missed commands that trip a node")
+    g.add_argument("--sync-timeout-ms", type=float, metavar="MS",
+                   help="trip when no SYNC arrives this long while a command is held (0: never)")
     r = p.add_argument_group("real-time measures")
     r.add_argument("--rt", action="store_true",
                    help="timer slack 1 ns, SCHED_FIFO and mlockall where permitted (said at start-up)")
@@ -74,6 +76,10 @@ def emulator_settings_from_args(machine, args: argparse.Namespace):
         if not 1 <= args.watchdog_misses <= 1000:
             raise MotionCardError(f"--watchdog-misses {args.watchdog_misses}: must be in [1, 1000]")
         changes["watchdog_misses"] = args.watchdog_misses
+    if args.sync_timeout_ms is not None:
+        if not 0 <= args.sync_timeout_ms <= 3.6e6:
+            raise MotionCardError(f"--sync-timeout-ms {args.sync_timeout_ms:g}: must be in [0, 3600000]")
+        changes["sync_timeout_s"] = args.sync_timeout_ms / 1e3
     return dataclasses.replace(machine, emulator=dataclasses.replace(em, **changes))
 
 

@@ -68,16 +68,26 @@ def run(args: argparse.Namespace) -> int:
         card.service(min(args.timeout_s, 0.3))
         card.start()
         operational = card.wait_for_state(NmtState.OPERATIONAL, max(args.timeout_s, 0.3) * 2)
-        for _ in range(args.cycles):
+        for n in backend.nodes:
+            n.counters = None
+        done = 0
+        keep_until = time.monotonic() + max(args.timeout_s, 0.3) + 2 * machine.emulator.heartbeat_period_s
+        # the requested cycles, then on (zero commands, nothing counted) until every node's counters
+        # came with its heartbeat: a pause while a command is held would trip the node's SYNC watchdog
+        while done < args.cycles or (any(n.counters is None for n in backend.nodes) and time.monotonic() < keep_until):
             t0 = time.perf_counter()
             card.sync()
-            if card.read_feedback(args.timeout_s) is FeedbackStatus.FRESH:
-                rtt.append(time.perf_counter() - t0)
-            for i, f in enumerate(card.fresh):
-                fresh_cycles[i] += f
+            status = card.read_feedback(args.timeout_s)
+            if done < args.cycles:
+                if status is FeedbackStatus.FRESH:
+                    rtt.append(time.perf_counter() - t0)
+                for i, f in enumerate(card.fresh):
+                    fresh_cycles[i] += f
+                done += 1
             for i in range(len(machine.axes)):
                 card.write_code(i, 0)
-        card.service(machine.emulator.heartbeat_period_s * 1.5)      # one more heartbeat and the counters
+            if done >= args.cycles:
+                card.service(0.001)
         report = _report(args.cycles, choice, machine, card, fresh_cycles, rtt, operational)
     finally:
         card.stop()

@@ -35,6 +35,11 @@ def add_parser(sub) -> None:
     p.add_argument("--gcode", metavar="FILE", help="run this G-code program instead of a circle")
     p.add_argument("--log", metavar="PATH", help="MCAP file to write")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--inject", metavar="SPEC", default="",
+                   help="inject bus faults on the driver's side, e.g. drop=0.01,duplicate=0.001,seed=3 or "
+                        "outage=2.0:0.02 (START_S:DURATION_S); every injected fault is logged")
+    p.add_argument("--resume-after-reboot", action="store_true",
+                   help="when a node reboots mid-run, re-home it where it was and go on (default: stop)")
     add_run_args(p)
     p.set_defaults(func=run)
 
@@ -64,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.json:
         print(choice.describe(), file=sys.stderr)
     spec = RunSpec(case=case, trajectory=traj, mode=mode, log_path=log, attach=args.attach,
-                   label=f"case {case.value} {traj.description}", timing=timing_measures(args), emulator_args=args.emulator_arg)
+                   label=f"case {case.value} {traj.description}", timing=timing_measures(args), emulator_args=args.emulator_arg,
+                   inject=args.inject, resume_after_reboot=args.resume_after_reboot)
     with StopFlag() as stop:
         outcome = run_case(spec, machine, doc, choice, stop, {"label": spec.label})
     s = outcome.summary()
@@ -79,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
         if s["log_lost_ticks"] or s["log_lost_frames"]:
             print(f"  warning: the log writer fell behind and lost {s['log_lost_ticks']} ticks and "
                   f"{s['log_lost_frames']} frames", file=sys.stderr)
+        if s.get("injected_faults"):
+            print("  injected faults: " + ", ".join(f"{k} {v}" for k, v in s["injected_faults"].items()))
         if s["stale_samples"]:
             print(f"  note: {s['stale_samples']} of {s['samples'] + s['stale_samples']} measured ticks had no fresh "
                   "feedback (late answers) and are not in the metrics", file=sys.stderr)

@@ -185,3 +185,80 @@ def test_recv_timeout_is_honoured(root):
 def test_available_configs_list_channels(root):
     with bus("chan1"):
         assert {"interface": "local", "channel": "chan1"} in localbus.LocalBus._detect_available_configs()
+
+
+def _as_other_user(fn):
+    """Run ``fn`` in a child process switched to the 'nobody' user; return what it reports."""
+    import pickle
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.close(r)
+        try:
+            os.setgroups([])
+            os.setgid(65534)
+            os.setuid(65534)
+            result = fn()
+        except BaseException as exc:              # report, never run on in the child
+            result = f"{type(exc).__name__}: {exc}"
+        os.write(w, pickle.dumps(result))
+        os._exit(0)
+    os.close(w)
+    data = b""
+    while chunk := os.read(r, 65536):
+        data += chunk
+    os.waitpid(pid, 0)
+    return pickle.loads(data)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="needs root to switch to a second user (uid 65534)")
+def test_a_second_user_cannot_join_or_inject(root):
+    victim = bus("sec")
+    member = victim._path
+    try:
+        def join():
+            try:
+                can.Bus(interface="local", channel="sec")
+                return "joined"
+            except can.CanInitializationError as exc:
+                return f"refused: {exc}"
+
+        def inject():
+            s = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+            try:
+                s.connect(member)
+                s.send(localbus.encode_frame(can.Message(arbitration_id=0x201, data=bytes(8), is_extended_id=False)))
+                return "injected"
+            except OSError as exc:
+                return f"refused: {exc.strerror}"
+        assert _as_other_user(join).startswith("refused")
+        assert _as_other_user(inject) == "refused: Permission denied"
+        assert victim.recv(0.2) is None
+    finally:
+        victim.shutdown()
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="needs root to switch to a second user (uid 65534)")
+def test_connections_from_another_uid_are_refused_even_past_the_directory(monkeypatch):
+    """Defence in depth: a foreign connection that reaches the socket (here: root opens the way) is
+    refused by its credentials (SO_PEERCRED) and delivers nothing."""
+    import shutil
+    import tempfile
+    base = tempfile.mkdtemp(dir="/tmp")
+    monkeypatch.setenv("MOTIONCARD_LOCALBUS_DIR", os.path.join(base, "lb"))
+    victim = bus("sec2")
+    for d in (base, os.path.join(base, "lb"), os.path.join(base, "lb", "sec2")):
+        os.chmod(d, 0o711)                        # what the bus itself never allows
+    os.chmod(victim._path, 0o666)
+    try:
+        def inject():
+            s = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+            s.connect(victim._path)
+            s.send(localbus.encode_frame(can.Message(arbitration_id=0x201, data=bytes(8), is_extended_id=False)))
+            return "sent"
+        assert _as_other_user(inject) == "sent"
+        assert victim.recv(0.3) is None
+        assert victim.stats["rejected"] == 1
+    finally:
+        victim.shutdown()
+        shutil.rmtree(base, ignore_errors=True)
