@@ -13,7 +13,8 @@ from .machine_design import MachineDesign
 from .tf import DiscreteTF
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the headless Agg backend, or a clear error without the plot extra."""
     try:
         import matplotlib
     except ImportError:
@@ -45,7 +46,7 @@ def _bode(plt, title: str, curves: list[tuple[str, np.ndarray, dict]], f: np.nda
 
 
 def write_design_plots(d: MachineDesign, out_dir: str | Path) -> list[Path]:
-    plt = _pyplot()
+    plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     f = frequency_grid(d.dt_s, 4001)

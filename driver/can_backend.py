@@ -49,6 +49,13 @@ class CanBackend(CardBackend):
                 self.routes[ids.cob_id(base, n)] = (kind, i)
         self.command_ids = [ids.cob_id(ids.RPDO1_BASE, n) for n in node_ids]
         self._tx: dict[int, can.Message] = {}
+        self._handlers = {
+            FrameKind.FEEDBACK: (protocol.decode_feedback, self._on_feedback),
+            FrameKind.POSITION: (protocol.decode_position, self._on_position),
+            FrameKind.HEARTBEAT: (protocol.decode_heartbeat, self._on_heartbeat),
+            FrameKind.EMCY: (protocol.decode_emcy, self._on_emcy),
+            FrameKind.COUNTERS: (protocol.decode_counters, self._on_counters),
+        }
         self._pending = 0
         self._complete = [False] * len(node_ids)
         self._cycle = 0
@@ -100,6 +107,7 @@ class CanBackend(CardBackend):
 
     # -- frames in -------------------------------------------------------------------------------
     def _dispatch(self, msg: can.Message) -> None:
+        """Every received frame: route by identifier, decode (a wrong length is counted), handle."""
         self.frames_in += 1
         if self.tap is not None:
             self.tap(msg, False)
@@ -108,65 +116,51 @@ class CanBackend(CardBackend):
             return                                   # SYNC/commands echoed, other nodes: not ours
         kind, i = route
         self.nodes[i].heard = True
-        data = bytes(msg.data)
-        now = msg.timestamp if msg.timestamp else self.clock()
-        if kind is FrameKind.FEEDBACK:
-            v = protocol.decode_feedback(data)
-            if v is None:
-                self.malformed_in += 1
-                return
-            fb = self.feedback[i]
-            fb.count, fb.status, fb.echo, fb.misses = v
-            fb.stamp_s = self.clock()
-            if fb.status & ids.SW_FAULT and not self.nodes[i].faulted:
-                self.nodes[i].faulted = True          # its EMCY may have been lost: the status says it too
-                self.emit(self.nodes[i].node_id, "fault", f"status word 0x{fb.status:04X}: drive fault")
-            fb.fresh = fb.echo == self._cycle
-            if fb.fresh and not self._expect_exact[i]:
-                self._mark_complete(i)
-        elif kind is FrameKind.POSITION:
-            p = protocol.decode_position(data)
-            if p is None:
-                self.malformed_in += 1
-                return
-            fb = self.feedback[i]
-            fb.position_mm_exact = p
-            fb.has_exact = True
-            self._expect_exact[i] = True
-            if fb.fresh:                              # same sender: follows its feedback frame
-                self._mark_complete(i)
-        elif kind is FrameKind.HEARTBEAT:
-            self._on_heartbeat(i, data, now)
-        elif kind is FrameKind.EMCY:
-            v = protocol.decode_emcy(data)
-            if v is None:
-                self.malformed_in += 1
-                return
-            node = self.nodes[i]
-            node.last_emcy = v
-            node.emcy_count += 1
-            node.faulted = v[0] != ids.EmcyCode.NO_ERROR and v[0] != ids.EmcyCode.PDO_LENGTH and \
-                v[0] != ids.EmcyCode.PROTOCOL                  # bad frames are reported, the drive runs on
-            kind_name = "emcy_reset" if v[0] == ids.EmcyCode.NO_ERROR else "emcy"
-            self.emit(node.node_id, kind_name, f"code 0x{v[0]:04X} register 0x{v[1]:02X} detail {v[2]} count {v[3]}")
-        elif kind is FrameKind.COUNTERS:
-            v = protocol.decode_counters(data)
-            if v is None:
-                self.malformed_in += 1
-                return
-            self.nodes[i].counters = v
+        decode, handle = self._handlers[kind]
+        v = decode(bytes(msg.data))
+        if v is None:
+            self.malformed_in += 1
+            return
+        handle(i, v)
+
+    def _on_feedback(self, i: int, v: tuple[int, int, int, int]) -> None:
+        fb = self.feedback[i]
+        fb.count, fb.status, fb.echo, fb.misses = v
+        fb.stamp_s = self.clock()
+        if fb.status & ids.SW_FAULT and not self.nodes[i].faulted:
+            self.nodes[i].faulted = True              # its EMCY may have been lost: the status says it too
+            self.emit(self.nodes[i].node_id, "fault", f"status word 0x{fb.status:04X}: drive fault")
+        fb.fresh = fb.echo == self._cycle
+        if fb.fresh and not self._expect_exact[i]:
+            self._mark_complete(i)
+
+    def _on_position(self, i: int, p: float) -> None:
+        fb = self.feedback[i]
+        fb.position_mm_exact = p
+        fb.has_exact = True
+        self._expect_exact[i] = True
+        if fb.fresh:                                  # same sender: follows its feedback frame
+            self._mark_complete(i)
+
+    def _on_emcy(self, i: int, v: tuple[int, int, int, int, int]) -> None:
+        node = self.nodes[i]
+        node.last_emcy = v
+        node.emcy_count += 1
+        # bad frames are reported (0x8210, 0x8200) but the drive runs on; anything else is a drive fault
+        node.faulted = v[0] not in (ids.EmcyCode.NO_ERROR, ids.EmcyCode.PDO_LENGTH, ids.EmcyCode.PROTOCOL)
+        kind_name = "emcy_reset" if v[0] == ids.EmcyCode.NO_ERROR else "emcy"
+        self.emit(node.node_id, kind_name, f"code 0x{v[0]:04X} register 0x{v[1]:02X} detail {v[2]} count {v[3]}")
+
+    def _on_counters(self, i: int, v: tuple[int, int, int, int, int]) -> None:
+        self.nodes[i].counters = v
 
     def _mark_complete(self, i: int) -> None:
         if not self._complete[i]:
             self._complete[i] = True
             self._pending -= 1
 
-    def _on_heartbeat(self, i: int, data: bytes, now: float) -> None:
-        s = protocol.decode_heartbeat(data)
+    def _on_heartbeat(self, i: int, s: int) -> None:
         node = self.nodes[i]
-        if s is None:
-            self.malformed_in += 1
-            return
         node.last_heartbeat_s = self.clock()
         try:
             state = NmtState(s)

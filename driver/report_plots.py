@@ -7,20 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from motioncard.errors import MotionCardError
+from design.plots import pyplot
 
 from .report import measured_points
 from .runlog import RunLog
-
-
-def _pyplot():
-    try:
-        import matplotlib
-    except ImportError:
-        raise MotionCardError("plots need matplotlib: pip install 'motioncard[plot]'") from None
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
 
 
 def _slug(log: RunLog) -> str:
@@ -97,7 +87,7 @@ def time_plots(plt, log: RunLog, out: Path) -> list[Path]:
 
 
 def write_report_plots(logs: list[RunLog], out_dir: str | Path, magnification: float = 100.0) -> list[Path]:
-    plt = _pyplot()
+    plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files = []
