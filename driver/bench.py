@@ -209,7 +209,7 @@ def run_bench(machine: Machine, doc: dict, seconds: float, case: Case = Case.C, 
                          "in_process": cps_in, "simulation": cps_sim},
         "in_effect": {"controller": in_effect, "emulator": "--rt (timer slack, SCHED_FIFO, mlockall where permitted; "
                       "SYNC anticipation and command window polling)" if fifo else "none",
-                      "log_writer": "separate process, SCHED_IDLE (nice 19 where refused)",
+                      "log_writer": "separate process, SCHED_OTHER nice 10",
                       "spin_us": SchedulerConfig().spin_s * 1e6, "feedback_spin_us": 300.0},
         "host_noise": noise,
         "axes": len(machine.axes), "case": case.value, "seconds": seconds, "logs": str(tmp),

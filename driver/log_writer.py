@@ -21,6 +21,7 @@ from .recorder import (C_DONE, C_ERROR, C_FLUSHES, C_LOST_EVENTS, C_LOST_FRAMES,
                        C_STOP, F_BRS, F_ERROR, F_ESI, F_EXTENDED, F_FD, F_REMOTE, F_TX, Recorder)
 
 POLL_S = 0.02
+WRITER_NICE = 10         # background, but never starved: see _set_priority
 CHUNK_BYTES = 1 << 20
 FEEDBACK_NAMES = ("fresh", "partial", "timeout")
 _dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=True).encode
@@ -38,13 +39,7 @@ def writer_main(rec: Recorder, parent_pid: int) -> int:
         os.sched_setaffinity(0, all_cpus())               # not pinned with the controller
     except OSError:
         pass
-    try:                                                  # never compete with the control loop
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-    except (OSError, AttributeError):
-        try:
-            os.nice(19)
-        except OSError:
-            pass
+    _set_priority(WRITER_NICE)
     try:
         with open(rec.path, "wb") as f:
             w = _Writer(rec, f)
@@ -52,6 +47,8 @@ def writer_main(rec: Recorder, parent_pid: int) -> int:
             progress = _Progress(rec)
             while True:
                 finishing = rec.control[C_STOP] or stop["term"] or os.getppid() != parent_pid
+                if finishing:
+                    _set_priority(0)                      # nothing left to yield to: finish even on a busy host
                 w.drain()
                 if finishing:
                     w.drain()
@@ -70,6 +67,20 @@ def writer_main(rec: Recorder, parent_pid: int) -> int:
         import traceback
         traceback.print_exc()
         return 1
+
+
+def _set_priority(nice: int) -> None:
+    """Normal (not real-time, not SCHED_IDLE) scheduling at ``nice``. SCHED_IDLE would starve the writer
+    on a busy host until its rings overflow; a nice writer still yields to the control loop, which is
+    real-time (SCHED_FIFO) when the run has the privilege and at nice 0 otherwise."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (OSError, AttributeError):
+        pass
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
+    except OSError:
+        pass                                              # lowering nice needs CAP_SYS_NICE: stay as we are
 
 
 class _Progress:

@@ -81,7 +81,10 @@ class Session:
         self.backend = CanBackend(self.bus, [a.node_id for a in self.machine.axes], exact_positions=exact,
                                   heartbeat_timeout_s=5.0)
         self.card = MotionCard(self.backend, self.machine)
-        self.emulator = EmulatorProcess(bus_config, *emulator_args, machine=machine_path)
+        # a test paces the cycles itself, with pauses of its own (slower still in the vcan VM): a SYNC
+        # gap is not a dead controller here, as in the runner's lockstep mode; tests may override it
+        self.emulator = EmulatorProcess(bus_config, "--sync-timeout-ms", "10000", *emulator_args,
+                                        machine=machine_path)
         deadline = time.monotonic() + START_TIMEOUT_S
         while not all(n.state is not None for n in self.backend.nodes):
             if time.monotonic() > deadline or self.emulator.proc.poll() is not None:

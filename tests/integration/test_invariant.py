@@ -11,6 +11,7 @@ from numpy.testing import assert_allclose
 
 from design.timing import loop_model, velocity_model
 from driver.card import FeedbackStatus
+from driver.ids import StatusWord
 
 pytestmark = [pytest.mark.integration]
 CYCLES = 300
@@ -26,6 +27,7 @@ def test_emulator_over_the_bus_is_the_design_loop_model(session_factory):
     measured = np.zeros((CYCLES, len(s.machine.axes)))
     for k in range(CYCLES):
         assert s.cycle(codes[k]) is FeedbackStatus.FRESH
+        assert not any(fb.status & (StatusWord.FAULT | StatusWord.COMMAND_HELD) for fb in s.backend.feedback), k
         # s.cycle read p_k and then wrote u_k; p_k is in the card now
         measured[k] = s.card.position_mm
     for i, spec in enumerate(s.machine.axes):

@@ -4,6 +4,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import can
@@ -39,48 +40,96 @@ def _wait_for(bus, predicate, timeout_s):
     return None
 
 
+class _Recorder(threading.Thread):
+    """Reads a bus without pause and keeps every frame with its arrival time: a monitor that lags loses frames."""
+
+    def __init__(self, bus: can.BusABC):
+        super().__init__(daemon=True)
+        self.bus, self.frames, self._halt = bus, [], threading.Event()
+        self._lock = threading.Lock()
+
+    def run(self) -> None:
+        while not self._halt.is_set():
+            m = self.bus.recv(0.02)
+            if m is not None:
+                with self._lock:
+                    self.frames.append((time.monotonic(), m))
+
+    def stop(self) -> None:
+        self._halt.set()
+        self.join(5)
+
+    def wait_for(self, predicate, timeout_s: float, since: float = 0.0):
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            with self._lock:
+                hit = next(((t, m) for t, m in self.frames if t >= since and predicate(m)), None)
+            if hit:
+                return hit
+            time.sleep(0.02)
+        return None
+
+    def snapshot(self) -> list:
+        with self._lock:
+            return list(self.frames)
+
+
+def _is_watchdog_emcy(m: can.Message) -> bool:
+    kind, _ = protocol.classify(m.arbitration_id)
+    return kind is protocol.FrameKind.EMCY and protocol.decode_emcy(bytes(m.data))[0] == ids.EmcyCode.RPDO_TIMEOUT
+
+
 def test_controller_killed_axes_trip_by_themselves_and_the_log_survives(env, tmp_path):
     bus_cfg = {"interface": "local", "channel": "kc1"}
     monitor = can.Bus(**bus_cfg)
+    rec = _Recorder(monitor)
+    rec.start()
     emu = EmulatorProcess(bus_cfg)
     log = tmp_path / "killed.mcap"
     try:
-        assert _wait_for(monitor, lambda m: m.arbitration_id == ids.HEARTBEAT_BASE + 2, 60)
+        assert rec.wait_for(lambda m: m.arbitration_id == ids.HEARTBEAT_BASE + 2, 60)
         ctl = _run(env, "kc1", log, "--mode", "realtime", "--no-rt")
-        assert _wait_for(monitor, lambda m: m.arbitration_id == ids.SYNC_ID, 60)   # it is running
-        end = time.monotonic() + 1.5
-        while time.monotonic() < end:                 # keep reading: a monitor that lags loses frames
-            monitor.recv(0.01)
+        for node in (1, 2):                           # it is commanding both axes: their watchdogs are armed
+            assert rec.wait_for(lambda m, n=node: m.arbitration_id == ids.cob_id(ids.RPDO1_BASE, n), 60)
+        time.sleep(0.5)
+        killed_at, killed_wall = time.monotonic(), time.time()
         ctl.kill()                                    # SIGKILL the controller only: its log writer lives on
-        ctl.communicate(timeout=60)
-        last_sync = time.monotonic()
-        emcy = {}
-        end = time.monotonic() + 10
-        while len(emcy) < 2 and time.monotonic() < end:
-            m = monitor.recv(0.05)
-            if m is None:
-                continue
-            if m.arbitration_id == ids.SYNC_ID:
-                last_sync = time.monotonic()
-            kind, node = protocol.classify(m.arbitration_id)
-            if kind is protocol.FrameKind.EMCY and protocol.decode_emcy(bytes(m.data))[0] == ids.EmcyCode.RPDO_TIMEOUT:
-                emcy[node] = time.monotonic() - last_sync
-        assert sorted(emcy) == [1, 2], "every node reports its watchdog trip by EMCY"
-        assert max(emcy.values()) < 1.0                # 10 ms SYNC timeout, plus this machine's scheduling noise
+        ctl.wait(timeout=60)
+        ctl.stdout.close()                            # the orphaned writer holds the pipes' other ends
+        ctl.stderr.close()
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            frames = rec.snapshot()
+            emcy_nodes = {protocol.classify(m.arbitration_id)[1] for t, m in frames
+                          if t >= killed_at and _is_watchdog_emcy(m)}
+            if len(emcy_nodes) == 2:
+                break
+            time.sleep(0.05)
+        assert sorted(emcy_nodes) == [1, 2], "every node reports its watchdog trip by EMCY"
+        last_sync = max(t for t, m in frames if m.arbitration_id == ids.SYNC_ID)
+        first_emcy = {}
+        for t, m in frames:
+            if t >= killed_at and _is_watchdog_emcy(m):
+                first_emcy.setdefault(protocol.classify(m.arbitration_id)[1], t - last_sync)
+        assert max(first_emcy.values()) < 1.0         # 10 ms SYNC timeout, plus this machine's scheduling noise
         # the nodes are at rest: two SYNCs a while apart find the same encoder counts, FAULT set
         counts = []
         for k in (1, 2):
             time.sleep(0.3)
+            sent_at = time.monotonic()
             monitor.send(can.Message(arbitration_id=ids.SYNC_ID, data=[k], is_extended_id=False))
             got = {}
-            while len(got) < 2:
-                m = _wait_for(monitor, lambda m: protocol.classify(m.arbitration_id)[0] is protocol.FrameKind.FEEDBACK, 10)
-                assert m is not None
-                got[m.arbitration_id] = protocol.decode_feedback(bytes(m.data))
+            for node in (1, 2):
+                hit = rec.wait_for(lambda m, n=node, k=k: protocol.classify(m.arbitration_id)
+                                   == (protocol.FrameKind.FEEDBACK, n) and protocol.decode_feedback(bytes(m.data))[2] == k,
+                                   10, since=sent_at)                      # the answer to this SYNC, by its echo
+                assert hit is not None
+                got[node] = protocol.decode_feedback(bytes(hit[1].data))
             counts.append({i: v[0] for i, v in got.items()})
             assert all(v[1] & ids.SW_FAULT for v in got.values())
         assert counts[0] == counts[1]
     finally:
+        rec.stop()
         monitor.shutdown()
         emu.terminate()
     deadline = time.monotonic() + 30
@@ -89,7 +138,11 @@ def test_controller_killed_axes_trip_by_themselves_and_the_log_survives(env, tmp
         if c.recovery.complete:
             break
         time.sleep(0.2)
-    assert c.recovery.complete and len(c.topic("/timing")) > 500
+    assert c.recovery.complete
+    timing = c.topic("/timing")
+    assert len(timing) > 100
+    # nothing handed off before the kill is lost: the log runs up to the last cycles before it
+    assert killed_wall - timing[-1].log_time_ns * 1e-9 < 0.25
 
 
 def test_emulator_killed_the_run_stops_with_a_clear_message(env, tmp_path):
@@ -111,5 +164,7 @@ def test_emulator_killed_the_run_stops_with_a_clear_message(env, tmp_path):
     assert ctl.returncode == 1
     assert "node_lost" in out and "lost node(s) [1, 2]" in out
     c = read_log(log)
-    assert any(e["name"].endswith(".lost") for e in c.decoded("/events"))
-    assert any(e["message"].startswith("node_lost") for e in c.decoded("/events"))
+    events = c.decoded("/events")
+    names = [e["name"] for e in events]
+    assert any(n.endswith(".lost") for n in names), (c.recovery, names, out)
+    assert any(e["message"].startswith("node_lost") for e in events), (c.recovery, names, out)

@@ -119,9 +119,11 @@ def test_sigint_mid_run_zeroes_outputs_and_finishes_the_file(env, tmp_path):
 
 def test_sigkill_leaves_all_but_the_last_second_readable(env, tmp_path):
     log = tmp_path / "kill.mcap"
-    proc = _start_run(env, log, "--mode", "realtime", "--no-rt")
+    # what is under test is the log, not the watchdog: a host stall must not end the run before the kill
+    proc = _start_run(env, log, "--mode", "realtime", "--no-rt", "--emulator-arg=--sync-timeout-ms=1000")
     _wait_for_ticks(log, 2.0, proc)
     time.sleep(1.0)
+    assert proc.poll() is None, proc.communicate()
     killed_at_ns = time.time_ns()
     os.killpg(proc.pid, signal.SIGKILL)                  # controller, writer and emulator at once
     proc.communicate(timeout=60)
