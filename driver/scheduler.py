@@ -114,6 +114,11 @@ class Scheduler:
             raise MotionCardError(f"trajectory has {n_axes} axes, the card {len(card.axis_names)}")
         self.period_s = card.machine.period_s
         self.ref = trajectory.ref_mm.copy()           # offset to the start position at run time
+        # the loop's reference, as Python floats (no numpy scalars per tick), built now: between the
+        # priming cycle and the first tick there is no time for it (a 60 s run took 13 ms, past the
+        # nodes' 10 ms SYNC timeout). The start offset is added per tick.
+        self._ref_lists = [trajectory.ref_mm[:, i].tolist() for i in range(n_axes)]
+        self._ref_shift = [0.0] * n_axes
         self.limits = [a.limits.following_error_mm for a in card.machine.axes]
         # per-tick records, as preallocated Python lists (cheap to fill in the loop; arrays in the result)
         self._pos_rec = [[0.0] * n_ticks for _ in range(n_axes)]
@@ -164,7 +169,9 @@ class Scheduler:
         if problem:
             return problem
         p0 = np.array(self.card.position_mm)
-        self.ref += p0 - self.ref[0]                  # the trajectory starts where the axes are
+        shift = p0 - self.trajectory.ref_mm[0]        # the trajectory starts where the axes are
+        self.ref = self.trajectory.ref_mm + shift
+        self._ref_shift = shift.tolist()
         self.controller.reset(p0)
         self.card.enable()
         return None
@@ -242,7 +249,7 @@ class Scheduler:
         axes = ctl.axes
         n_axes = len(axes)
         n_ticks = self.ref.shape[0]
-        ref = [self.ref[:, i].tolist() for i in range(n_axes)]     # Python floats: no numpy scalars per tick
+        ref, shift = self._ref_lists, self._ref_shift
         preview = ctl.preview
         last = n_ticks - 1
         T = self.period_s
@@ -293,8 +300,9 @@ class Scheduler:
                 p = positions[i]
                 a = axes[i]
                 r_i = ref[i]
-                r = r_i[k]
-                volts = a.update(r, r_i[k_ahead], p, fresh[i])
+                s_i = shift[i]
+                r = r_i[k] + s_i
+                volts = a.update(r, r_i[k_ahead] + s_i, p, fresh[i])
                 if abs(r - p) > limits[i]:
                     tripped = i
                 code = dacs[i].code(volts)
@@ -336,7 +344,7 @@ class Scheduler:
                 backend.alarm = False                 # cleared meanwhile (found again, acknowledged)
             if tripped >= 0:
                 name = card.axis_names[tripped]
-                msg = (f"following error on axis {name}: {abs(ref[tripped][k] - positions[tripped]):.4f} mm "
+                msg = (f"following error on axis {name}: {abs(self.ref[k, tripped] - positions[tripped]):.4f} mm "
                        f"> limit {limits[tripped]:g} mm at tick {k}")
                 self._trip(msg)
                 return RunStatus.FOLLOWING_ERROR, msg, k + 1

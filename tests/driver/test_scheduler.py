@@ -157,3 +157,34 @@ def test_realtime_mode_measures_lateness_and_skips_slots_without_bursting():
     assert late[2] > 2e-3 and 0.3e-3 < late[6] < 1e-3       # the overshooting sleeps show up
     assert result.missed_slots == 2                           # 2.5 ms late: two whole slots skipped
     assert (late[7:] < 1e-4).all()                            # and no burst: back on the grid
+
+
+def test_reference_is_shifted_to_where_the_axes_start():
+    """Axes parked away from the trajectory's start: the loop follows the trajectory moved there, and
+    the reference it fed the controller (what is logged) is exactly trajectory + (start - ref[0])."""
+    import numpy as np
+
+    class Capture:
+        handoff = 0.0
+
+        def __init__(self):
+            self.used = []
+
+        def tick(self, k, sched):
+            self.used.append([a.reference for a in sched.controller.axes])
+
+        def event(self, level, name, message):
+            pass
+
+    rig = Rig(ideal())
+    parked = (12.5, -7.25)
+    for node, p in zip(rig.emulator.nodes, parked):
+        node.plant.position_mm = node.plant.measured_mm = p
+    cap = Capture()
+    _, sched, result, errors = run_scheduler(rig=rig, case="C", feed=5000.0, turns=0.25, sink=cap)
+    assert result.status is RunStatus.COMPLETED, result.message
+    shift = np.array(parked) - sched.trajectory.ref_mm[0]
+    assert np.abs(shift).min() > 1.0                  # the start really was elsewhere
+    assert (sched.ref == sched.trajectory.ref_mm + shift).all()
+    assert (np.array(cap.used) == sched.ref).all()
+    assert errors.contour_rms_mm < 0.002
