@@ -32,6 +32,10 @@ from .scheduler import Mode, RunResult, Scheduler, SchedulerConfig
 from .trajectory import circle_test
 
 LATE_S = 500e-6
+# The nodes' SYNC timeout during the real-time part. The machine's own (10 ms by default) is a safety
+# setting; here a host stall of tens of ms (this shared VM has them) is to be measured as lateness and
+# misses, not to end the measurement with a node fault.
+BENCH_SYNC_TIMEOUT_S = 1.0
 FEED = 5000.0
 RADIUS = 30.0
 
@@ -173,7 +177,8 @@ def realtime_summary(result: RunResult, period_s: float) -> dict[str, Any]:
 
 
 def run_bench(machine: Machine, doc: dict, seconds: float, case: Case = Case.C, fifo: bool = True,
-              progress: Callable[[str], None] = lambda s: None, lockstep_s: float = 5.0) -> dict[str, Any]:
+              progress: Callable[[str], None] = lambda s: None, lockstep_s: float = 5.0,
+              sync_timeout_s: float = BENCH_SYNC_TIMEOUT_S) -> dict[str, Any]:
     tmp = Path(tempfile.mkdtemp(prefix="motioncard-bench-"))
     ctl_cpu, emu_cpu = rt.cpu_split() if fifo else (None, None)
     timing = {"timer_slack": True, "fifo_priority": 50 if fifo else None, "lock_memory": fifo, "cpu": ctl_cpu}
@@ -187,7 +192,8 @@ def run_bench(machine: Machine, doc: dict, seconds: float, case: Case = Case.C, 
     progress(f"real-time run, {seconds:g} s, emulator process on the local bus, logging on")
     base = choose_bus(None, interface="local")
     spec = RunSpec(case=case, trajectory=_traj_for(machine, seconds), mode=Mode.REALTIME,
-                   log_path=tmp / "realtime.mcap", timing=timing, label="bench realtime")   # --rt for the emulator too
+                   log_path=tmp / "realtime.mcap", timing=timing, label="bench realtime",   # --rt for the emulator too
+                   emulator_args=["--sync-timeout-ms", f"{sync_timeout_s * 1e3:g}"])
     outcome = run_case(spec, machine, doc, private_channel(base, False), lambda: False, {"bench": "realtime"})
     rt_part = realtime_summary(outcome.result, T)
     progress(f"lockstep over the local bus, {lockstep_s:g} s of trajectory")
@@ -210,6 +216,7 @@ def run_bench(machine: Machine, doc: dict, seconds: float, case: Case = Case.C, 
         "in_effect": {"controller": in_effect, "emulator": "--rt (timer slack, SCHED_FIFO, mlockall where permitted; "
                       "SYNC anticipation and command window polling)" if fifo else "none",
                       "log_writer": "separate process, SCHED_OTHER nice 10",
+                      "emulator_sync_timeout_ms": sync_timeout_s * 1e3,
                       "spin_us": SchedulerConfig().spin_s * 1e6, "feedback_spin_us": 300.0},
         "host_noise": noise,
         "axes": len(machine.axes), "case": case.value, "seconds": seconds, "logs": str(tmp),

@@ -32,6 +32,9 @@ def add_parser(sub) -> None:
     p.add_argument("--axes", type=int, choices=(2, 3), default=2, help="axes (3 adds a z axis that holds still)")
     p.add_argument("--case", default="C", help="control case (default C)")
     p.add_argument("--lockstep-seconds", type=float, default=5.0, help="trajectory length of each lockstep part")
+    p.add_argument("--sync-timeout-ms", type=float, default=1000.0, metavar="MS",
+                   help="the emulated nodes' SYNC timeout during the real-time part (default 1000: a host stall is "
+                        "measured as lateness, not ended by the watchdog; the machine file's value applies to runs)")
     p.add_argument("--no-rt", action="store_true", help="no SCHED_FIFO / mlockall (timer slack and gc stay)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=run)
@@ -48,6 +51,8 @@ def run(args: argparse.Namespace) -> int:
         raise MotionCardError(f"--seconds {args.seconds:g}: must be in [0.5, 3600]")
     if not 0.2 <= args.lockstep_seconds <= 600:
         raise MotionCardError(f"--lockstep-seconds {args.lockstep_seconds:g}: must be in [0.2, 600]")
+    if not 1 <= args.sync_timeout_ms <= 3_600_000:
+        raise MotionCardError(f"--sync-timeout-ms {args.sync_timeout_ms:g}: must be in [1, 3600000]")
     machine = with_axes(load_machine_arg(args), args.axes)
     doc = build_document(design_machine(machine))
 
@@ -55,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         if not args.json:
             print(f"bench: {text} ...", file=sys.stderr, flush=True)
     r = run_bench(machine, doc, args.seconds, Case.parse(args.case), fifo=not args.no_rt, progress=progress,
-                  lockstep_s=args.lockstep_seconds)
+                  lockstep_s=args.lockstep_seconds, sync_timeout_s=args.sync_timeout_ms / 1e3)
     if args.json:
         print(json.dumps(r))
         return 0 if r["status"] == "completed" else 1
@@ -75,5 +80,5 @@ def run(args: argparse.Namespace) -> int:
     print(f"  host noise: {n['gaps_per_s_over_5us']:.0f} interruptions/s of a busy loop (median {n['median_gap_us']:.0f} us, "
           f"{n['gaps_per_s_over_100us']:.0f}/s over 100 us, max {n['max_gap_us']:.0f} us, {n['time_lost_percent']:.2f} % lost)")
     print("  in effect: " + ", ".join(f"{k} {v}" for k, v in r["in_effect"]["controller"].items()))
-    print(f"  logs: {r['logs']}")
+    print(f"  emulator SYNC timeout {r['in_effect']['emulator_sync_timeout_ms']:g} ms; logs: {r['logs']}")
     return 0 if r["status"] == "completed" else 1
