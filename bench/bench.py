@@ -50,7 +50,7 @@ def main() -> int:
     else:
         print(f"{'status':40s} " + " ".join(f"{r.get('status', '?'):>12s}" for r in runs))
         for k in keys:
-            print(f"{k:40s} " + " ".join(f"{f[k]:12.2f}" for f in flat) + f"   median {medians[k]:12.2f}")
+            print(f"{k:40s} " + " ".join(f"{f[k]:12.6g}" for f in flat) + f"   median {medians[k]:12.6g}")
     return 0
 
 

@@ -159,6 +159,17 @@ def missed_cycles(result: RunResult, period_s: float) -> list[bool]:
     return out
 
 
+def bare_missed_cycles(late_s: np.ndarray, period_s: float) -> list[bool]:
+    """The bare loop's misses, counted like ours: the slots a late wake-up skipped, and the wake-up itself
+    when it came a full period late (it has no commands; ours also miss when the commands leave late)."""
+    out: list[bool] = []
+    for late in late_s:
+        if late >= period_s:
+            out.extend([True] * int(late // period_s))
+        out.append(bool(late >= period_s))
+    return out
+
+
 def realtime_summary(result: RunResult, period_s: float) -> dict[str, Any]:
     late = result.lateness_s
     cycles = missed_cycles(result, period_s)
@@ -209,6 +220,8 @@ def run_bench(machine: Machine, doc: dict, seconds: float, case: Case = Case.C, 
     return {
         **rt_part,
         "bare_lateness_us": bare_p,
+        "bare_late_500us_fraction": float(np.mean(bare > LATE_S)) if bare.size else float("nan"),
+        "bare_max_consecutive_misses": longest_run(np.array(bare_missed_cycles(bare, T))),
         "overhead_ratio": {"p50": ours["p50"] / bare_p["p50"] if bare_p["p50"] else float("nan"),
                            "p99": ours["p99"] / bare_p["p99"] if bare_p["p99"] else float("nan")},
         "lockstep_cps": {"local_bus": res_l.ticks / res_l.loop_s if res_l.loop_s else float("nan"),

@@ -70,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"  bare loop    p50 {bare['p50']:7.1f}  p99 {bare['p99']:7.1f}  p99.9 {bare['p999']:7.1f}  max {bare['max']:8.1f} us")
     print(f"  ours / bare  p50 {r['overhead_ratio']['p50']:.2f}x  p99 {r['overhead_ratio']['p99']:.2f}x")
     print(f"  later than 500 us: {100 * r['late_500us_fraction']:.3f} % of ticks; missed deadlines "
-          f"{r['missed_deadlines']}, longest run {r['max_consecutive_misses']}")
+          f"{r['missed_deadlines']}, longest run {r['max_consecutive_misses']} "
+          f"(bare loop: {100 * r['bare_late_500us_fraction']:.3f} %, longest run {r['bare_max_consecutive_misses']})")
     for name in ("rtt_us", "compute_us", "log_handoff_us"):
         print(f"  {name[:-3]:12s} p50 {r[name]['p50']:7.1f}  p99 {r[name]['p99']:7.1f} us")
     c = r["lockstep_cps"]

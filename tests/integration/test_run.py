@@ -132,3 +132,20 @@ def test_sigkill_leaves_all_but_the_last_second_readable(env, tmp_path):
     ticks = c.topic("/timing")
     assert (killed_at_ns - ticks[-1].log_time_ns) / 1e9 < 1.0
     assert [m["tick"] for m in c.decoded("/timing")] == list(range(len(ticks)))
+
+
+def test_bench_prints_the_figures_it_promises(env):
+    """A short `motioncard bench --json`: every figure of the issue's contract, measured (finite), and a
+    completed real-time part. No timing is asserted: the host is shared."""
+    proc = motioncard(env, "bench", "--seconds", "0.5", "--lockstep-seconds", "0.2", "--no-rt", "--json")
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout)
+    assert r["status"] == "completed" and r["ticks"] > 0
+    for key in ("lateness_us", "bare_lateness_us"):
+        assert set(r[key]) >= {"p50", "p99", "p999", "max"}
+        assert all(np.isfinite(v) and v >= 0 for v in r[key].values())
+    for key in ("rtt_us", "compute_us", "log_handoff_us"):
+        assert r[key]["p50"] > 0 and r[key]["p99"] >= r[key]["p50"]
+    assert 0 <= r["late_500us_fraction"] <= 1 and r["max_consecutive_misses"] >= 0
+    assert all(r["lockstep_cps"][k] > 0 for k in ("local_bus", "in_process", "simulation"))
+    assert r["in_effect"]["controller"] and r["in_effect"]["emulator_sync_timeout_ms"] == 1000.0
