@@ -11,7 +11,6 @@ The host is shared: compare runs by medians and against the bare loop measured i
 
 from __future__ import annotations
 
-import dataclasses
 import tempfile
 import time
 from pathlib import Path
@@ -19,7 +18,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from motioncard.machine import Machine
+from motioncard.errors import MotionCardError
+from motioncard.machine import Machine, load_machine, parse_machine, text_with_axis_copy
 
 from . import rt
 from .busconfig import choose_bus
@@ -40,14 +40,23 @@ FEED = 5000.0
 RADIUS = 30.0
 
 
-def with_axes(machine: Machine, n: int) -> Machine:
-    """The machine with ``n`` axes: extra ones copy the last (a z axis that holds still)."""
-    axes = list(machine.axes[:n])
-    names = "xyzabc"
-    while len(axes) < n:
-        src = machine.axes[-1]
-        axes.append(dataclasses.replace(src, name=names[len(axes)], index=len(axes)))
-    return dataclasses.replace(machine, axes=tuple(axes))
+def with_axes(machine: Machine, n: int, workdir: Path) -> Machine:
+    """The machine with its first ``n`` axes; more than it has: extra ones copy the last (a z axis that
+    holds still). A changed machine is written to ``workdir`` and read back from there, so that the
+    emulator process loads the very machine the controller runs."""
+    if n == len(machine.axes):
+        return machine
+    if n < len(machine.axes):
+        raise MotionCardError(f"--axes {n}: the machine {machine.source} has {len(machine.axes)} axes; "
+                              f"the bench can add axes, not remove them")
+    names = [c for c in "xyzabcuvw" if c not in machine.axis_names]
+    m = machine
+    while len(m.axes) < n:
+        text = text_with_axis_copy(m, m.axes[-1].name, names.pop(0))
+        m = parse_machine(text, source=m.source)
+    path = workdir / f"machine-{n}-axes.toml"
+    path.write_text(m.text, encoding="utf-8")
+    return load_machine(path)
 
 
 def percentiles(x_s: np.ndarray, keys=("p50", "p99")) -> dict[str, float]:
@@ -189,8 +198,8 @@ def realtime_summary(result: RunResult, period_s: float) -> dict[str, Any]:
 
 def run_bench(machine: Machine, doc: dict, seconds: float, case: Case = Case.C, fifo: bool = True,
               progress: Callable[[str], None] = lambda s: None, lockstep_s: float = 5.0,
-              sync_timeout_s: float = BENCH_SYNC_TIMEOUT_S) -> dict[str, Any]:
-    tmp = Path(tempfile.mkdtemp(prefix="motioncard-bench-"))
+              sync_timeout_s: float = BENCH_SYNC_TIMEOUT_S, workdir: Path | None = None) -> dict[str, Any]:
+    tmp = workdir or Path(tempfile.mkdtemp(prefix="motioncard-bench-"))
     ctl_cpu, emu_cpu = rt.cpu_split() if fifo else (None, None)
     timing = {"timer_slack": True, "fifo_priority": 50 if fifo else None, "lock_memory": fifo, "cpu": ctl_cpu}
     in_effect = rt.apply(**timing)

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from motioncard.errors import MotionCardError
-from motioncard.machine import Machine
+from motioncard.machine import Machine, load_machine
 
 from . import rt
 from .busconfig import BusChoice, open_bus
@@ -105,8 +105,22 @@ def private_channel(choice: BusChoice, explicit_channel: bool) -> BusChoice:
     return BusChoice(config=config, reason=choice.reason + "; a private channel for this run's emulator")
 
 
+def emulator_machine_file(machine: Machine) -> str:
+    """The file the emulator process is given: it must describe this very machine, or controller and
+    emulator would disagree without a word (a machine changed in memory after loading)."""
+    path = Path(machine.source)
+    if not path.is_file():
+        raise MotionCardError(f"machine {machine.name!r} has no file ({machine.source}) for the emulator process "
+                              "to load; write it to a TOML file first")
+    if load_machine(path) != machine:
+        raise MotionCardError(f"{path}: the machine in memory differs from this file (changed after loading); "
+                              "the emulator process would run the file, so the run is refused")
+    return str(path)
+
+
 def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice: BusChoice,
              stop: Callable[[], bool], run_info: dict[str, Any] | None = None) -> RunOutcome:
+    machine_file = None if spec.attach else emulator_machine_file(machine)
     controller = Controller(machine, design_doc, spec.case)
     bus = open_bus(choice, **({"spin_s": SPIN_S} if choice.interface == "local" else {}))
     faults = None
@@ -156,7 +170,7 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
             if spec.mode is Mode.REALTIME and spec.timing.get("fifo_priority"):
                 rt_args = ["--rt"] + (["--cpu", str(spec.timing["emulator_cpu"])]
                                       if spec.timing.get("emulator_cpu") is not None else [])
-            emulator = EmulatorProcess(choice, machine.source, rt_args + list(spec.emulator_args))
+            emulator = EmulatorProcess(choice, machine_file, rt_args + list(spec.emulator_args))
             emulator.wait_ready(card, EMULATOR_START_TIMEOUT_S)
         in_effect = rt.apply(**{k: v for k, v in spec.timing.items() if k != "emulator_cpu"}) \
             if spec.mode is Mode.REALTIME else {}

@@ -9,6 +9,7 @@ re-check what is here.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -164,6 +165,39 @@ def load_machine(path: str | Path | None = None) -> Machine:
     except OSError as exc:
         raise MachineError(f"{path}: cannot read machine file: {exc.strerror or exc}") from None
     return parse_machine(text, source=str(path))
+
+
+_TABLE_HEADER = re.compile(r"^[ \t]*\[(?!\[)([^\]]+)\][ \t]*(#.*)?$", re.M)
+
+
+def text_with_axis_copy(machine: Machine, src: str, new: str) -> str:
+    """The machine's TOML text with axis ``src`` copied as a new axis ``new`` (every ``[axes.<src>...]``
+    table, renamed, appended), for a machine that needs one more identical axis (a file the emulator
+    process can load). Only standard table headers are understood; anything else is refused."""
+    if new in machine.axis_names:
+        raise MachineError(f"{machine.source}: axis {new!r} exists already")
+    machine.axis(src)
+    text = machine.text
+    heads = list(_TABLE_HEADER.finditer(text))
+    pieces = []
+    for h, nxt in zip(heads, heads[1:] + [None]):
+        name = h.group(1).strip()
+        if name == f"axes.{src}" or name.startswith(f"axes.{src}."):
+            body = text[h.end():nxt.start() if nxt else len(text)]
+            pieces.append(f"[axes.{new}{name[len('axes.' + src):]}]{body}")
+    if not pieces:
+        raise MachineError(f"{machine.source}: axis {src!r} is not written as [axes.{src}] tables; "
+                           "cannot copy it")
+    out = text.rstrip("\n") + "\n\n" + "".join(p if p.endswith("\n") else p + "\n" for p in pieces)
+    extended = parse_machine(out, source=machine.source)
+    if extended.axis(new) != _renamed(extended.axis(src), new, extended.axis(new).index):
+        raise MachineError(f"{machine.source}: copying axis {src!r} as {new!r} did not give the same axis")
+    return out
+
+
+def _renamed(axis: AxisSpec, name: str, index: int) -> AxisSpec:
+    from dataclasses import replace
+    return replace(axis, name=name, index=index)
 
 
 def parse_machine(text: str, source: str = "<memory>") -> Machine:

@@ -77,3 +77,33 @@ def test_command_line_prints_one_line_and_no_traceback(tmp_path):
 def test_missing_file_is_a_clear_error(tmp_path):
     with pytest.raises(MachineError, match="cannot read machine file"):
         load_machine(tmp_path / "nope.toml")
+
+
+def test_an_axis_copied_in_the_text_is_the_same_axis_under_a_new_name():
+    import dataclasses
+    from motioncard.machine import parse_machine, text_with_axis_copy
+    m = load_machine()
+    m3 = parse_machine(text_with_axis_copy(m, "y", "z"))
+    assert m3.axis_names == ("x", "y", "z") and [a.node_id for a in m3.axes] == [1, 2, 3]
+    assert m3.axes[2] == dataclasses.replace(m3.axes[1], name="z", index=2)
+    assert m3.axes[:2] == m.axes and m3.emulator == m.emulator
+    with pytest.raises(MachineError, match="'x' exists already"):
+        text_with_axis_copy(m, "y", "x")
+    with pytest.raises(MachineError, match="no axis 'q'"):
+        text_with_axis_copy(m, "q", "z")
+
+
+def test_the_emulator_is_never_given_a_file_that_differs_from_the_machine(tmp_path):
+    import dataclasses
+    from driver.bench import with_axes
+    from driver.runner import emulator_machine_file
+    from motioncard.errors import MotionCardError
+    m = load_machine()
+    assert emulator_machine_file(m) == m.source
+    with pytest.raises(MotionCardError, match="differs from this file"):
+        emulator_machine_file(dataclasses.replace(m, period_s=0.002))
+    with pytest.raises(MotionCardError, match="has no file"):
+        emulator_machine_file(dataclasses.replace(m, source="<memory>"))
+    m3 = with_axes(m, 3, tmp_path)                  # the bench's 3-axis machine: written, then loaded
+    assert emulator_machine_file(m3) == str(tmp_path / "machine-3-axes.toml")
+    assert load_machine(m3.source).axis_names == ("x", "y", "z")

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
+from pathlib import Path
 
 from .common import add_machine_arg, load_machine_arg
 
@@ -53,14 +55,15 @@ def run(args: argparse.Namespace) -> int:
         raise MotionCardError(f"--lockstep-seconds {args.lockstep_seconds:g}: must be in [0.2, 600]")
     if not 1 <= args.sync_timeout_ms <= 3_600_000:
         raise MotionCardError(f"--sync-timeout-ms {args.sync_timeout_ms:g}: must be in [1, 3600000]")
-    machine = with_axes(load_machine_arg(args), args.axes)
+    workdir = Path(tempfile.mkdtemp(prefix="motioncard-bench-"))
+    machine = with_axes(load_machine_arg(args), args.axes, workdir)
     doc = build_document(design_machine(machine))
 
     def progress(text: str) -> None:
         if not args.json:
             print(f"bench: {text} ...", file=sys.stderr, flush=True)
     r = run_bench(machine, doc, args.seconds, Case.parse(args.case), fifo=not args.no_rt, progress=progress,
-                  lockstep_s=args.lockstep_seconds, sync_timeout_s=args.sync_timeout_ms / 1e3)
+                  lockstep_s=args.lockstep_seconds, sync_timeout_s=args.sync_timeout_ms / 1e3, workdir=workdir)
     if args.json:
         print(json.dumps(r))
         return 0 if r["status"] == "completed" else 1
