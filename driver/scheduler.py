@@ -96,6 +96,8 @@ class RunResult:
     command_delay_s: np.ndarray             # (ticks,) planned SYNC time -> last command sent
     missed_slots: int                       # realtime grid slots skipped because a tick ran late
     loop_s: float = 0.0                     # wall time of the loop (start and shutdown excluded)
+    host_stall_s: float = 0.0               # a drive fault preceded by a SYNC gap longer than the nodes'
+                                            # SYNC timeout: that gap (the controller was held up), else 0
 
 
 class Scheduler:
@@ -134,6 +136,7 @@ class Scheduler:
         self.feedback_status = FeedbackStatus.TIMEOUT
         self.t0 = 0.0
         self.loop_s = 0.0
+        self.host_stall_s = 0.0
         self._stopped_at = 0
 
     # -- start / stop ------------------------------------------------------------------------------
@@ -340,7 +343,7 @@ class Scheduler:
                     codes = ", ".join(f"node {n.node_id} " + (f"EMCY 0x{n.last_emcy[0]:04X}" if n.last_emcy and n.last_emcy[0]
                                                               else "status FAULT") for n in backend.nodes if n.faulted)
                     return RunStatus.NODE_FAULT, (f"drive fault ({codes}): the node tripped its watchdog and refuses "
-                                                  "commands until a fault reset"), k + 1
+                                                  "commands until a fault reset" + self._stall_before(k)), k + 1
                 backend.alarm = False                 # cleared meanwhile (found again, acknowledged)
             if tripped >= 0:
                 name = card.axis_names[tripped]
@@ -357,10 +360,29 @@ class Scheduler:
             card.write_code(i, 0)
         self._emit(4, "following_error", message)
 
+    def _stall_before(self, k: int) -> str:
+        """After a drive fault at tick ``k``: was it the nodes' SYNC timeout running out while this
+        process was held up? The SYNC of a tick ``late`` seconds late left about T + late after the one
+        before it. Sets ``host_stall_s`` and returns a sentence for the message, or ''."""
+        timeout = self.card.machine.emulator.sync_timeout_s
+        T = self.period_s
+        window = int(timeout / T) + 10 if timeout > 0 else 0
+        late = self._late_rec[max(0, k - window):k + 1]
+        if not late or timeout <= 0:
+            return ""
+        worst = max(late)
+        if worst + T <= timeout:
+            return ""
+        j = max(0, k - window) + late.index(worst)
+        self.host_stall_s = worst + T
+        return (f"; tick {j}'s SYNC left {worst * 1e3:.1f} ms late (this process was held up: a host stall), so the "
+                f"nodes saw no SYNC for {(worst + T) * 1e3:.1f} ms, longer than the machine's SYNC timeout "
+                f"({timeout * 1e3:g} ms)")
+
     def _result(self, status: RunStatus, message: str, k: int) -> RunResult:
         positions = np.array(self._pos_rec).T[:k] if self._pos_rec else np.zeros((k, 0))
         return RunResult(status=status, message=message, ticks=k, positions_mm=positions,
                          fresh=np.array(self._fresh_rec[:k], dtype=bool), lateness_s=np.array(self._late_rec[:k]),
                          compute_s=np.array(self._compute_rec[:k]), rtt_s=np.array(self._rtt_rec[:k]),
                          handoff_s=np.array(self._handoff_rec[:k]), command_delay_s=np.array(self._delay_rec[:k]),
-                         missed_slots=self.missed_slots, loop_s=self.loop_s)
+                         missed_slots=self.missed_slots, loop_s=self.loop_s, host_stall_s=self.host_stall_s)

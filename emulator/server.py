@@ -93,6 +93,7 @@ class Emulator:
             node.on_nmt(data, now_s)
 
     def _on_sync(self, data: bytes, now_s: float) -> None:
+        self.check_sync_timeout(now_s)            # the watchdog ran out before this SYNC came: it trips first
         self.last_sync_s = now_s
         for node in self.nodes:
             node.on_sync(data, now_s)

@@ -18,6 +18,11 @@ origin), writes one MCAP file per run under logs/<time>-table1/, and prints the 
 tracking errors next to the paper's Table I (Yeh & Sun 2013). The paper does not give the circle
 radius; --radius sets it (default 30 mm).
 
+This host may stall a process for tens of ms now and then, whatever its priority. A real-time run
+whose nodes tripped their SYNC timeout during such a stall (the run says so) is run again, up to
+--stall-retries times; the stalled run's log is kept under logs/<time>-table1/stalled/ and the table
+says which runs were repeated.
+
 examples:
   motioncard table1
   motioncard table1 --mode lockstep --json
@@ -32,6 +37,8 @@ def add_parser(sub) -> None:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--log-dir", metavar="DIR", help="where the six MCAP files go (default logs/<time>-table1)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument("--stall-retries", type=int, default=2, metavar="N",
+                   help="run a case again when a host stall tripped the nodes' SYNC timeout, up to N times (default 2)")
     add_run_args(p)
     p.set_defaults(func=run)
 
@@ -42,10 +49,13 @@ def run(args: argparse.Namespace) -> int:
     from driver.busconfig import choose_bus
     from driver.controller import Case
     from driver.runner import RunSpec, StopFlag, private_channel, run_case
-    from driver.scheduler import Mode
+    from driver.scheduler import Mode, RunStatus
+    from motioncard.errors import MotionCardError
     from driver.trajectory import circle_test
     from motioncard.paper import TABLE_I
 
+    if not 0 <= args.stall_retries <= 10:
+        raise MotionCardError(f"--stall-retries {args.stall_retries}: must be in [0, 10]")
     machine = load_machine_arg(args)
     mode = Mode.parse(args.mode)
     doc = load_design(machine, args.design)
@@ -64,16 +74,29 @@ def run(args: argparse.Namespace) -> int:
                 label = f"[{n}/{total}] case {case_name} {feed:g} mm/min"
                 if not args.json:
                     print(f"{label}: {traj.duration_s:.1f} s of trajectory ...", file=sys.stderr, flush=True)
-                choice = base_choice if args.attach else private_channel(base_choice, explicit_channel(args))
-                spec = RunSpec(case=Case(case_name), trajectory=traj, mode=mode,
-                               log_path=log_dir / f"{case_name}-{feed:g}.mcap", attach=args.attach, label=label,
-                               timing=timing_measures(args), emulator_args=args.emulator_arg)
-                outcome = run_case(spec, machine, doc, choice, stop, {"label": label, "table1": "true"})
+                log_path = log_dir / f"{case_name}-{feed:g}.mcap"
+                for attempt in range(args.stall_retries + 1):
+                    choice = base_choice if args.attach else private_channel(base_choice, explicit_channel(args))
+                    spec = RunSpec(case=Case(case_name), trajectory=traj, mode=mode, log_path=log_path,
+                                   attach=args.attach, label=label, timing=timing_measures(args),
+                                   emulator_args=args.emulator_arg)
+                    outcome = run_case(spec, machine, doc, choice, stop, {"label": label, "table1": "true"})
+                    r = outcome.result
+                    if r.status is not RunStatus.NODE_FAULT or not r.host_stall_s or attempt == args.stall_retries \
+                            or stop():
+                        break
+                    kept = log_dir / "stalled" / f"{case_name}-{feed:g}-{attempt + 1}.mcap"
+                    kept.parent.mkdir(parents=True, exist_ok=True)
+                    log_path.rename(kept)
+                    print(f"{label}: a host stall ({r.host_stall_s * 1e3:.1f} ms without SYNC) tripped the nodes' "
+                          f"SYNC timeout at tick {r.ticks}; running it again (log kept as {kept})",
+                          file=sys.stderr, flush=True)
                 outcomes.append(outcome)
                 s = outcome.summary()
                 results.append({"case": case_name, "feed_mm_min": feed, "contour_rms_mm": s["contour_rms_mm"],
                                 "tracking_rms_mm": s["tracking_rms_mm"], "contour_max_mm": s["contour_max_mm"],
                                 "tracking_max_mm": s["tracking_max_mm"], "status": s["status"], "log": s["log"],
+                                "stall_retries": attempt,
                                 "paper_contour_rms_mm": TABLE_I[(feed, case_name)][0],
                                 "paper_tracking_rms_mm": TABLE_I[(feed, case_name)][1]})
                 if stop():
@@ -107,4 +130,8 @@ def _print_table(results, radius, mode, elapsed, log_dir) -> None:
     bad = [r for r in results if r["status"] != "completed"]
     for r in bad:
         print(f"case {r['case']} at {r['feed_mm_min']:g} mm/min did not complete: {r['status']}")
+    for r in results:
+        if r["stall_retries"] and r["status"] == "completed":
+            print(f"case {r['case']} at {r['feed_mm_min']:g} mm/min was run {r['stall_retries'] + 1} times: "
+                  "host stalls tripped the nodes' SYNC timeout before (logs under stalled/)")
     print(f"logs: {log_dir}/")

@@ -188,3 +188,41 @@ def test_reference_is_shifted_to_where_the_axes_start():
     assert (sched.ref == sched.trajectory.ref_mm + shift).all()
     assert (np.array(cap.used) == sched.ref).all()
     assert errors.contour_rms_mm < 0.002
+
+
+def test_a_host_stall_past_the_sync_timeout_is_named_as_such():
+    """Realtime mode, simulated clock: one sleep wakes 15 ms late, past the nodes' 10 ms SYNC timeout.
+    The nodes trip (EMCY), the run ends with NODE_FAULT, and the result says it was a stall of this
+    process (host_stall_s, the message), not a control fault. A 5 ms stall trips nothing."""
+    from design.document import build_document
+    from design.machine_design import design_machine
+    from driver.controller import Case, Controller
+    from driver.trajectory import circle_test
+
+    def run_with_stall(stall_s):
+        class WallClock:
+            t = 1000.0
+
+            def __call__(self):
+                self.t += 1e-6
+                return self.t
+        clock = WallClock()
+        rig = Rig(clock=clock)
+        state = {"sleeps": 0}
+
+        def sleep(dt):
+            state["sleeps"] += 1
+            clock.t += dt + (stall_s if state["sleeps"] == 50 else 0.0)
+        traj = circle_test(rig.machine, 30.0, 600.0, turns=0.02)
+        sched = Scheduler(rig.card, Controller(rig.machine, build_document(design_machine(rig.machine)), Case.C),
+                          traj, SchedulerConfig(mode=Mode.REALTIME, spin_s=50e-6, disable_gc=False),
+                          clock=clock, sleep=sleep)
+        return rig, sched.run()
+
+    rig, result = run_with_stall(15e-3)
+    assert rig.machine.emulator.sync_timeout_s == 0.01
+    assert result.status is RunStatus.NODE_FAULT
+    assert 0.015 < result.host_stall_s < 0.0175
+    assert "host stall" in result.message and "SYNC timeout (10 ms)" in result.message
+    _, ok = run_with_stall(5e-3)
+    assert ok.status is RunStatus.COMPLETED and ok.host_stall_s == 0.0

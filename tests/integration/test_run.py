@@ -149,3 +149,23 @@ def test_bench_prints_the_figures_it_promises(env):
     assert 0 <= r["late_500us_fraction"] <= 1 and r["max_consecutive_misses"] >= 0
     assert all(r["lockstep_cps"][k] > 0 for k in ("local_bus", "in_process", "simulation"))
     assert r["in_effect"]["controller"] and r["in_effect"]["emulator_sync_timeout_ms"] == 1000.0
+
+
+def test_table1_runs_a_case_again_after_a_sync_timeout_stall(env, tmp_path):
+    """A machine whose SYNC timeout (0.5 ms) is shorter than its period: every real-time run ends in a
+    SYNC-timeout trip that the scheduler attributes to a stall, so table1 runs each case again, keeps
+    the stalled logs apart and reports the retries; after the last retry the failure stands."""
+    from motioncard.machine import default_machine_path
+    text = default_machine_path().read_text().replace("sync_timeout_s = 0.01 ", "sync_timeout_s = 0.0005 ")
+    assert "sync_timeout_s = 0.0005 " in text
+    machine = tmp_path / "short-timeout.toml"
+    machine.write_text(text)
+    proc = motioncard(env, "table1", "--machine", str(machine), "--mode", "realtime", "--turns", "0.05",
+                      "--stall-retries", "1", "--json", "--log-dir", str(tmp_path / "t1"))
+    assert proc.returncode == 1, proc.stderr
+    out = json.loads(proc.stdout)
+    assert [(x["status"], x["stall_retries"]) for x in out["results"]] == [("node_fault", 1)] * 6
+    assert proc.stderr.count("running it again") == 6 and "host stall" in proc.stderr
+    assert sorted(p.name for p in (tmp_path / "t1" / "stalled").iterdir()) == sorted(
+        f"{case}-{feed}-1.mcap" for feed in ("5000", "600") for case in "ABC")
+    assert all(read_log(p).recovery.complete for p in (tmp_path / "t1" / "stalled").iterdir())
