@@ -23,6 +23,24 @@ class SimClock:
         self.t += dt
 
 
+class WallClock:
+    """A simulated wall clock for real-time mode: only sleeping and spinning move it (1 us per read);
+    ``sleep`` overshoots by ``overshoot[n]`` on its n-th call (1-based), like a late wake-up."""
+
+    def __init__(self, t0: float = 1000.0, overshoot: dict[int, float] | None = None):
+        self.t = t0
+        self.overshoot = overshoot or {}
+        self.sleeps = 0
+
+    def __call__(self) -> float:
+        self.t += 1e-6
+        return self.t
+
+    def sleep(self, dt: float) -> None:
+        self.sleeps += 1
+        self.t += dt + self.overshoot.get(self.sleeps, 0.0)
+
+
 def ideal(machine: Machine | None = None, **emulator_changes) -> Machine:
     """The machine with every emulated effect off (and any other emulator setting changed)."""
     m = machine or load_machine()

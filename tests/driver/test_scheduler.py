@@ -8,7 +8,7 @@ from driver.ids import NmtState
 from driver.scheduler import Mode, RunStatus, Scheduler, SchedulerConfig
 from motioncard.machine import load_machine
 from motioncard.paper import TABLE_I
-from tests.helpers import Rig, ideal, run_scheduler
+from tests.helpers import Rig, WallClock, ideal, run_scheduler
 
 
 @pytest.fixture(scope="module")
@@ -133,24 +133,11 @@ def test_realtime_mode_measures_lateness_and_skips_slots_without_bursting():
     from driver.controller import Case, Controller
     from driver.trajectory import circle_test
 
-    class WallClock:                               # no advance(): only sleeping and spinning move it
-        t = 1000.0
-
-        def __call__(self):
-            self.t += 1e-6                         # time moves while the loop spins
-            return self.t
-    clock = WallClock()
+    clock = WallClock(overshoot={3: 2.5e-3, 7: 0.4e-3})       # sleep number -> how late it wakes up
     rig = Rig(clock=clock)
-    overshoot = {3: 2.5e-3, 7: 0.4e-3}             # sleep number -> how late it wakes up
-    state = {"sleeps": 0}
-
-    def sleep(dt):
-        state["sleeps"] += 1
-        clock.t += dt + overshoot.get(state["sleeps"], 0.0)
-    fine_clock = clock
     traj = circle_test(rig.machine, 30.0, 600.0, turns=0.01)
     sched = Scheduler(rig.card, Controller(rig.machine, build_document(design_machine(rig.machine)), Case.A), traj,
-                      SchedulerConfig(mode=Mode.REALTIME, spin_s=50e-6, disable_gc=False), clock=fine_clock, sleep=sleep)
+                      SchedulerConfig(mode=Mode.REALTIME, spin_s=50e-6, disable_gc=False), clock=clock, sleep=clock.sleep)
     result = sched.run()
     assert result.status is RunStatus.COMPLETED
     late = result.lateness_s
@@ -200,23 +187,12 @@ def test_a_host_stall_past_the_sync_timeout_is_named_as_such():
     from driver.trajectory import circle_test
 
     def run_with_stall(stall_s):
-        class WallClock:
-            t = 1000.0
-
-            def __call__(self):
-                self.t += 1e-6
-                return self.t
-        clock = WallClock()
+        clock = WallClock(overshoot={50: stall_s})
         rig = Rig(clock=clock)
-        state = {"sleeps": 0}
-
-        def sleep(dt):
-            state["sleeps"] += 1
-            clock.t += dt + (stall_s if state["sleeps"] == 50 else 0.0)
         traj = circle_test(rig.machine, 30.0, 600.0, turns=0.02)
         sched = Scheduler(rig.card, Controller(rig.machine, build_document(design_machine(rig.machine)), Case.C),
                           traj, SchedulerConfig(mode=Mode.REALTIME, spin_s=50e-6, disable_gc=False),
-                          clock=clock, sleep=sleep)
+                          clock=clock, sleep=clock.sleep)
         return rig, sched.run()
 
     rig, result = run_with_stall(15e-3)
