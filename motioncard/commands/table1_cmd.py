@@ -37,8 +37,8 @@ def add_parser(sub) -> None:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--log-dir", metavar="DIR", help="where the six MCAP files go (default logs/<time>-table1)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
-    p.add_argument("--stall-retries", type=int, default=2, metavar="N",
-                   help="run a case again when a host stall tripped the nodes' SYNC timeout, up to N times (default 2)")
+    p.add_argument("--stall-retries", type=int, default=4, metavar="N",
+                   help="run a case again when a host stall tripped the nodes' SYNC timeout, up to N times (default 4)")
     add_run_args(p)
     p.set_defaults(func=run)
 
