@@ -78,8 +78,11 @@ def test_dob_q_times_nominal_is_unit_at_dc_and_allpass_shaped(v, cutoff, order):
     # a low-cutoff, high-order filter in transfer-function form evaluates its DC gain with a
     # rounding error of about eps * sum|a| / |sum a|; allow that, no more
     cond = np.sum(np.abs(dob.q.den)) / abs(np.sum(dob.q.den))
-    assert abs(qn[0] - 1.0) < 1e-12 + 64 * np.finfo(float).eps * cond
-    assert np.allclose(np.abs(qn), np.abs(dob.lpf.freqresp(F)), rtol=1e-7, atol=1e-10)
+    rounding = 64 * np.finfo(float).eps * cond
+    assert abs(qn[0] - 1.0) < 1e-12 + rounding
+    # the same rounding bounds the in-band magnitude (cond reached 1.3e9 for order 6 at 20 Hz, i.e.
+    # 3e-7 relative); a design error is 1e-3 or more
+    assert np.allclose(np.abs(qn), np.abs(dob.lpf.freqresp(F)), rtol=max(1e-7, rounding), atol=1e-10)
     assert dob.q.is_stable()
 
 
