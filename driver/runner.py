@@ -174,7 +174,7 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
             emulator.wait_ready(card, EMULATOR_START_TIMEOUT_S)
         in_effect = rt.apply(**{k: v for k, v in spec.timing.items() if k != "emulator_cpu"}) \
             if spec.mode is Mode.REALTIME else {}
-        config = SchedulerConfig(mode=spec.mode)
+        config = SchedulerConfig(mode=spec.mode, lockstep_expect_losses=bool(spec.inject))
         sched = Scheduler(card, controller, spec.trajectory, config, sink=recorder)
         result = sched.run(stop)
         while result.status is RunStatus.NODE_REBOOTED and spec.resume_after_reboot and not stop():

@@ -31,7 +31,7 @@ from .ids import NmtState
 from .trajectory import Trajectory
 
 START_RETRY_S = 0.25          # NMT start again if the nodes are not OPERATIONAL by then (a lost frame)
-LOCKSTEP_RTT_FACTOR = 50.0    # lockstep waits for feedback up to this many average round trips ...
+LOCKSTEP_RTT_FACTOR = 50.0    # lockstep with expected losses waits up to this many average round trips ...
 LOCKSTEP_MIN_WAIT_S = 0.005   # ... but at least this long
 PRIMING_TRIES = 3
 
@@ -76,6 +76,10 @@ class TickSink(Protocol):
 class SchedulerConfig:
     mode: Mode = Mode.LOCKSTEP
     lockstep_timeout_s: float = 1.0         # bounded wait for feedback in lockstep
+    # lockstep where frames are lost on purpose (fault injection): wait only LOCKSTEP_RTT_FACTOR round
+    # trips (at least LOCKSTEP_MIN_WAIT_S), so a lost frame costs little; a host stall longer than that
+    # then makes a tick stale. Off: the full timeout, and runs are bit-identical whatever the host does.
+    lockstep_expect_losses: bool = False
     feedback_fraction: float = 0.7          # realtime: wait for feedback until planned + this x T
     spin_s: float = 150e-6                  # realtime: busy-wait the last part before the deadline
     start_timeout_s: float = 5.0
@@ -259,6 +263,7 @@ class Scheduler:
         realtime = self.config.mode is Mode.REALTIME
         fb_window = self.config.feedback_fraction * T
         lockstep_timeout = self.config.lockstep_timeout_s
+        expect_losses = self.config.lockstep_expect_losses
         clock = self.clock
         positions, fresh, limits, dacs = card.position_mm, card.fresh, self.limits, card.dacs
         pos_rec, fresh_rec, late_rec = self._pos_rec, self._fresh_rec, self._late_rec
@@ -285,12 +290,15 @@ class Scheduler:
             else:
                 planned = actual = clock()
                 late = 0.0
-                # bounded wait: many times the usual round trip (a lost frame costs little), never more
-                # than the configured timeout (slow machines, first cycles)
-                wait = LOCKSTEP_RTT_FACTOR * rtt_avg
-                if wait < LOCKSTEP_MIN_WAIT_S:
-                    wait = LOCKSTEP_MIN_WAIT_S
-                deadline = actual + (lockstep_timeout if wait > lockstep_timeout else wait)
+                if expect_losses:
+                    # many times the usual round trip (a lost frame costs little), never more than
+                    # the configured timeout (slow machines, first cycles)
+                    wait = LOCKSTEP_RTT_FACTOR * rtt_avg
+                    if wait < LOCKSTEP_MIN_WAIT_S:
+                        wait = LOCKSTEP_MIN_WAIT_S
+                    deadline = actual + (lockstep_timeout if wait > lockstep_timeout else wait)
+                else:
+                    deadline = actual + lockstep_timeout
             self.t_planned = planned
             t_sync = clock()                          # the SYNC leaves now
             card.sync()

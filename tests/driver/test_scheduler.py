@@ -202,3 +202,52 @@ def test_a_host_stall_past_the_sync_timeout_is_named_as_such():
     assert "host stall" in result.message and "SYNC timeout (10 ms)" in result.message
     _, ok = run_with_stall(5e-3)
     assert ok.status is RunStatus.COMPLETED and ok.host_stall_s == 0.0
+
+
+def test_lockstep_is_bit_identical_whatever_the_host_stalls():
+    """Lockstep on a simulated clock, the feedback of one tick held up 100 ms (an emulator process stalled
+    by the host): the run is bit-identical to an undisturbed one and every tick is fresh. Only with
+    expected losses (fault injection) does lockstep cut its wait short, and that tick goes stale."""
+    from design.document import build_document
+    from design.machine_design import design_machine
+    from driver.controller import Case, Controller
+    from driver.trajectory import circle_test
+
+    def run(stall_s, expect_losses):
+        rig = Rig(ideal(sync_timeout_s=10.0))
+        held = {"left": 0.0}
+        recv = rig.bus.recv
+
+        def stalled_recv(timeout=None):
+            if held["left"] > 0.0:
+                dt = min(held["left"], timeout or 0.0)
+                rig.clock.advance(dt)
+                held["left"] -= dt
+                if held["left"] > 0.0:
+                    return None
+            return recv(timeout)
+        rig.bus.recv = stalled_recv
+
+        class Stall:
+            handoff = 0.0
+
+            def tick(self, k, sched):
+                if k == 300:
+                    held["left"] = stall_s
+
+            def event(self, *a):
+                pass
+        m = rig.machine
+        sched = Scheduler(rig.card, Controller(m, build_document(design_machine(m)), Case.C),
+                          circle_test(m, 30.0, 5000.0, turns=0.2),
+                          SchedulerConfig(mode=Mode.LOCKSTEP, lockstep_timeout_s=1.0, disable_gc=False,
+                                          lockstep_expect_losses=expect_losses),
+                          sink=Stall(), clock=rig.clock)
+        return sched.run()
+
+    calm, stalled = run(0.0, False), run(0.1, False)
+    assert calm.status is stalled.status is RunStatus.COMPLETED
+    assert calm.fresh.all() and stalled.fresh.all()
+    assert (calm.positions_mm == stalled.positions_mm).all()
+    lossy = run(0.1, True)                          # waits 50 round trips (here 1 simulated ms each)
+    assert not lossy.fresh[301] and lossy.fresh[:301].all()

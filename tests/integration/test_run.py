@@ -99,7 +99,8 @@ def _wait_for_ticks(log, seconds, proc):
 
 def test_sigint_mid_run_zeroes_outputs_and_finishes_the_file(env, tmp_path):
     log = tmp_path / "int.mcap"
-    proc = _start_run(env, log, "--mode", "realtime", "--no-rt")
+    # under test is the SIGINT path: a host stall must not trip the nodes' watchdog before the signal
+    proc = _start_run(env, log, "--mode", "realtime", "--no-rt", "--emulator-arg=--sync-timeout-ms=1000")
     _wait_for_ticks(log, 1.0, proc)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
