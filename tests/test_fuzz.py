@@ -1,6 +1,5 @@
 """Bad input everywhere: random frames into both sides, random bytes as MCAP, broken machine files."""
 
-import os
 import random
 
 import can

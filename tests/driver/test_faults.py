@@ -1,11 +1,9 @@
 """Fault tolerance on the simulated clock: a bad bus, a dead controller, a rebooting node."""
 
-import dataclasses
-
 import pytest
 
 from driver.faultbus import FaultBus
-from driver.ids import EmcyCode, StatusWord
+from driver.ids import EmcyCode
 from driver.scheduler import RunStatus
 from motioncard.machine import load_machine
 from tests.helpers import FaultRig, Rig, run_scheduler

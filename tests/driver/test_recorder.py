@@ -11,7 +11,7 @@ from mcap.reader import make_reader
 from driver import logschema
 from driver.logreader import LogError, read_log
 from driver.recorder import Recorder
-from tests.helpers import Rig, ideal, run_scheduler
+from tests.helpers import Rig, run_scheduler
 
 
 def record(path, case="C", feed=5000.0, turns=0.2, machine=None, **kw):

@@ -7,7 +7,7 @@ import pytest
 
 from driver import ids, protocol
 from driver.card import FeedbackStatus
-from driver.ids import ControlWord, EmcyCode, NmtCommand, NmtState, StatusWord
+from driver.ids import EmcyCode, NmtCommand, NmtState, StatusWord
 
 pytestmark = [pytest.mark.integration]
 

@@ -1,7 +1,6 @@
 """Processes dying mid-run: the controller (axes must stop by themselves) and the emulator."""
 
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -80,7 +79,18 @@ def _is_watchdog_emcy(m: can.Message) -> bool:
 
 
 def test_controller_killed_axes_trip_by_themselves_and_the_log_survives(env, tmp_path):
-    bus_cfg = {"interface": "local", "channel": "kc1"}
+    # a host stall (tens of ms, now and then) may trip the nodes while the controller still runs; that
+    # attempt proves nothing about the kill and is made again on a fresh emulator
+    for attempt in range(3):
+        if _kill_the_controller(env, tmp_path / f"attempt{attempt}", f"kc{attempt}"):
+            return
+    pytest.fail("in 3 attempts, host stalls tripped the nodes' SYNC timeout before the controller was killed")
+
+
+def _kill_the_controller(env, tmp_path, channel) -> bool:
+    """One attempt; False when the nodes had tripped before the kill."""
+    tmp_path.mkdir()
+    bus_cfg = {"interface": "local", "channel": channel}
     monitor = can.Bus(**bus_cfg)
     rec = _Recorder(monitor)
     rec.start()
@@ -88,10 +98,14 @@ def test_controller_killed_axes_trip_by_themselves_and_the_log_survives(env, tmp
     log = tmp_path / "killed.mcap"
     try:
         assert rec.wait_for(lambda m: m.arbitration_id == ids.HEARTBEAT_BASE + 2, 60)
-        ctl = _run(env, "kc1", log, "--mode", "realtime", "--no-rt")
+        ctl = _run(env, channel, log, "--mode", "realtime", "--no-rt")
         for node in (1, 2):                           # it is commanding both axes: their watchdogs are armed
             assert rec.wait_for(lambda m, n=node: m.arbitration_id == ids.cob_id(ids.RPDO1_BASE, n), 60)
         time.sleep(0.5)
+        if any(_is_watchdog_emcy(m) for _, m in rec.snapshot()):
+            ctl.kill()
+            ctl.communicate(timeout=60)
+            return False
         killed_at, killed_wall = time.monotonic(), time.time()
         ctl.kill()                                    # SIGKILL the controller only: its log writer lives on
         ctl.wait(timeout=60)
@@ -143,6 +157,7 @@ def test_controller_killed_axes_trip_by_themselves_and_the_log_survives(env, tmp
     assert len(timing) > 100
     # nothing handed off before the kill is lost: the log runs up to the last cycles before it
     assert killed_wall - timing[-1].log_time_ns * 1e-9 < 0.25
+    return True
 
 
 def test_emulator_killed_the_run_stops_with_a_clear_message(env, tmp_path):
