@@ -119,7 +119,7 @@ class Scheduler:
         if n_axes != len(card.axis_names):
             raise MotionCardError(f"trajectory has {n_axes} axes, the card {len(card.axis_names)}")
         self.period_s = card.machine.period_s
-        self.ref = trajectory.ref_mm.copy()           # offset to the start position at run time
+        self.ref = trajectory.ref_mm                  # replaced by the shifted copy at start (_start)
         # the loop's reference, as Python floats (no numpy scalars per tick), built now: between the
         # priming cycle and the first tick there is no time for it (a 60 s run took 13 ms, past the
         # nodes' 10 ms SYNC timeout). The start offset is added per tick.
@@ -373,15 +373,15 @@ class Scheduler:
         process was held up? The SYNC of a tick ``late`` seconds late left about T + late after the one
         before it. Sets ``host_stall_s`` and returns a sentence for the message, or ''."""
         timeout = self.card.machine.emulator.sync_timeout_s
-        T = self.period_s
-        window = int(timeout / T) + 10 if timeout > 0 else 0
-        late = self._late_rec[max(0, k - window):k + 1]
-        if not late or timeout <= 0:
+        if timeout <= 0:
             return ""
+        T = self.period_s
+        first = max(0, k - int(timeout / T) - 10)
+        late = self._late_rec[first:k + 1]
         worst = max(late)
         if worst + T <= timeout:
             return ""
-        j = max(0, k - window) + late.index(worst)
+        j = first + late.index(worst)
         self.host_stall_s = worst + T
         return (f"; tick {j}'s SYNC left {worst * 1e3:.1f} ms late (this process was held up: a host stall), so the "
                 f"nodes saw no SYNC for {(worst + T) * 1e3:.1f} ms, longer than the machine's SYNC timeout "
