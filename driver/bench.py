@@ -19,7 +19,7 @@ from typing import Any, Callable
 import numpy as np
 
 from motioncard.errors import MotionCardError
-from motioncard.machine import Machine, load_machine, parse_machine, text_with_axis_copy
+from motioncard.machine import Machine, load_machine, with_axis_copy
 
 from . import rt
 from .busconfig import choose_bus
@@ -52,8 +52,7 @@ def with_axes(machine: Machine, n: int, workdir: Path) -> Machine:
     names = [c for c in "xyzabcuvw" if c not in machine.axis_names]
     m = machine
     while len(m.axes) < n:
-        text = text_with_axis_copy(m, m.axes[-1].name, names.pop(0))
-        m = parse_machine(text, source=m.source)
+        m = with_axis_copy(m, m.axes[-1].name, names.pop(0))
     path = workdir / f"machine-{n}-axes.toml"
     path.write_text(m.text, encoding="utf-8")
     return load_machine(path)

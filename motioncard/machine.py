@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
@@ -170,10 +170,10 @@ def load_machine(path: str | Path | None = None) -> Machine:
 _TABLE_HEADER = re.compile(r"^[ \t]*\[(?!\[)([^\]]+)\][ \t]*(#.*)?$", re.M)
 
 
-def text_with_axis_copy(machine: Machine, src: str, new: str) -> str:
-    """The machine's TOML text with axis ``src`` copied as a new axis ``new`` (every ``[axes.<src>...]``
-    table, renamed, appended), for a machine that needs one more identical axis (a file the emulator
-    process can load). Only standard table headers are understood; anything else is refused."""
+def with_axis_copy(machine: Machine, src: str, new: str) -> Machine:
+    """The machine with axis ``src`` copied as a new axis ``new``: every ``[axes.<src>...]`` table of its
+    TOML text, renamed, appended, and the result parsed (its ``text`` is a file the emulator process can
+    load). Only standard table headers are understood; anything else is refused."""
     if new in machine.axis_names:
         raise MachineError(f"{machine.source}: axis {new!r} exists already")
     machine.axis(src)
@@ -190,14 +190,10 @@ def text_with_axis_copy(machine: Machine, src: str, new: str) -> str:
                            "cannot copy it")
     out = text.rstrip("\n") + "\n\n" + "".join(p if p.endswith("\n") else p + "\n" for p in pieces)
     extended = parse_machine(out, source=machine.source)
-    if extended.axis(new) != _renamed(extended.axis(src), new, extended.axis(new).index):
+    copy = extended.axis(new)
+    if copy != replace(extended.axis(src), name=new, index=copy.index):
         raise MachineError(f"{machine.source}: copying axis {src!r} as {new!r} did not give the same axis")
-    return out
-
-
-def _renamed(axis: AxisSpec, name: str, index: int) -> AxisSpec:
-    from dataclasses import replace
-    return replace(axis, name=name, index=index)
+    return extended
 
 
 def parse_machine(text: str, source: str = "<memory>") -> Machine:

@@ -81,16 +81,17 @@ def test_missing_file_is_a_clear_error(tmp_path):
 
 def test_an_axis_copied_in_the_text_is_the_same_axis_under_a_new_name():
     import dataclasses
-    from motioncard.machine import parse_machine, text_with_axis_copy
+    from motioncard.machine import with_axis_copy
     m = load_machine()
-    m3 = parse_machine(text_with_axis_copy(m, "y", "z"))
+    m3 = with_axis_copy(m, "y", "z")
+    assert parse_machine(m3.text) == m3                 # its text is the machine: a file to hand on
     assert m3.axis_names == ("x", "y", "z") and [a.node_id for a in m3.axes] == [1, 2, 3]
     assert m3.axes[2] == dataclasses.replace(m3.axes[1], name="z", index=2)
     assert m3.axes[:2] == m.axes and m3.emulator == m.emulator
     with pytest.raises(MachineError, match="'x' exists already"):
-        text_with_axis_copy(m, "y", "x")
+        with_axis_copy(m, "y", "x")
     with pytest.raises(MachineError, match="no axis 'q'"):
-        text_with_axis_copy(m, "q", "z")
+        with_axis_copy(m, "q", "z")
 
 
 def test_the_emulator_is_never_given_a_file_that_differs_from_the_machine(tmp_path):
