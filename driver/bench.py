@@ -27,7 +27,7 @@ from .can_backend import CanBackend
 from .card import MotionCard
 from .controller import Case, Controller
 from .recorder import Recorder
-from .runner import RunSpec, private_channel, run_case
+from .runner import SPIN_S, RunSpec, private_channel, run_case
 from .scheduler import Mode, RunResult, Scheduler, SchedulerConfig
 from .trajectory import circle_test
 
@@ -156,26 +156,31 @@ def simulation_cps(machine: Machine, doc: dict, case: Case, ticks_s: float, tmp:
     return result.ticks / result.loop_s if result.loop_s else float("nan")
 
 
-def missed_cycles(result: RunResult, period_s: float) -> list[bool]:
-    """Per grid cycle: did its commands miss it? A tick late by n periods skipped n cycles before it;
-    a tick whose commands left after the next SYNC was due missed its own."""
+def grid_misses(lateness_s, missed_own, period_s: float) -> list[bool]:
+    """Per grid cycle, missed or not: a wake-up late by n periods skipped the n cycles before it, then
+    its own cycle counts as ``missed_own`` says."""
     out: list[bool] = []
-    for late, delay in zip(result.lateness_s, result.command_delay_s):
+    for late, own in zip(lateness_s, missed_own):
         if late >= period_s:
             out.extend([True] * int(late // period_s))
-        out.append(bool(delay > period_s))
+        out.append(bool(own))
     return out
+
+
+def missed_cycles(result: RunResult, period_s: float) -> list[bool]:
+    """Our misses: a tick whose commands left after the next SYNC was due missed its own cycle."""
+    return grid_misses(result.lateness_s, result.command_delay_s > period_s, period_s)
 
 
 def bare_missed_cycles(late_s: np.ndarray, period_s: float) -> list[bool]:
-    """The bare loop's misses, counted like ours: the slots a late wake-up skipped, and the wake-up itself
-    when it came a full period late (it has no commands; ours also miss when the commands leave late)."""
-    out: list[bool] = []
-    for late in late_s:
-        if late >= period_s:
-            out.extend([True] * int(late // period_s))
-        out.append(bool(late >= period_s))
-    return out
+    """The bare loop's misses, counted like ours; it has no commands, so a wake-up a full period late
+    missed its own cycle."""
+    return grid_misses(late_s, late_s >= period_s, period_s)
+
+
+def late_fraction(late_s: np.ndarray) -> float:
+    """The share of wake-ups later than LATE_S."""
+    return float(np.mean(late_s > LATE_S)) if late_s.size else float("nan")
 
 
 def realtime_summary(result: RunResult, period_s: float) -> dict[str, Any]:
@@ -184,7 +189,7 @@ def realtime_summary(result: RunResult, period_s: float) -> dict[str, Any]:
     return {
         "ticks": int(result.ticks),
         "lateness_us": percentiles(late, ("p50", "p99", "p999", "max")),
-        "late_500us_fraction": float(np.mean(late > LATE_S)) if late.size else float("nan"),
+        "late_500us_fraction": late_fraction(late),
         "missed_deadlines": int(sum(cycles)),
         "max_consecutive_misses": longest_run(np.array(cycles)),
         "rtt_us": percentiles(result.rtt_s),
@@ -228,7 +233,7 @@ def run_bench(machine: Machine, doc: dict, seconds: float, case: Case = Case.C, 
     return {
         **rt_part,
         "bare_lateness_us": bare_p,
-        "bare_late_500us_fraction": float(np.mean(bare > LATE_S)) if bare.size else float("nan"),
+        "bare_late_500us_fraction": late_fraction(bare),
         "bare_max_consecutive_misses": longest_run(np.array(bare_missed_cycles(bare, T))),
         "overhead_ratio": {"p50": ours["p50"] / bare_p["p50"] if bare_p["p50"] else float("nan"),
                            "p99": ours["p99"] / bare_p["p99"] if bare_p["p99"] else float("nan")},
@@ -238,7 +243,7 @@ def run_bench(machine: Machine, doc: dict, seconds: float, case: Case = Case.C, 
                       "SYNC anticipation and command window polling)" if fifo else "none",
                       "log_writer": "separate process, SCHED_OTHER nice 10",
                       "emulator_sync_timeout_ms": sync_timeout_s * 1e3,
-                      "spin_us": SchedulerConfig().spin_s * 1e6, "feedback_spin_us": 300.0},
+                      "spin_us": SchedulerConfig().spin_s * 1e6, "feedback_spin_us": SPIN_S * 1e6},
         "host_noise": noise,
         "axes": len(machine.axes), "case": case.value, "seconds": seconds, "logs": str(tmp),
     }
