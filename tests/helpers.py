@@ -78,10 +78,39 @@ class Rig:
         self.card.service(self.machine.emulator.heartbeat_period_s)
 
 
+def at_call(n: int, action):
+    """A ``should_stop`` that never stops and calls ``action()`` on its n-th call (before tick n - 1):
+    something that happens to the rig mid-run."""
+    calls = [0]
+
+    def should_stop() -> bool:
+        calls[0] += 1
+        if calls[0] == n:
+            action()
+        return False
+    return should_stop
+
+
+class TickSpy:
+    """A scheduler sink that calls ``on_tick(k, sched)`` after every tick and ignores events."""
+
+    handoff = 0.0
+
+    def __init__(self, on_tick):
+        self.on_tick = on_tick
+
+    def tick(self, k, sched) -> None:
+        self.on_tick(k, sched)
+
+    def event(self, level, name, message) -> None:
+        pass
+
+
 def run_scheduler(machine: Machine | None = None, case: str = "C", feed: float = 5000.0, radius: float = 30.0,
                   turns: float = 1.0, sink=None, rig: "Rig | None" = None, should_stop=lambda: False,
-                  trajectory=None, design_doc=None, **traj_kw):
-    """A lockstep run of the real scheduler over the in-process loopback, on the simulated clock."""
+                  trajectory=None, design_doc=None, config=None, sleep=None, **traj_kw):
+    """A run of the real scheduler over the in-process loopback, on the rig's simulated clock: lockstep
+    with a short feedback wait unless ``config`` says otherwise (and ``sleep`` for real-time mode)."""
     from design.document import build_document
     from design.machine_design import design_machine
     from driver.controller import Case, Controller
@@ -92,9 +121,9 @@ def run_scheduler(machine: Machine | None = None, case: str = "C", feed: float =
     m = rig.machine
     traj = trajectory or circle_test(m, radius, feed, turns=turns, **traj_kw)
     doc = design_doc or build_document(design_machine(m))
-    sched = Scheduler(rig.card, Controller(m, doc, Case(case)), traj,
-                      SchedulerConfig(mode=Mode.LOCKSTEP, lockstep_timeout_s=0.0005, disable_gc=False),
-                      sink=sink, clock=rig.clock)
+    config = config or SchedulerConfig(mode=Mode.LOCKSTEP, lockstep_timeout_s=0.0005, disable_gc=False)
+    sched = Scheduler(rig.card, Controller(m, doc, Case(case)), traj, config, sink=sink, clock=rig.clock,
+                      **({"sleep": sleep} if sleep else {}))
     result = sched.run(should_stop)
     return rig, sched, result, path_errors(traj, result.positions_mm, sched.ref, result.fresh)
 

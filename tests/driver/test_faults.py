@@ -6,7 +6,7 @@ from driver.faultbus import FaultBus
 from driver.ids import EmcyCode
 from driver.scheduler import RunStatus
 from motioncard.machine import load_machine
-from tests.helpers import FaultRig, Rig, run_scheduler
+from tests.helpers import FaultRig, Rig, at_call, run_scheduler
 
 
 @pytest.fixture(scope="module")
@@ -87,14 +87,9 @@ def test_controller_gone_every_axis_ramps_to_zero_within_the_watchdog_time():
 
 def test_emulator_restart_is_refused_then_re_homed_and_resumed():
     rig = Rig()
-    calls = {"n": 0}
-
-    def stop():
-        calls["n"] += 1
-        if calls["n"] == 1000:
-            rig.emulator.nodes[0].boot()             # node 1 power-cycles: its encoder restarts at zero
-        return False
-    _, sched, result, _ = run_scheduler(rig=rig, case="C", feed=5000.0, should_stop=stop)
+    # node 1 power-cycles: its encoder restarts at zero
+    _, sched, result, _ = run_scheduler(rig=rig, case="C", feed=5000.0,
+                                        should_stop=at_call(1000, rig.emulator.nodes[0].boot))
     assert result.status is RunStatus.NODE_REBOOTED and result.ticks < 1010
     stopped = result.ticks
     resumed = sched.resume()

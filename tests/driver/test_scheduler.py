@@ -5,10 +5,10 @@ import dataclasses
 import pytest
 
 from driver.ids import NmtState
-from driver.scheduler import Mode, RunStatus, Scheduler, SchedulerConfig
+from driver.scheduler import Mode, RunStatus, SchedulerConfig
 from motioncard.machine import load_machine
 from motioncard.paper import TABLE_I
-from tests.helpers import Rig, WallClock, ideal, run_scheduler
+from tests.helpers import Rig, TickSpy, WallClock, at_call, ideal, run_scheduler
 
 
 @pytest.fixture(scope="module")
@@ -55,21 +55,10 @@ def test_integration_invariant_through_the_scheduler():
     import numpy as np
     from design.timing import loop_model, velocity_model
 
-    class Capture:
-        handoff = 0.0
-
-        def __init__(self):
-            self.codes, self.pos = [], []
-
-        def tick(self, k, s):
-            self.codes.append(list(s.card.codes))
-            self.pos.append(list(s.card.position_mm))
-
-        def event(self, *a):
-            pass
-    cap = Capture()
-    rig, sched, result, _ = run_scheduler(ideal(), case="C", feed=5000.0, turns=0.25, sink=cap)
-    codes, pos = np.array(cap.codes), np.array(cap.pos)
+    codes, pos = [], []
+    spy = TickSpy(lambda k, s: (codes.append(list(s.card.codes)), pos.append(list(s.card.position_mm))))
+    rig, sched, result, _ = run_scheduler(ideal(), case="C", feed=5000.0, turns=0.25, sink=spy)
+    codes, pos = np.array(codes), np.array(pos)
     for i, spec in enumerate(rig.machine.axes):
         u = codes[:, i] * spec.dac.lsb_v * spec.velocity_scale_mm_s_per_v
         model = loop_model(velocity_model(spec.velocity_num, spec.velocity_den, rig.machine.period_s))
@@ -89,28 +78,17 @@ def test_following_error_trip_disables_and_zeroes():
 
 def test_lost_node_ends_the_run():
     rig = Rig()
-    calls = {"n": 0}
-
-    def stop():
-        calls["n"] += 1
-        if calls["n"] == 200:
-            rig.bus.connected = False             # the emulator goes silent mid-run
-        return False
-    _, _, result, _ = run_scheduler(rig=rig, should_stop=stop)
+    def silence():
+        rig.bus.connected = False                 # the emulator goes silent mid-run
+    _, _, result, _ = run_scheduler(rig=rig, should_stop=at_call(200, silence))
     assert result.status is RunStatus.NODE_LOST
     assert result.ticks == 200 + 2                 # detected within three cycles
 
 
 def test_rebooted_node_refuses_to_continue():
     rig = Rig()
-    calls = {"n": 0}
-
-    def stop():
-        calls["n"] += 1
-        if calls["n"] == 100:
-            rig.emulator.nodes[1].boot()           # node 2 power-cycles
-        return False
-    _, _, result, _ = run_scheduler(rig=rig, should_stop=stop)
+    # node 2 power-cycles
+    _, _, result, _ = run_scheduler(rig=rig, should_stop=at_call(100, rig.emulator.nodes[1].boot))
     assert result.status is RunStatus.NODE_REBOOTED and "re-home" in result.message
 
 
@@ -128,17 +106,9 @@ def test_stop_request_ends_with_zero_outputs():
 
 def test_realtime_mode_measures_lateness_and_skips_slots_without_bursting():
     """A simulated clock whose sleeps overshoot: late ticks are measured and the grid is not caught up."""
-    from design.document import build_document
-    from design.machine_design import design_machine
-    from driver.controller import Case, Controller
-    from driver.trajectory import circle_test
-
     clock = WallClock(overshoot={3: 2.5e-3, 7: 0.4e-3})       # sleep number -> how late it wakes up
-    rig = Rig(clock=clock)
-    traj = circle_test(rig.machine, 30.0, 600.0, turns=0.01)
-    sched = Scheduler(rig.card, Controller(rig.machine, build_document(design_machine(rig.machine)), Case.A), traj,
-                      SchedulerConfig(mode=Mode.REALTIME, spin_s=50e-6, disable_gc=False), clock=clock, sleep=clock.sleep)
-    result = sched.run()
+    _, _, result, _ = run_scheduler(rig=Rig(clock=clock), case="A", feed=600.0, turns=0.01, sleep=clock.sleep,
+                                    config=SchedulerConfig(mode=Mode.REALTIME, spin_s=50e-6, disable_gc=False))
     assert result.status is RunStatus.COMPLETED
     late = result.lateness_s
     assert late[2] > 2e-3 and 0.3e-3 < late[6] < 1e-3       # the overshooting sleeps show up
@@ -151,29 +121,18 @@ def test_reference_is_shifted_to_where_the_axes_start():
     the reference it fed the controller (what is logged) is exactly trajectory + (start - ref[0])."""
     import numpy as np
 
-    class Capture:
-        handoff = 0.0
-
-        def __init__(self):
-            self.used = []
-
-        def tick(self, k, sched):
-            self.used.append([a.reference for a in sched.controller.axes])
-
-        def event(self, level, name, message):
-            pass
-
+    used = []
+    spy = TickSpy(lambda k, sched: used.append([a.reference for a in sched.controller.axes]))
     rig = Rig(ideal())
     parked = (12.5, -7.25)
     for node, p in zip(rig.emulator.nodes, parked):
         node.plant.position_mm = node.plant.measured_mm = p
-    cap = Capture()
-    _, sched, result, errors = run_scheduler(rig=rig, case="C", feed=5000.0, turns=0.25, sink=cap)
+    _, sched, result, errors = run_scheduler(rig=rig, case="C", feed=5000.0, turns=0.25, sink=spy)
     assert result.status is RunStatus.COMPLETED, result.message
     shift = np.array(parked) - sched.trajectory.ref_mm[0]
     assert np.abs(shift).min() > 1.0                  # the start really was elsewhere
     assert (sched.ref == sched.trajectory.ref_mm + shift).all()
-    assert (np.array(cap.used) == sched.ref).all()
+    assert (np.array(used) == sched.ref).all()
     assert errors.contour_rms_mm < 0.002
 
 
@@ -181,19 +140,11 @@ def test_a_host_stall_past_the_sync_timeout_is_named_as_such():
     """Realtime mode, simulated clock: one sleep wakes 15 ms late, past the nodes' 10 ms SYNC timeout.
     The nodes trip (EMCY), the run ends with NODE_FAULT, and the result says it was a stall of this
     process (host_stall_s, the message), not a control fault. A 5 ms stall trips nothing."""
-    from design.document import build_document
-    from design.machine_design import design_machine
-    from driver.controller import Case, Controller
-    from driver.trajectory import circle_test
-
     def run_with_stall(stall_s):
         clock = WallClock(overshoot={50: stall_s})
-        rig = Rig(clock=clock)
-        traj = circle_test(rig.machine, 30.0, 600.0, turns=0.02)
-        sched = Scheduler(rig.card, Controller(rig.machine, build_document(design_machine(rig.machine)), Case.C),
-                          traj, SchedulerConfig(mode=Mode.REALTIME, spin_s=50e-6, disable_gc=False),
-                          clock=clock, sleep=clock.sleep)
-        return rig, sched.run()
+        rig, _, result, _ = run_scheduler(rig=Rig(clock=clock), case="C", feed=600.0, turns=0.02, sleep=clock.sleep,
+                                          config=SchedulerConfig(mode=Mode.REALTIME, spin_s=50e-6, disable_gc=False))
+        return rig, result
 
     rig, result = run_with_stall(15e-3)
     assert rig.machine.emulator.sync_timeout_s == 0.01
@@ -208,11 +159,6 @@ def test_lockstep_is_bit_identical_whatever_the_host_stalls():
     """Lockstep on a simulated clock, the feedback of one tick held up 100 ms (an emulator process stalled
     by the host): the run is bit-identical to an undisturbed one and every tick is fresh. Only with
     expected losses (fault injection) does lockstep cut its wait short, and that tick goes stale."""
-    from design.document import build_document
-    from design.machine_design import design_machine
-    from driver.controller import Case, Controller
-    from driver.trajectory import circle_test
-
     def run(stall_s, expect_losses):
         rig = Rig(ideal(sync_timeout_s=10.0))
         held = {"left": 0.0}
@@ -228,22 +174,10 @@ def test_lockstep_is_bit_identical_whatever_the_host_stalls():
             return recv(timeout)
         rig.bus.recv = stalled_recv
 
-        class Stall:
-            handoff = 0.0
-
-            def tick(self, k, sched):
-                if k == 300:
-                    held["left"] = stall_s
-
-            def event(self, *a):
-                pass
-        m = rig.machine
-        sched = Scheduler(rig.card, Controller(m, build_document(design_machine(m)), Case.C),
-                          circle_test(m, 30.0, 5000.0, turns=0.2),
-                          SchedulerConfig(mode=Mode.LOCKSTEP, lockstep_timeout_s=1.0, disable_gc=False,
-                                          lockstep_expect_losses=expect_losses),
-                          sink=Stall(), clock=rig.clock)
-        return sched.run()
+        stall = TickSpy(lambda k, sched: held.update(left=stall_s) if k == 300 else None)
+        config = SchedulerConfig(mode=Mode.LOCKSTEP, lockstep_timeout_s=1.0, disable_gc=False,
+                                 lockstep_expect_losses=expect_losses)
+        return run_scheduler(rig=rig, case="C", feed=5000.0, turns=0.2, sink=stall, config=config)[2]
 
     calm, stalled = run(0.0, False), run(0.1, False)
     assert calm.status is stalled.status is RunStatus.COMPLETED
