@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from motioncard import __version__
-from motioncard.errors import DesignError
+from machine.version import __version__
+from machine.errors import DesignError
 
 from .machine_design import MachineDesign
 from .stability import Margins

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from motioncard.errors import DesignError
+from machine.errors import DesignError
 
 
 class Filter:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from motioncard.machine import DesignSettings, Machine
+from machine.model import DesignSettings, Machine
 
 from . import analysis
 from .dob import DobDesign, design_dob

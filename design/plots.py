@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from motioncard.errors import MotionCardError
+from machine.errors import MotionCardError
 
 from .analysis import frequency_grid, magnitude_db
 from .machine_design import MachineDesign

@@ -16,7 +16,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from motioncard.errors import DesignError
+from machine.errors import DesignError
 
 
 def as_poly(coeffs: Iterable[float] | np.ndarray, name: str = "polynomial") -> np.ndarray:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize
 
-from motioncard.errors import DesignError
+from machine.errors import DesignError
 
 from .tf import DiscreteTF
 from .timing import loop_model

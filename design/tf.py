@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from motioncard.errors import DesignError
+from machine.errors import DesignError
 
 from . import poly
 

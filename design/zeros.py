@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motioncard.errors import DesignError
+from machine.errors import DesignError
 
 from . import poly
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 from typing import Callable
 
-from driver.backend import CardBackend
-from driver.ids import CW_ENABLE, NmtState
-from motioncard.machine import Machine
+from driver.card.backend import CardBackend
+from driver.protocol.ids import CW_ENABLE, NmtState
+from machine.model import Machine
 
 from .plant import AxisPlant
 

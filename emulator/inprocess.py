@@ -15,7 +15,7 @@ from typing import Any, Callable
 import can
 from can.bus import BusABC
 
-from motioncard.machine import Machine
+from machine.model import Machine
 
 from .server import Emulator
 

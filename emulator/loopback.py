@@ -19,8 +19,8 @@ from typing import Any, Callable
 import can
 from can.bus import BusABC
 
-from driver import ids
-from motioncard.machine import Machine
+from driver.protocol import ids
+from machine.model import Machine
 
 from .server import Emulator
 

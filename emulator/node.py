@@ -17,10 +17,11 @@ from __future__ import annotations
 from enum import Enum
 from typing import Callable
 
-from driver import ids, protocol
-from driver.ids import (CW_ENABLE, CW_FAULT_RESET, SW_COMMAND_HELD, SW_ENABLED, SW_FAULT, SW_MALFORMED_SEEN,
+from driver.protocol import ids
+from driver.protocol import codec as protocol
+from driver.protocol.ids import (CW_ENABLE, CW_FAULT_RESET, SW_COMMAND_HELD, SW_ENABLED, SW_FAULT, SW_MALFORMED_SEEN,
                         SW_RAMPING, SW_SATURATED, EmcyCode, ErrorRegister, NmtCommand, NmtState)
-from motioncard.machine import AxisSpec, EmulatorSettings
+from machine.model import AxisSpec, EmulatorSettings
 
 from .plant import AxisPlant
 

@@ -32,9 +32,9 @@ import numpy as np
 
 from design import poly
 from design.filters import Filter
-from motioncard.machine import AxisSpec, EmulatorSettings
+from machine.model import AxisSpec, EmulatorSettings
 
-from driver.protocol import wrap_int32
+from driver.protocol.codec import wrap_int32
 
 
 def _mismatched(num, den, gain: float, pole_factor: float) -> tuple[list[float], list[float]]:

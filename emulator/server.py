@@ -12,8 +12,8 @@ from typing import Callable
 
 import can
 
-from driver import ids
-from motioncard.machine import Machine
+from driver.protocol import ids
+from machine.model import Machine
 
 from .node import ServoNode, WatchdogState
 

@@ -1,16 +1,14 @@
 """motioncard: hardware-in-the-loop motion card emulator and driver for CNC feed drives.
 
-The packages of the distribution:
+The packages of the distribution, bottom layer first (docs/architecture.md has the rules):
 
-* ``design``   offline control design and analysis (pure numerics)
-* ``emulator`` the device side: servo-pack models and CAN nodes
-* ``driver``   the host side: bus, protocol, MotionCard API, scheduler, logging
-* ``motioncard`` the machine description, shared errors and the ``motioncard`` command
+* ``machine``    the machine model, errors, the paper's published figures
+* ``design``     offline control design and analysis (pure numerics)
+* ``emulator``   the device side: servo-pack models and CAN nodes
+* ``driver``     the host side: protocol, buses, MotionCard API, control loop, motion, recording, analysis
+* ``motioncard`` the application: runs, the benchmark and the ``motioncard`` command
 """
 
-from importlib.metadata import PackageNotFoundError, version as _version
+from machine.version import __version__
 
-try:
-    __version__ = _version("motioncard")
-except PackageNotFoundError:  # running from a source tree that was never installed
-    __version__ = "0+unknown"
+__all__ = ["__version__"]

@@ -7,7 +7,7 @@ import importlib
 import sys
 
 from . import __version__
-from .errors import MotionCardError
+from machine.errors import MotionCardError
 
 # subcommand name -> module in motioncard.commands (imported only when used, to keep start-up fast)
 COMMANDS = {

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 
-from driver.can_backend import CanBackend
-from driver.card import MotionCard
+from driver.card.can_backend import CanBackend
+from driver.card.motion_card import MotionCard
 from emulator.loopback import LoopbackBus
-from motioncard.machine import Machine, load_machine
+from machine.model import Machine, load_machine
 
 
 class SimClock:
@@ -113,10 +113,10 @@ def run_scheduler(machine: Machine | None = None, case: str = "C", feed: float =
     with a short feedback wait unless ``config`` says otherwise (and ``sleep`` for real-time mode)."""
     from design.document import build_document
     from design.machine_design import design_machine
-    from driver.controller import Case, Controller
-    from driver.metrics import path_errors
-    from driver.scheduler import Mode, Scheduler, SchedulerConfig
-    from driver.trajectory import circle_test
+    from driver.control.controller import Case, Controller
+    from driver.analysis.metrics import path_errors
+    from driver.control.scheduler import Mode, Scheduler, SchedulerConfig
+    from driver.motion.trajectory import circle_test
     rig = rig or Rig(machine)
     m = rig.machine
     traj = trajectory or circle_test(m, radius, feed, turns=turns, **traj_kw)
@@ -132,7 +132,7 @@ class FaultRig(Rig):
     """A Rig whose driver side goes through a fault-injecting bus."""
 
     def __init__(self, machine: Machine | None = None, lost_after_s: float = 0.0, **faults):
-        from driver.faultbus import FaultBus
+        from driver.bus.fault_injection import FaultBus
         self.machine = machine or load_machine()
         self.clock = SimClock()
         # time must pass even when the fault bus swallows a SYNC: the driver's SYNC attempts move it,

@@ -6,10 +6,11 @@ import can
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from driver import ids, protocol
-from driver.logreader import LogError, read_log
-from motioncard.errors import MachineError
-from motioncard.machine import default_machine_path, parse_machine
+from driver.protocol import ids
+from driver.protocol import codec as protocol
+from driver.recording.reader import LogError, read_log
+from machine.errors import MachineError
+from machine.model import default_machine_path, parse_machine
 from tests.helpers import Rig
 
 FRAMES = 100_000

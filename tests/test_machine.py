@@ -5,8 +5,8 @@ import sys
 
 import pytest
 
-from motioncard.errors import MachineError
-from motioncard.machine import default_machine_path, load_machine, parse_machine
+from machine.errors import MachineError
+from machine.model import default_machine_path, load_machine, parse_machine
 
 DEFAULT_TEXT = default_machine_path().read_text()
 
@@ -81,7 +81,7 @@ def test_missing_file_is_a_clear_error(tmp_path):
 
 def test_an_axis_copied_in_the_text_is_the_same_axis_under_a_new_name():
     import dataclasses
-    from motioncard.machine import with_axis_copy
+    from machine.model import with_axis_copy
     m = load_machine()
     m3 = with_axis_copy(m, "y", "z")
     assert parse_machine(m3.text) == m3                 # its text is the machine: a file to hand on
@@ -96,9 +96,9 @@ def test_an_axis_copied_in_the_text_is_the_same_axis_under_a_new_name():
 
 def test_the_emulator_is_never_given_a_file_that_differs_from_the_machine(tmp_path):
     import dataclasses
-    from driver.bench import with_axes
-    from driver.runner import emulator_machine_file
-    from motioncard.errors import MotionCardError
+    from motioncard.bench import with_axes
+    from motioncard.runner import emulator_machine_file
+    from machine.errors import MotionCardError
     m = load_machine()
     assert emulator_machine_file(m) == m.source
     with pytest.raises(MotionCardError, match="differs from this file"):

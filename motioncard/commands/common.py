@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from motioncard.errors import MotionCardError
+from machine.errors import MotionCardError
 
 
 def add_machine_arg(parser: argparse.ArgumentParser) -> None:
@@ -16,7 +16,7 @@ def add_machine_arg(parser: argparse.ArgumentParser) -> None:
 
 
 def load_machine_arg(args: argparse.Namespace):
-    from motioncard.machine import load_machine
+    from machine.model import load_machine
     return load_machine(args.machine)
 
 

@@ -39,7 +39,7 @@ def add_parser(sub) -> None:
 
 def settings_from_args(machine, args: argparse.Namespace):
     """The machine's design settings with the command-line overrides applied and validated."""
-    from motioncard.errors import MotionCardError
+    from machine.errors import MotionCardError
     s = machine.design
     nyq = 0.5 / machine.period_s
     changes = {}
@@ -64,7 +64,8 @@ def settings_from_args(machine, args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from design import document, report
+    from design import document
+    from design import report
     from design.machine_design import design_machine
 
     machine = load_machine_arg(args)

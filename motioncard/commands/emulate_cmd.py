@@ -25,7 +25,7 @@ examples:
 
 
 def add_parser(sub) -> None:
-    from driver.busconfig import add_bus_args
+    from driver.bus.config import add_bus_args
     p = sub.add_parser("emulate", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_machine_arg(p)
@@ -58,7 +58,7 @@ def add_parser(sub) -> None:
 
 
 def emulator_settings_from_args(machine, args: argparse.Namespace):
-    from motioncard.errors import MotionCardError
+    from machine.errors import MotionCardError
     em = machine.emulator
     changes = {}
     if args.ideal:
@@ -84,17 +84,17 @@ def emulator_settings_from_args(machine, args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from driver.busconfig import choose_bus, open_bus
-    from driver.busload import bus_load, check_bus_load
+    from driver.bus.config import choose_bus, open_bus
+    from driver.protocol.busload import bus_load, check_bus_load
     from emulator.server import Emulator
-    from motioncard.errors import MotionCardError
+    from machine.errors import MotionCardError
 
     machine = emulator_settings_from_args(load_machine_arg(args), args)
     load = bus_load(len(machine.axes), machine.period_s, machine.bitrate_bps,
                     high_resolution_position=not machine.emulator.encoder_quantization,
                     heartbeat_period_s=machine.emulator.heartbeat_period_s)
     warning = check_bus_load(load)
-    from driver import rt
+    from driver.card import realtime as rt
     anticipate = args.anticipate_us if args.anticipate_us is not None else (250.0 if args.rt else 0.0)
     window = args.command_window_us if args.command_window_us is not None else (500.0 if args.rt else 0.0)
     for flag, value in (("--anticipate-us", anticipate), ("--command-window-us", window),

@@ -30,9 +30,9 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from driver.export import export_candump, export_csv
-    from driver.logreader import read_log
-    from motioncard.errors import MotionCardError
+    from driver.analysis.export import export_candump, export_csv
+    from driver.recording.reader import read_log
+    from machine.errors import MotionCardError
 
     if not args.csv and not args.candump:
         raise MotionCardError("nothing to do: give --csv DIR and/or --candump FILE")

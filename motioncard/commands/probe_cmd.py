@@ -23,7 +23,7 @@ examples:
 
 
 def add_parser(sub) -> None:
-    from driver.busconfig import add_bus_args
+    from driver.bus.config import add_bus_args
     p = sub.add_parser("probe", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_machine_arg(p)
@@ -45,11 +45,11 @@ def _percentiles(samples_s: list[float]) -> dict[str, float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from driver.busconfig import choose_bus, open_bus
-    from driver.can_backend import CanBackend
-    from driver.card import FeedbackStatus, MotionCard
-    from driver.ids import NmtState
-    from motioncard.errors import MotionCardError
+    from driver.bus.config import choose_bus, open_bus
+    from driver.card.can_backend import CanBackend
+    from driver.card.motion_card import FeedbackStatus, MotionCard
+    from driver.protocol.ids import NmtState
+    from machine.errors import MotionCardError
 
     if args.cycles < 1:
         raise MotionCardError(f"--cycles {args.cycles}: must be >= 1")
@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _report(cycles, choice, machine, card, fresh_cycles, rtt, operational) -> dict:
-    from driver.ids import StatusWord
+    from driver.protocol.ids import StatusWord
     report = {"bus": {"interface": choice.interface, "channel": choice.channel}, "cycles": cycles,
               "operational": operational, "rtt_us": _percentiles(rtt), "nodes": []}
     for i, ax in enumerate(machine.axes):

@@ -25,7 +25,7 @@ examples:
 
 
 def add_parser(sub) -> None:
-    from driver.busconfig import add_bus_args
+    from driver.bus.config import add_bus_args
     p = sub.add_parser("replay", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("log", metavar="LOG", help="MCAP recording")
@@ -43,8 +43,8 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from driver.logreader import read_log
-    from motioncard.errors import MotionCardError
+    from driver.recording.reader import read_log
+    from machine.errors import MotionCardError
 
     contents = read_log(args.log)
     if not contents.recovery.complete and not args.json:
@@ -58,8 +58,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _check(args, contents) -> int:
     from design.document import load_document
-    from driver.replay import check
-    from driver.runlog import RunLog
+    from driver.analysis.replay import check
+    from driver.recording.runlog import RunLog
 
     result = check(RunLog(contents), load_document(args.design) if args.design else None)
     if args.json:
@@ -74,9 +74,9 @@ def _check(args, contents) -> int:
 
 
 def _to_bus(args, contents) -> int:
-    from driver.busconfig import choose_bus, open_bus
-    from driver.replay import recorded_frames, replay_to_bus
-    from driver.runner import StopFlag
+    from driver.bus.config import choose_bus, open_bus
+    from driver.analysis.replay import recorded_frames, replay_to_bus
+    from motioncard.runner import StopFlag
 
     dirs = ("rx", "tx") if args.direction == "both" else (args.direction,)
     frames = recorded_frames(contents, dirs)

@@ -34,9 +34,9 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from driver.report import build_report, public, text
-    from driver.runlog import RunLog
-    from motioncard.errors import MotionCardError
+    from driver.analysis.report import build_report, public, text
+    from driver.recording.runlog import RunLog
+    from machine.errors import MotionCardError
 
     if not args.magnification > 0:
         raise MotionCardError(f"--magnification {args.magnification:g}: must be > 0")
@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(text(report))
     if args.plot:
-        from driver.report_plots import write_report_plots
+        from driver.analysis.plots import write_report_plots
         for path in write_report_plots(logs, args.plot, args.magnification):
             print(f"wrote {path}", file=sys.stderr)
     return 0

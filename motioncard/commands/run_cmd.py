@@ -45,12 +45,12 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from driver.busconfig import choose_bus
-    from driver.controller import Case
-    from driver.gcode import gcode_trajectory
-    from driver.runner import RunSpec, StopFlag, exit_code_for, private_channel, run_case
-    from driver.scheduler import Mode
-    from driver.trajectory import circle_test
+    from driver.bus.config import choose_bus
+    from driver.control.controller import Case
+    from driver.motion.gcode import gcode_trajectory
+    from motioncard.runner import RunSpec, StopFlag, exit_code_for, private_channel, run_case
+    from driver.control.scheduler import Mode
+    from driver.motion.trajectory import circle_test
 
     machine = load_machine_arg(args)
     case = Case.parse(args.case)

@@ -13,7 +13,7 @@ DEFAULT_LOG_DIR = Path("logs")
 
 
 def add_run_args(p: argparse.ArgumentParser) -> None:
-    from driver.busconfig import add_bus_args
+    from driver.bus.config import add_bus_args
     add_machine_arg(p)
     p.add_argument("--design", metavar="FILE", help="design document from `motioncard design --json` "
                                                     "(default: designed now from the machine file)")
@@ -45,7 +45,7 @@ def timing_measures(args) -> dict:
     """rt.apply arguments for a real-time run (and the emulator CPU for its --rt)."""
     if args.no_rt:
         return {"timer_slack": True}
-    from driver.rt import cpu_split
+    from driver.card.realtime import cpu_split
     ctl_cpu, emu_cpu = cpu_split()
     return {"timer_slack": True, "fifo_priority": 50, "cpu": ctl_cpu, "lock_memory": True, "emulator_cpu": emu_cpu}
 

@@ -46,13 +46,13 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from driver.busconfig import choose_bus
-    from driver.controller import Case
-    from driver.runner import RunSpec, StopFlag, private_channel, run_case
-    from driver.scheduler import Mode, RunStatus
-    from motioncard.errors import MotionCardError
-    from driver.trajectory import circle_test
-    from motioncard.paper import TABLE_I
+    from driver.bus.config import choose_bus
+    from driver.control.controller import Case
+    from motioncard.runner import RunSpec, StopFlag, private_channel, run_case
+    from driver.control.scheduler import Mode, RunStatus
+    from machine.errors import MotionCardError
+    from driver.motion.trajectory import circle_test
+    from machine.paper import TABLE_I
 
     if not 0 <= args.stall_retries <= 10:
         raise MotionCardError(f"--stall-retries {args.stall_retries}: must be in [0, 10]")

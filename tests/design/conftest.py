@@ -2,7 +2,7 @@ import pytest
 
 from design.machine_design import design_machine
 from design.timing import velocity_model
-from motioncard.machine import load_machine
+from machine.model import load_machine
 from tests import paper
 
 

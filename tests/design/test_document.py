@@ -3,7 +3,7 @@ import json
 import pytest
 
 from design import document
-from motioncard.errors import DesignError
+from machine.errors import DesignError
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ from numpy.testing import assert_allclose
 
 from design import poly
 from design.dpf import design_dpf, gamma_of, gram_matrices, optimal_alpha, r_on_circle
-from motioncard.errors import DesignError
+from machine.errors import DesignError
 from tests import paper
 
 

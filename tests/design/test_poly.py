@@ -3,7 +3,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from design import poly
-from motioncard.errors import DesignError
+from machine.errors import DesignError
 
 
 def test_mul_is_convolution_in_z_inverse():

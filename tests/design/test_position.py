@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from design.position import closed_loop, damping, damping_of_pole, design_position, gain_for_damping
-from motioncard.errors import DesignError
+from machine.errors import DesignError
 
 
 def test_damping_of_pole_known_values():

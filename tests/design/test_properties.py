@@ -11,7 +11,7 @@ from design.position import design_position
 from design.stability import closed_loop_stable
 from design.timing import velocity_model
 from design.zpetc import design_feedforward
-from motioncard.errors import DesignError
+from machine.errors import DesignError
 
 T = 1e-3
 F = frequency_grid(T, 1501)

@@ -5,7 +5,7 @@ from numpy.testing import assert_allclose
 from design import poly
 from design.timing import loop_model, velocity_from_positions, velocity_model
 from design.zeros import split_zeros
-from motioncard.errors import DesignError
+from machine.errors import DesignError
 from tests import paper
 
 T = 1e-3

@@ -5,11 +5,11 @@ import pytest
 
 from design.machine_design import design_machine
 from design.document import build_document
-from driver.blocks import DisturbanceObserver, Feedforward
-from driver.controller import AxisController, Case, Controller
-from driver.pid import Pid, PidGains
-from motioncard.errors import DesignError, MotionCardError
-from motioncard.machine import load_machine
+from driver.control.blocks import DisturbanceObserver, Feedforward
+from driver.control.controller import AxisController, Case, Controller
+from driver.control.pid import Pid, PidGains
+from machine.errors import DesignError, MotionCardError
+from machine.model import load_machine
 
 T = 1e-3
 

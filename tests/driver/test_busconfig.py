@@ -5,7 +5,7 @@ import argparse
 import can
 import pytest
 
-from driver.busconfig import add_bus_args, choose_bus, socketcan_available
+from driver.bus.config import add_bus_args, choose_bus, socketcan_available
 
 
 @pytest.fixture(autouse=True)

@@ -1,7 +1,7 @@
 import pytest
 
-from driver.busload import bus_load, check_bus_load, frame_bits_worst_case
-from motioncard.errors import MotionCardError
+from driver.protocol.busload import bus_load, check_bus_load, frame_bits_worst_case
+from machine.errors import MotionCardError
 
 
 def test_worst_case_frame_lengths():

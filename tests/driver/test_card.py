@@ -4,9 +4,9 @@ import dataclasses
 
 import pytest
 
-from driver.card import FeedbackStatus
-from driver.ids import EmcyCode, NmtState, StatusWord
-from motioncard.machine import load_machine
+from driver.card.motion_card import FeedbackStatus
+from driver.protocol.ids import EmcyCode, NmtState, StatusWord
+from machine.model import load_machine
 from tests.helpers import Rig, ideal
 
 
@@ -135,9 +135,9 @@ def test_stop_zeroes_outputs_and_leaves_pre_operational():
 
 
 def test_backend_and_machine_must_agree():
-    from driver.can_backend import CanBackend
-    from driver.card import MotionCard
-    from motioncard.errors import MotionCardError
+    from driver.card.can_backend import CanBackend
+    from driver.card.motion_card import MotionCard
+    from machine.errors import MotionCardError
     rig = Rig()
     with pytest.raises(MotionCardError, match="1 nodes, machine 2 axes"):
         MotionCard(CanBackend(rig.bus, [1], rig.clock), rig.machine)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from driver.circletest import analyze_direction, bidirectional, diagnose, lsq_circle
+from driver.analysis.circletest import analyze_direction, bidirectional, diagnose, lsq_circle
 
 R = 30.0
 FEED = 5000.0

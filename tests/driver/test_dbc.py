@@ -3,7 +3,8 @@
 import cantools
 import pytest
 
-from driver import dbc, protocol
+from driver.protocol import dbc
+from driver.protocol import codec as protocol
 from tests.helpers import Rig, ideal
 
 

@@ -2,10 +2,10 @@
 
 import pytest
 
-from driver.faultbus import FaultBus
-from driver.ids import EmcyCode
-from driver.scheduler import RunStatus
-from motioncard.machine import load_machine
+from driver.bus.fault_injection import FaultBus
+from driver.protocol.ids import EmcyCode
+from driver.control.scheduler import RunStatus
+from machine.model import load_machine
 from tests.helpers import FaultRig, Rig, at_call, run_scheduler
 
 

@@ -10,7 +10,7 @@ import time
 import can
 import pytest
 
-from driver import localbus
+from driver.bus import local as localbus
 
 
 @pytest.fixture

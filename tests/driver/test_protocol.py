@@ -3,8 +3,9 @@
 import pytest
 from hypothesis import given, strategies as st
 
-from driver import ids, protocol
-from driver.protocol import FrameKind
+from driver.protocol import ids
+from driver.protocol import codec as protocol
+from driver.protocol.codec import FrameKind
 
 
 def test_golden_bytes_of_every_frame():

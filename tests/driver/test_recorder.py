@@ -8,15 +8,15 @@ import jsonschema
 import pytest
 from mcap.reader import make_reader
 
-from driver import logschema
-from driver.logreader import LogError, read_log
-from driver.recorder import Recorder
+from driver.recording import schema as logschema
+from driver.recording.reader import LogError, read_log
+from driver.recording.recorder import Recorder
 from tests.helpers import Rig, run_scheduler
 
 
 def record(path, case="C", feed=5000.0, turns=0.2, machine=None, **kw):
     rig = Rig(machine)
-    from driver.trajectory import circle_test
+    from driver.motion.trajectory import circle_test
     traj = circle_test(rig.machine, 30.0, feed, turns=turns)
     rec = Recorder(path, list(rig.machine.axis_names), {"run": {"case": case}, "machine": {"name": "test"}},
                    traj, clock=rig.clock, channel="loopback", **kw)
@@ -130,8 +130,12 @@ def test_garbage_is_a_clear_error_and_never_hangs(tmp_path):
 def test_corrupt_middle_stops_at_the_damage(tmp_path, log):
     path, _, _ = log
     data = bytearray(path.read_bytes())
+    with open(path, "rb") as f:                                # the chunk that holds the middle of the file
+        chunks = make_reader(f).get_summary().chunk_indexes
     mid = len(data) // 2
-    data[mid:mid + 200] = os.urandom(200)
+    chunk = next((c for c in chunks if c.chunk_start_offset <= mid < c.chunk_start_offset + c.chunk_length), chunks[0])
+    start = chunk.chunk_start_offset + chunk.chunk_length - chunk.compressed_size   # its compressed records
+    data[start:start + 200] = random.Random(9).randbytes(200)  # the zstd frame header goes: the chunk is lost
     p = tmp_path / "corrupt.mcap"
     p.write_bytes(bytes(data))
     c = read_log(p)                                            # no exception, no hang

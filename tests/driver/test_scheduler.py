@@ -4,10 +4,10 @@ import dataclasses
 
 import pytest
 
-from driver.ids import NmtState
-from driver.scheduler import Mode, RunStatus, SchedulerConfig
-from motioncard.machine import load_machine
-from motioncard.paper import TABLE_I
+from driver.protocol.ids import NmtState
+from driver.control.scheduler import Mode, RunStatus, SchedulerConfig
+from machine.model import load_machine
+from machine.paper import TABLE_I
 from tests.helpers import Rig, TickSpy, WallClock, at_call, ideal, run_scheduler
 
 

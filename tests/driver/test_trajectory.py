@@ -3,11 +3,11 @@ import math
 import numpy as np
 import pytest
 
-from driver.gcode import parse_gcode
-from driver.paths import Arc, Line
-from driver.trajectory import circle_test, path_trajectory, ramp_profile
-from motioncard.errors import MotionCardError
-from motioncard.machine import load_machine
+from driver.motion.gcode import parse_gcode
+from driver.motion.paths import Arc, Line
+from driver.motion.trajectory import circle_test, path_trajectory, ramp_profile
+from machine.errors import MotionCardError
+from machine.model import load_machine
 
 M = load_machine()
 

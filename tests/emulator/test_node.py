@@ -2,10 +2,11 @@
 
 import pytest
 
-from driver import ids, protocol
-from driver.ids import ControlWord, EmcyCode, NmtCommand, NmtState, StatusWord
+from driver.protocol import ids
+from driver.protocol import codec as protocol
+from driver.protocol.ids import ControlWord, EmcyCode, NmtCommand, NmtState, StatusWord
 from emulator.node import ServoNode, WatchdogState
-from motioncard.machine import load_machine
+from machine.model import load_machine
 from tests.helpers import ideal
 
 

@@ -9,7 +9,7 @@ from numpy.testing import assert_allclose
 from design.filters import Filter
 from design.timing import loop_model, velocity_model
 from emulator.plant import AxisPlant
-from motioncard.machine import load_machine
+from machine.model import load_machine
 from scipy import signal
 from tests.helpers import ideal
 

@@ -18,11 +18,11 @@ from pathlib import Path
 import can
 import pytest
 
-from driver.busconfig import socketcan_available
-from driver.can_backend import CanBackend
-from driver.card import MotionCard
-from driver.ids import NmtState
-from motioncard.machine import load_machine
+from driver.bus.config import socketcan_available
+from driver.card.can_backend import CanBackend
+from driver.card.motion_card import MotionCard
+from driver.protocol.ids import NmtState
+from machine.model import load_machine
 
 START_TIMEOUT_S = float(os.environ.get("MOTIONCARD_TEST_START_TIMEOUT_S", "90"))
 CYCLE_TIMEOUT_S = 2.0

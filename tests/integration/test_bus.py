@@ -5,9 +5,10 @@ import time
 import can
 import pytest
 
-from driver import ids, protocol
-from driver.card import FeedbackStatus
-from driver.ids import EmcyCode, NmtCommand, NmtState, StatusWord
+from driver.protocol import ids
+from driver.protocol import codec as protocol
+from driver.card.motion_card import FeedbackStatus
+from driver.protocol.ids import EmcyCode, NmtCommand, NmtState, StatusWord
 
 pytestmark = [pytest.mark.integration]
 

@@ -10,8 +10,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 from design.timing import loop_model, velocity_model
-from driver.card import FeedbackStatus
-from driver.ids import StatusWord
+from driver.card.motion_card import FeedbackStatus
+from driver.protocol.ids import StatusWord
 
 pytestmark = [pytest.mark.integration]
 CYCLES = 300

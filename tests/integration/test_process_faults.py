@@ -9,8 +9,9 @@ import time
 import can
 import pytest
 
-from driver import ids, protocol
-from driver.logreader import read_log
+from driver.protocol import ids
+from driver.protocol import codec as protocol
+from driver.recording.reader import read_log
 from tests.integration.conftest import EmulatorProcess
 
 pytestmark = [pytest.mark.integration]

@@ -11,7 +11,7 @@ import time
 import can
 import pytest
 
-from driver.logreader import read_log
+from driver.recording.reader import read_log
 
 pytestmark = [pytest.mark.integration]
 
@@ -163,7 +163,7 @@ def test_export_candump_decodes_with_cantools(env, run_log, tmp_path):
 
 @pytest.mark.vcan
 def test_candump_export_plays_with_canplayer(env, run_log, tmp_path):
-    from driver.busconfig import socketcan_available
+    from driver.bus.config import socketcan_available
     if not socketcan_available("vcan0") or not shutil.which("canplayer") or not shutil.which("candump"):
         pytest.skip("needs SocketCAN vcan0 and can-utils (canplayer, candump): runs inside vcan-vm in CI")
     dump = tmp_path / "run.log"

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from design.timing import loop_model, velocity_model
-from driver.logreader import read_log
-from motioncard.machine import load_machine
+from driver.recording.reader import read_log
+from machine.model import load_machine
 
 pytestmark = [pytest.mark.integration]
 
@@ -156,7 +156,7 @@ def test_table1_runs_a_case_again_after_a_sync_timeout_stall(env, tmp_path):
     """A machine whose SYNC timeout (0.5 ms) is shorter than its period: every real-time run ends in a
     SYNC-timeout trip that the scheduler attributes to a stall, so table1 runs each case again, keeps
     the stalled logs apart and reports the retries; after the last retry the failure stands."""
-    from motioncard.machine import default_machine_path
+    from machine.model import default_machine_path
     text = default_machine_path().read_text().replace("sync_timeout_s = 0.01 ", "sync_timeout_s = 0.0005 ")
     assert "sync_timeout_s = 0.0005 " in text
     machine = tmp_path / "short-timeout.toml"

@@ -1,0 +1,85 @@
+"""Exports of a recording: CSV per channel, and raw frames as a candump ``-L`` log.
+
+candump ``-L`` lines are ``(seconds.microseconds) interface ID#DATA`` (``ID##FDATA`` for CAN FD with
+the flags nibble F, ``ID#R`` for remote frames; 3 hex digits for 11-bit identifiers, 8 for 29-bit),
+which can-utils' ``canplayer`` replays and ``cantools decode`` decodes.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+from pathlib import Path
+from typing import Any
+
+from machine.errors import MotionCardError
+
+from driver.recording.reader import LogContents
+
+INTERFACE_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,14}$")
+
+
+def _flatten(obj: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in obj.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def export_csv(contents: LogContents, out_dir: str | Path) -> list[Path]:
+    """One CSV per channel (``/axis/x`` -> ``axis_x.csv``), columns log_time_ns, publish_time_ns, fields."""
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise MotionCardError(f"{out}: cannot create: {exc.strerror or exc}") from None
+    files = []
+    for topic, msgs in contents.messages.items():
+        if not msgs:
+            continue
+        rows = [_flatten(m.json()) for m in msgs]
+        fields = list(rows[0])
+        for r in rows[1:]:
+            for k in r:
+                if k not in fields:
+                    fields.append(k)
+        path = out / (topic.strip("/").replace("/", "_") + ".csv")
+        with open(path, "w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f)
+            w.writerow(["log_time_ns", "publish_time_ns", *fields])
+            for m, r in zip(msgs, rows):
+                w.writerow([m.log_time_ns, m.publish_time_ns, *(r.get(k, "") for k in fields)])
+        files.append(path)
+    return files
+
+
+def candump_line(frame: dict[str, Any], interface: str) -> str:
+    t = frame["timestamp_ns"]
+    stamp = f"({t // 1_000_000_000}.{(t % 1_000_000_000) // 1000:06d})"
+    ident = f"{frame['id']:08X}" if frame["extended"] else f"{frame['id']:03X}"
+    if frame["remote"]:
+        body = f"{ident}#R" + (str(frame["dlc"]) if frame["dlc"] else "")
+    elif frame["fd"]:
+        flags = (1 if frame["brs"] else 0) | (2 if frame["esi"] else 0)
+        body = f"{ident}##{flags:X}{frame['data'].upper()}"
+    else:
+        body = f"{ident}#{frame['data'].upper()}"
+    return f"{stamp} {interface} {body}"
+
+
+def export_candump(contents: LogContents, path: str | Path, interface: str = "vcan0",
+                   directions: tuple[str, ...] = ("rx", "tx")) -> int:
+    if not INTERFACE_RE.match(interface):
+        raise MotionCardError(f"interface name {interface!r}: must look like a Linux interface name (e.g. vcan0)")
+    frames = sorted((m for m in contents.decoded("/can") if m["direction"] in directions),
+                    key=lambda m: m["timestamp_ns"])
+    try:
+        with open(path, "w", encoding="ascii") as f:
+            for m in frames:
+                f.write(candump_line(m, interface) + "\n")
+    except OSError as exc:
+        raise MotionCardError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    return len(frames)

@@ -1,0 +1,128 @@
+"""Replaying a recording: its frames onto a bus (like canplayer), and its controller offline.
+
+``check`` re-runs the controller of a recorded run from the log's own metadata (machine, design,
+case, trajectory) against the recorded feedback, tick by tick, and compares every D/A code and
+voltage with what was recorded, bit for bit: the regression check after a change to the control
+code. ``replay_to_bus`` re-emits recorded frames with their original relative timing.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable
+
+import can
+import numpy as np
+
+from driver.control.controller import Case, Controller
+from driver.card.dac import DacConverter
+from driver.recording.reader import LogContents
+from driver.recording.runlog import RunLog
+
+SPIN_S = 200e-6
+
+
+@dataclass
+class Divergence:
+    tick: int
+    axis: str
+    recorded_code: int
+    recomputed_code: int
+    recorded_volts: float
+    recomputed_volts: float
+
+    def describe(self) -> str:
+        return (f"first divergence at tick {self.tick}, axis {self.axis}: recorded D/A code {self.recorded_code} "
+                f"({self.recorded_volts!r} V), recomputed {self.recomputed_code} ({self.recomputed_volts!r} V)")
+
+
+@dataclass
+class CheckResult:
+    ticks: int
+    divergence: Divergence | None
+
+    @property
+    def ok(self) -> bool:
+        return self.divergence is None
+
+
+def check(log: RunLog, design: dict[str, Any] | None = None) -> CheckResult:
+    machine = log.machine
+    ctl = Controller(machine, design if design is not None else log.design, Case.parse(log.case))
+    traj = log.trajectory
+    axes = log.axes
+    n = log.ticks
+    if n == 0:
+        return CheckResult(0, None)
+    ref = traj.ref_mm.copy()
+    ref += np.array([a.reference_mm[0] for a in axes]) - ref[0]      # the run's start-position offset
+    ctl.reset(ref[0])                                                 # the scheduler makes ref[0] = p0
+    dacs = [DacConverter(a.dac) for a in machine.axes]
+    last = ref.shape[0] - 1
+    preview = ctl.preview
+    for k in range(n):
+        k_ahead = k + preview if k + preview < last else last
+        for i, (a, rec) in enumerate(zip(ctl.axes, axes)):
+            volts = a.update(ref[k, i], ref[k_ahead, i], float(rec.position_mm[k]), bool(rec.fresh[k]))
+            code = dacs[i].code(volts)
+            a.commit(code)
+            if code != rec.dac_code[k] or volts != rec.dac_v[k]:
+                return CheckResult(k + 1, Divergence(k, rec.name, int(rec.dac_code[k]), code,
+                                                     float(rec.dac_v[k]), volts))
+    return CheckResult(n, None)
+
+
+def recorded_frames(contents: LogContents, directions: Iterable[str] = ("tx",)) -> list[tuple[int, can.Message]]:
+    """(timestamp ns, message) of the recorded raw frames in the given directions, in time order."""
+    wanted = set(directions)
+    out = []
+    for m in contents.decoded("/can"):
+        if m["direction"] not in wanted:
+            continue
+        data = bytes.fromhex(m["data"])
+        msg = can.Message(timestamp=m["timestamp_ns"] / 1e9, arbitration_id=m["id"], is_extended_id=m["extended"],
+                          is_remote_frame=m["remote"], is_error_frame=m["error"], is_fd=m["fd"],
+                          bitrate_switch=m["brs"], error_state_indicator=m["esi"], dlc=m["dlc"],
+                          data=b"" if m["remote"] else data, is_rx=m["direction"] == "rx")
+        out.append((m["timestamp_ns"], msg))
+    out.sort(key=lambda x: x[0])
+    return out
+
+
+@dataclass
+class ReplayStats:
+    sent: int = 0
+    passes: int = 0
+    errors: int = 0
+    max_late_s: float = 0.0
+
+
+def replay_to_bus(frames: list[tuple[int, can.Message]], bus: can.BusABC, rate: float = 1.0, loop: bool = False,
+                  should_stop: Callable[[], bool] = lambda: False, clock: Callable[[], float] = time.perf_counter,
+                  sleep: Callable[[float], None] = time.sleep) -> ReplayStats:
+    """Send ``frames`` at their recorded relative times divided by ``rate``; again and again with ``loop``."""
+    stats = ReplayStats()
+    if not frames:
+        return stats
+    t_first = frames[0][0]
+    while True:
+        start = clock() + 0.01
+        for t_ns, msg in frames:
+            if should_stop():
+                return stats
+            target = start + (t_ns - t_first) / 1e9 / rate
+            coarse = target - clock() - SPIN_S
+            if coarse > 0:
+                sleep(coarse)
+            while clock() < target:
+                pass
+            stats.max_late_s = max(stats.max_late_s, clock() - target)
+            try:
+                bus.send(msg)
+                stats.sent += 1
+            except (can.CanError, OSError):
+                stats.errors += 1
+        stats.passes += 1
+        if not loop:
+            return stats

@@ -1,0 +1,104 @@
+"""Choosing and opening the bus, following python-can's conventions.
+
+Flags are python-can's own (``can.cli.add_bus_arguments``: ``-i/--interface``, ``-c/--channel``,
+``-b/--bitrate``, ``--fd``, ``--bus-kwargs`` ...). What the flags leave open comes from python-can's
+configuration sources, in its order: ``can.rc``, ``CAN_INTERFACE``/``CAN_CHANNEL``/``CAN_BITRATE``/
+``CAN_CONFIG``, then ``~/.canrc`` and the other config files. When nothing anywhere names an
+interface, motioncard uses socketcan ``vcan0`` if this kernel has SocketCAN and ``vcan0`` exists,
+else its local inter-process bus (``local``, channel ``mc0``), and says which.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+from dataclasses import dataclass
+from typing import Any
+
+import can
+import can.cli
+import can.util
+
+from machine.errors import MotionCardError
+
+from driver.bus.local import DEFAULT_CHANNEL as LOCAL_DEFAULT_CHANNEL
+
+VCAN = "vcan0"
+NAMESPACE_KEYS = ("channel", "interface", "bitrate", "fd", "data_bitrate", "can_filters", "timing")
+
+
+def add_bus_args(parser: argparse.ArgumentParser) -> None:
+    can.cli.add_bus_arguments(parser, group_title="bus arguments (python-can conventions; default: "
+                                                  "vcan0 if present, else the local bus)")
+
+
+def socketcan_available(channel: str = VCAN) -> bool:
+    """True when the kernel has SocketCAN and the interface ``channel`` exists."""
+    if not hasattr(socket, "AF_CAN") or not os.path.exists(f"/sys/class/net/{channel}"):
+        return False
+    try:
+        s = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+    except OSError:
+        return False
+    s.close()
+    return True
+
+
+def _configured_interface(given: dict[str, Any]) -> bool:
+    if given.get("interface"):
+        return True
+    sources = [can.rc, can.util.load_environment_config(), can.util.load_file_config()]
+    return any(src.get("interface") or src.get("bustype") for src in sources)
+
+
+@dataclass(frozen=True)
+class BusChoice:
+    config: dict[str, Any]
+    reason: str
+
+    @property
+    def interface(self) -> str:
+        return str(self.config.get("interface"))
+
+    @property
+    def channel(self) -> str:
+        return str(self.config.get("channel"))
+
+    def describe(self) -> str:
+        return f"bus: interface {self.interface}, channel {self.channel} ({self.reason})"
+
+
+def choose_bus(args: argparse.Namespace | None = None, **overrides: Any) -> BusChoice:
+    given: dict[str, Any] = {}
+    if args is not None:
+        for key in NAMESPACE_KEYS:
+            if key in args:
+                given[key] = getattr(args, key)
+        if "bus_kwargs" in args:
+            given.update(args.bus_kwargs)
+    given.update(overrides)
+    if _configured_interface(given):
+        reason = "from the command line" if given.get("interface") else "from the python-can configuration"
+    elif socketcan_available(VCAN):
+        given.update(interface="socketcan", channel=given.get("channel") or VCAN)
+        reason = "nothing configured; SocketCAN vcan0 is present"
+    else:
+        given.update(interface="local", channel=given.get("channel") or LOCAL_DEFAULT_CHANNEL)
+        reason = "nothing configured and no SocketCAN vcan0 here: the local inter-process bus"
+    try:
+        config = dict(can.util.load_config(config=given))
+    except (can.CanInterfaceNotImplementedError, ValueError, TypeError) as exc:
+        raise MotionCardError(f"bus configuration: {exc}") from None
+    if config.get("interface") == "local" and not config.get("channel"):
+        config["channel"] = LOCAL_DEFAULT_CHANNEL
+    return BusChoice(config=config, reason=reason)
+
+
+def open_bus(choice: BusChoice, **extra: Any) -> can.BusABC:
+    config = {k: v for k, v in choice.config.items() if v is not None}
+    config.update(extra)
+    try:
+        return can.Bus(**config)
+    except (can.CanError, OSError, ValueError, TypeError, ImportError) as exc:
+        raise MotionCardError(f"cannot open bus (interface {choice.interface}, channel {choice.channel}): {exc}") from None

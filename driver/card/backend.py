@@ -1,0 +1,118 @@
+"""The one seam between ``MotionCard`` and whatever moves the axes.
+
+``MotionCard`` (driver/card.py) speaks volts and millimetres; a ``CardBackend`` speaks D/A codes and
+encoder counts, cycle by cycle. motioncard ships one backend, ``CanBackend`` (driver/can_backend.py),
+which talks to the emulator - or to real CANopen servo nodes - over any python-can bus. To retrofit
+another card (a PCI card with D/A converters and encoder counters, a different fieldbus), subclass
+``CardBackend`` and implement the private hooks; nothing above this seam changes:
+
+* ``_start()`` / ``_stop()`` / ``_reset()``: bring the axis I/O up (outputs live), down (outputs
+  dead, zero) and back to power-on state.
+* ``_latch(cycle)``: begin cycle ``cycle`` (1..240): latch every encoder now (on CAN: send SYNC).
+* ``_collect(cycle, deadline_s)``: wait, at most until ``deadline_s`` on the backend's clock, for
+  the encoder values of ``cycle`` and store them in ``self.feedback[i]`` (``count``, ``status``,
+  ``echo``, ``misses``, ``stamp_s``, ``fresh``); return how many axes are fresh. Never block past
+  the deadline; a missing value is ``fresh = False``, not an exception.
+* ``_output(axis, code, control, cycle)``: write D/A code ``code`` (already clamped to the
+  converter) and the control word for the cycle; it takes effect at the next latch.
+* ``_service(deadline_s)``: process traffic that is not cycle data (heartbeats, emergencies,
+  boot-up messages) until ``deadline_s``; update ``self.nodes``.
+
+Per-tick hooks (``_latch``, ``_collect``, ``_output``) must not allocate what they can reuse, must
+not log synchronously and must turn expected faults into status values.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections import deque
+from dataclasses import dataclass
+from typing import Callable
+
+from driver.protocol.ids import NmtState
+
+EVENT_QUEUE_LENGTH = 1024
+
+
+class AxisFeedback:
+    """The latest encoder reading of one axis (reused every cycle)."""
+    __slots__ = ("count", "status", "echo", "misses", "stamp_s", "fresh", "position_mm_exact", "has_exact")
+
+    def __init__(self) -> None:
+        self.count = 0                 # int32 encoder count as sent
+        self.status = 0                # StatusWord bits
+        self.echo = 0                  # SYNC counter the value belongs to
+        self.misses = 0                # consecutive missed commands the node reports
+        self.stamp_s = 0.0             # receive time on the backend clock
+        self.fresh = False             # belongs to the cycle just latched
+        self.position_mm_exact = 0.0   # exact position (emulator with quantization off)
+        self.has_exact = False
+
+
+class NodeInfo:
+    """What the backend knows of one node beyond its cycle data."""
+    __slots__ = ("node_id", "state", "last_heartbeat_s", "boot_count", "rebooted", "expect_boot", "lost",
+                 "missing_cycles", "heard", "last_emcy", "emcy_count", "counters", "faulted")
+
+    def __init__(self, node_id: int) -> None:
+        self.node_id = node_id
+        self.state: NmtState | None = None        # from the latest heartbeat
+        self.last_heartbeat_s = float("nan")
+        self.boot_count = 0
+        self.rebooted = False          # an unexpected boot-up was seen and not yet acknowledged
+        self.expect_boot = False       # a reset was requested: its boot-up is not a surprise
+        self.lost = False              # heartbeat or feedback missing beyond the limits
+        self.missing_cycles = 0        # consecutive cycles in which nothing at all came from the node
+        self.heard = False             # a frame from the node arrived in the current cycle
+        self.last_emcy: tuple[int, int, int, int, int] | None = None
+        self.emcy_count = 0
+        self.counters: tuple[int, int, int, int, int] | None = None  # malformed, missed, trips, consecutive, state
+        self.faulted = False           # an emergency (EMCY) that no error reset has cleared
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something that happened on the card that a log should carry (fault, loss, boot-up, ...)."""
+    time_s: float
+    node_id: int
+    kind: str                          # "boot_up", "emcy", "emcy_reset", "lost", "found", "state"
+    detail: str
+
+
+class CardBackend(ABC):
+    def __init__(self, node_ids: list[int], clock: Callable[[], float]):
+        self.node_ids = list(node_ids)
+        self.clock = clock
+        self.feedback = [AxisFeedback() for _ in node_ids]
+        self.nodes = [NodeInfo(n) for n in node_ids]
+        self.events: deque[Event] = deque(maxlen=EVENT_QUEUE_LENGTH)
+        self.alarm = False             # a node was lost or booted unexpectedly: look at ``nodes``
+
+    def emit(self, node_id: int, kind: str, detail: str) -> None:
+        self.events.append(Event(self.clock(), node_id, kind, detail))
+        if kind in ("lost", "boot_up", "emcy", "fault"):
+            self.alarm = True
+
+    @abstractmethod
+    def _start(self) -> None: ...
+
+    @abstractmethod
+    def _stop(self) -> None: ...
+
+    @abstractmethod
+    def _reset(self) -> None: ...
+
+    @abstractmethod
+    def _latch(self, cycle: int) -> float: ...
+
+    @abstractmethod
+    def _collect(self, cycle: int, deadline_s: float) -> int: ...
+
+    @abstractmethod
+    def _output(self, axis: int, code: int, control: int, cycle: int) -> None: ...
+
+    @abstractmethod
+    def _service(self, deadline_s: float) -> None: ...
+
+    def close(self) -> None:
+        """Release the backend's resources (not the bus it was given)."""

@@ -1,0 +1,230 @@
+"""``CardBackend`` over a python-can bus, speaking the protocol of driver/protocol.py.
+
+Every frame in and out goes through ``_send`` and ``_dispatch``. Works with any python-can bus:
+``local``, ``socketcan`` (vcan0 or a real interface), ``virtual``, or another interface.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import can
+
+from driver.protocol import ids
+from driver.protocol import codec as protocol
+from driver.card.backend import CardBackend
+from driver.protocol.ids import NmtCommand, NmtState
+from driver.protocol.codec import FrameKind
+
+DEFAULT_LOST_AFTER_CYCLES = 3
+DEFAULT_HEARTBEAT_TIMEOUT_S = 0.35
+
+
+class CanBackend(CardBackend):
+    def __init__(self, bus: can.BusABC, node_ids: list[int], clock: Callable[[], float] = time.monotonic, *,
+                 exact_positions: bool = False, lost_after_cycles: int = DEFAULT_LOST_AFTER_CYCLES,
+                 lost_after_s: float = 0.0, heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S):
+        """A node is lost when nothing came from it for ``lost_after_cycles`` cycles and, in addition,
+        for at least ``lost_after_s`` seconds (0 in lockstep; real-time runs allow a few ms of
+        scheduling hiccup before they call a node lost), or when its heartbeat stops."""
+        super().__init__(node_ids, clock)
+        self.bus = bus
+        self.exact_positions = exact_positions
+        # a node that has sent an exact-position frame (TPDO2) sends one every cycle: wait for it too
+        self._expect_exact = [exact_positions] * len(node_ids)
+        self.lost_after_cycles = lost_after_cycles
+        self.lost_after_s = lost_after_s
+        self._last_heard = [float("-inf")] * len(node_ids)
+        self.heartbeat_timeout_s = heartbeat_timeout_s
+        self.tx_errors = 0
+        self.tap: Callable[[can.Message, bool], None] | None = None   # sees every frame (recorder)
+        self.frames_in = 0
+        self.frames_out = 0
+        self.malformed_in = 0
+        self.routes: dict[int, tuple[FrameKind, int]] = {}
+        for i, n in enumerate(node_ids):
+            for base, kind in ((ids.TPDO1_BASE, FrameKind.FEEDBACK), (ids.TPDO2_BASE, FrameKind.POSITION),
+                               (ids.TPDO3_BASE, FrameKind.COUNTERS), (ids.EMCY_BASE, FrameKind.EMCY),
+                               (ids.HEARTBEAT_BASE, FrameKind.HEARTBEAT)):
+                self.routes[ids.cob_id(base, n)] = (kind, i)
+        self.command_ids = [ids.cob_id(ids.RPDO1_BASE, n) for n in node_ids]
+        self._tx: dict[int, can.Message] = {}
+        self._handlers = {
+            FrameKind.FEEDBACK: (protocol.decode_feedback, self._on_feedback),
+            FrameKind.POSITION: (protocol.decode_position, self._on_position),
+            FrameKind.HEARTBEAT: (protocol.decode_heartbeat, self._on_heartbeat),
+            FrameKind.EMCY: (protocol.decode_emcy, self._on_emcy),
+            FrameKind.COUNTERS: (protocol.decode_counters, self._on_counters),
+        }
+        self._pending = 0
+        self._complete = [False] * len(node_ids)
+        self._cycle = 0
+
+    # -- frames out ------------------------------------------------------------------------------
+    def _send(self, can_id: int, data: bytes) -> None:
+        msg = self._tx.get(can_id)
+        if msg is None:
+            msg = self._tx[can_id] = can.Message(arbitration_id=can_id, is_extended_id=False)
+        msg.data = data                               # reused: one Message per identifier, no per-frame objects
+        msg.dlc = len(data)
+        try:
+            self.bus.send(msg)
+            self.frames_out += 1
+        except (can.CanError, OSError):
+            self.tx_errors += 1
+            return
+        if self.tap is not None:
+            self.tap(msg, True)
+
+    def nmt(self, command: NmtCommand, node_id: int = ids.NMT_ALL_NODES) -> None:
+        self._send(ids.NMT_ID, protocol.encode_nmt(command, node_id))
+
+    def _start(self) -> None:
+        self.nmt(NmtCommand.START)
+
+    def _stop(self) -> None:
+        self.nmt(NmtCommand.ENTER_PRE_OPERATIONAL)
+
+    def _reset(self) -> None:
+        for node in self.nodes:
+            node.expect_boot = True
+        self.nmt(NmtCommand.RESET_NODE)
+
+    def _latch(self, cycle: int) -> float:
+        self._cycle = cycle
+        fb = self.feedback
+        complete = self._complete
+        for i in range(len(fb)):
+            fb[i].fresh = False
+            complete[i] = False
+        self._pending = len(fb)
+        t = self.clock()
+        self._send(ids.SYNC_ID, protocol.encode_sync(cycle))
+        return t
+
+    def _output(self, axis: int, code: int, control: int, cycle: int) -> None:
+        self._send(self.command_ids[axis], protocol.encode_command(code, control, cycle))
+
+    # -- frames in -------------------------------------------------------------------------------
+    def _dispatch(self, msg: can.Message) -> None:
+        """Every received frame: route by identifier, decode (a wrong length is counted), handle."""
+        self.frames_in += 1
+        if self.tap is not None:
+            self.tap(msg, False)
+        route = self.routes.get(msg.arbitration_id)
+        if route is None or msg.is_extended_id or msg.is_remote_frame:
+            return                                   # SYNC/commands echoed, other nodes: not ours
+        kind, i = route
+        self.nodes[i].heard = True
+        decode, handle = self._handlers[kind]
+        v = decode(bytes(msg.data))
+        if v is None:
+            self.malformed_in += 1
+            return
+        handle(i, v)
+
+    def _on_feedback(self, i: int, v: tuple[int, int, int, int]) -> None:
+        fb = self.feedback[i]
+        fb.count, fb.status, fb.echo, fb.misses = v
+        fb.stamp_s = self.clock()
+        if fb.status & ids.SW_FAULT and not self.nodes[i].faulted:
+            self.nodes[i].faulted = True              # its EMCY may have been lost: the status says it too
+            self.emit(self.nodes[i].node_id, "fault", f"status word 0x{fb.status:04X}: drive fault")
+        fb.fresh = fb.echo == self._cycle
+        if fb.fresh and not self._expect_exact[i]:
+            self._mark_complete(i)
+
+    def _on_position(self, i: int, p: float) -> None:
+        fb = self.feedback[i]
+        fb.position_mm_exact = p
+        fb.has_exact = True
+        self._expect_exact[i] = True
+        if fb.fresh:                                  # same sender: follows its feedback frame
+            self._mark_complete(i)
+
+    def _on_emcy(self, i: int, v: tuple[int, int, int, int, int]) -> None:
+        node = self.nodes[i]
+        node.last_emcy = v
+        node.emcy_count += 1
+        # bad frames are reported (0x8210, 0x8200) but the drive runs on; anything else is a drive fault
+        node.faulted = v[0] not in (ids.EmcyCode.NO_ERROR, ids.EmcyCode.PDO_LENGTH, ids.EmcyCode.PROTOCOL)
+        kind_name = "emcy_reset" if v[0] == ids.EmcyCode.NO_ERROR else "emcy"
+        self.emit(node.node_id, kind_name, f"code 0x{v[0]:04X} register 0x{v[1]:02X} detail {v[2]} count {v[3]}")
+
+    def _on_counters(self, i: int, v: tuple[int, int, int, int, int]) -> None:
+        self.nodes[i].counters = v
+
+    def _mark_complete(self, i: int) -> None:
+        if not self._complete[i]:
+            self._complete[i] = True
+            self._pending -= 1
+
+    def _on_heartbeat(self, i: int, s: int) -> None:
+        node = self.nodes[i]
+        node.last_heartbeat_s = self.clock()
+        try:
+            state = NmtState(s)
+        except ValueError:
+            self.malformed_in += 1
+            return
+        if state is NmtState.BOOT_UP:
+            node.boot_count += 1
+            if node.expect_boot:
+                node.expect_boot = False
+            else:
+                node.rebooted = True
+            self.emit(node.node_id, "boot_up", f"boot-up message #{node.boot_count}")
+            state = NmtState.PRE_OPERATIONAL
+        if state is not node.state:
+            if node.state is not None:
+                self.emit(node.node_id, "state", f"{node.state.name} -> {state.name}")
+            node.state = state
+        if node.lost:
+            node.lost = False
+            self.emit(node.node_id, "found", "heartbeat again")
+
+    def _check_heartbeats(self, now: float) -> None:
+        for node in self.nodes:
+            hb = node.last_heartbeat_s
+            if not node.lost and hb == hb and now - hb > self.heartbeat_timeout_s:
+                node.lost = True
+                self.emit(node.node_id, "lost", f"no heartbeat for {now - hb:.3f} s")
+
+    def _collect(self, cycle: int, deadline_s: float) -> int:
+        bus = self.bus
+        clock = self.clock
+        while self._pending > 0:
+            left = deadline_s - clock()
+            msg = bus.recv(timeout=left if left > 0.0 else 0.0)   # past the deadline: only what is queued
+            if msg is None:
+                break
+            self._dispatch(msg)
+        fresh = 0
+        for i, node in enumerate(self.nodes):
+            if self._complete[i]:
+                fresh += 1
+            if node.heard:                            # fresh, late or any other frame: alive
+                node.missing_cycles = 0
+                node.heard = False
+                self._last_heard[i] = clock()
+            else:
+                node.missing_cycles += 1
+                if (node.missing_cycles >= self.lost_after_cycles and not node.lost
+                        and clock() - self._last_heard[i] >= self.lost_after_s):
+                    node.lost = True
+                    self.emit(node.node_id, "lost", f"nothing received for {node.missing_cycles} cycles")
+        self._check_heartbeats(clock())
+        return fresh
+
+    def _service(self, deadline_s: float) -> None:
+        bus = self.bus
+        while True:
+            left = deadline_s - self.clock()
+            msg = bus.recv(timeout=max(0.0, left))
+            if msg is None:
+                break
+            self._dispatch(msg)
+            if left <= 0:
+                continue                              # drain what is already queued
+        self._check_heartbeats(self.clock())

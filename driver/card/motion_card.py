@@ -1,0 +1,177 @@
+"""``MotionCard``: D/A outputs in volts and encoder inputs in millimetres, cycle by cycle.
+
+A cycle is ``sync()`` (latch the encoders), ``read_feedback(timeout_s)`` (wait, bounded, for the
+values of this cycle), then ``write_volts`` for every axis before the next ``sync()``. Hardware is
+behind the ``CardBackend`` seam (driver/backend.py). Positions are unwrapped across the int32
+wrap-around of the encoder counters; each value carries ``fresh`` (it belongs to this cycle, by the
+SYNC counter it echoes). Expected faults are counters and statuses: a timeout returns
+``FeedbackStatus.TIMEOUT``, an out-of-range voltage is clamped and counted.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+
+from machine.errors import MotionCardError
+from machine.model import Machine
+
+from driver.card.backend import CardBackend, NodeInfo
+from driver.card.dac import DacConverter
+from driver.protocol.ids import CW_FAULT_RESET, ControlWord, NmtState, next_sync_counter
+from driver.protocol.codec import wrap_int32
+
+
+class FeedbackStatus(Enum):
+    FRESH = "fresh"          # every axis answered this cycle
+    PARTIAL = "partial"      # some did
+    TIMEOUT = "timeout"      # none did before the deadline
+
+
+class MotionCard:
+    def __init__(self, backend: CardBackend, machine: Machine):
+        if len(backend.node_ids) != len(machine.axes):
+            raise MotionCardError(f"backend has {len(backend.node_ids)} nodes, machine {len(machine.axes)} axes")
+        self.backend = backend
+        self.machine = machine
+        n = len(machine.axes)
+        self.axis_names = machine.axis_names
+        self.dacs = [DacConverter(a.dac) for a in machine.axes]
+        self._cpm = [a.counts_per_mm for a in machine.axes]
+        self.cycle = 0
+        self.control = int(ControlWord.NONE)
+        self._reset_pending = [False] * n
+        self.counts = [0] * n                 # unwrapped encoder counts
+        self.position_mm = [0.0] * n
+        self.fresh = [False] * n
+        self.codes = [0] * n                  # last D/A code written
+        self._raw = [0] * n
+        self._have_raw = [False] * n
+        self.offset_mm = [0.0] * n            # home offset: added to every position reading
+        self.cycles = 0
+        self.timeouts = 0
+        self.partial = 0
+
+    # -- life cycle -------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Bring the nodes to OPERATIONAL. Outputs stay disabled until ``enable()``."""
+        self.backend._start()
+
+    def stop(self) -> None:
+        """Outputs to zero and disabled, nodes back to PRE-OPERATIONAL."""
+        self.control = int(ControlWord.NONE)
+        for i in range(len(self.codes)):
+            self.backend._output(i, 0, self.control, self.cycle)
+            self.codes[i] = 0
+        self.backend._stop()
+
+    def reset_nodes(self) -> None:
+        """Reset every node to its power-on state; their boot-ups are expected, not reboots."""
+        self.backend._reset()
+        self.rehome()
+
+    def enable(self) -> None:
+        self.control |= int(ControlWord.ENABLE)
+
+    def disable(self) -> None:
+        self.control &= ~int(ControlWord.ENABLE)
+
+    def fault_reset(self) -> None:
+        """Send FAULT_RESET (a rising edge) with the next command of every axis."""
+        for i in range(len(self._reset_pending)):
+            self._reset_pending[i] = True
+
+    def rehome(self) -> None:
+        """Forget the encoder baseline: the next reading defines the position again (after a reboot)."""
+        for i in range(len(self._have_raw)):
+            self._have_raw[i] = False
+        for node in self.backend.nodes:
+            node.rebooted = False
+
+    def set_home(self, axis: int, reading_mm: float, position_mm: float) -> None:
+        """Home an axis: the encoder reading ``reading_mm`` (without offset) is position ``position_mm``."""
+        self.offset_mm[axis] = position_mm - reading_mm
+
+    # -- the cycle --------------------------------------------------------------------------------
+    def sync(self) -> int:
+        self.cycle = next_sync_counter(self.cycle)
+        self.backend._latch(self.cycle)
+        return self.cycle
+
+    def read_feedback(self, timeout_s: float) -> FeedbackStatus:
+        b = self.backend
+        n_fresh = b._collect(self.cycle, b.clock() + timeout_s)
+        self.cycles += 1
+        fb = b.feedback
+        for i in range(len(fb)):
+            f = fb[i]
+            self.fresh[i] = f.fresh
+            if not f.fresh:
+                continue
+            raw = f.count
+            if self._have_raw[i]:
+                self.counts[i] += wrap_int32(raw - self._raw[i])
+            else:
+                self.counts[i] = raw
+                self._have_raw[i] = True
+            self._raw[i] = raw
+            self.position_mm[i] = (f.position_mm_exact if f.has_exact else self.counts[i] / self._cpm[i]) + self.offset_mm[i]
+        if n_fresh == len(fb):
+            return FeedbackStatus.FRESH
+        if n_fresh == 0:
+            self.timeouts += 1
+            return FeedbackStatus.TIMEOUT
+        self.partial += 1
+        return FeedbackStatus.PARTIAL
+
+    def volts_to_code(self, axis: int, volts: float) -> int:
+        """Clamp to the D/A range (counted in ``clamped``) and round to the nearest code."""
+        return self.dacs[axis].code(volts)
+
+    @property
+    def clamped(self) -> list[int]:
+        """Writes clamped to the D/A range, per axis."""
+        return [d.clamped for d in self.dacs]
+
+    def write_code(self, axis: int, code: int) -> None:
+        control = self.control
+        if self._reset_pending[axis]:
+            control |= CW_FAULT_RESET
+            self._reset_pending[axis] = False
+        self.codes[axis] = code
+        self.backend._output(axis, code, control, self.cycle)
+
+    def write_volts(self, axis: int, volts: float) -> int:
+        code = self.volts_to_code(axis, volts)
+        self.write_code(axis, code)
+        return code
+
+    # -- status -----------------------------------------------------------------------------------
+    def node(self, axis: int) -> NodeInfo:
+        return self.backend.nodes[axis]
+
+    def all_in_state(self, state: NmtState) -> bool:
+        return all(n.state is state for n in self.backend.nodes)
+
+    def lost_nodes(self) -> list[int]:
+        return [n.node_id for n in self.backend.nodes if n.lost]
+
+    def rebooted_nodes(self) -> list[int]:
+        return [n.node_id for n in self.backend.nodes if n.rebooted]
+
+    def faulted_nodes(self) -> list[int]:
+        """Nodes that reported a drive fault (watchdog trip) by EMCY and were not reset since."""
+        return [n.node_id for n in self.backend.nodes if n.faulted]
+
+    def service(self, duration_s: float) -> None:
+        """Handle heartbeats, emergencies and boot-ups for ``duration_s`` (between cycles)."""
+        self.backend._service(self.backend.clock() + duration_s)
+
+    def wait_for_state(self, state: NmtState, timeout_s: float, step_s: float = 0.02) -> bool:
+        """Service the bus until every node reports ``state`` by heartbeat, or ``timeout_s`` passes."""
+        clock = self.backend.clock
+        end = clock() + timeout_s
+        while not self.all_in_state(state):
+            if clock() >= end:
+                return False
+            self.service(min(step_s, max(0.0, end - clock())))
+        return True

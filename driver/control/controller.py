@@ -1,0 +1,127 @@
+"""The per-axis controller of the three control cases, built from the design document.
+
+Case A: position controller only (PID with the designed K_p). Case B: A plus the disturbance
+observer. Case C: B plus the matched ZPETC feedforward F_i, fed with the trajectory's preview.
+
+Per tick and axis: ``update(r_now, r_ahead, p, fresh)`` returns the D/A voltage; after the D/A
+code is chosen, ``commit(code)`` tells the observer what was actually applied. No allocation: every
+signal is a slot, read by the logger after the tick.
+
+A tick without fresh feedback (the node answered late) has no new position: the controller
+extrapolates the last measured one with the last velocity, and the first fresh sample after such a
+gap divides its displacement by the cycles it spans, so the observer never sees a velocity spike.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+from typing import Any
+
+from machine.errors import MotionCardError
+from machine.model import AxisSpec, Machine
+
+from driver.control.blocks import DisturbanceObserver, Feedforward
+from driver.control.pid import Pid, PidGains
+
+
+class Case(Enum):
+    A = "A"      # position control, 0.707 damping, matched Kv
+    B = "B"      # A + disturbance observer
+    C = "C"      # B + matched ZPETC feedforward with the optimal DPF
+
+    @classmethod
+    def parse(cls, text: str) -> "Case":
+        try:
+            return cls(text.upper())
+        except ValueError:
+            raise MotionCardError(f"case {text!r}: must be one of A, B, C") from None
+
+
+class AxisController:
+    __slots__ = ("name", "case", "dt", "pid", "ff", "dob", "scale", "applied_per_code", "p_prev", "gap",
+                 "reference", "shaped", "position", "error", "velocity", "output", "disturbance",
+                 "volts", "applied")
+
+    def __init__(self, spec: AxisSpec, doc_axis: dict[str, Any], case: Case, dt_s: float):
+        self.name = spec.name
+        self.case = case
+        self.dt = dt_s
+        p = spec.pid
+        self.pid = Pid(PidGains(pgain=float(doc_axis["position_gain"]), igain=p.igain, dgain=p.dgain, bias=p.bias,
+                                ff0=p.ff0, ff1=p.ff1, ff2=p.ff2, deadband_mm=p.deadband_mm,
+                                maxerror_mm=p.maxerror_mm, maxoutput_mm_s=p.maxoutput_mm_s), dt_s)
+        ff = doc_axis["feedforward"]
+        self.ff = Feedforward(ff["num"], ff["den"], ff["preview"]) if case is Case.C else None
+        dob = doc_axis["dob"]
+        self.dob = (DisturbanceObserver(dob["q_num"], dob["q_den"], doc_axis["velocity_num"], doc_axis["velocity_den"])
+                    if case is not Case.A else None)
+        self.scale = spec.velocity_scale_mm_s_per_v
+        self.applied_per_code = spec.dac.lsb_v * spec.velocity_scale_mm_s_per_v
+        self.reset(0.0)
+
+    @property
+    def preview(self) -> int:
+        return self.ff.preview if self.ff is not None else 0
+
+    def reset(self, position_mm: float) -> None:
+        self.pid.reset(position_mm)
+        if self.ff is not None:
+            self.ff.reset(position_mm)
+        if self.dob is not None:
+            self.dob.reset()
+        self.p_prev = position_mm                 # last measured position
+        self.gap = 0                              # ticks since it was measured
+        self.reference = self.shaped = self.position = position_mm
+        self.error = self.velocity = self.output = self.disturbance = self.volts = self.applied = 0.0
+
+    def update(self, r_now: float, r_ahead: float, p: float, fresh: bool) -> float:
+        self.reference = r_now
+        shaped = self.ff.step(r_ahead) if self.ff is not None else r_now
+        self.shaped = shaped
+        if fresh:
+            v = (p - self.p_prev) / (self.dt * (self.gap + 1))
+            self.p_prev = p
+            self.gap = 0
+        else:                                     # no measurement this tick: extrapolate
+            self.gap += 1
+            v = self.velocity
+            p = self.p_prev + v * self.dt * self.gap
+        self.position = p
+        self.velocity = v
+        u = self.pid.update(shaped, p)
+        self.error = self.pid.error
+        self.output = u
+        if self.dob is not None:
+            d = self.dob.estimate_disturbance(v)
+            self.disturbance = d
+            u = u - d
+        volts = u / self.scale
+        self.volts = volts
+        return volts
+
+    def commit(self, code: int) -> None:
+        applied = code * self.applied_per_code
+        self.applied = applied
+        if self.dob is not None:
+            self.dob.commit(applied)
+
+
+class Controller:
+    """Every axis of a machine, for one case."""
+
+    def __init__(self, machine: Machine, design_doc: dict[str, Any], case: Case):
+        missing = [a.name for a in machine.axes if a.name not in design_doc["axes"]]
+        if missing:
+            raise MotionCardError(f"design document has no axis {missing[0]!r} (it has "
+                                  f"{', '.join(design_doc['axes'])})")
+        doc_dt = design_doc.get("machine", {}).get("period_s", machine.period_s)
+        if abs(doc_dt - machine.period_s) > 1e-12:
+            raise MotionCardError(f"design document period {doc_dt} s differs from the machine's {machine.period_s} s")
+        self.case = case
+        self.axes = [AxisController(spec, design_doc["axes"][spec.name], case, machine.period_s)
+                     for spec in machine.axes]
+        self.preview = max(a.preview for a in self.axes)
+
+    def reset(self, positions_mm) -> None:
+        for a, p in zip(self.axes, positions_mm):
+            a.reset(p)

@@ -1,0 +1,396 @@
+"""The 1 ms cyclic executive: SYNC, feedback, trajectory, feedforward, PID, DOB, D/A, log hand-off.
+
+Two modes share all code (DESIGN.md §3):
+
+* ``REALTIME``: SYNC k goes out at t0 + k T on an absolute grid (sleep, then a short spin). A late
+  tick is measured, counted and logged; it is never caught up in a burst: grid slots that have
+  passed are skipped, and the plant, which steps on SYNC, simply sees a longer cycle.
+* ``LOCKSTEP``: the next SYNC as soon as the cycle is done; deterministic and far faster than
+  real time.
+
+The loop stops at the end of the trajectory, on ``should_stop()`` (Ctrl-C / SIGTERM), on a
+following-error trip, or when a node is lost or reboots; every way out ends with zero outputs,
+disabled drives and the nodes back in PRE-OPERATIONAL.
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+from dataclasses import dataclass
+from enum import Enum
+from typing import Callable, Protocol
+
+import numpy as np
+
+from machine.errors import MotionCardError
+
+from driver.card.motion_card import FeedbackStatus, MotionCard
+from driver.control.controller import Controller
+from driver.protocol.ids import NmtState
+from driver.motion.trajectory import Trajectory
+
+START_RETRY_S = 0.25          # NMT start again if the nodes are not OPERATIONAL by then (a lost frame)
+LOCKSTEP_RTT_FACTOR = 50.0    # lockstep with expected losses waits up to this many average round trips ...
+LOCKSTEP_MIN_WAIT_S = 0.005   # ... but at least this long
+PRIMING_TRIES = 3
+
+
+class Mode(Enum):
+    REALTIME = "realtime"
+    LOCKSTEP = "lockstep"
+
+    @classmethod
+    def parse(cls, text: str) -> "Mode":
+        try:
+            return cls(text.lower())
+        except ValueError:
+            raise MotionCardError(f"mode {text!r}: must be 'realtime' or 'lockstep'") from None
+
+
+class RunStatus(Enum):
+    COMPLETED = "completed"
+    INTERRUPTED = "interrupted"            # Ctrl-C / SIGTERM
+    FOLLOWING_ERROR = "following_error"
+    NODE_LOST = "node_lost"
+    NODE_REBOOTED = "node_rebooted"
+    NODE_FAULT = "node_fault"                # a drive tripped (EMCY): it refuses commands until a reset
+    START_FAILED = "start_failed"
+
+    @property
+    def ok(self) -> bool:
+        return self is RunStatus.COMPLETED
+
+
+class TickSink(Protocol):
+    """Where the scheduler hands each tick's data (the recorder). Must never block."""
+
+    handoff: float        # set by the scheduler: duration of the latest hand-off, s
+
+    def tick(self, k: int, sched: "Scheduler") -> None: ...
+
+    def event(self, level: int, name: str, message: str) -> None: ...
+
+
+@dataclass
+class SchedulerConfig:
+    mode: Mode = Mode.LOCKSTEP
+    lockstep_timeout_s: float = 1.0         # bounded wait for feedback in lockstep
+    # lockstep where frames are lost on purpose (fault injection): wait only LOCKSTEP_RTT_FACTOR round
+    # trips (at least LOCKSTEP_MIN_WAIT_S), so a lost frame costs little; a host stall longer than that
+    # then makes a tick stale. Off: the full timeout, and runs are bit-identical whatever the host does.
+    lockstep_expect_losses: bool = False
+    feedback_fraction: float = 0.7          # realtime: wait for feedback until planned + this x T
+    spin_s: float = 150e-6                  # realtime: busy-wait the last part before the deadline
+    start_timeout_s: float = 5.0
+    disable_gc: bool = True
+
+
+@dataclass
+class RunResult:
+    status: RunStatus
+    message: str
+    ticks: int                              # ticks run
+    positions_mm: np.ndarray                # (ticks, axes)
+    fresh: np.ndarray                       # (ticks,) all axes fresh
+    lateness_s: np.ndarray                  # (ticks,) actual - planned SYNC time (0 in lockstep)
+    compute_s: np.ndarray                   # (ticks,) feedback received -> commands sent
+    rtt_s: np.ndarray                       # (ticks,) SYNC sent -> all feedback (nan when stale)
+    handoff_s: np.ndarray                   # (ticks,) time spent handing the tick to the logger
+    command_delay_s: np.ndarray             # (ticks,) planned SYNC time -> last command sent
+    missed_slots: int                       # realtime grid slots skipped because a tick ran late
+    loop_s: float = 0.0                     # wall time of the loop (start and shutdown excluded)
+    host_stall_s: float = 0.0               # a drive fault preceded by a SYNC gap longer than the nodes'
+                                            # SYNC timeout: that gap (the controller was held up), else 0
+
+
+class Scheduler:
+    def __init__(self, card: MotionCard, controller: Controller, trajectory: Trajectory,
+                 config: SchedulerConfig | None = None, sink: TickSink | None = None,
+                 clock: Callable[[], float] = time.perf_counter, sleep: Callable[[float], None] = time.sleep):
+        self.card = card
+        self.controller = controller
+        self.trajectory = trajectory
+        self.config = config or SchedulerConfig()
+        self.sink = sink
+        self.clock = clock
+        self.sleep = sleep
+        n_ticks, n_axes = trajectory.ref_mm.shape
+        if n_axes != len(card.axis_names):
+            raise MotionCardError(f"trajectory has {n_axes} axes, the card {len(card.axis_names)}")
+        self.period_s = card.machine.period_s
+        self.ref = trajectory.ref_mm                  # replaced by the shifted copy at start (_start)
+        # the loop's reference, as Python floats (no numpy scalars per tick), built now: between the
+        # priming cycle and the first tick there is no time for it (a 60 s run took 13 ms, past the
+        # nodes' 10 ms SYNC timeout). The start offset is added per tick.
+        self._ref_lists = [trajectory.ref_mm[:, i].tolist() for i in range(n_axes)]
+        self._ref_shift = [0.0] * n_axes
+        self.limits = [a.limits.following_error_mm for a in card.machine.axes]
+        # per-tick records, as preallocated Python lists (cheap to fill in the loop; arrays in the result)
+        self._pos_rec = [[0.0] * n_ticks for _ in range(n_axes)]
+        self._fresh_rec = [False] * n_ticks
+        self._late_rec = [0.0] * n_ticks
+        self._compute_rec = [0.0] * n_ticks
+        self._rtt_rec = [float("nan")] * n_ticks
+        self._handoff_rec = [0.0] * n_ticks
+        self._delay_rec = [0.0] * n_ticks
+        self.missed_slots = 0
+        # per-tick timing of the tick being handed off (read by the sink)
+        self.t_planned = self.t_sync = self.t_feedback = self.t_commands = 0.0
+        self.feedback_status = FeedbackStatus.TIMEOUT
+        self.t0 = 0.0
+        self.loop_s = 0.0
+        self.host_stall_s = 0.0
+        self._stopped_at = 0
+
+    # -- start / stop ------------------------------------------------------------------------------
+    def _emit(self, level: int, name: str, message: str) -> None:
+        if self.sink is not None:
+            self.sink.event(level, name, message)
+
+    def _bring_up(self) -> str | None:
+        """NMT start (repeated, in case a frame is lost) until every node is OPERATIONAL; a priming
+        cycle that reads every axis. Returns a problem, or None."""
+        card = self.card
+        card.service(0.05)
+        deadline = self.clock() + self.config.start_timeout_s
+        while True:
+            card.start()
+            if card.wait_for_state(NmtState.OPERATIONAL, min(START_RETRY_S, max(0.0, deadline - self.clock()))):
+                break
+            if self.clock() >= deadline:
+                missing = [n.node_id for n in card.backend.nodes if n.state is not NmtState.OPERATIONAL]
+                return f"node(s) {missing} did not become OPERATIONAL within {self.config.start_timeout_s:g} s"
+        card.rehome()
+        for _ in range(PRIMING_TRIES):                # read where the axes are, command nothing
+            card.sync()
+            status = card.read_feedback(max(self.config.lockstep_timeout_s, self.period_s))
+            for i in range(len(card.axis_names)):
+                card.write_code(i, 0)
+            if status is FeedbackStatus.FRESH:
+                return None
+        return f"no feedback from node(s) {[n for n, f in zip(card.backend.node_ids, card.fresh) if not f]}"
+
+    def _start(self) -> str | None:
+        problem = self._bring_up()
+        if problem:
+            return problem
+        p0 = np.array(self.card.position_mm)
+        shift = p0 - self.trajectory.ref_mm[0]        # the trajectory starts where the axes are
+        self.ref = self.trajectory.ref_mm + shift
+        self._ref_shift = shift.tolist()
+        self.controller.reset(p0)
+        self.card.enable()
+        return None
+
+    def resume(self, should_stop: Callable[[], bool] = lambda: False) -> RunResult:
+        """After NODE_REBOOTED: start the nodes again, re-home every rebooted axis at the position it
+        had when it went away (its encoder restarted at zero), and go on with the trajectory from the
+        tick where the run stopped."""
+        card = self.card
+        k0 = self._stopped_at
+        rebooted = [i for i, n in enumerate(card.backend.nodes) if n.rebooted]
+        last = [self._pos_rec[i][k0 - 1] if k0 > 0 else self.ref[0, i] for i in range(len(card.axis_names))]
+        self._emit(3, "resume", f"re-homing node(s) {[card.backend.node_ids[i] for i in rebooted]} and resuming at tick {k0}")
+        problem = self._bring_up()
+        if problem:
+            self._emit(4, "resume", problem)
+            card.stop()
+            return self._result(RunStatus.START_FAILED, problem, k0)
+        for i in rebooted:
+            card.set_home(i, card.position_mm[i] - card.offset_mm[i], last[i])
+        card.enable()
+        return self._run_loop(should_stop, k0)
+
+    def _shutdown(self) -> None:
+        card = self.card
+        card.disable()
+        for _ in range(2):                            # zero, disabled commands for two cycles
+            card.sync()
+            card.read_feedback(min(self.config.lockstep_timeout_s, 0.05))
+            for i in range(len(card.axis_names)):
+                card.write_code(i, 0)
+        card.stop()
+
+    # -- the loop ----------------------------------------------------------------------------------
+    def run(self, should_stop: Callable[[], bool] = lambda: False) -> RunResult:
+        if self.config.disable_gc:
+            gc.collect()                              # now, not once the nodes hold a command
+        problem = self._start()
+        if problem:
+            self._emit(4, "start", problem)
+            self.card.stop()
+            return self._result(RunStatus.START_FAILED, problem, 0)
+        return self._run_loop(should_stop, 0)
+
+    def _run_loop(self, should_stop: Callable[[], bool], k0: int) -> RunResult:
+        gc_was = gc.isenabled()
+        if self.config.disable_gc:
+            gc.disable()
+        t_loop = self.clock()
+        try:
+            status, message, k = self._loop(should_stop, k0)
+        finally:
+            self.loop_s += self.clock() - t_loop
+            if gc_was:
+                gc.enable()
+        self._emit(2 if status.ok else 4, "run", f"{status.value}: {message}")
+        self._stopped_at = k
+        self._shutdown()                              # zero and disabled; resume() starts them again
+        return self._result(status, message, k)
+
+    def _wait_until(self, target: float) -> float:
+        clock = self.clock
+        now = clock()
+        coarse = target - now - self.config.spin_s
+        if coarse > 0:
+            self.sleep(coarse)
+        while True:                                   # spin the last stretch
+            now = clock()
+            if now >= target:
+                return now
+
+    def _loop(self, should_stop, k0: int = 0) -> tuple[RunStatus, str, int]:
+        card, ctl = self.card, self.controller
+        backend = card.backend
+        axes = ctl.axes
+        n_axes = len(axes)
+        n_ticks = self.ref.shape[0]
+        ref, shift = self._ref_lists, self._ref_shift
+        preview = ctl.preview
+        last = n_ticks - 1
+        T = self.period_s
+        realtime = self.config.mode is Mode.REALTIME
+        fb_window = self.config.feedback_fraction * T
+        lockstep_timeout = self.config.lockstep_timeout_s
+        expect_losses = self.config.lockstep_expect_losses
+        clock = self.clock
+        positions, fresh, limits, dacs = card.position_mm, card.fresh, self.limits, card.dacs
+        pos_rec, fresh_rec, late_rec = self._pos_rec, self._fresh_rec, self._late_rec
+        compute_rec, rtt_rec, handoff_rec, delay_rec = self._compute_rec, self._rtt_rec, self._handoff_rec, self._delay_rec
+        sink = self.sink
+        axis_range = range(n_axes)
+        FRESH = FeedbackStatus.FRESH
+        self.t0 = clock() + (2 * T if realtime else 0.0)
+        rtt_avg = lockstep_timeout / LOCKSTEP_RTT_FACTOR         # until measured: the full timeout
+        slot = 0
+        for k in range(k0, n_ticks):
+            if should_stop():
+                return RunStatus.INTERRUPTED, "stopped by signal", k
+            if realtime:
+                planned = self.t0 + slot * T
+                actual = self._wait_until(planned)
+                late = actual - planned
+                if late >= T:                         # whole slots passed: skip them, never burst
+                    skipped = int(late // T)
+                    self.missed_slots += skipped
+                    slot += skipped
+                deadline = planned + fb_window
+                slot += 1
+            else:
+                planned = actual = clock()
+                late = 0.0
+                if expect_losses:
+                    # many times the usual round trip (a lost frame costs little), never more than
+                    # the configured timeout (slow machines, first cycles)
+                    wait = LOCKSTEP_RTT_FACTOR * rtt_avg
+                    if wait < LOCKSTEP_MIN_WAIT_S:
+                        wait = LOCKSTEP_MIN_WAIT_S
+                    deadline = actual + (lockstep_timeout if wait > lockstep_timeout else wait)
+                else:
+                    deadline = actual + lockstep_timeout
+            self.t_planned = planned
+            t_sync = clock()                          # the SYNC leaves now
+            card.sync()
+            left = deadline - clock()
+            fstatus = card.read_feedback(left if left > 0.0 else 0.0)
+            t_fb = clock()
+            k_ahead = k + preview if k + preview < last else last
+            tripped = -1
+            for i in axis_range:
+                p = positions[i]
+                a = axes[i]
+                r_i = ref[i]
+                s_i = shift[i]
+                r = r_i[k] + s_i
+                volts = a.update(r, r_i[k_ahead] + s_i, p, fresh[i])
+                if abs(r - p) > limits[i]:
+                    tripped = i
+                code = dacs[i].code(volts)
+                a.commit(code)
+                card.write_code(i, code)
+                pos_rec[i][k] = p
+            t_cmd = clock()
+            self.t_sync, self.t_feedback, self.t_commands = t_sync, t_fb, t_cmd
+            self.feedback_status = fstatus
+            fresh_all = fstatus is FRESH
+            fresh_rec[k] = fresh_all
+            late_rec[k] = late
+            compute_rec[k] = t_cmd - t_fb
+            delay_rec[k] = t_cmd - planned
+            if fresh_all:
+                rtt = t_fb - t_sync
+                rtt_rec[k] = rtt
+                rtt_avg += 0.05 * (rtt - rtt_avg)
+            if sink is not None:
+                t_h = clock()
+                sink.tick(k, self)
+                h = clock() - t_h
+                handoff_rec[k] = h
+                sink.handoff = h
+            if backend.alarm:                         # set by the backend on a loss or an unexpected boot-up
+                lost = card.lost_nodes()
+                if lost:
+                    return RunStatus.NODE_LOST, f"lost node(s) {lost}: no feedback or heartbeat", k + 1
+                rebooted = card.rebooted_nodes()
+                if rebooted:
+                    return RunStatus.NODE_REBOOTED, (f"node(s) {rebooted} rebooted mid-run (boot-up message): "
+                                                     "positions are no longer valid; re-home before resuming"), k + 1
+                faulted = card.faulted_nodes()
+                if faulted:
+                    codes = ", ".join(f"node {n.node_id} " + (f"EMCY 0x{n.last_emcy[0]:04X}" if n.last_emcy and n.last_emcy[0]
+                                                              else "status FAULT") for n in backend.nodes if n.faulted)
+                    return RunStatus.NODE_FAULT, (f"drive fault ({codes}): the node tripped its watchdog and refuses "
+                                                  "commands until a fault reset" + self._stall_before(k)), k + 1
+                backend.alarm = False                 # cleared meanwhile (found again, acknowledged)
+            if tripped >= 0:
+                name = card.axis_names[tripped]
+                msg = (f"following error on axis {name}: {abs(self.ref[k, tripped] - positions[tripped]):.4f} mm "
+                       f"> limit {limits[tripped]:g} mm at tick {k}")
+                self._trip(msg)
+                return RunStatus.FOLLOWING_ERROR, msg, k + 1
+        return RunStatus.COMPLETED, f"{n_ticks} ticks", n_ticks
+
+    def _trip(self, message: str) -> None:
+        card = self.card
+        card.disable()
+        for i in range(len(card.axis_names)):
+            card.write_code(i, 0)
+        self._emit(4, "following_error", message)
+
+    def _stall_before(self, k: int) -> str:
+        """After a drive fault at tick ``k``: was it the nodes' SYNC timeout running out while this
+        process was held up? The SYNC of a tick ``late`` seconds late left about T + late after the one
+        before it. Sets ``host_stall_s`` and returns a sentence for the message, or ''."""
+        timeout = self.card.machine.emulator.sync_timeout_s
+        if timeout <= 0:
+            return ""
+        T = self.period_s
+        first = max(0, k - int(timeout / T) - 10)
+        late = self._late_rec[first:k + 1]
+        worst = max(late)
+        if worst + T <= timeout:
+            return ""
+        j = first + late.index(worst)
+        self.host_stall_s = worst + T
+        return (f"; tick {j}'s SYNC left {worst * 1e3:.1f} ms late (this process was held up: a host stall), so the "
+                f"nodes saw no SYNC for {(worst + T) * 1e3:.1f} ms, longer than the machine's SYNC timeout "
+                f"({timeout * 1e3:g} ms)")
+
+    def _result(self, status: RunStatus, message: str, k: int) -> RunResult:
+        positions = np.array(self._pos_rec).T[:k] if self._pos_rec else np.zeros((k, 0))
+        return RunResult(status=status, message=message, ticks=k, positions_mm=positions,
+                         fresh=np.array(self._fresh_rec[:k], dtype=bool), lateness_s=np.array(self._late_rec[:k]),
+                         compute_s=np.array(self._compute_rec[:k]), rtt_s=np.array(self._rtt_rec[:k]),
+                         handoff_s=np.array(self._handoff_rec[:k]), command_delay_s=np.array(self._delay_rec[:k]),
+                         missed_slots=self.missed_slots, loop_s=self.loop_s, host_stall_s=self.host_stall_s)

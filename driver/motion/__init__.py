@@ -1,0 +1,1 @@
+"""Reference trajectories: circle tests, line/arc paths with feed limits, G-code."""

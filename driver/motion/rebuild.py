@@ -1,0 +1,24 @@
+"""Rebuild a trajectory from the ``params`` it recorded in a log's run metadata (replay, report).
+
+Here, and not in trajectory.py, because it needs every kind of trajectory: the circle test of
+trajectory.py and the G-code paths of gcode.py, which itself builds on trajectory.py.
+"""
+
+from __future__ import annotations
+
+from machine.errors import MotionCardError
+from machine.model import Machine
+
+from driver.motion.gcode import gcode_text_trajectory
+from driver.motion.trajectory import Trajectory, circle_test
+
+
+def trajectory_from_params(machine: Machine, params: dict) -> Trajectory:
+    """Rebuild a trajectory from the ``params`` it recorded (a log's run metadata)."""
+    kind = params.get("kind")
+    if kind == "circle":
+        return circle_test(machine, params["radius_mm"], params["feed_mm_min"], params["direction"],
+                           params.get("start_angle_deg", 0.0), params.get("turns", 1.0), params.get("settle_s", 0.3))
+    if kind == "gcode":
+        return gcode_text_trajectory(machine, params["text"], params.get("source", "<gcode>"))
+    raise MotionCardError(f"cannot rebuild a trajectory of kind {kind!r} (known: circle, gcode)")

@@ -1,0 +1,76 @@
+"""Worst-case bus load of a configuration on classic CAN (11-bit identifiers, bit stuffing included).
+
+A classic base-format frame with n data bytes has 44 + 8n bits plus the 3-bit interframe space;
+the 34 + 8n bits from start of frame to the end of the CRC are subject to stuffing, which in the
+worst case inserts one bit after every four (the first stuff bit after five, then every four:
+floor((34 + 8n - 1) / 4)). So the worst-case length is
+
+    8 n + 47 + floor((34 + 8 n - 1) / 4)  bits                  (Davis et al., Real-Time Systems 2007)
+
+e.g. 65 bits for a 1-byte SYNC and 135 bits for an 8-byte PDO. Per cycle the bus carries one SYNC,
+one command and one feedback frame per axis (plus the float64 position frame when encoder
+quantization is off); heartbeats and counter frames are amortised over the heartbeat period.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from machine.errors import MotionCardError
+
+from driver.protocol import codec as protocol
+
+WARN_FRACTION = 0.70
+LIMIT_FRACTION = 1.00
+
+
+def frame_bits_worst_case(data_bytes: int) -> int:
+    if not 0 <= data_bytes <= 8:
+        raise MotionCardError(f"classic CAN frame of {data_bytes} data bytes: must be 0..8")
+    return 8 * data_bytes + 47 + (34 + 8 * data_bytes - 1) // 4
+
+
+@dataclass(frozen=True)
+class BusLoad:
+    axes: int
+    period_s: float
+    bitrate_bps: int
+    bits_per_cycle: float
+    fraction: float          # of the bus bandwidth, worst case
+
+    @property
+    def percent(self) -> float:
+        return 100.0 * self.fraction
+
+    def describe(self) -> str:
+        return (f"worst-case bus load {self.percent:.1f} % ({self.bits_per_cycle:.0f} bits per "
+                f"{self.period_s * 1e3:g} ms cycle at {self.bitrate_bps / 1e6:g} Mbit/s, {self.axes} axes)")
+
+
+def bus_load(axes: int, period_s: float, bitrate_bps: int, *, high_resolution_position: bool = False,
+             heartbeat_period_s: float = 0.1) -> BusLoad:
+    if axes < 1:
+        raise MotionCardError(f"{axes} axes: need at least one")
+    if not (period_s > 0 and math.isfinite(period_s)):
+        raise MotionCardError(f"cycle period {period_s!r} s: must be positive")
+    if bitrate_bps <= 0:
+        raise MotionCardError(f"bitrate {bitrate_bps!r} bit/s: must be positive")
+    per_cycle = frame_bits_worst_case(protocol.SYNC.size)
+    per_axis = frame_bits_worst_case(protocol.COMMAND.size) + frame_bits_worst_case(protocol.FEEDBACK.size)
+    if high_resolution_position:
+        per_axis += frame_bits_worst_case(protocol.POSITION.size)
+    periodic = frame_bits_worst_case(protocol.HEARTBEAT.size) + frame_bits_worst_case(protocol.COUNTERS.size)
+    bits = per_cycle + axes * (per_axis + periodic * period_s / heartbeat_period_s)
+    return BusLoad(axes=axes, period_s=period_s, bitrate_bps=bitrate_bps, bits_per_cycle=bits,
+                   fraction=bits / (bitrate_bps * period_s))
+
+
+def check_bus_load(load: BusLoad) -> str | None:
+    """Refuse a load above 100 %; return a warning text above 70 %, else None."""
+    if load.fraction > LIMIT_FRACTION:
+        raise MotionCardError(f"{load.describe()}: exceeds 100 %; lower the axis count, "
+                              f"lengthen the period or raise the bitrate")
+    if load.fraction > WARN_FRACTION:
+        return f"warning: {load.describe()}: above {WARN_FRACTION:.0%}, little margin for retries and other traffic"
+    return None

@@ -1,0 +1,180 @@
+"""The recorder: the control loop's side of MCAP logging.
+
+``Recorder.start()`` forks the writer process (driver/recording/writer.py) after building shared-memory
+rings; from then on the control loop hands each tick over with a few ``struct.pack_into`` calls
+(``tick``), raw frames with one (``frame``, the CanBackend's tap) and events with one (``event``).
+Nothing here waits, locks, allocates buffers or does I/O. ``close()`` asks the writer to drain and
+finish the file and waits for it. If this process dies, the writer notices, drains and finishes
+the file; if both are killed, the periodic chunk flushes leave all but the last moments readable.
+"""
+
+from __future__ import annotations
+
+import mmap
+import os
+import struct
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import can
+import numpy as np
+
+from driver.card.motion_card import FeedbackStatus
+from driver.recording.layout import (C_DONE, C_FLUSHES, C_LOST_EVENTS, C_LOST_FRAMES, C_LOST_TICKS, C_MESSAGES,
+                                      C_STOP, CONTROL_SLOTS, EVENT, EVENT_DTYPE, EVENT_MESSAGE_BYTES, EVENT_NAME_BYTES,
+                                      F_BRS, F_ERROR, F_ESI, F_EXTENDED, F_FD, F_REMOTE, F_TX, FRAME, FRAME_DTYPE,
+                                      N_AXIS_VALUES, N_TICK_VALUES, tick_layout)
+from driver.recording.ring import ShmRing
+from driver.recording.writer import writer_main
+
+# FeedbackStatus -> the ``feedback`` field of a tick record (layout.FEEDBACK_NAMES by index)
+FEEDBACK_CODES = {FeedbackStatus.FRESH: 0, FeedbackStatus.PARTIAL: 1, FeedbackStatus.TIMEOUT: 2}
+
+
+
+class Recorder:
+    def __init__(self, path: str | Path, axis_names: list[str], metadata: dict[str, dict[str, str]],
+                 trajectory=None, clock: Callable[[], float] = time.perf_counter, channel: str = "",
+                 tick_capacity: int = 1 << 16, frame_capacity: int = 1 << 19, flush_interval_s: float = 0.5):
+        self.path = Path(path)
+        self.axis_names = list(axis_names)
+        self.metadata = metadata
+        self.trajectory = trajectory
+        self.clock = clock
+        self.channel = channel
+        self.flush_interval_s = flush_interval_s
+        layout, dtype = tick_layout(len(self.axis_names))
+        self.ticks = ShmRing(layout, dtype, tick_capacity)
+        self._values = [0] * (N_TICK_VALUES + N_AXIS_VALUES * len(self.axis_names))   # reused every tick
+        self.frames = ShmRing(FRAME, FRAME_DTYPE, frame_capacity)
+        self.events = ShmRing(EVENT, EVENT_DTYPE, 4096)
+        self._control_mem = mmap.mmap(-1, 8 * CONTROL_SLOTS, flags=mmap.MAP_SHARED | mmap.MAP_ANONYMOUS)
+        self.control = np.frombuffer(self._control_mem, dtype=np.int64, count=CONTROL_SLOTS)
+        self.wall0_ns = time.time_ns()
+        self.clock0 = clock()
+        self.pid: int | None = None
+        self.handoff = 0.0                       # duration of the latest tick hand-off, s
+        self._backend_events = None
+
+    def epoch_ns(self, t: float) -> int:
+        return self.wall0_ns + int(round((t - self.clock0) * 1e9))
+
+    # -- life cycle -------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Fork the writer process. Call before anything starts threads."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.path, "wb"):
+            pass                                   # fail here, in the parent, if it cannot be created
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:                               # the writer
+            code = 1
+            try:
+                code = writer_main(self, os.getppid())
+            finally:
+                os._exit(code)
+        self.pid = pid
+
+    def attach_backend(self, backend) -> None:
+        """Record every frame the backend sends and receives, and forward its events."""
+        backend.tap = self.frame
+        self._backend_events = backend.events
+
+    def close(self, timeout_s: float = 30.0) -> dict[str, int]:
+        """Ask the writer to drain and finish the file; wait for it; return its counters."""
+        if self.pid is None:
+            return {}
+        self._forward_backend_events()
+        self.control[C_STOP] = 1
+        deadline = time.monotonic() + timeout_s
+        status = None
+        while time.monotonic() < deadline:
+            done, status = os.waitpid(self.pid, os.WNOHANG)
+            if done:
+                break
+            time.sleep(0.01)
+        else:
+            os.kill(self.pid, 9)
+            os.waitpid(self.pid, 0)
+        self.pid = None
+        return {"messages": int(self.control[C_MESSAGES]), "lost_ticks": int(self.control[C_LOST_TICKS]),
+                "lost_frames": int(self.control[C_LOST_FRAMES]), "lost_events": int(self.control[C_LOST_EVENTS]),
+                "flushes": int(self.control[C_FLUSHES]), "finished": int(self.control[C_DONE]),
+                "writer_exit": -1 if status is None else os.waitstatus_to_exitcode(status)}
+
+    # -- hand-off (the control loop) --------------------------------------------------------------
+    def tick(self, k: int, sched) -> None:
+        card = sched.card
+        fresh = card.fresh
+        v = self._values
+        v[0] = k
+        v[1] = card.cycle
+        v[2] = sched.t_planned
+        v[3] = sched.t_sync
+        v[4] = sched.t_feedback
+        v[5] = sched.t_commands
+        v[6] = self.handoff
+        v[7] = sum(fresh)
+        v[8] = FEEDBACK_CODES[sched.feedback_status]
+        v[9] = sched.missed_slots
+        fb = card.backend.feedback
+        codes = card.codes
+        j = N_TICK_VALUES
+        for i, a in enumerate(sched.controller.axes):
+            v[j] = a.reference
+            v[j + 1] = a.shaped
+            v[j + 2] = a.position
+            v[j + 3] = a.error
+            v[j + 4] = a.velocity
+            v[j + 5] = a.output
+            v[j + 6] = a.disturbance
+            v[j + 7] = a.applied
+            v[j + 8] = a.volts
+            v[j + 9] = codes[i]
+            v[j + 10] = fresh[i]
+            v[j + 11] = fb[i].status
+            j += N_AXIS_VALUES
+        self.ticks.put(*v)
+        if self._backend_events:
+            self._forward_backend_events()
+
+    def frame(self, msg: can.Message, tx: bool) -> None:
+        if tx:                                    # our own frames: classic data frames, stamped now
+            data = msg.data
+            self.frames.put(self.wall0_ns + int((self.clock() - self.clock0) * 1e9), msg.arbitration_id, F_TX,
+                            len(data), len(data), data)
+            return
+        flags = ((F_EXTENDED if msg.is_extended_id else 0) | (F_REMOTE if msg.is_remote_frame else 0)
+                 | (F_ERROR if msg.is_error_frame else 0) | (F_FD if msg.is_fd else 0)
+                 | (F_BRS if msg.bitrate_switch else 0) | (F_ESI if msg.error_state_indicator else 0))
+        t_ns = int(msg.timestamp * 1e9) if msg.timestamp else self.epoch_ns(self.clock())
+        data = bytes(msg.data)
+        self.frames.put(t_ns, msg.arbitration_id, flags, msg.dlc, len(data), data)
+
+    def event(self, level: int, name: str, message: str) -> None:
+        self.events.put(self.epoch_ns(self.clock()), level, name.encode()[:EVENT_NAME_BYTES], message.encode()[:EVENT_MESSAGE_BYTES])
+
+    def _forward_backend_events(self) -> None:
+        q = self._backend_events
+        while q:
+            e = q.popleft()
+            level = 4 if e.kind in ("lost", "emcy") else (3 if e.kind in ("boot_up",) else 2)
+            self.event(level, f"node{e.node_id}.{e.kind}", e.detail)
+
+
+def software_versions() -> dict[str, str]:
+    import platform
+
+    import mcap
+    import scipy
+
+    from machine.version import __version__
+    return {"motioncard": __version__, "python": platform.python_version(), "python-can": can.__version__,
+            "mcap": getattr(mcap, "__version__", "unknown"), "numpy": np.__version__, "scipy": scipy.__version__}
+
+
+def metadata_strings(values: dict[str, Any]) -> dict[str, str]:
+    return {k: v if isinstance(v, str) else repr(v) for k, v in values.items()}

@@ -1,0 +1,133 @@
+"""Typed, path-aware reading of nested TOML tables.
+
+Every accessor names the full dotted path of the field in its error, says what was found and what
+is allowed, and ``finish()`` refuses fields nobody asked for (a misspelt key is an error, not a
+silently ignored setting).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Iterable
+
+from machine.errors import MachineError
+
+_REQUIRED = object()
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+class Table:
+    """A view of one TOML table at a dotted ``path`` inside the file ``source``."""
+
+    def __init__(self, data: Any, path: str, source: str):
+        if not isinstance(data, dict):
+            raise MachineError(f"{source}: {path or '<top level>'} = {_show(data)}: must be a table")
+        self._data = data
+        self.path = path
+        self.source = source
+        self._used: set[str] = set()
+
+    # -- helpers -------------------------------------------------------------------------------
+    def where(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def fail(self, key: str, value: Any, problem: str) -> MachineError:
+        return MachineError(f"{self.source}: {self.where(key)} = {_show(value)}: {problem}")
+
+    def _get(self, key: str, default: Any) -> Any:
+        self._used.add(key)
+        if key in self._data:
+            return self._data[key]
+        if default is _REQUIRED:
+            raise MachineError(f"{self.source}: {self.where(key)} is missing (required)")
+        return default
+
+    def has(self, key: str) -> bool:
+        return key in self._data
+
+    def keys(self) -> Iterable[str]:
+        return self._data.keys()
+
+    # -- accessors -----------------------------------------------------------------------------
+    def table(self, key: str, default: Any = _REQUIRED) -> "Table":
+        value = self._get(key, default)
+        return Table(value, self.where(key), self.source)
+
+    def number(self, key: str, default: Any = _REQUIRED, *, low: float | None = None,
+               high: float | None = None, low_open: bool = False, high_open: bool = False,
+               unit: str = "") -> float:
+        value = self._get(key, default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(key, value, f"must be a number{self._range(low, high, low_open, high_open, unit)}")
+        value = float(value)
+        if not math.isfinite(value) or not self._inside(value, low, high, low_open, high_open):
+            raise self.fail(key, value, f"must be a finite number{self._range(low, high, low_open, high_open, unit)}")
+        return value
+
+    def integer(self, key: str, default: Any = _REQUIRED, *, low: int | None = None,
+                high: int | None = None) -> int:
+        value = self._get(key, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(key, value, f"must be an integer{self._range(low, high, False, False, '')}")
+        if not self._inside(value, low, high, False, False):
+            raise self.fail(key, value, f"must be an integer{self._range(low, high, False, False, '')}")
+        return value
+
+    def boolean(self, key: str, default: Any = _REQUIRED) -> bool:
+        value = self._get(key, default)
+        if not isinstance(value, bool):
+            raise self.fail(key, value, "must be true or false")
+        return value
+
+    def string(self, key: str, default: Any = _REQUIRED, *, choices: Iterable[str] | None = None) -> str:
+        value = self._get(key, default)
+        allowed = tuple(choices) if choices is not None else None
+        if not isinstance(value, str) or (allowed is not None and value not in allowed):
+            what = f"one of {', '.join(repr(c) for c in allowed)}" if allowed else "a string"
+            raise self.fail(key, value, f"must be {what}")
+        return value
+
+    def numbers(self, key: str, default: Any = _REQUIRED, *, length: int | None = None,
+                min_length: int = 1) -> tuple[float, ...]:
+        """A list of finite numbers (coefficients, a band, ...)."""
+        value = self._get(key, default)
+        if not isinstance(value, list) or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+            raise self.fail(key, value, "must be a list of numbers")
+        if length is not None and len(value) != length:
+            raise self.fail(key, value, f"must have exactly {length} entries, has {len(value)}")
+        if len(value) < min_length:
+            raise self.fail(key, value, f"must have at least {min_length} entries, has {len(value)}")
+        bad = [v for v in value if not math.isfinite(float(v))]
+        if bad:
+            raise self.fail(key, value, f"entries must be finite, found {bad[0]!r}")
+        return tuple(float(v) for v in value)
+
+    def finish(self) -> None:
+        unknown = [k for k in self._data if k not in self._used]
+        if unknown:
+            key = unknown[0]
+            allowed = ", ".join(sorted(self._used)) or "none"
+            raise self.fail(key, self._data[key], f"unknown field (allowed here: {allowed})")
+
+    # -- range text ----------------------------------------------------------------------------
+    @staticmethod
+    def _inside(v: float, low, high, low_open: bool, high_open: bool) -> bool:
+        if low is not None and (v < low or (low_open and v == low)):
+            return False
+        if high is not None and (v > high or (high_open and v == high)):
+            return False
+        return True
+
+    @staticmethod
+    def _range(low, high, low_open: bool, high_open: bool, unit: str) -> str:
+        if low is None and high is None:
+            return f" ({unit})" if unit else ""
+        lo = "-inf" if low is None else f"{low:g}"
+        hi = "inf" if high is None else f"{high:g}"
+        left = "(" if low_open or low is None else "["
+        right = ")" if high_open or high is None else "]"
+        return f" in {left}{lo}, {hi}{right}" + (f" {unit}" if unit else "")

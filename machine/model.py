@@ -1,0 +1,355 @@
+"""The machine description: what the controller and the emulator know about a machine.
+
+A machine is described in TOML (the packaged default is the paper's DYNA 1007,
+``motioncard/data/dyna1007.toml``). Loading validates every field and raises ``MachineError``
+with one line naming the field, the value and the allowed range; nothing downstream has to
+re-check what is here.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from machine.errors import MachineError
+from machine.fields import Table
+
+FORMAT_VERSION = 1
+DEFAULT_MACHINE = "dyna1007.toml"
+GAIN_MATCHING = ("balanced", "min_damping", "none")
+MAX_FRICTION_SLOPE = 4.0   # (mm/s)/(mm/s): friction feedback steeper than this destabilises typical velocity loops
+
+
+@dataclass(frozen=True)
+class DacSpec:
+    """A symmetric bipolar D/A converter."""
+    range_v: float          # full scale: outputs lie in [-range_v, +range_v] V
+    bits: int               # resolution
+
+    @property
+    def lsb_v(self) -> float:
+        """Volts per code: 2 range_v / 2^bits."""
+        return 2.0 * self.range_v / (1 << self.bits)
+
+    @property
+    def max_code(self) -> int:
+        return (1 << (self.bits - 1)) - 1
+
+    @property
+    def min_code(self) -> int:
+        return -(1 << (self.bits - 1))
+
+
+@dataclass(frozen=True)
+class AxisLimits:
+    max_velocity_mm_s: float
+    max_acceleration_mm_s2: float
+    following_error_mm: float
+
+
+@dataclass(frozen=True)
+class PidSettings:
+    """Position-controller terms beyond the designed proportional gain (LinuxCNC pid names)."""
+    igain: float = 0.0            # 1/s^2
+    dgain: float = 0.0
+    bias: float = 0.0             # mm/s
+    ff0: float = 0.0              # 1/s
+    ff1: float = 0.0
+    ff2: float = 0.0              # s
+    deadband_mm: float = 0.0
+    maxerror_mm: float = 0.0      # 0: unlimited
+    maxoutput_mm_s: float = 0.0   # 0: unlimited
+
+
+@dataclass(frozen=True)
+class AxisEmulation:
+    """What the emulated servo pack of an axis does beyond the nominal velocity loop."""
+    coulomb_friction_mm_s: float      # friction, as equivalent velocity command at the loop input
+    static_friction_mm_s: float
+    stribeck_velocity_mm_s: float
+    viscous_friction: float           # mm/s of command per mm/s of velocity
+    friction_smoothing_mm_s: float    # v_eps of the regularised sign (pre-sliding band)
+    stiction: bool                    # Karnopp stiction with a hard sign instead of the regularised one
+    disturbance_step_mm_s: float
+    disturbance_step_time_s: float
+    disturbance_sine_mm_s: float
+    disturbance_sine_hz: float
+    velocity_command_offset_v: float  # analog offset of the velocity command while enabled
+    encoder_noise_mm: float           # standard deviation
+    mismatch_gain: float              # real / nominal plant gain
+    mismatch_pole_factor: float       # real / nominal pole radii
+
+
+@dataclass(frozen=True)
+class AxisSpec:
+    """One feed axis: its identified velocity loop and its I/O scaling."""
+    name: str
+    index: int                          # position in the file; node id = index + 1 (DESIGN.md §4)
+    velocity_num: tuple[float, ...]     # V(z^-1) numerator, ascending powers of z^-1, mm/s per mm/s
+    velocity_den: tuple[float, ...]     # V(z^-1) denominator, den[0] == 1
+    velocity_scale_mm_s_per_v: float    # servo-pack velocity command per volt of D/A output
+    dac: DacSpec
+    counts_per_mm: float                # encoder resolution
+    limits: AxisLimits
+    emulation: AxisEmulation
+    pid: PidSettings = PidSettings()
+
+    @property
+    def node_id(self) -> int:
+        return self.index + 1
+
+
+@dataclass(frozen=True)
+class DesignSettings:
+    damping: float                      # target damping ratio of the dominant closed-loop poles
+    gain_matching: str                  # one of GAIN_MATCHING
+    zero_radius: float                  # |z| >= zero_radius: unacceptable zero
+    dob_lpf_order: int
+    dob_lpf_cutoff_hz: float
+    dpf_order: int
+    dpf_band_hz: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class EmulatorSettings:
+    seed: int
+    watchdog_misses: int              # consecutive missed commands that trip the watchdog
+    watchdog_ramp_s: float            # time for the output to ramp to zero after a trip
+    sync_timeout_s: float             # no SYNC this long while a command is held: trip (0: never)
+    heartbeat_period_s: float
+    friction: bool                    # switches: False turns the effect off on every axis
+    disturbance: bool
+    noise: bool
+    mismatch: bool
+    encoder_quantization: bool        # False: exact positions, sent as float64 (TPDO2)
+
+
+@dataclass(frozen=True)
+class Machine:
+    name: str
+    period_s: float
+    axes: tuple[AxisSpec, ...]
+    design: DesignSettings
+    bitrate_bps: int
+    emulator: EmulatorSettings
+    source: str = field(default="<memory>", compare=False)
+    text: str = field(default="", compare=False, repr=False)   # the TOML text it was read from
+
+    def axis(self, name: str) -> AxisSpec:
+        for ax in self.axes:
+            if ax.name == name:
+                return ax
+        raise MachineError(f"{self.source}: no axis {name!r} (axes: {', '.join(a.name for a in self.axes)})")
+
+    @property
+    def axis_names(self) -> tuple[str, ...]:
+        return tuple(a.name for a in self.axes)
+
+
+# ---------------------------------------------------------------------------------------------
+def default_machine_path() -> Path:
+    return Path(str(resources.files("machine") / "data" / DEFAULT_MACHINE))
+
+
+def load_machine(path: str | Path | None = None) -> Machine:
+    """Read and validate a machine file; ``None`` means the packaged DYNA 1007."""
+    path = Path(path) if path is not None else default_machine_path()
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise MachineError(f"{path}: cannot read machine file: {exc.strerror or exc}") from None
+    return parse_machine(text, source=str(path))
+
+
+_TABLE_HEADER = re.compile(r"^[ \t]*\[(?!\[)([^\]]+)\][ \t]*(#.*)?$", re.M)
+
+
+def with_axis_copy(machine: Machine, src: str, new: str) -> Machine:
+    """The machine with axis ``src`` copied as a new axis ``new``: every ``[axes.<src>...]`` table of its
+    TOML text, renamed, appended, and the result parsed (its ``text`` is a file the emulator process can
+    load). Only standard table headers are understood; anything else is refused."""
+    if new in machine.axis_names:
+        raise MachineError(f"{machine.source}: axis {new!r} exists already")
+    machine.axis(src)
+    text = machine.text
+    heads = list(_TABLE_HEADER.finditer(text))
+    pieces = []
+    for h, nxt in zip(heads, heads[1:] + [None]):
+        name = h.group(1).strip()
+        if name == f"axes.{src}" or name.startswith(f"axes.{src}."):
+            body = text[h.end():nxt.start() if nxt else len(text)]
+            pieces.append(f"[axes.{new}{name[len('axes.' + src):]}]{body}")
+    if not pieces:
+        raise MachineError(f"{machine.source}: axis {src!r} is not written as [axes.{src}] tables; "
+                           "cannot copy it")
+    out = text.rstrip("\n") + "\n\n" + "".join(p if p.endswith("\n") else p + "\n" for p in pieces)
+    extended = parse_machine(out, source=machine.source)
+    copy = extended.axis(new)
+    if copy != replace(extended.axis(src), name=new, index=copy.index):
+        raise MachineError(f"{machine.source}: copying axis {src!r} as {new!r} did not give the same axis")
+    return extended
+
+
+def parse_machine(text: str, source: str = "<memory>") -> Machine:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise MachineError(f"{source}: not valid TOML: {exc}") from None
+    top = Table(data, "", source)
+    top.integer("format", low=1, high=FORMAT_VERSION)
+    name = top.string("name")
+    timing = top.table("timing")
+    period_s = timing.number("period_s", low=1e-5, high=1.0, unit="s")
+    timing.finish()
+    design = _design_settings(top.table("design", {}), period_s)
+    bus = top.table("bus", {})
+    bitrate = bus.integer("bitrate_bps", 1_000_000, low=10_000, high=8_000_000)
+    bus.finish()
+    emulator = _emulator_settings(top.table("emulator", {}), period_s)
+    axes_table = top.table("axes")
+    if not list(axes_table.keys()):
+        raise MachineError(f"{source}: axes has no axis (at least one [axes.<name>] table is required)")
+    axes = tuple(_axis(axes_table, axis_name, i, period_s) for i, axis_name in enumerate(axes_table.keys()))
+    axes_table.finish()
+    top.finish()
+    return Machine(name=name, period_s=period_s, axes=axes, design=design, bitrate_bps=bitrate,
+                   emulator=emulator, source=source, text=text)
+
+
+def _emulator_settings(t: Table, period_s: float) -> EmulatorSettings:
+    settings = EmulatorSettings(
+        seed=t.integer("seed", 0, low=0, high=2**63 - 1),
+        watchdog_misses=t.integer("watchdog_misses", 5, low=1, high=1000),
+        watchdog_ramp_s=t.number("watchdog_ramp_s", 0.02, low=0.0, high=10.0, unit="s"),
+        sync_timeout_s=t.number("sync_timeout_s", 0.01, low=0.0, high=3600.0, unit="s"),
+        heartbeat_period_s=t.number("heartbeat_period_s", 0.1, low=period_s, high=60.0, unit="s"),
+        friction=t.boolean("friction", True),
+        disturbance=t.boolean("disturbance", True),
+        noise=t.boolean("noise", True),
+        mismatch=t.boolean("mismatch", True),
+        encoder_quantization=t.boolean("encoder_quantization", True),
+    )
+    t.finish()
+    return settings
+
+
+def _axis_emulation(t: Table, period_s: float) -> AxisEmulation:
+    def nonneg(key: str, unit: str) -> float:
+        return t.number(key, 0.0, low=0.0, unit=unit)
+    em = AxisEmulation(
+        coulomb_friction_mm_s=nonneg("coulomb_friction_mm_s", "mm/s"),
+        static_friction_mm_s=nonneg("static_friction_mm_s", "mm/s"),
+        stribeck_velocity_mm_s=t.number("stribeck_velocity_mm_s", 1.0, low=0.0, low_open=True, unit="mm/s"),
+        viscous_friction=nonneg("viscous_friction", "mm/s per mm/s"),
+        friction_smoothing_mm_s=t.number("friction_smoothing_mm_s", 1.0, low=0.0, low_open=True, unit="mm/s"),
+        stiction=t.boolean("stiction", False),
+        disturbance_step_mm_s=t.number("disturbance_step_mm_s", 0.0, unit="mm/s"),
+        disturbance_step_time_s=nonneg("disturbance_step_time_s", "s"),
+        disturbance_sine_mm_s=nonneg("disturbance_sine_mm_s", "mm/s"),
+        disturbance_sine_hz=t.number("disturbance_sine_hz", 0.0, low=0.0, high=0.5 / period_s, unit="Hz"),
+        velocity_command_offset_v=t.number("velocity_command_offset_v", 0.0, low=-1.0, high=1.0, unit="V"),
+        encoder_noise_mm=nonneg("encoder_noise_mm", "mm"),
+        mismatch_gain=t.number("mismatch_gain", 1.0, low=0.0, low_open=True),
+        mismatch_pole_factor=t.number("mismatch_pole_factor", 1.0, low=0.0, low_open=True),
+    )
+    slope = max(em.static_friction_mm_s, em.coulomb_friction_mm_s) / em.friction_smoothing_mm_s + em.viscous_friction
+    if not em.stiction and slope > MAX_FRICTION_SLOPE:
+        raise t.fail("friction_smoothing_mm_s", em.friction_smoothing_mm_s,
+                     f"friction rises {slope:.3g} (mm/s)/(mm/s) near zero velocity, above {MAX_FRICTION_SLOPE:g}: "
+                     f"the emulated friction loop would chatter; widen the smoothing to at least "
+                     f"{max(em.static_friction_mm_s, em.coulomb_friction_mm_s) / (MAX_FRICTION_SLOPE - em.viscous_friction):.3g} mm/s "
+                     "or set stiction = true")
+    t.finish()
+    return em
+
+
+def _design_settings(t: Table, period_s: float) -> DesignSettings:
+    nyquist_hz = 0.5 / period_s
+    dob = t.table("dob", {})
+    ff = t.table("feedforward", {})
+    cutoff = dob.number("lpf_cutoff_hz", 500.0 / (2 * math.pi), low=0.0, high=nyquist_hz,
+                        low_open=True, high_open=True, unit="Hz")
+    band = ff.numbers("dpf_band_hz", (0.0, 150.0), length=2)
+    if not (0.0 <= band[0] < band[1] <= nyquist_hz):
+        raise ff.fail("dpf_band_hz", list(band), f"must satisfy 0 <= low < high <= {nyquist_hz:g} Hz (Nyquist)")
+    settings = DesignSettings(
+        damping=t.number("damping", 0.707, low=0.0, high=1.0, low_open=True, high_open=True),
+        gain_matching=t.string("gain_matching", "balanced", choices=GAIN_MATCHING),
+        zero_radius=t.number("zero_radius", 0.9, low=0.0, high=1.0, low_open=True),
+        dob_lpf_order=dob.integer("lpf_order", 5, low=1, high=12),
+        dob_lpf_cutoff_hz=cutoff,
+        dpf_order=ff.integer("dpf_order", 10, low=0, high=60),
+        dpf_band_hz=(band[0], band[1]),
+    )
+    dob.finish()
+    ff.finish()
+    t.finish()
+    return settings
+
+
+def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
+    t = axes.table(name)
+    num, den = _velocity_model(t)
+    dac_t = t.table("dac")
+    dac = DacSpec(range_v=dac_t.number("range_v", low=0.0, high=1000.0, low_open=True, unit="V"),
+                  bits=dac_t.integer("bits", low=2, high=32))
+    dac_t.finish()
+    enc_t = t.table("encoder")
+    counts_per_mm = enc_t.number("counts_per_mm", low=0.0, high=1e9, low_open=True, unit="counts/mm")
+    enc_t.finish()
+    lim_t = t.table("limits")
+    limits = AxisLimits(
+        max_velocity_mm_s=lim_t.number("max_velocity_mm_s", low=0.0, low_open=True, unit="mm/s"),
+        max_acceleration_mm_s2=lim_t.number("max_acceleration_mm_s2", low=0.0, low_open=True, unit="mm/s^2"),
+        following_error_mm=lim_t.number("following_error_mm", low=0.0, low_open=True, unit="mm"),
+    )
+    lim_t.finish()
+    scale = t.number("velocity_scale_mm_s_per_v", low=0.0, low_open=True, unit="mm/s per V")
+    reach = dac.range_v * scale
+    if limits.max_velocity_mm_s > reach:
+        raise lim_t.fail("max_velocity_mm_s", limits.max_velocity_mm_s,
+                         f"exceeds what the D/A can command (range_v x velocity_scale = {reach:g} mm/s)")
+    pid_t = t.table("pid", {})
+    pid = PidSettings(**{k: pid_t.number(k, 0.0, low=0.0 if k in ("deadband_mm", "maxerror_mm", "maxoutput_mm_s") else None)
+                         for k in PidSettings.__dataclass_fields__})
+    pid_t.finish()
+    em_t = t.table("emulator", {})
+    emulation = _axis_emulation(em_t, period_s)
+    if emulation.mismatch_pole_factor != 1.0 and len(den) > 1:
+        worst = max(abs(p) for p in np.roots(den)) * emulation.mismatch_pole_factor
+        if worst >= 1.0:
+            raise em_t.fail("mismatch_pole_factor", emulation.mismatch_pole_factor,
+                            f"makes the emulated velocity loop unstable (pole radius {worst:.4g} >= 1)")
+    t.finish()
+    return AxisSpec(name=name, index=index, velocity_num=num, velocity_den=den,
+                    velocity_scale_mm_s_per_v=scale, dac=dac, counts_per_mm=counts_per_mm, limits=limits,
+                    emulation=emulation, pid=pid)
+
+
+def _velocity_model(t: Table) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    num = t.numbers("velocity_num", min_length=2)
+    den = t.numbers("velocity_den", min_length=1)
+    if den[0] == 0.0:
+        raise t.fail("velocity_den", list(den), "leading coefficient must be nonzero")
+    if num[0] != 0.0:
+        raise t.fail("velocity_num", list(num),
+                     "first coefficient must be 0: the velocity loop contains the leading z^-1 "
+                     "of the timing contract (DESIGN.md §3)")
+    num = tuple(v / den[0] for v in num)
+    den = tuple(v / den[0] for v in den)
+    if len(den) > 1:
+        poles = np.roots(den)
+        worst = max(abs(p) for p in poles)
+        if worst >= 1.0:
+            raise t.fail("velocity_den", list(den),
+                         f"velocity loop is unstable: pole of magnitude {worst:.6g} (all must be < 1)")
+    scale = sum(abs(v) for v in num)
+    if scale == 0.0 or abs(sum(num)) <= 1e-9 * scale:
+        raise t.fail("velocity_num", list(num), "numerator has zero DC gain (sum of coefficients is 0)")
+    return num, den

@@ -1,0 +1,193 @@
+"""One run of the main job: emulator process, bus, recorder, scheduler, metrics.
+
+``run_case`` is what ``motioncard run`` and ``motioncard table1`` call; it owns the order of things
+(open the bus, fork the log writer, start the emulator, wait for its nodes, run, stop, finish the log)
+and cleans up on every way out.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+import signal
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from machine.errors import MotionCardError
+from machine.model import Machine, load_machine
+
+from driver.card import realtime as rt
+from driver.bus.config import BusChoice, open_bus
+from driver.card.can_backend import CanBackend
+from driver.card.motion_card import MotionCard
+from driver.control.controller import Case, Controller
+from motioncard.emulator_process import EmulatorProcess
+from driver.analysis.metrics import PathErrors, path_errors
+from driver.recording.recorder import Recorder, metadata_strings, software_versions
+from driver.control.scheduler import Mode, RunResult, RunStatus, Scheduler, SchedulerConfig
+from driver.motion.trajectory import Trajectory
+
+EMULATOR_START_TIMEOUT_S = 60.0
+SPIN_S = 300e-6          # local bus: poll this long for feedback before sleeping (see driver.localbus)
+REALTIME_LOST_AFTER_S = 0.1    # real time: silence must also last this long (host vCPU stalls of tens of ms happen)
+
+
+@dataclass
+class RunSpec:
+    case: Case
+    trajectory: Trajectory
+    mode: Mode
+    log_path: Path
+    attach: bool = False                  # use an emulator (or real nodes) already on the bus
+    label: str = ""
+    timing: dict[str, Any] = field(default_factory=dict)   # rt.apply keyword arguments (realtime)
+    emulator_args: list[str] = field(default_factory=list)
+    inject: str = ""                      # FaultBus spec (driver/faultbus.py): faults on the driver's bus
+    resume_after_reboot: bool = False     # re-home and go on when a node reboots mid-run
+
+
+@dataclass
+class RunOutcome:
+    spec: RunSpec
+    result: RunResult
+    errors: PathErrors
+    log_path: Path
+    log_stats: dict[str, int]
+    in_effect: dict[str, str]
+    emulator_exit: int | None
+    fault_stats: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.result.status.ok
+
+    def summary(self) -> dict[str, Any]:
+        e = self.errors
+        return {"contour_rms_mm": e.contour_rms_mm, "contour_max_mm": e.contour_max_mm,
+                "tracking_rms_mm": e.tracking_rms_mm, "tracking_max_mm": e.tracking_max_mm,
+                "log": str(self.log_path), "status": self.result.status.value, "message": self.result.message,
+                "samples": e.samples, "stale_samples": e.stale,
+                "log_lost_ticks": self.log_stats.get("lost_ticks", 0), "log_lost_frames": self.log_stats.get("lost_frames", 0),
+                **({"injected_faults": self.fault_stats} if self.spec.inject else {})}
+
+
+class StopFlag:
+    """Set by SIGINT/SIGTERM; the scheduler polls it once per tick."""
+
+    def __init__(self) -> None:
+        self.set = False
+        self._old: dict[int, Any] = {}
+
+    def __call__(self) -> bool:
+        return self.set
+
+    def __enter__(self) -> "StopFlag":
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        self.set = True
+
+    def __exit__(self, *exc) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def private_channel(choice: BusChoice, explicit_channel: bool) -> BusChoice:
+    """A run that starts its own emulator on the local bus gets a channel of its own."""
+    if choice.interface != "local" or explicit_channel:
+        return choice
+    config = dict(choice.config, channel=f"run-{os.getpid()}-{secrets.token_hex(2)}")
+    return BusChoice(config=config, reason=choice.reason + "; a private channel for this run's emulator")
+
+
+def emulator_machine_file(machine: Machine) -> str:
+    """The file the emulator process is given: it must describe this very machine, or controller and
+    emulator would disagree without a word (a machine changed in memory after loading)."""
+    path = Path(machine.source)
+    if not path.is_file():
+        raise MotionCardError(f"machine {machine.name!r} has no file ({machine.source}) for the emulator process "
+                              "to load; write it to a TOML file first")
+    if load_machine(path) != machine:
+        raise MotionCardError(f"{path}: the machine in memory differs from this file (changed after loading); "
+                              "the emulator process would run the file, so the run is refused")
+    return str(path)
+
+
+def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice: BusChoice,
+             stop: Callable[[], bool], run_info: dict[str, Any] | None = None) -> RunOutcome:
+    machine_file = None if spec.attach else emulator_machine_file(machine)
+    controller = Controller(machine, design_doc, spec.case)
+    bus = open_bus(choice, **({"spin_s": SPIN_S} if choice.interface == "local" else {}))
+    faults = None
+    if spec.inject:
+        from driver.bus.fault_injection import FaultBus, parse_spec
+        try:
+            opts = parse_spec(spec.inject)
+        except ValueError as exc:
+            bus.shutdown()
+            raise MotionCardError(f"--inject: {exc}") from None
+        outages = opts.pop("outages")
+        bus = faults = FaultBus(bus, **opts)
+    backend = CanBackend(bus, [a.node_id for a in machine.axes],
+                         lost_after_s=REALTIME_LOST_AFTER_S if spec.mode is Mode.REALTIME else 0.0)
+    card = MotionCard(backend, machine)
+    emulator = None
+    recorder = None
+    try:
+        if not spec.attach:
+            card.service(0.3)
+            busy = [n.node_id for n in backend.nodes if n.state is not None]
+            if busy:
+                raise MotionCardError(f"node(s) {busy} already answer on {choice.interface}:{choice.channel}; "
+                                      "use --attach to run against them, or another channel")
+        meta = {"machine": {"name": machine.name, "source": machine.source, "toml": machine.text},
+                "design": {"json": json.dumps(design_doc)},
+                "software": software_versions(),
+                "run": metadata_strings({"case": spec.case.value, "mode": spec.mode.value,
+                                         "trajectory": spec.trajectory.description,
+                                         "params": json.dumps(spec.trajectory.params),
+                                         "bus": f"{choice.interface}:{choice.channel}", "attach": str(spec.attach),
+                                         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                                         **(run_info or {})})}
+        recorder = Recorder(spec.log_path, list(machine.axis_names), meta, spec.trajectory,
+                            channel=f"{choice.interface}:{choice.channel}")
+        recorder.start()
+        recorder.attach_backend(backend)
+        if faults is not None:
+            faults.on_fault = lambda kind, direction, msg: recorder.event(
+                3, f"fault.{kind}", f"{direction} 0x{msg.arbitration_id:03X} {bytes(msg.data).hex()}")
+            t0 = time.monotonic()
+            for start, duration in outages:
+                faults.outage(t0 + start, duration)
+        if not spec.attach:
+            # lockstep: the next SYNC follows at once, and pauses of the controller are not deaths
+            rt_args = ["--idle-poll-us", "300", "--sync-timeout-ms", "10000"] if spec.mode is Mode.LOCKSTEP else []
+            if spec.mode is Mode.REALTIME and spec.timing.get("fifo_priority"):
+                rt_args = ["--rt"] + (["--cpu", str(spec.timing["emulator_cpu"])]
+                                      if spec.timing.get("emulator_cpu") is not None else [])
+            emulator = EmulatorProcess(choice, machine_file, rt_args + list(spec.emulator_args))
+            emulator.wait_ready(card, EMULATOR_START_TIMEOUT_S)
+        in_effect = rt.apply(**{k: v for k, v in spec.timing.items() if k != "emulator_cpu"}) \
+            if spec.mode is Mode.REALTIME else {}
+        config = SchedulerConfig(mode=spec.mode, lockstep_expect_losses=bool(spec.inject))
+        sched = Scheduler(card, controller, spec.trajectory, config, sink=recorder)
+        result = sched.run(stop)
+        while result.status is RunStatus.NODE_REBOOTED and spec.resume_after_reboot and not stop():
+            result = sched.resume(stop)
+        errors = path_errors(spec.trajectory, result.positions_mm, sched.ref, result.fresh)
+    finally:
+        stats = recorder.close() if recorder is not None else {}
+        exit_code = emulator.stop() if emulator is not None else None
+        bus.shutdown()
+    return RunOutcome(spec=spec, result=result, errors=errors, log_path=spec.log_path, log_stats=stats,
+                      in_effect=in_effect, emulator_exit=exit_code,
+                      fault_stats={k: v for k, v in faults.stats.items() if v} if faults is not None else {})
+
+
+def exit_code_for(status: RunStatus) -> int:
+    return {RunStatus.COMPLETED: 0, RunStatus.INTERRUPTED: 130}.get(status, 1)
