@@ -1,68 +1,37 @@
-"""A CardBackend with the emulated axes inside it: the pure simulation, no bus and no frames.
+"""The emulated axes stepped directly, without nodes or frames: the pure simulation.
 
-Same plant (``emulator.plant.AxisPlant``), same timing contract (a latch steps each plant with the
-code written during the previous cycle), so the controller sees exactly what it would see over a
-bus with a perfect emulator; it runs as fast as the numerics allow (the lockstep "simulation"
-throughput of ``motioncard bench``).
+``DirectAxes`` holds one ``AxisPlant`` per axis (the same plant, seeds and encoder as the emulator's
+nodes) and satisfies the driver's ``SteppedAxes`` protocol (driver/card/stepped_backend.py) by
+shape, not by import: ``SteppedBackend(DirectAxes(machine), node_ids, clock)`` is a motion card whose
+axes are this model, which is how ``motioncard bench`` measures the pure-simulation throughput.
 """
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Sequence
 
-from driver.card.backend import CardBackend
-from driver.protocol.ids import CW_ENABLE, NmtState
 from machine.model import Machine
 
-from .plant import AxisPlant
+from .plant import AxisPlant, axis_seed
 
 
-class DirectBackend(CardBackend):
-    def __init__(self, machine: Machine, clock: Callable[[], float]):
-        super().__init__([a.node_id for a in machine.axes], clock)
-        self.plants = [AxisPlant(a, machine.emulator, machine.period_s, machine.emulator.seed + 7919 * a.index)
+class DirectAxes:
+    def __init__(self, machine: Machine):
+        self.plants = [AxisPlant(a, machine.emulator, machine.period_s, axis_seed(machine.emulator.seed, a.index))
                        for a in machine.axes]
+        self.node_ids = [a.node_id for a in machine.axes]
         self.exact = not machine.emulator.encoder_quantization
-        self._codes = [0] * len(self.plants)
-        self._enabled = [False] * len(self.plants)
-        self._operational = False
-        for n in self.nodes:
-            n.state = NmtState.PRE_OPERATIONAL
+        self.counts = [0] * len(self.plants)          # int32 encoder counts after the latest step
+        self.positions_mm = [0.0] * len(self.plants)  # measured positions after the latest step, mm
 
-    def _start(self) -> None:
-        self._operational = True
-        for n in self.nodes:
-            n.state = NmtState.OPERATIONAL
+    def step(self, codes: Sequence[int], enabled: Sequence[bool]) -> None:
+        """One sampling period for every axis: plant i driven by D/A code ``codes[i]`` when ``enabled[i]``."""
+        counts, positions = self.counts, self.positions_mm
+        for i, p in enumerate(self.plants):
+            p.step(codes[i], enabled[i])
+            counts[i] = p.count                       # already wrapped to int32 by the encoder
+            positions[i] = p.measured_mm
 
-    def _stop(self) -> None:
-        self._operational = False
-        for n in self.nodes:
-            n.state = NmtState.PRE_OPERATIONAL
-
-    def _reset(self) -> None:
+    def reset(self) -> None:
         for p in self.plants:
             p.reset()
-        self._stop()
-
-    def _latch(self, cycle: int) -> float:
-        fb = self.feedback
-        for i, p in enumerate(self.plants):
-            p.step(self._codes[i], self._enabled[i] and self._operational)
-            f = fb[i]
-            f.count = p.count                      # already wrapped to int32 by the encoder
-            f.echo = cycle
-            f.fresh = self._operational
-            if self.exact:
-                f.position_mm_exact = p.measured_mm
-                f.has_exact = True
-        return self.clock()
-
-    def _collect(self, cycle: int, deadline_s: float) -> int:
-        return len(self.plants) if self._operational else 0
-
-    def _output(self, axis: int, code: int, control: int, cycle: int) -> None:
-        self._codes[axis] = code
-        self._enabled[axis] = bool(control & CW_ENABLE)
-
-    def _service(self, deadline_s: float) -> None:
-        pass

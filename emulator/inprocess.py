@@ -48,15 +48,14 @@ class PumpedVirtualBus(BusABC):
         self._inner.send(msg)
         self._sent += 1
 
-    def recv(self, timeout: float | None = None) -> can.Message | None:
+    def _recv_internal(self, timeout: float | None):
+        """Run the emulator on what was sent to it, then take what it answered (never waits itself:
+        ``BusABC.recv`` repeats this, and so the pumping, until its timeout)."""
         if self._sent:
             self._pump()
         else:
             self.emulator.poll_timers()
-        return self._inner.recv(0.0)
-
-    def _recv_internal(self, timeout: float | None):
-        return self.recv(timeout), False
+        return self._inner.recv(0.0), False
 
     def shutdown(self) -> None:
         if not self._is_shutdown:

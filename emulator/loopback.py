@@ -71,20 +71,26 @@ class LoopbackBus(BusABC):
             super().shutdown()
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
-        """Never blocks. On a simulated clock an empty wait lets ``timeout`` pass (in steps up to the
-        emulator's next timer, so a heartbeat due within the wait arrives)."""
-        msg = self._recv_internal(timeout)[0]
-        if msg is None and timeout and self._advance is not None:
-            end = self._clock() + timeout
-            while msg is None and self._clock() < end:
+        """Never blocks; applies ``can_filters``. On a simulated clock an empty wait lets ``timeout`` pass
+        (in steps up to the emulator's next timer, so a heartbeat due within the wait arrives).
+
+        Overrides ``BusABC.recv`` because that measures the timeout on the wall clock, and this bus
+        lives on the injected one: with a simulated clock ``BusABC.recv`` would call
+        ``_recv_internal`` again and again, each call letting another ``timeout`` of simulated time pass."""
+        end = None if not timeout or self._advance is None else self._clock() + timeout
+        while True:
+            msg = self._recv_internal(0.0)[0]
+            while msg is None and end is not None and self._clock() < end:
                 step = min(end, self.emulator.next_heartbeat_s) - self._clock()
                 self._advance(max(step, 0.0))
                 msg = self._recv_internal(0.0)[0]
                 if step <= 0:
                     break
-        return msg
+            if msg is None or self._matches_filters(msg):
+                return msg
 
     def _recv_internal(self, timeout: float | None):
+        """What the emulator has answered so far, after running its timers (never waits)."""
         if self.connected:
             now = self._clock()
             self.emulator.poll_timers(now)

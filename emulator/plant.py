@@ -34,7 +34,7 @@ from design import poly
 from design.filters import Filter
 from machine.model import AxisSpec, EmulatorSettings
 
-from driver.protocol.codec import wrap_int32
+from driver.protocol.codec import INT32_MAX, INT32_MIN, wrap_int32
 
 
 def _mismatched(num, den, gain: float, pole_factor: float) -> tuple[list[float], list[float]]:
@@ -43,6 +43,15 @@ def _mismatched(num, den, gain: float, pole_factor: float) -> tuple[list[float],
     if pole_factor != 1.0 and len(den) > 1:
         den = poly.from_zeros(np.roots(den) * pole_factor).tolist()
     return num, list(den)
+
+
+SEED_STRIDE = 7919          # axis i draws its noise from seed + SEED_STRIDE * i (a prime: no overlap)
+
+
+def axis_seed(seed: int, axis_index: int) -> int:
+    """The noise seed of axis ``axis_index`` for the machine's emulator ``seed``: nodes and the direct
+    simulation draw the same noise for the same axis."""
+    return seed + SEED_STRIDE * axis_index
 
 
 class AxisPlant:
@@ -153,7 +162,7 @@ class AxisPlant:
             measured += self.rng.gauss(0.0, self.noise_sd)
         self.measured_mm = measured          # what an exact encoder reads (sent as TPDO2 when unquantized)
         count = round(measured * self.cpm)
-        self.count = count if -2147483648 <= count <= 2147483647 else wrap_int32(count)
+        self.count = count if INT32_MIN <= count <= INT32_MAX else wrap_int32(count)
 
     def _step_with_stiction(self, w: float) -> float:
         fs = self.fs

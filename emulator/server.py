@@ -16,6 +16,7 @@ from driver.protocol import ids
 from machine.model import Machine
 
 from .node import ServoNode, WatchdogState
+from .plant import axis_seed
 
 MAX_RECV_WAIT_S = 0.05
 
@@ -57,7 +58,7 @@ class Emulator:
         self.tx_errors = 0
         self.foreign = 0                      # frames of other nodes or unknown ids (ignored)
         self.nodes = [ServoNode(spec, machine.emulator, machine.period_s, self._send,
-                                seed=machine.emulator.seed + 7919 * spec.index) for spec in machine.axes]
+                                seed=axis_seed(machine.emulator.seed, spec.index)) for spec in machine.axes]
         self.routes: dict[int, Callable[[bytes, float], None]] = {
             ids.NMT_ID: self._on_nmt, ids.SYNC_ID: self._on_sync}
         for node in self.nodes:

@@ -146,8 +146,10 @@ def in_process_cps(machine: Machine, doc: dict, case: Case, ticks_s: float, tmp:
 
 
 def simulation_cps(machine: Machine, doc: dict, case: Case, ticks_s: float, tmp: Path) -> float:
-    from emulator.direct import DirectBackend
-    card = MotionCard(DirectBackend(machine, time.perf_counter), machine)
+    from driver.card.stepped_backend import SteppedBackend
+    from emulator.direct import DirectAxes
+    axes = DirectAxes(machine)
+    card = MotionCard(SteppedBackend(axes, axes.node_ids, time.perf_counter), machine)
     traj = _traj_for(machine, ticks_s)
     rec = _recorder(machine, traj, tmp, "simulation")
     result = Scheduler(card, Controller(machine, doc, case), traj, SchedulerConfig(mode=Mode.LOCKSTEP),

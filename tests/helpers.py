@@ -128,6 +128,19 @@ def run_scheduler(machine: Machine | None = None, case: str = "C", feed: float =
     return rig, sched, result, path_errors(traj, result.positions_mm, sched.ref, result.fresh)
 
 
+class _SyncTimedBackend(CanBackend):
+    """A CanBackend whose every SYNC attempt moves the simulated clock one period, whether or not the
+    frame reaches the emulator (a fault bus may swallow it)."""
+
+    def __init__(self, *args, period_s: float, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.period_s = period_s
+
+    def latch(self, cycle: int) -> float:
+        self.clock.advance(self.period_s)
+        return super().latch(cycle)
+
+
 class FaultRig(Rig):
     """A Rig whose driver side goes through a fault-injecting bus."""
 
@@ -141,13 +154,6 @@ class FaultRig(Rig):
         self.emulator = self.loop.emulator
         self.faults = []
         self.bus = FaultBus(self.loop, clock=self.clock, on_fault=lambda k, d, m: self.faults.append((k, d)), **faults)
-        self.backend = CanBackend(self.bus, [a.node_id for a in self.machine.axes], self.clock,
-                                  lost_after_s=lost_after_s)
-        self.card = MotionCard(self.backend, self.machine)
-        latch = self.backend._latch
-
-        def timed_latch(cycle):
-            self.clock.advance(self.machine.period_s)
-            return latch(cycle)
-        self.backend._latch = timed_latch
+        self.backend = _SyncTimedBackend(self.bus, [a.node_id for a in self.machine.axes], self.clock,
+                                         lost_after_s=lost_after_s, period_s=self.machine.period_s)
         self.card = MotionCard(self.backend, self.machine)

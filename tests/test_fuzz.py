@@ -65,7 +65,7 @@ def test_random_frames_into_the_driver_never_crash_it_or_make_it_command():
     rng = random.Random(7)
     for _ in range(FRAMES):
         msg = random_frame(rng, 0) or can.Message(arbitration_id=0x181, data=b"\x00")
-        rig.backend._dispatch(msg)
+        rig.backend.dispatch(msg)
     rig.card.read_feedback(0.0)
     assert not [m for m in rig.bus.sent if protocol.classify(m.arbitration_id)[0] is protocol.FrameKind.COMMAND]
     assert rig.backend.malformed_in > 1000

@@ -101,19 +101,29 @@ class FaultBus(BusABC):
             self.inner.send(m, timeout)
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
+        """The next frame the faults let through that matches ``can_filters``, waiting at most ``timeout``
+        on the injected clock. Overrides ``BusABC.recv``, which measures its timeout on the wall clock:
+        under a simulated clock that would wait again after every empty wait of the inner bus."""
+        deadline = None if timeout is None else self.clock() + timeout
+        while True:
+            left = None if deadline is None else max(0.0, deadline - self.clock())
+            msg, _ = self._recv_internal(left)
+            if msg is None or self._matches_filters(msg):
+                return msg
+
+    def _recv_internal(self, timeout: float | None):
+        """One frame from the inner bus through the faults (a duplicate waits in ``_rx_ready``), or
+        None after ``timeout`` on the injected clock."""
         deadline = None if timeout is None else self.clock() + timeout
         while not self._rx_ready:
             left = None if deadline is None else max(0.0, deadline - self.clock())
             msg = self.inner.recv(left)
             if msg is None:
-                return None
+                return None, False
             self._rx_ready.extend(self._filter(msg, "rx"))
             if deadline is not None and self.clock() >= deadline and not self._rx_ready:
-                return None
-        return self._rx_ready.popleft()
-
-    def _recv_internal(self, timeout: float | None):
-        return self.recv(timeout), False
+                return None, False
+        return self._rx_ready.popleft(), False
 
     def shutdown(self) -> None:
         if not self._is_shutdown:

@@ -1,22 +1,26 @@
 """The one seam between ``MotionCard`` and whatever moves the axes.
 
-``MotionCard`` (driver/card.py) speaks volts and millimetres; a ``CardBackend`` speaks D/A codes and
-encoder counts, cycle by cycle. motioncard ships one backend, ``CanBackend`` (driver/can_backend.py),
-which talks to the emulator - or to real CANopen servo nodes - over any python-can bus. To retrofit
-another card (a PCI card with D/A converters and encoder counters, a different fieldbus), subclass
-``CardBackend`` and implement the private hooks; nothing above this seam changes:
+``MotionCard`` (driver/card/motion_card.py) speaks volts and millimetres; a ``CardBackend`` speaks D/A
+codes and encoder counts, cycle by cycle. motioncard ships ``CanBackend`` (driver/card/can_backend.py),
+which talks to the emulator - or to real CANopen servo nodes - over any python-can bus, and
+``SteppedBackend`` (driver/card/stepped_backend.py), which steps in-process axes. ``MotionCard``
+calls only the public template methods (``start``, ``stop``, ``reset``, ``latch``, ``collect``,
+``output``, ``service``), as python-can's ``BusABC.recv`` calls ``_recv_internal``; each calls one
+private hook. To retrofit another card (a PCI card with D/A converters and encoder counters, a
+different fieldbus), subclass ``CardBackend`` and implement the hooks; nothing above this seam changes:
 
 * ``_start()`` / ``_stop()`` / ``_reset()``: bring the axis I/O up (outputs live), down (outputs
   dead, zero) and back to power-on state.
-* ``_latch(cycle)``: begin cycle ``cycle`` (1..240): latch every encoder now (on CAN: send SYNC).
+* ``_latch(cycle)``: begin cycle ``cycle`` (1..240): latch every encoder now (on CAN: send SYNC);
+  return the latch time on the backend clock. ``latch`` has already marked every value stale.
 * ``_collect(cycle, deadline_s)``: wait, at most until ``deadline_s`` on the backend's clock, for
   the encoder values of ``cycle`` and store them in ``self.feedback[i]`` (``count``, ``status``,
-  ``echo``, ``misses``, ``stamp_s``, ``fresh``); return how many axes are fresh. Never block past
+  ``echo``, ``misses``, ``stamp_s``, ``fresh``); return how many axes are complete. Never block past
   the deadline; a missing value is ``fresh = False``, not an exception.
 * ``_output(axis, code, control, cycle)``: write D/A code ``code`` (already clamped to the
   converter) and the control word for the cycle; it takes effect at the next latch.
 * ``_service(deadline_s)``: process traffic that is not cycle data (heartbeats, emergencies,
-  boot-up messages) until ``deadline_s``; update ``self.nodes``.
+  boot-up messages) until ``deadline_s``; update ``self.nodes`` and ``emit`` what a log should carry.
 
 Per-tick hooks (``_latch``, ``_collect``, ``_output``) must not allocate what they can reuse, must
 not log synchronously and must turn expected faults into status values.
@@ -80,6 +84,9 @@ class Event:
 
 
 class CardBackend(ABC):
+    """Base of every card backend: per-axis ``feedback``, per-node ``nodes``, the ``events`` queue and
+    ``alarm``, and the template methods over the private hooks (module docstring)."""
+
     def __init__(self, node_ids: list[int], clock: Callable[[], float]):
         self.node_ids = list(node_ids)
         self.clock = clock
@@ -93,6 +100,41 @@ class CardBackend(ABC):
         if kind in ("lost", "boot_up", "emcy", "fault"):
             self.alarm = True
 
+    # -- the template methods MotionCard calls -----------------------------------------------------
+    def start(self) -> None:
+        """Outputs live: the nodes to OPERATIONAL (they stay disabled until a command enables them)."""
+        self._start()
+
+    def stop(self) -> None:
+        """Outputs dead and zero: the nodes back to PRE-OPERATIONAL."""
+        self._stop()
+
+    def reset(self) -> None:
+        """Every node back to its power-on state (on CAN: NMT reset; the boot-ups are expected)."""
+        self._reset()
+
+    def latch(self, cycle: int) -> float:
+        """Begin cycle ``cycle`` (1..240): mark every value stale, latch every encoder now; return the
+        latch time on the backend clock."""
+        for f in self.feedback:
+            f.fresh = False
+        return self._latch(cycle)
+
+    def collect(self, cycle: int, deadline_s: float) -> int:
+        """Wait, at most until ``deadline_s`` (backend clock), for the values of ``cycle``; return how many
+        axes are complete. Late or missing values are ``fresh = False`` in ``feedback``, never an error."""
+        return self._collect(cycle, deadline_s)
+
+    def output(self, axis: int, code: int, control: int, cycle: int) -> None:
+        """Write D/A code ``code`` and control word ``control`` of axis ``axis`` for cycle ``cycle``; it
+        takes effect at the next latch."""
+        self._output(axis, code, control, cycle)
+
+    def service(self, deadline_s: float) -> None:
+        """Handle heartbeats, emergencies and boot-ups until ``deadline_s`` (backend clock)."""
+        self._service(deadline_s)
+
+    # -- the hooks a backend implements (see the module docstring) -------------------------------
     @abstractmethod
     def _start(self) -> None: ...
 

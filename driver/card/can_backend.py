@@ -1,6 +1,6 @@
-"""``CardBackend`` over a python-can bus, speaking the protocol of driver/protocol.py.
+"""``CardBackend`` over a python-can bus, speaking the protocol of driver/protocol/codec.py.
 
-Every frame in and out goes through ``_send`` and ``_dispatch``. Works with any python-can bus:
+Every frame in and out goes through ``_send`` and ``dispatch``. Works with any python-can bus:
 ``local``, ``socketcan`` (vcan0 or a real interface), ``virtual``, or another interface.
 """
 
@@ -93,12 +93,10 @@ class CanBackend(CardBackend):
 
     def _latch(self, cycle: int) -> float:
         self._cycle = cycle
-        fb = self.feedback
         complete = self._complete
-        for i in range(len(fb)):
-            fb[i].fresh = False
+        for i in range(len(complete)):
             complete[i] = False
-        self._pending = len(fb)
+        self._pending = len(complete)
         t = self.clock()
         self._send(ids.SYNC_ID, protocol.encode_sync(cycle))
         return t
@@ -107,8 +105,9 @@ class CanBackend(CardBackend):
         self._send(self.command_ids[axis], protocol.encode_command(code, control, cycle))
 
     # -- frames in -------------------------------------------------------------------------------
-    def _dispatch(self, msg: can.Message) -> None:
-        """Every received frame: route by identifier, decode (a wrong length is counted), handle."""
+    def dispatch(self, msg: can.Message) -> None:
+        """Every received frame passes here: route by identifier, decode (a wrong length is counted),
+        handle. Public so that a frame from elsewhere (a fuzzer, a capture) takes the same path."""
         self.frames_in += 1
         if self.tap is not None:
             self.tap(msg, False)
@@ -199,7 +198,7 @@ class CanBackend(CardBackend):
             msg = bus.recv(timeout=left if left > 0.0 else 0.0)   # past the deadline: only what is queued
             if msg is None:
                 break
-            self._dispatch(msg)
+            self.dispatch(msg)
         fresh = 0
         for i, node in enumerate(self.nodes):
             if self._complete[i]:
@@ -224,7 +223,7 @@ class CanBackend(CardBackend):
             msg = bus.recv(timeout=max(0.0, left))
             if msg is None:
                 break
-            self._dispatch(msg)
+            self.dispatch(msg)
             if left <= 0:
                 continue                              # drain what is already queued
         self._check_heartbeats(self.clock())

@@ -2,7 +2,7 @@
 
 A cycle is ``sync()`` (latch the encoders), ``read_feedback(timeout_s)`` (wait, bounded, for the
 values of this cycle), then ``write_volts`` for every axis before the next ``sync()``. Hardware is
-behind the ``CardBackend`` seam (driver/backend.py). Positions are unwrapped across the int32
+behind the ``CardBackend`` seam (driver/card/backend.py). Positions are unwrapped across the int32
 wrap-around of the encoder counters; each value carries ``fresh`` (it belongs to this cycle, by the
 SYNC counter it echoes). Expected faults are counters and statuses: a timeout returns
 ``FeedbackStatus.TIMEOUT``, an out-of-range voltage is clamped and counted.
@@ -54,19 +54,19 @@ class MotionCard:
     # -- life cycle -------------------------------------------------------------------------------
     def start(self) -> None:
         """Bring the nodes to OPERATIONAL. Outputs stay disabled until ``enable()``."""
-        self.backend._start()
+        self.backend.start()
 
     def stop(self) -> None:
         """Outputs to zero and disabled, nodes back to PRE-OPERATIONAL."""
         self.control = int(ControlWord.NONE)
         for i in range(len(self.codes)):
-            self.backend._output(i, 0, self.control, self.cycle)
+            self.backend.output(i, 0, self.control, self.cycle)
             self.codes[i] = 0
-        self.backend._stop()
+        self.backend.stop()
 
     def reset_nodes(self) -> None:
         """Reset every node to its power-on state; their boot-ups are expected, not reboots."""
-        self.backend._reset()
+        self.backend.reset()
         self.rehome()
 
     def enable(self) -> None:
@@ -94,12 +94,12 @@ class MotionCard:
     # -- the cycle --------------------------------------------------------------------------------
     def sync(self) -> int:
         self.cycle = next_sync_counter(self.cycle)
-        self.backend._latch(self.cycle)
+        self.backend.latch(self.cycle)
         return self.cycle
 
     def read_feedback(self, timeout_s: float) -> FeedbackStatus:
         b = self.backend
-        n_fresh = b._collect(self.cycle, b.clock() + timeout_s)
+        n_fresh = b.collect(self.cycle, b.clock() + timeout_s)
         self.cycles += 1
         fb = b.feedback
         for i in range(len(fb)):
@@ -138,7 +138,7 @@ class MotionCard:
             control |= CW_FAULT_RESET
             self._reset_pending[axis] = False
         self.codes[axis] = code
-        self.backend._output(axis, code, control, self.cycle)
+        self.backend.output(axis, code, control, self.cycle)
 
     def write_volts(self, axis: int, volts: float) -> int:
         code = self.volts_to_code(axis, volts)
@@ -164,7 +164,7 @@ class MotionCard:
 
     def service(self, duration_s: float) -> None:
         """Handle heartbeats, emergencies and boot-ups for ``duration_s`` (between cycles)."""
-        self.backend._service(self.backend.clock() + duration_s)
+        self.backend.service(self.backend.clock() + duration_s)
 
     def wait_for_state(self, state: NmtState, timeout_s: float, step_s: float = 0.02) -> bool:
         """Service the bus until every node reports ``state`` by heartbeat, or ``timeout_s`` passes."""

@@ -22,12 +22,7 @@ def _capture():
     rig = Rig(ideal(encoder_quantization=False))
     rig.bus.sent = []
     received = []
-    original = rig.backend._dispatch
-
-    def tap(msg):
-        received.append(msg)
-        original(msg)
-    rig.backend._dispatch = tap
+    rig.backend.tap = lambda msg, tx: None if tx else received.append(msg)   # the backend's public frame tap
     rig.start()
     for k in range(30):
         rig.cycle([0.4 * (k % 3), -0.2])
