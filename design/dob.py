@@ -21,6 +21,7 @@ import numpy as np
 from scipy import signal
 
 from machine.errors import DesignError
+from machine.model import DOB_LPF_ORDERS
 
 from . import poly
 from .tf import DiscreteTF
@@ -44,8 +45,9 @@ class DobDesign:
 
 def butterworth_lpf(order: int, cutoff_hz: float, dt_s: float) -> DiscreteTF:
     nyq = 0.5 / dt_s
-    if not (1 <= order <= 12):
-        raise DesignError(f"DOB low-pass order {order}: must be in [1, 12]")
+    lo, hi = DOB_LPF_ORDERS
+    if not (lo <= order <= hi):
+        raise DesignError(f"DOB low-pass order {order}: must be in [{lo}, {hi}]")
     if not (0.0 < cutoff_hz < nyq):
         raise DesignError(f"DOB low-pass cutoff {cutoff_hz!r} Hz: must be in (0, {nyq:g}) Hz")
     b, a = signal.butter(order, cutoff_hz / nyq)

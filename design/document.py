@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from machine.version import __version__
 from machine.errors import DesignError
+from machine.version import __version__
 
 from .machine_design import MachineDesign
 from .stability import Margins

@@ -20,11 +20,10 @@ import numpy as np
 from scipy import optimize
 
 from machine.errors import DesignError
+from machine.model import GAIN_MATCHING
 
 from .tf import DiscreteTF
 from .timing import loop_model
-
-GAIN_MATCHING = ("balanced", "min_damping", "none")
 
 
 @dataclass(frozen=True, eq=False)

@@ -5,7 +5,7 @@ The node turns received frames into plant steps and frames to send, through an i
 simulated time in tests. Every expected fault (malformed frame, missed command, stale command) is
 a counter and a status bit, never an exception.
 
-Per SYNC (DESIGN.md §3): step the plant with the command received during the previous cycle, latch
+Per SYNC (docs/architecture.md, the timing contract): step the plant with the command received during the previous cycle, latch
 the encoder, send the feedback frame with the SYNC counter. A command is fresh for SYNC k when it
 arrived after SYNC k-1 and names cycle k-1; otherwise the last command is held and a miss counted.
 N consecutive misses trip the watchdog: the output ramps to zero, an EMCY (0x8250) is sent, and
@@ -17,10 +17,22 @@ from __future__ import annotations
 from enum import Enum
 from typing import Callable
 
-from driver.protocol import ids
 from driver.protocol import codec as protocol
-from driver.protocol.ids import (CW_ENABLE, CW_FAULT_RESET, SW_COMMAND_HELD, SW_ENABLED, SW_FAULT, SW_MALFORMED_SEEN,
-                        SW_RAMPING, SW_SATURATED, EmcyCode, ErrorRegister, NmtCommand, NmtState)
+from driver.protocol import ids
+from driver.protocol.ids import (
+    CW_ENABLE,
+    CW_FAULT_RESET,
+    SW_COMMAND_HELD,
+    SW_ENABLED,
+    SW_FAULT,
+    SW_MALFORMED_SEEN,
+    SW_RAMPING,
+    SW_SATURATED,
+    EmcyCode,
+    ErrorRegister,
+    NmtCommand,
+    NmtState,
+)
 from machine.model import AxisSpec, EmulatorSettings
 
 from .plant import AxisPlant

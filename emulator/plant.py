@@ -32,9 +32,8 @@ import numpy as np
 
 from design import poly
 from design.filters import Filter
-from machine.model import AxisSpec, EmulatorSettings
-
 from driver.protocol.codec import INT32_MAX, INT32_MIN, wrap_int32
+from machine.model import AxisSpec, EmulatorSettings
 
 
 def _mismatched(num, den, gain: float, pole_factor: float) -> tuple[list[float], list[float]]:

@@ -22,7 +22,9 @@ from machine.fields import Table
 
 FORMAT_VERSION = 1
 DEFAULT_MACHINE = "dyna1007.toml"
-GAIN_MATCHING = ("balanced", "min_damping", "none")
+GAIN_MATCHING = ("balanced", "min_damping", "none")   # what case A matches once every axis has its damping
+DOB_LPF_ORDERS = (1, 12)     # allowed orders of the DOB's Butterworth low-pass (eq. 19), inclusive
+DPF_ORDERS = (0, 60)         # allowed orders N of the optimal digital pre-filter (eqs. 5-13), inclusive
 MAX_FRICTION_SLOPE = 4.0   # (mm/s)/(mm/s): friction feedback steeper than this destabilises typical velocity loops
 
 
@@ -90,7 +92,7 @@ class AxisEmulation:
 class AxisSpec:
     """One feed axis: its identified velocity loop and its I/O scaling."""
     name: str
-    index: int                          # position in the file; node id = index + 1 (DESIGN.md §4)
+    index: int                          # position in the file; node id = index + 1 (docs/architecture.md, bus protocol)
     velocity_num: tuple[float, ...]     # V(z^-1) numerator, ascending powers of z^-1, mm/s per mm/s
     velocity_den: tuple[float, ...]     # V(z^-1) denominator, den[0] == 1
     velocity_scale_mm_s_per_v: float    # servo-pack velocity command per volt of D/A output
@@ -140,6 +142,8 @@ class Machine:
     emulator: EmulatorSettings
     source: str = field(default="<memory>", compare=False)
     text: str = field(default="", compare=False, repr=False)   # the TOML text it was read from
+    # fields changed after reading ``text`` (machine.overrides.with_overrides), as (dotted path, value)
+    overrides: tuple[tuple[str, object], ...] = field(default=(), compare=False)
 
     def axis(self, name: str) -> AxisSpec:
         for ax in self.axes:
@@ -197,10 +201,20 @@ def with_axis_copy(machine: Machine, src: str, new: str) -> Machine:
 
 
 def parse_machine(text: str, source: str = "<memory>") -> Machine:
+    """Validate the TOML ``text`` of a machine file (``source`` names it in errors)."""
+    return machine_from_data(load_toml(text, source), source, text)
+
+
+def load_toml(text: str, source: str) -> dict:
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise MachineError(f"{source}: not valid TOML: {exc}") from None
+
+
+def machine_from_data(data: dict, source: str, text: str) -> Machine:
+    """The one validator of machine values: every field of the parsed TOML ``data`` checked against
+    its type and range (the file, and every override of it, go through here)."""
     top = Table(data, "", source)
     top.integer("format", low=1, high=FORMAT_VERSION)
     name = top.string("name")
@@ -282,9 +296,9 @@ def _design_settings(t: Table, period_s: float) -> DesignSettings:
         damping=t.number("damping", 0.707, low=0.0, high=1.0, low_open=True, high_open=True),
         gain_matching=t.string("gain_matching", "balanced", choices=GAIN_MATCHING),
         zero_radius=t.number("zero_radius", 0.9, low=0.0, high=1.0, low_open=True),
-        dob_lpf_order=dob.integer("lpf_order", 5, low=1, high=12),
+        dob_lpf_order=dob.integer("lpf_order", 5, low=DOB_LPF_ORDERS[0], high=DOB_LPF_ORDERS[1]),
         dob_lpf_cutoff_hz=cutoff,
-        dpf_order=ff.integer("dpf_order", 10, low=0, high=60),
+        dpf_order=ff.integer("dpf_order", 10, low=DPF_ORDERS[0], high=DPF_ORDERS[1]),
         dpf_band_hz=(band[0], band[1]),
     )
     dob.finish()
@@ -340,7 +354,7 @@ def _velocity_model(t: Table) -> tuple[tuple[float, ...], tuple[float, ...]]:
     if num[0] != 0.0:
         raise t.fail("velocity_num", list(num),
                      "first coefficient must be 0: the velocity loop contains the leading z^-1 "
-                     "of the timing contract (DESIGN.md §3)")
+                     "of the timing contract (docs/architecture.md)")
     num = tuple(v / den[0] for v in num)
     den = tuple(v / den[0] for v in den)
     if len(den) > 1:

@@ -1,6 +1,7 @@
 """The installed distribution's version, recorded in every log and design document."""
 
-from importlib.metadata import PackageNotFoundError, version as _version
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _version
 
 try:
     __version__ = _version("motioncard")

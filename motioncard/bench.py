@@ -18,18 +18,17 @@ from typing import Any, Callable
 
 import numpy as np
 
-from machine.errors import MotionCardError
-from machine.model import Machine, load_machine, with_axis_copy
-
-from driver.card import realtime as rt
 from driver.bus.config import choose_bus
+from driver.card import realtime as rt
 from driver.card.can_backend import CanBackend
 from driver.card.motion_card import MotionCard
 from driver.control.controller import Case, Controller
-from driver.recording.recorder import Recorder
-from motioncard.runner import SPIN_S, RunSpec, private_channel, run_case
 from driver.control.scheduler import Mode, RunResult, Scheduler, SchedulerConfig
 from driver.motion.trajectory import circle_test
+from driver.recording.recorder import Recorder
+from machine.errors import MotionCardError
+from machine.model import Machine, load_machine, with_axis_copy
+from motioncard.runner import SPIN_S, RunSpec, private_channel, run_case
 
 LATE_S = 500e-6
 # The nodes' SYNC timeout during the real-time part. The machine's own (10 ms by default) is a safety
@@ -207,9 +206,8 @@ def run_bench(machine: Machine, doc: dict, seconds: float, case: Case = Case.C, 
               sync_timeout_s: float = BENCH_SYNC_TIMEOUT_S, workdir: Path | None = None) -> dict[str, Any]:
     tmp = workdir or Path(tempfile.mkdtemp(prefix="motioncard-bench-"))
     ctl_cpu, emu_cpu = rt.cpu_split() if fifo else (None, None)
-    timing = {"timer_slack": True, "fifo_priority": 50 if fifo else None, "lock_memory": fifo, "cpu": ctl_cpu}
-    in_effect = rt.apply(**timing)
-    timing["emulator_cpu"] = emu_cpu
+    realtime = rt.RealtimeSettings.controller(ctl_cpu) if fifo else rt.RealtimeSettings()
+    in_effect = rt.apply(realtime)
     T = machine.period_s
     progress("host noise, 2 s")
     noise = host_noise(2.0)
@@ -218,13 +216,14 @@ def run_bench(machine: Machine, doc: dict, seconds: float, case: Case = Case.C, 
     progress(f"real-time run, {seconds:g} s, emulator process on the local bus, logging on")
     base = choose_bus(None, interface="local")
     spec = RunSpec(case=case, trajectory=_traj_for(machine, seconds), mode=Mode.REALTIME,
-                   log_path=tmp / "realtime.mcap", timing=timing, label="bench realtime",   # --rt for the emulator too
+                   log_path=tmp / "realtime.mcap", realtime=realtime, emulator_cpu=emu_cpu,   # --rt for the emulator too
+                   label="bench realtime",
                    emulator_args=["--sync-timeout-ms", f"{sync_timeout_s * 1e3:g}"])
     outcome = run_case(spec, machine, doc, private_channel(base, False), lambda: False, {"bench": "realtime"})
     rt_part = realtime_summary(outcome.result, T)
     progress(f"lockstep over the local bus, {lockstep_s:g} s of trajectory")
     spec_l = RunSpec(case=case, trajectory=_traj_for(machine, lockstep_s), mode=Mode.LOCKSTEP,
-                     log_path=tmp / "lockstep.mcap", timing={}, label="bench lockstep")
+                     log_path=tmp / "lockstep.mcap", label="bench lockstep")
     res_l = run_case(spec_l, machine, doc, private_channel(base, False), lambda: False, {"bench": "lockstep"}).result
     progress("lockstep over the virtual bus, in process")
     cps_in = in_process_cps(machine, doc, case, lockstep_s, tmp)

@@ -6,8 +6,9 @@ import argparse
 import importlib
 import sys
 
-from . import __version__
 from machine.errors import MotionCardError
+
+from . import __version__
 
 # subcommand name -> module in motioncard.commands (imported only when used, to keep start-up fast)
 COMMANDS = {

@@ -7,10 +7,9 @@ import subprocess
 import sys
 import time
 
-from machine.errors import MotionCardError
-
 from driver.bus.config import BusChoice
 from driver.card.motion_card import MotionCard
+from machine.errors import MotionCardError
 
 
 class EmulatorProcess:

@@ -16,19 +16,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from machine.errors import MotionCardError
-from machine.model import Machine, load_machine
-
-from driver.card import realtime as rt
+from driver.analysis.metrics import PathErrors, path_errors
 from driver.bus.config import BusChoice, open_bus
+from driver.card import realtime as rt
 from driver.card.can_backend import CanBackend
 from driver.card.motion_card import MotionCard
+from driver.card.realtime import RealtimeSettings
 from driver.control.controller import Case, Controller
-from motioncard.emulator_process import EmulatorProcess
-from driver.analysis.metrics import PathErrors, path_errors
-from driver.recording.recorder import Recorder, metadata_strings, software_versions
+from driver.control.log_level import LogLevel
 from driver.control.scheduler import Mode, RunResult, RunStatus, Scheduler, SchedulerConfig
 from driver.motion.trajectory import Trajectory
+from driver.recording.recorder import Recorder, metadata_strings, software_versions
+from machine.errors import MotionCardError
+from machine.model import Machine, load_machine
+from motioncard.emulator_process import EmulatorProcess
 
 EMULATOR_START_TIMEOUT_S = 60.0
 SPIN_S = 300e-6          # local bus: poll this long for feedback before sleeping (see driver.localbus)
@@ -43,7 +44,8 @@ class RunSpec:
     log_path: Path
     attach: bool = False                  # use an emulator (or real nodes) already on the bus
     label: str = ""
-    timing: dict[str, Any] = field(default_factory=dict)   # rt.apply keyword arguments (realtime)
+    realtime: RealtimeSettings = RealtimeSettings()       # the controller's measures (realtime mode)
+    emulator_cpu: int | None = None       # the emulator's CPU when it runs with --rt (privileged realtime runs)
     emulator_args: list[str] = field(default_factory=list)
     inject: str = ""                      # FaultBus spec (driver/faultbus.py): faults on the driver's bus
     resume_after_reboot: bool = False     # re-home and go on when a node reboots mid-run
@@ -160,20 +162,18 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
         recorder.attach_backend(backend)
         if faults is not None:
             faults.on_fault = lambda kind, direction, msg: recorder.event(
-                3, f"fault.{kind}", f"{direction} 0x{msg.arbitration_id:03X} {bytes(msg.data).hex()}")
+                LogLevel.WARNING, f"fault.{kind}", f"{direction} 0x{msg.arbitration_id:03X} {bytes(msg.data).hex()}")
             t0 = time.monotonic()
             for start, duration in outages:
                 faults.outage(t0 + start, duration)
         if not spec.attach:
             # lockstep: the next SYNC follows at once, and pauses of the controller are not deaths
             rt_args = ["--idle-poll-us", "300", "--sync-timeout-ms", "10000"] if spec.mode is Mode.LOCKSTEP else []
-            if spec.mode is Mode.REALTIME and spec.timing.get("fifo_priority"):
-                rt_args = ["--rt"] + (["--cpu", str(spec.timing["emulator_cpu"])]
-                                      if spec.timing.get("emulator_cpu") is not None else [])
+            if spec.mode is Mode.REALTIME and spec.realtime.privileged:
+                rt_args = ["--rt"] + (["--cpu", str(spec.emulator_cpu)] if spec.emulator_cpu is not None else [])
             emulator = EmulatorProcess(choice, machine_file, rt_args + list(spec.emulator_args))
             emulator.wait_ready(card, EMULATOR_START_TIMEOUT_S)
-        in_effect = rt.apply(**{k: v for k, v in spec.timing.items() if k != "emulator_cpu"}) \
-            if spec.mode is Mode.REALTIME else {}
+        in_effect = rt.apply(spec.realtime) if spec.mode is Mode.REALTIME else {}
         config = SchedulerConfig(mode=spec.mode, lockstep_expect_losses=bool(spec.inject))
         sched = Scheduler(card, controller, spec.trajectory, config, sink=recorder)
         result = sched.run(stop)

@@ -92,15 +92,14 @@ def at_call(n: int, action):
 
 
 class TickSpy:
-    """A scheduler sink that calls ``on_tick(k, sched)`` after every tick and ignores events."""
-
-    handoff = 0.0
+    """A scheduler sink that calls ``on_tick(record)`` with the scheduler's TickRecord after every tick
+    and ignores events."""
 
     def __init__(self, on_tick):
         self.on_tick = on_tick
 
-    def tick(self, k, sched) -> None:
-        self.on_tick(k, sched)
+    def tick(self, record) -> None:
+        self.on_tick(record)
 
     def event(self, level, name, message) -> None:
         pass
@@ -113,8 +112,8 @@ def run_scheduler(machine: Machine | None = None, case: str = "C", feed: float =
     with a short feedback wait unless ``config`` says otherwise (and ``sleep`` for real-time mode)."""
     from design.document import build_document
     from design.machine_design import design_machine
-    from driver.control.controller import Case, Controller
     from driver.analysis.metrics import path_errors
+    from driver.control.controller import Case, Controller
     from driver.control.scheduler import Mode, Scheduler, SchedulerConfig
     from driver.motion.trajectory import circle_test
     rig = rig or Rig(machine)

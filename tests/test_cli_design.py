@@ -38,7 +38,8 @@ def test_design_json_to_file_is_loadable_and_honours_overrides(tmp_path):
 
 
 @pytest.mark.parametrize("args,match", [
-    (["--dob-cutoff-hz", "900"], "--dob-cutoff-hz 900: must be in (0, 500) Hz"),
+    (["--dob-cutoff-hz", "900"], "--dob-cutoff-hz 900: design.dob.lpf_cutoff_hz = 900.0: must be a finite number in (0, 500) Hz"),
+    (["--dob-order", "13"], "--dob-order 13: design.dob.lpf_order = 13: must be an integer in [1, 12]"),
     (["--dpf-band-hz", "100,50"], "--dpf-band-hz 100,50"),
     (["--dpf-order", "2"], "DPF order 2: must be >= the number of unacceptable zeros P = 4"),
 ])

@@ -4,10 +4,11 @@ import random
 
 import can
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
-from driver.protocol import ids
 from driver.protocol import codec as protocol
+from driver.protocol import ids
 from driver.recording.reader import LogError, read_log
 from machine.errors import MachineError
 from machine.model import default_machine_path, parse_machine

@@ -81,6 +81,7 @@ def test_missing_file_is_a_clear_error(tmp_path):
 
 def test_an_axis_copied_in_the_text_is_the_same_axis_under_a_new_name():
     import dataclasses
+
     from machine.model import with_axis_copy
     m = load_machine()
     m3 = with_axis_copy(m, "y", "z")
@@ -96,9 +97,10 @@ def test_an_axis_copied_in_the_text_is_the_same_axis_under_a_new_name():
 
 def test_the_emulator_is_never_given_a_file_that_differs_from_the_machine(tmp_path):
     import dataclasses
+
+    from machine.errors import MotionCardError
     from motioncard.bench import with_axes
     from motioncard.runner import emulator_machine_file
-    from machine.errors import MotionCardError
     m = load_machine()
     assert emulator_machine_file(m) == m.source
     with pytest.raises(MotionCardError, match="differs from this file"):
@@ -108,3 +110,22 @@ def test_the_emulator_is_never_given_a_file_that_differs_from_the_machine(tmp_pa
     m3 = with_axes(m, 3, tmp_path)                  # the bench's 3-axis machine: written, then loaded
     assert emulator_machine_file(m3) == str(tmp_path / "machine-3-axes.toml")
     assert load_machine(m3.source).axis_names == ("x", "y", "z")
+
+
+def test_overrides_are_validated_by_the_file_validator_and_name_their_source():
+    from machine.overrides import with_overrides
+    m = load_machine()
+    changed = with_overrides(m, {"design.dob.lpf_order": 3, "axes.x.emulator.mismatch_gain": 1.1})
+    assert changed.design.dob_lpf_order == 3 and changed.axis("x").emulation.mismatch_gain == 1.1
+    assert changed.axis("y") == m.axis("y") and changed.text == m.text
+    assert changed.overrides == (("design.dob.lpf_order", 3), ("axes.x.emulator.mismatch_gain", 1.1))
+    again = with_overrides(changed, {"design.feedforward.dpf_order": 12})      # earlier overrides are kept
+    assert again.design.dob_lpf_order == 3 and again.design.dpf_order == 12
+    with pytest.raises(MachineError, match=r"^--dob-order 13: design.dob.lpf_order = 13: must be an integer in \[1, 12\]$"):
+        with_overrides(m, {"design.dob.lpf_order": 13}, source="--dob-order 13")
+    with pytest.raises(MachineError, match=r"design.dob.lpf_ordr = 3: unknown field \(allowed here: .*lpf_order"):
+        with_overrides(m, {"design.dob.lpf_ordr": 3})
+    with pytest.raises(MachineError, match="axes.z.velocity_num is missing"):
+        with_overrides(m, {"axes.z.dac.bits": 12})
+    with pytest.raises(MachineError, match="name is a value, not a table"):
+        with_overrides(m, {"name.x": 1})

@@ -12,9 +12,8 @@ import re
 from pathlib import Path
 from typing import Any
 
-from machine.errors import MotionCardError
-
 from driver.recording.reader import LogContents
+from machine.errors import MotionCardError
 
 INTERFACE_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,14}$")
 

@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 
 from design.plots import pyplot
-
 from driver.analysis.report import measured_points
 from driver.recording.runlog import RunLog
 

@@ -15,8 +15,8 @@ from typing import Any, Callable, Iterable
 import can
 import numpy as np
 
-from driver.control.controller import Case, Controller
 from driver.card.dac import DacConverter
+from driver.control.controller import Case, Controller
 from driver.recording.reader import LogContents
 from driver.recording.runlog import RunLog
 

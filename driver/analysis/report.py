@@ -13,10 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from machine.paper import TABLE_I
-
 from driver.analysis import circletest
 from driver.recording.runlog import RunLog
+from machine.paper import TABLE_I
 
 
 def _rms(x: np.ndarray) -> float:

@@ -20,9 +20,8 @@ import can
 import can.cli
 import can.util
 
-from machine.errors import MotionCardError
-
 from driver.bus.local import DEFAULT_CHANNEL as LOCAL_DEFAULT_CHANNEL
+from machine.errors import MotionCardError
 
 VCAN = "vcan0"
 NAMESPACE_KEYS = ("channel", "interface", "bitrate", "fd", "data_bitrate", "can_filters", "timing")

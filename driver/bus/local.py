@@ -34,7 +34,6 @@ import errno
 import fcntl
 import mmap
 import os
-from collections import deque
 import re
 import secrets
 import select
@@ -43,6 +42,7 @@ import stat
 import struct
 import tempfile
 import time
+from collections import deque
 from pathlib import Path
 from typing import Any
 

@@ -11,11 +11,11 @@ from typing import Callable
 
 import can
 
-from driver.protocol import ids
-from driver.protocol import codec as protocol
 from driver.card.backend import CardBackend
-from driver.protocol.ids import NmtCommand, NmtState
+from driver.protocol import codec as protocol
+from driver.protocol import ids
 from driver.protocol.codec import FrameKind
+from driver.protocol.ids import NmtCommand, NmtState
 
 DEFAULT_LOST_AFTER_CYCLES = 3
 DEFAULT_HEARTBEAT_TIMEOUT_S = 0.35

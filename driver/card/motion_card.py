@@ -12,13 +12,12 @@ from __future__ import annotations
 
 from enum import Enum
 
-from machine.errors import MotionCardError
-from machine.model import Machine
-
 from driver.card.backend import CardBackend, NodeInfo
 from driver.card.dac import DacConverter
-from driver.protocol.ids import CW_FAULT_RESET, ControlWord, NmtState, next_sync_counter
 from driver.protocol.codec import wrap_int32
+from driver.protocol.ids import CW_FAULT_RESET, ControlWord, NmtState, next_sync_counter
+from machine.errors import MotionCardError
+from machine.model import Machine
 
 
 class FeedbackStatus(Enum):
@@ -43,6 +42,7 @@ class MotionCard:
         self.counts = [0] * n                 # unwrapped encoder counts
         self.position_mm = [0.0] * n
         self.fresh = [False] * n
+        self.status = [0] * n                 # latest status word of each node (StatusWord bits)
         self.codes = [0] * n                  # last D/A code written
         self._raw = [0] * n
         self._have_raw = [False] * n
@@ -105,6 +105,7 @@ class MotionCard:
         for i in range(len(fb)):
             f = fb[i]
             self.fresh[i] = f.fresh
+            self.status[i] = f.status
             if not f.fresh:
                 continue
             raw = f.count

@@ -1,6 +1,6 @@
 """Real-time measures for the control (and emulator) process, each applied only where Linux permits.
 
-``apply(...)`` tries, in order: timer slack of 1 ns (prctl PR_SET_TIMERSLACK: sleeps wake on time
+``apply(RealtimeSettings(...))`` tries, in order: timer slack of 1 ns (prctl PR_SET_TIMERSLACK: sleeps wake on time
 instead of up to 50 us late), SCHED_FIFO at a given priority, CPU affinity, mlockall (no page faults
 in the loop), and gc.freeze (the loop itself runs with the collector disabled, see the scheduler).
 Each refusal is recorded, never raised; the returned dict says what is in effect.
@@ -12,9 +12,38 @@ import ctypes
 import ctypes.util
 import gc
 import os
+from dataclasses import dataclass
 
 PR_SET_TIMERSLACK = 29
 MCL_CURRENT, MCL_FUTURE = 1, 2
+CONTROLLER_FIFO_PRIORITY = 50   # the control loop ...
+EMULATOR_FIFO_PRIORITY = 60     # ... below the emulated drives, which must answer every SYNC it sends
+
+
+@dataclass(frozen=True)
+class RealtimeSettings:
+    """The real-time measures a process asks for; ``apply`` grants each only where the kernel permits."""
+
+    timer_slack: bool = True            # 1 ns timer slack: sleeps wake on time
+    fifo_priority: int | None = None    # SCHED_FIFO at this priority (None: normal scheduling)
+    cpu: int | None = None              # pin to this CPU (None: any)
+    lock_memory: bool = False           # mlockall: no page faults in the loop
+    freeze_gc: bool = True              # collect and freeze now (the loop runs with the collector off)
+
+    @classmethod
+    def controller(cls, cpu: int | None) -> "RealtimeSettings":
+        """Everything, for the control loop on ``cpu``."""
+        return cls(fifo_priority=CONTROLLER_FIFO_PRIORITY, cpu=cpu, lock_memory=True)
+
+    @classmethod
+    def emulator(cls, cpu: int | None) -> "RealtimeSettings":
+        """Everything, for the emulated servo packs on ``cpu``."""
+        return cls(fifo_priority=EMULATOR_FIFO_PRIORITY, cpu=cpu, lock_memory=True)
+
+    @property
+    def privileged(self) -> bool:
+        """Asks for SCHED_FIFO (and so the emulator is started with ``--rt`` too)."""
+        return self.fifo_priority is not None
 
 
 def _libc():
@@ -56,11 +85,12 @@ def reset_inherited() -> None:
         pass
 
 
-def apply(*, timer_slack: bool = True, fifo_priority: int | None = None, cpu: int | None = None,
-          lock_memory: bool = False, freeze_gc: bool = True) -> dict[str, str]:
+def apply(settings: RealtimeSettings) -> dict[str, str]:
     """Apply the measures asked for; return {measure: "on" | "off: reason"}."""
     done: dict[str, str] = {}
     libc = _libc()
+    timer_slack, fifo_priority, cpu = settings.timer_slack, settings.fifo_priority, settings.cpu
+    lock_memory, freeze_gc = settings.lock_memory, settings.freeze_gc
     if timer_slack:
         if libc is not None and libc.prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0) == 0:
             done["timer_slack_1ns"] = "on"

@@ -17,11 +17,10 @@ from __future__ import annotations
 from enum import Enum
 from typing import Any
 
-from machine.errors import MotionCardError
-from machine.model import AxisSpec, Machine
-
 from driver.control.blocks import DisturbanceObserver, Feedforward
 from driver.control.pid import Pid, PidGains
+from machine.errors import MotionCardError
+from machine.model import AxisSpec, Machine
 
 
 class Case(Enum):

@@ -1,6 +1,6 @@
 """The 1 ms cyclic executive: SYNC, feedback, trajectory, feedforward, PID, DOB, D/A, log hand-off.
 
-Two modes share all code (DESIGN.md §3):
+Two modes share all code (the timing contract, docs/architecture.md):
 
 * ``REALTIME``: SYNC k goes out at t0 + k T on an absolute grid (sleep, then a short spin). A late
   tick is measured, counted and logged; it is never caught up in a burst: grid slots that have
@@ -23,12 +23,13 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from machine.errors import MotionCardError
-
 from driver.card.motion_card import FeedbackStatus, MotionCard
 from driver.control.controller import Controller
-from driver.protocol.ids import NmtState
+from driver.control.log_level import LogLevel
+from driver.control.tick_record import TickRecord
 from driver.motion.trajectory import Trajectory
+from driver.protocol.ids import NmtState
+from machine.errors import MotionCardError
 
 START_RETRY_S = 0.25          # NMT start again if the nodes are not OPERATIONAL by then (a lost frame)
 LOCKSTEP_RTT_FACTOR = 50.0    # lockstep with expected losses waits up to this many average round trips ...
@@ -63,13 +64,13 @@ class RunStatus(Enum):
 
 
 class TickSink(Protocol):
-    """Where the scheduler hands each tick's data (the recorder). Must never block."""
+    """Where the scheduler hands each tick's data (the recorder). Neither method may block."""
 
-    handoff: float        # set by the scheduler: duration of the latest hand-off, s
+    def tick(self, record: TickRecord) -> None:
+        """After every tick: ``record`` is reused, so copy what you keep."""
 
-    def tick(self, k: int, sched: "Scheduler") -> None: ...
-
-    def event(self, level: int, name: str, message: str) -> None: ...
+    def event(self, level: LogLevel, name: str, message: str) -> None:
+        """Something a log should carry (start, stop, faults), at a Foxglove log level."""
 
 
 @dataclass
@@ -135,16 +136,14 @@ class Scheduler:
         self._handoff_rec = [0.0] * n_ticks
         self._delay_rec = [0.0] * n_ticks
         self.missed_slots = 0
-        # per-tick timing of the tick being handed off (read by the sink)
-        self.t_planned = self.t_sync = self.t_feedback = self.t_commands = 0.0
-        self.feedback_status = FeedbackStatus.TIMEOUT
+        self.record = TickRecord(card, controller)    # what the sink gets after every tick
         self.t0 = 0.0
         self.loop_s = 0.0
         self.host_stall_s = 0.0
         self._stopped_at = 0
 
     # -- start / stop ------------------------------------------------------------------------------
-    def _emit(self, level: int, name: str, message: str) -> None:
+    def _emit(self, level: LogLevel, name: str, message: str) -> None:
         if self.sink is not None:
             self.sink.event(level, name, message)
 
@@ -191,10 +190,10 @@ class Scheduler:
         k0 = self._stopped_at
         rebooted = [i for i, n in enumerate(card.backend.nodes) if n.rebooted]
         last = [self._pos_rec[i][k0 - 1] if k0 > 0 else self.ref[0, i] for i in range(len(card.axis_names))]
-        self._emit(3, "resume", f"re-homing node(s) {[card.backend.node_ids[i] for i in rebooted]} and resuming at tick {k0}")
+        self._emit(LogLevel.WARNING, "resume", f"re-homing node(s) {[card.backend.node_ids[i] for i in rebooted]} and resuming at tick {k0}")
         problem = self._bring_up()
         if problem:
-            self._emit(4, "resume", problem)
+            self._emit(LogLevel.ERROR, "resume", problem)
             card.stop()
             return self._result(RunStatus.START_FAILED, problem, k0)
         for i in rebooted:
@@ -218,7 +217,7 @@ class Scheduler:
             gc.collect()                              # now, not once the nodes hold a command
         problem = self._start()
         if problem:
-            self._emit(4, "start", problem)
+            self._emit(LogLevel.ERROR, "start", problem)
             self.card.stop()
             return self._result(RunStatus.START_FAILED, problem, 0)
         return self._run_loop(should_stop, 0)
@@ -234,7 +233,7 @@ class Scheduler:
             self.loop_s += self.clock() - t_loop
             if gc_was:
                 gc.enable()
-        self._emit(2 if status.ok else 4, "run", f"{status.value}: {message}")
+        self._emit(LogLevel.INFO if status.ok else LogLevel.ERROR, "run", f"{status.value}: {message}")
         self._stopped_at = k
         self._shutdown()                              # zero and disabled; resume() starts them again
         return self._result(status, message, k)
@@ -268,7 +267,7 @@ class Scheduler:
         positions, fresh, limits, dacs = card.position_mm, card.fresh, self.limits, card.dacs
         pos_rec, fresh_rec, late_rec = self._pos_rec, self._fresh_rec, self._late_rec
         compute_rec, rtt_rec, handoff_rec, delay_rec = self._compute_rec, self._rtt_rec, self._handoff_rec, self._delay_rec
-        sink = self.sink
+        sink, record = self.sink, self.record
         axis_range = range(n_axes)
         FRESH = FeedbackStatus.FRESH
         self.t0 = clock() + (2 * T if realtime else 0.0)
@@ -290,16 +289,8 @@ class Scheduler:
             else:
                 planned = actual = clock()
                 late = 0.0
-                if expect_losses:
-                    # many times the usual round trip (a lost frame costs little), never more than
-                    # the configured timeout (slow machines, first cycles)
-                    wait = LOCKSTEP_RTT_FACTOR * rtt_avg
-                    if wait < LOCKSTEP_MIN_WAIT_S:
-                        wait = LOCKSTEP_MIN_WAIT_S
-                    deadline = actual + (lockstep_timeout if wait > lockstep_timeout else wait)
-                else:
-                    deadline = actual + lockstep_timeout
-            self.t_planned = planned
+                deadline = actual + (self._lossy_wait_s(rtt_avg) if expect_losses else lockstep_timeout)
+            record.t_planned_s = planned
             t_sync = clock()                          # the SYNC leaves now
             card.sync()
             left = deadline - clock()
@@ -321,8 +312,6 @@ class Scheduler:
                 card.write_code(i, code)
                 pos_rec[i][k] = p
             t_cmd = clock()
-            self.t_sync, self.t_feedback, self.t_commands = t_sync, t_fb, t_cmd
-            self.feedback_status = fstatus
             fresh_all = fstatus is FRESH
             fresh_rec[k] = fresh_all
             late_rec[k] = late
@@ -333,40 +322,61 @@ class Scheduler:
                 rtt_rec[k] = rtt
                 rtt_avg += 0.05 * (rtt - rtt_avg)
             if sink is not None:
+                record.tick = k
+                record.sync = card.cycle
+                record.t_sync_s, record.t_feedback_s, record.t_commands_s = t_sync, t_fb, t_cmd
+                record.feedback = fstatus
+                record.missed_slots = self.missed_slots
                 t_h = clock()
-                sink.tick(k, self)
+                sink.tick(record)
                 h = clock() - t_h
                 handoff_rec[k] = h
-                sink.handoff = h
-            if backend.alarm:                         # set by the backend on a loss or an unexpected boot-up
-                lost = card.lost_nodes()
-                if lost:
-                    return RunStatus.NODE_LOST, f"lost node(s) {lost}: no feedback or heartbeat", k + 1
-                rebooted = card.rebooted_nodes()
-                if rebooted:
-                    return RunStatus.NODE_REBOOTED, (f"node(s) {rebooted} rebooted mid-run (boot-up message): "
-                                                     "positions are no longer valid; re-home before resuming"), k + 1
-                faulted = card.faulted_nodes()
-                if faulted:
-                    codes = ", ".join(f"node {n.node_id} " + (f"EMCY 0x{n.last_emcy[0]:04X}" if n.last_emcy and n.last_emcy[0]
-                                                              else "status FAULT") for n in backend.nodes if n.faulted)
-                    return RunStatus.NODE_FAULT, (f"drive fault ({codes}): the node tripped its watchdog and refuses "
-                                                  "commands until a fault reset" + self._stall_before(k)), k + 1
-                backend.alarm = False                 # cleared meanwhile (found again, acknowledged)
+                record.handoff_s = h
+            if backend.alarm:                         # set by the backend on a loss, a fault or an unexpected boot-up
+                stop = self._alarm(k)
+                if stop is not None:
+                    return stop
             if tripped >= 0:
-                name = card.axis_names[tripped]
-                msg = (f"following error on axis {name}: {abs(self.ref[k, tripped] - positions[tripped]):.4f} mm "
-                       f"> limit {limits[tripped]:g} mm at tick {k}")
-                self._trip(msg)
-                return RunStatus.FOLLOWING_ERROR, msg, k + 1
+                return self._trip(tripped, k)
         return RunStatus.COMPLETED, f"{n_ticks} ticks", n_ticks
 
-    def _trip(self, message: str) -> None:
+    def _lossy_wait_s(self, rtt_avg_s: float) -> float:
+        """Lockstep with expected losses: wait many times the usual round trip (a lost frame costs
+        little), at least LOCKSTEP_MIN_WAIT_S, never more than the configured timeout (slow machines,
+        first cycles)."""
+        wait = LOCKSTEP_RTT_FACTOR * rtt_avg_s
+        if wait < LOCKSTEP_MIN_WAIT_S:
+            wait = LOCKSTEP_MIN_WAIT_S
+        return min(wait, self.config.lockstep_timeout_s)
+
+    def _alarm(self, k: int) -> tuple[RunStatus, str, int] | None:
+        """The backend raised its alarm during tick ``k``: the way the run ends, or None (cleared meanwhile)."""
+        card, backend = self.card, self.card.backend
+        lost = card.lost_nodes()
+        if lost:
+            return RunStatus.NODE_LOST, f"lost node(s) {lost}: no feedback or heartbeat", k + 1
+        rebooted = card.rebooted_nodes()
+        if rebooted:
+            return RunStatus.NODE_REBOOTED, (f"node(s) {rebooted} rebooted mid-run (boot-up message): "
+                                             "positions are no longer valid; re-home before resuming"), k + 1
+        if card.faulted_nodes():
+            codes = ", ".join(f"node {n.node_id} " + (f"EMCY 0x{n.last_emcy[0]:04X}" if n.last_emcy and n.last_emcy[0]
+                                                      else "status FAULT") for n in backend.nodes if n.faulted)
+            return RunStatus.NODE_FAULT, (f"drive fault ({codes}): the node tripped its watchdog and refuses "
+                                          "commands until a fault reset" + self._stall_before(k)), k + 1
+        backend.alarm = False                         # found again, acknowledged
+        return None
+
+    def _trip(self, axis: int, k: int) -> tuple[RunStatus, str, int]:
+        """Following error on ``axis`` at tick ``k``: outputs to zero and disabled at once."""
         card = self.card
+        message = (f"following error on axis {card.axis_names[axis]}: {abs(self.ref[k, axis] - card.position_mm[axis]):.4f} mm "
+                   f"> limit {self.limits[axis]:g} mm at tick {k}")
         card.disable()
         for i in range(len(card.axis_names)):
             card.write_code(i, 0)
-        self._emit(4, "following_error", message)
+        self._emit(LogLevel.ERROR, "following_error", message)
+        return RunStatus.FOLLOWING_ERROR, message, k + 1
 
     def _stall_before(self, k: int) -> str:
         """After a drive fault at tick ``k``: was it the nodes' SYNC timeout running out while this

@@ -13,11 +13,10 @@ import math
 import re
 from pathlib import Path
 
-from machine.errors import MotionCardError
-from machine.model import Machine
-
 from driver.motion.paths import Arc, Line, Segment
 from driver.motion.trajectory import Trajectory, path_trajectory
+from machine.errors import MotionCardError
+from machine.model import Machine
 
 WORD = re.compile(r"([A-Za-z])\s*([-+]?(?:\d+\.?\d*|\.\d+))")
 ARC_TOLERANCE_MM = 1e-3

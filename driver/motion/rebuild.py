@@ -6,11 +6,10 @@ trajectory.py and the G-code paths of gcode.py, which itself builds on trajector
 
 from __future__ import annotations
 
-from machine.errors import MotionCardError
-from machine.model import Machine
-
 from driver.motion.gcode import gcode_text_trajectory
 from driver.motion.trajectory import Trajectory, circle_test
+from machine.errors import MotionCardError
+from machine.model import Machine
 
 
 def trajectory_from_params(machine: Machine, params: dict) -> Trajectory:

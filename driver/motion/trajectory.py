@@ -17,10 +17,9 @@ from typing import Sequence
 
 import numpy as np
 
+from driver.motion.paths import Arc, Circle, Segment
 from machine.errors import MotionCardError
 from machine.model import Machine
-
-from driver.motion.paths import Arc, Circle, Segment
 
 
 @dataclass(frozen=True, eq=False)

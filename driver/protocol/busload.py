@@ -17,9 +17,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from machine.errors import MotionCardError
-
 from driver.protocol import codec as protocol
+from machine.errors import MotionCardError
 
 WARN_FRACTION = 0.70
 LIMIT_FRACTION = 1.00

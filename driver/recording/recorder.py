@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import mmap
 import os
-import struct
 import sys
 import time
 from pathlib import Path
@@ -22,15 +21,41 @@ import can
 import numpy as np
 
 from driver.card.motion_card import FeedbackStatus
-from driver.recording.layout import (C_DONE, C_FLUSHES, C_LOST_EVENTS, C_LOST_FRAMES, C_LOST_TICKS, C_MESSAGES,
-                                      C_STOP, CONTROL_SLOTS, EVENT, EVENT_DTYPE, EVENT_MESSAGE_BYTES, EVENT_NAME_BYTES,
-                                      F_BRS, F_ERROR, F_ESI, F_EXTENDED, F_FD, F_REMOTE, F_TX, FRAME, FRAME_DTYPE,
-                                      N_AXIS_VALUES, N_TICK_VALUES, tick_layout)
+from driver.control.log_level import LogLevel
+from driver.control.tick_record import TickRecord
+from driver.recording.layout import (
+    C_DONE,
+    C_FLUSHES,
+    C_LOST_EVENTS,
+    C_LOST_FRAMES,
+    C_LOST_TICKS,
+    C_MESSAGES,
+    C_STOP,
+    CONTROL_SLOTS,
+    EVENT,
+    EVENT_DTYPE,
+    EVENT_MESSAGE_BYTES,
+    EVENT_NAME_BYTES,
+    F_BRS,
+    F_ERROR,
+    F_ESI,
+    F_EXTENDED,
+    F_FD,
+    F_REMOTE,
+    F_TX,
+    FRAME,
+    FRAME_DTYPE,
+    N_AXIS_VALUES,
+    N_TICK_VALUES,
+    tick_layout,
+)
 from driver.recording.ring import ShmRing
 from driver.recording.writer import writer_main
 
 # FeedbackStatus -> the ``feedback`` field of a tick record (layout.FEEDBACK_NAMES by index)
 FEEDBACK_CODES = {FeedbackStatus.FRESH: 0, FeedbackStatus.PARTIAL: 1, FeedbackStatus.TIMEOUT: 2}
+# the level a backend event is logged at (anything else: INFO)
+BACKEND_EVENT_LEVELS = {"lost": LogLevel.ERROR, "emcy": LogLevel.ERROR, "boot_up": LogLevel.WARNING}
 
 
 
@@ -55,7 +80,6 @@ class Recorder:
         self.wall0_ns = time.time_ns()
         self.clock0 = clock()
         self.pid: int | None = None
-        self.handoff = 0.0                       # duration of the latest tick hand-off, s
         self._backend_events = None
 
     def epoch_ns(self, t: float) -> int:
@@ -106,24 +130,23 @@ class Recorder:
                 "writer_exit": -1 if status is None else os.waitstatus_to_exitcode(status)}
 
     # -- hand-off (the control loop) --------------------------------------------------------------
-    def tick(self, k: int, sched) -> None:
-        card = sched.card
-        fresh = card.fresh
+    def tick(self, record: TickRecord) -> None:
+        """Hand one tick to the writer: one ``struct.pack_into`` into the tick ring (the scheduler's sink)."""
+        fresh = record.fresh
         v = self._values
-        v[0] = k
-        v[1] = card.cycle
-        v[2] = sched.t_planned
-        v[3] = sched.t_sync
-        v[4] = sched.t_feedback
-        v[5] = sched.t_commands
-        v[6] = self.handoff
+        v[0] = record.tick
+        v[1] = record.sync
+        v[2] = record.t_planned_s
+        v[3] = record.t_sync_s
+        v[4] = record.t_feedback_s
+        v[5] = record.t_commands_s
+        v[6] = record.handoff_s
         v[7] = sum(fresh)
-        v[8] = FEEDBACK_CODES[sched.feedback_status]
-        v[9] = sched.missed_slots
-        fb = card.backend.feedback
-        codes = card.codes
+        v[8] = FEEDBACK_CODES[record.feedback]
+        v[9] = record.missed_slots
+        codes, status = record.codes, record.status
         j = N_TICK_VALUES
-        for i, a in enumerate(sched.controller.axes):
+        for i, a in enumerate(record.axes):
             v[j] = a.reference
             v[j + 1] = a.shaped
             v[j + 2] = a.position
@@ -135,7 +158,7 @@ class Recorder:
             v[j + 8] = a.volts
             v[j + 9] = codes[i]
             v[j + 10] = fresh[i]
-            v[j + 11] = fb[i].status
+            v[j + 11] = status[i]
             j += N_AXIS_VALUES
         self.ticks.put(*v)
         if self._backend_events:
@@ -154,15 +177,15 @@ class Recorder:
         data = bytes(msg.data)
         self.frames.put(t_ns, msg.arbitration_id, flags, msg.dlc, len(data), data)
 
-    def event(self, level: int, name: str, message: str) -> None:
+    def event(self, level: LogLevel, name: str, message: str) -> None:
+        """Hand one ``foxglove.Log`` line to the writer (name and message cut to their record fields)."""
         self.events.put(self.epoch_ns(self.clock()), level, name.encode()[:EVENT_NAME_BYTES], message.encode()[:EVENT_MESSAGE_BYTES])
 
     def _forward_backend_events(self) -> None:
         q = self._backend_events
         while q:
             e = q.popleft()
-            level = 4 if e.kind in ("lost", "emcy") else (3 if e.kind in ("boot_up",) else 2)
-            self.event(level, f"node{e.node_id}.{e.kind}", e.detail)
+            self.event(BACKEND_EVENT_LEVELS.get(e.kind, LogLevel.INFO), f"node{e.node_id}.{e.kind}", e.detail)
 
 
 def software_versions() -> dict[str, str]:

@@ -14,10 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from driver.recording.reader import LogContents, read_log
 from machine.errors import MotionCardError
 from machine.model import Machine, parse_machine
-
-from driver.recording.reader import LogContents, read_log
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""Channels and JSON schemas of motioncard's MCAP recordings (DESIGN.md §7).
+"""Channels and JSON schemas of motioncard's MCAP recordings (docs/architecture.md, MCAP conventions).
 
 Every channel carries JSON (``message_encoding = "json"``) with a named, registered jsonschema
 schema, which Foxglove, Lichtblick and PlotJuggler decode. Times: ``log_time`` is the host receive

@@ -16,10 +16,26 @@ import time
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from driver.recording import schema as logschema
 from driver.card.realtime import all_cpus
-from driver.recording.layout import (C_DONE, C_ERROR, C_FLUSHES, C_LOST_EVENTS, C_LOST_FRAMES, C_LOST_TICKS, C_MESSAGES,
-                                      C_STOP, F_BRS, F_ERROR, F_ESI, F_EXTENDED, F_FD, F_REMOTE, F_TX, FEEDBACK_NAMES)
+from driver.recording import schema as logschema
+from driver.recording.layout import (
+    C_DONE,
+    C_ERROR,
+    C_FLUSHES,
+    C_LOST_EVENTS,
+    C_LOST_FRAMES,
+    C_LOST_TICKS,
+    C_MESSAGES,
+    C_STOP,
+    F_BRS,
+    F_ERROR,
+    F_ESI,
+    F_EXTENDED,
+    F_FD,
+    F_REMOTE,
+    F_TX,
+    FEEDBACK_NAMES,
+)
 
 POLL_S = 0.02
 WRITER_NICE = 10         # background, but never starved: see _set_priority

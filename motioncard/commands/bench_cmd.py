@@ -45,9 +45,9 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from design.document import build_document
     from design.machine_design import design_machine
-    from motioncard.bench import run_bench, with_axes
     from driver.control.controller import Case
     from machine.errors import MotionCardError
+    from motioncard.bench import run_bench, with_axes
 
     if not 0.5 <= args.seconds <= 3600:
         raise MotionCardError(f"--seconds {args.seconds:g}: must be in [0.5, 3600]")

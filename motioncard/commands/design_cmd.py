@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 from .common import add_machine_arg, float_pair, load_machine_arg, write_text_output
 
@@ -37,46 +36,34 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def settings_from_args(machine, args: argparse.Namespace):
-    """The machine's design settings with the command-line overrides applied and validated."""
-    from machine.errors import MotionCardError
-    s = machine.design
-    nyq = 0.5 / machine.period_s
-    changes = {}
-    if args.dob_order is not None:
-        if not 1 <= args.dob_order <= 12:
-            raise MotionCardError(f"--dob-order {args.dob_order}: must be in [1, 12]")
-        changes["dob_lpf_order"] = args.dob_order
-    if args.dob_cutoff_hz is not None:
-        if not 0 < args.dob_cutoff_hz < nyq:
-            raise MotionCardError(f"--dob-cutoff-hz {args.dob_cutoff_hz:g}: must be in (0, {nyq:g}) Hz")
-        changes["dob_lpf_cutoff_hz"] = args.dob_cutoff_hz
-    if args.dpf_order is not None:
-        if not 0 <= args.dpf_order <= 60:
-            raise MotionCardError(f"--dpf-order {args.dpf_order}: must be in [0, 60]")
-        changes["dpf_order"] = args.dpf_order
-    if args.dpf_band_hz is not None:
-        lo, hi = args.dpf_band_hz
-        if not 0 <= lo < hi <= nyq:
-            raise MotionCardError(f"--dpf-band-hz {lo:g},{hi:g}: must satisfy 0 <= LO < HI <= {nyq:g} Hz")
-        changes["dpf_band_hz"] = (lo, hi)
-    return dataclasses.replace(s, **changes)
+def machine_from_args(machine, args: argparse.Namespace):
+    """The machine with the command-line overrides of its design settings, validated like the file."""
+    from machine.overrides import with_overrides
+    for flag, path, value in (("--dob-order", "design.dob.lpf_order", args.dob_order),
+                              ("--dob-cutoff-hz", "design.dob.lpf_cutoff_hz", args.dob_cutoff_hz),
+                              ("--dpf-order", "design.feedforward.dpf_order", args.dpf_order),
+                              ("--dpf-band-hz", "design.feedforward.dpf_band_hz", args.dpf_band_hz)):
+        if value is not None:
+            shown = ",".join(f"{v:g}" for v in value) if isinstance(value, (tuple, list)) else f"{value:g}"
+            machine = with_overrides(machine, {path: list(value) if isinstance(value, tuple) else value},
+                                     source=f"{flag} {shown}")
+    return machine
 
 
 def run(args: argparse.Namespace) -> int:
-    from design import document
-    from design import report
+    from design import document, report
     from design.machine_design import design_machine
 
-    machine = load_machine_arg(args)
-    d = design_machine(machine, settings_from_args(machine, args))
+    machine = machine_from_args(load_machine_arg(args), args)
+    d = design_machine(machine)
     if args.json:
         write_text_output(document.dumps(document.build_document(d)), args.output)
     else:
         write_text_output(report.summary(d) + "\n", args.output)
     if args.plot:
-        from design.plots import write_design_plots
         import sys
+
+        from design.plots import write_design_plots
         for path in write_design_plots(d, args.plot):
             print(f"wrote {path}", file=sys.stderr)
     return 0

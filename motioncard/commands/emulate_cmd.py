@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import signal
 import sys
 
@@ -58,29 +57,25 @@ def add_parser(sub) -> None:
 
 
 def emulator_settings_from_args(machine, args: argparse.Namespace):
-    from machine.errors import MotionCardError
-    em = machine.emulator
-    changes = {}
+    """The machine with the command-line overrides of its emulator settings, validated like the file."""
+    from machine.overrides import with_overrides
+    switches = {}
     if args.ideal:
-        changes.update(friction=False, disturbance=False, noise=False, mismatch=False, encoder_quantization=False)
+        switches.update(friction=False, disturbance=False, noise=False, mismatch=False, encoder_quantization=False)
     for name in ("friction", "disturbance", "noise", "mismatch"):
         if getattr(args, f"no_{name}"):
-            changes[name] = False
+            switches[name] = False
     if args.no_quantization:
-        changes["encoder_quantization"] = False
-    if args.seed is not None:
-        if args.seed < 0:
-            raise MotionCardError(f"--seed {args.seed}: must be >= 0")
-        changes["seed"] = args.seed
-    if args.watchdog_misses is not None:
-        if not 1 <= args.watchdog_misses <= 1000:
-            raise MotionCardError(f"--watchdog-misses {args.watchdog_misses}: must be in [1, 1000]")
-        changes["watchdog_misses"] = args.watchdog_misses
-    if args.sync_timeout_ms is not None:
-        if not 0 <= args.sync_timeout_ms <= 3.6e6:
-            raise MotionCardError(f"--sync-timeout-ms {args.sync_timeout_ms:g}: must be in [0, 3600000]")
-        changes["sync_timeout_s"] = args.sync_timeout_ms / 1e3
-    return dataclasses.replace(machine, emulator=dataclasses.replace(em, **changes))
+        switches["encoder_quantization"] = False
+    machine = with_overrides(machine, {f"emulator.{k}": v for k, v in switches.items()}, source="emulator switches")
+    for flag, path, value, shown in (
+            ("--seed", "emulator.seed", args.seed, args.seed),
+            ("--watchdog-misses", "emulator.watchdog_misses", args.watchdog_misses, args.watchdog_misses),
+            ("--sync-timeout-ms", "emulator.sync_timeout_s",
+             None if args.sync_timeout_ms is None else args.sync_timeout_ms / 1e3, args.sync_timeout_ms)):
+        if value is not None:
+            machine = with_overrides(machine, {path: value}, source=f"{flag} {shown:g}")
+    return machine
 
 
 def run(args: argparse.Namespace) -> int:
@@ -103,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
             raise MotionCardError(f"{flag} {value:g}: must be in [0, 1000000]")
     choice = choose_bus(args)
     bus = open_bus(choice)
-    in_effect = rt.apply(fifo_priority=60, lock_memory=True, cpu=args.cpu) if args.rt else {}
+    in_effect = rt.apply(rt.RealtimeSettings.emulator(args.cpu)) if args.rt else {}
     stop = {"flag": False}
 
     def _stop(signum, frame):

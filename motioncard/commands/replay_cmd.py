@@ -74,8 +74,8 @@ def _check(args, contents) -> int:
 
 
 def _to_bus(args, contents) -> int:
-    from driver.bus.config import choose_bus, open_bus
     from driver.analysis.replay import recorded_frames, replay_to_bus
+    from driver.bus.config import choose_bus, open_bus
     from motioncard.runner import StopFlag
 
     dirs = ("rx", "tx") if args.direction == "both" else (args.direction,)

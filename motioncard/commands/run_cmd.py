@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from .common import load_machine_arg
-from .run_common import DEFAULT_LOG_DIR, add_run_args, explicit_channel, load_design, stamp, timing_measures
+from .run_common import DEFAULT_LOG_DIR, add_run_args, explicit_channel, load_design, realtime_settings, stamp
 
 HELP = "run one control case (circular test or G-code) against the emulator over the bus, log to MCAP"
 
@@ -47,10 +47,10 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from driver.bus.config import choose_bus
     from driver.control.controller import Case
-    from driver.motion.gcode import gcode_trajectory
-    from motioncard.runner import RunSpec, StopFlag, exit_code_for, private_channel, run_case
     from driver.control.scheduler import Mode
+    from driver.motion.gcode import gcode_trajectory
     from driver.motion.trajectory import circle_test
+    from motioncard.runner import RunSpec, StopFlag, exit_code_for, private_channel, run_case
 
     machine = load_machine_arg(args)
     case = Case.parse(args.case)
@@ -68,8 +68,10 @@ def run(args: argparse.Namespace) -> int:
         choice = private_channel(choice, explicit_channel(args))
     if not args.json:
         print(choice.describe(), file=sys.stderr)
+    realtime, emulator_cpu = realtime_settings(args)
     spec = RunSpec(case=case, trajectory=traj, mode=mode, log_path=log, attach=args.attach,
-                   label=f"case {case.value} {traj.description}", timing=timing_measures(args), emulator_args=args.emulator_arg,
+                   label=f"case {case.value} {traj.description}", realtime=realtime, emulator_cpu=emulator_cpu,
+                   emulator_args=args.emulator_arg,
                    inject=args.inject, resume_after_reboot=args.resume_after_reboot)
     with StopFlag() as stop:
         outcome = run_case(spec, machine, doc, choice, stop, {"label": spec.label})

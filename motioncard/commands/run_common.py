@@ -41,13 +41,13 @@ def load_design(machine, path: str | None) -> dict:
     return document.build_document(design_machine(machine))
 
 
-def timing_measures(args) -> dict:
-    """rt.apply arguments for a real-time run (and the emulator CPU for its --rt)."""
+def realtime_settings(args):
+    """(controller's RealtimeSettings, the emulator's CPU for its --rt) of a real-time run."""
+    from driver.card.realtime import RealtimeSettings, cpu_split
     if args.no_rt:
-        return {"timer_slack": True}
-    from driver.card.realtime import cpu_split
+        return RealtimeSettings(), None
     ctl_cpu, emu_cpu = cpu_split()
-    return {"timer_slack": True, "fifo_priority": 50, "cpu": ctl_cpu, "lock_memory": True, "emulator_cpu": emu_cpu}
+    return RealtimeSettings.controller(ctl_cpu), emu_cpu
 
 
 def stamp() -> str:

@@ -8,7 +8,7 @@ import sys
 import time
 
 from .common import load_machine_arg
-from .run_common import DEFAULT_LOG_DIR, add_run_args, explicit_channel, load_design, stamp, timing_measures
+from .run_common import DEFAULT_LOG_DIR, add_run_args, explicit_channel, load_design, realtime_settings, stamp
 
 HELP = "reproduce the paper's Table I: circular tests at 5000 and 600 mm/min for cases A, B and C"
 
@@ -48,11 +48,11 @@ def run(args: argparse.Namespace) -> int:
 
     from driver.bus.config import choose_bus
     from driver.control.controller import Case
-    from motioncard.runner import RunSpec, StopFlag, private_channel, run_case
     from driver.control.scheduler import Mode, RunStatus
-    from machine.errors import MotionCardError
     from driver.motion.trajectory import circle_test
+    from machine.errors import MotionCardError
     from machine.paper import TABLE_I
+    from motioncard.runner import RunSpec, StopFlag, private_channel, run_case
 
     if not 0 <= args.stall_retries <= 10:
         raise MotionCardError(f"--stall-retries {args.stall_retries}: must be in [0, 10]")
@@ -63,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
     base_choice = choose_bus(args)
     if not args.json:
         print(base_choice.describe(), file=sys.stderr)
+    realtime, emulator_cpu = realtime_settings(args)
     results, outcomes = [], []
     t_start = time.monotonic()
     total = len(FEEDS) * len(CASES)
@@ -78,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
                 for attempt in range(args.stall_retries + 1):
                     choice = base_choice if args.attach else private_channel(base_choice, explicit_channel(args))
                     spec = RunSpec(case=Case(case_name), trajectory=traj, mode=mode, log_path=log_path,
-                                   attach=args.attach, label=label, timing=timing_measures(args),
+                                   attach=args.attach, label=label, realtime=realtime, emulator_cpu=emulator_cpu,
                                    emulator_args=args.emulator_arg)
                     outcome = run_case(spec, machine, doc, choice, stop, {"label": label, "table1": "true"})
                     r = outcome.result

@@ -1,7 +1,8 @@
 """Property tests: the design invariants hold on random stable plants with non-minimum-phase zeros."""
 
 import numpy as np
-from hypothesis import HealthCheck, assume, given, settings, strategies as st
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
 
 from design import poly
 from design.analysis import frequency_grid

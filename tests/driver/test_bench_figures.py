@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from motioncard.bench import bare_missed_cycles, longest_run, missed_cycles, percentiles
 from driver.control.scheduler import RunResult, RunStatus
+from motioncard.bench import bare_missed_cycles, longest_run, missed_cycles, percentiles
 
 T = 1e-3
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from design.machine_design import design_machine
 from design.document import build_document
+from design.machine_design import design_machine
 from driver.control.blocks import DisturbanceObserver, Feedforward
 from driver.control.controller import AxisController, Case, Controller
 from driver.control.pid import Pid, PidGains

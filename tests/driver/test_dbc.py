@@ -3,8 +3,8 @@
 import cantools
 import pytest
 
-from driver.protocol import dbc
 from driver.protocol import codec as protocol
+from driver.protocol import dbc
 from tests.helpers import Rig, ideal
 
 

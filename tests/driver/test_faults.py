@@ -3,8 +3,8 @@
 import pytest
 
 from driver.bus.fault_injection import FaultBus
-from driver.protocol.ids import EmcyCode
 from driver.control.scheduler import RunStatus
+from driver.protocol.ids import EmcyCode
 from machine.model import load_machine
 from tests.helpers import FaultRig, Rig, at_call, run_scheduler
 

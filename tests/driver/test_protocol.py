@@ -1,10 +1,11 @@
 """Byte-level tests of the bus protocol codec."""
 
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
-from driver.protocol import ids
 from driver.protocol import codec as protocol
+from driver.protocol import ids
 from driver.protocol.codec import FrameKind
 
 

@@ -4,8 +4,8 @@ import dataclasses
 
 import pytest
 
-from driver.protocol.ids import NmtState
 from driver.control.scheduler import Mode, RunStatus, SchedulerConfig
+from driver.protocol.ids import NmtState
 from machine.model import load_machine
 from machine.paper import TABLE_I
 from tests.helpers import Rig, TickSpy, WallClock, at_call, ideal, run_scheduler
@@ -51,12 +51,13 @@ def test_lockstep_is_bit_identical_run_to_run():
 
 def test_integration_invariant_through_the_scheduler():
     """With every effect off, the positions the scheduler saw are the loop model's response to the
-    commands it applied (DESIGN.md §3), to 1e-9 mm."""
+    commands it applied (docs/architecture.md, the timing contract), to 1e-9 mm."""
     import numpy as np
+
     from design.timing import loop_model, velocity_model
 
     codes, pos = [], []
-    spy = TickSpy(lambda k, s: (codes.append(list(s.card.codes)), pos.append(list(s.card.position_mm))))
+    spy = TickSpy(lambda r: (codes.append(list(r.codes)), pos.append(list(r.positions_mm))))
     rig, sched, result, _ = run_scheduler(ideal(), case="C", feed=5000.0, turns=0.25, sink=spy)
     codes, pos = np.array(codes), np.array(pos)
     for i, spec in enumerate(rig.machine.axes):
@@ -122,7 +123,7 @@ def test_reference_is_shifted_to_where_the_axes_start():
     import numpy as np
 
     used = []
-    spy = TickSpy(lambda k, sched: used.append([a.reference for a in sched.controller.axes]))
+    spy = TickSpy(lambda r: used.append([a.reference for a in r.axes]))
     rig = Rig(ideal())
     parked = (12.5, -7.25)
     for node, p in zip(rig.emulator.nodes, parked):
@@ -174,7 +175,7 @@ def test_lockstep_is_bit_identical_whatever_the_host_stalls():
             return recv(timeout)
         rig.bus.recv = stalled_recv
 
-        stall = TickSpy(lambda k, sched: held.update(left=stall_s) if k == 300 else None)
+        stall = TickSpy(lambda r: held.update(left=stall_s) if r.tick == 300 else None)
         config = SchedulerConfig(mode=Mode.LOCKSTEP, lockstep_timeout_s=1.0, disable_gc=False,
                                  lockstep_expect_losses=expect_losses)
         return run_scheduler(rig=rig, case="C", feed=5000.0, turns=0.2, sink=stall, config=config)[2]

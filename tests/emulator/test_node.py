@@ -2,8 +2,8 @@
 
 import pytest
 
-from driver.protocol import ids
 from driver.protocol import codec as protocol
+from driver.protocol import ids
 from driver.protocol.ids import ControlWord, EmcyCode, NmtCommand, NmtState, StatusWord
 from emulator.node import ServoNode, WatchdogState
 from machine.model import load_machine

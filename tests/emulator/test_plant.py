@@ -5,12 +5,12 @@ import dataclasses
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
+from scipy import signal
 
 from design.filters import Filter
 from design.timing import loop_model, velocity_model
 from emulator.plant import AxisPlant
 from machine.model import load_machine
-from scipy import signal
 from tests.helpers import ideal
 
 

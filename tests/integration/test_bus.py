@@ -5,9 +5,9 @@ import time
 import can
 import pytest
 
-from driver.protocol import ids
-from driver.protocol import codec as protocol
 from driver.card.motion_card import FeedbackStatus
+from driver.protocol import codec as protocol
+from driver.protocol import ids
 from driver.protocol.ids import EmcyCode, NmtCommand, NmtState, StatusWord
 
 pytestmark = [pytest.mark.integration]

@@ -1,4 +1,4 @@
-"""The integration invariant of DESIGN.md §3, over a real bus and a real emulator process.
+"""The integration invariant of the timing contract (docs/architecture.md), over a real bus and a real emulator process.
 
 With friction, noise and quantization off, the encoder sequence the emulator produces for a command
 sequence equals, to 1e-9 mm, the response of the design's loop model P = T V / (1 - z^-1) to the

@@ -9,8 +9,8 @@ import time
 import can
 import pytest
 
-from driver.protocol import ids
 from driver.protocol import codec as protocol
+from driver.protocol import ids
 from driver.recording.reader import read_log
 from tests.integration.conftest import EmulatorProcess
 

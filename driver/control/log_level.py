@@ -1,0 +1,12 @@
+"""The severity of an event, as Foxglove's ``foxglove.Log`` message numbers it (its ``level`` field)."""
+
+from enum import IntEnum
+
+
+class LogLevel(IntEnum):
+    UNKNOWN = 0
+    DEBUG = 1
+    INFO = 2
+    WARNING = 3
+    ERROR = 4
+    FATAL = 5
