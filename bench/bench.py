@@ -3,7 +3,7 @@
 
     .venv/bin/python bench/bench.py --runs 3 --seconds 60 [--axes 3] [--json]
 
-Runs the benchmark of driver/bench.py in fresh processes (``motioncard bench --json``), one after the
+Runs the benchmark of motioncard/bench.py in fresh processes (``motioncard bench --json``), one after the
 other, and prints every run and the median of each figure.
 """
 

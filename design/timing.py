@@ -1,4 +1,4 @@
-"""The timing contract between controller, emulator and design (docs/architecture.md, the timing contract), written once.
+"""The timing contract between controller, emulator and design, written once (docs/architecture.md explains it).
 
 Cycle k starts when the controller sends SYNC k. On SYNC k every servo node
 

@@ -16,6 +16,8 @@ from .plant import AxisPlant, axis_seed
 
 
 class DirectAxes:
+    """The machine's emulated axes, stepped directly (``SteppedAxes`` for a ``SteppedBackend``)."""
+
     def __init__(self, machine: Machine):
         self.plants = [AxisPlant(a, machine.emulator, machine.period_s, axis_seed(machine.emulator.seed, a.index))
                        for a in machine.axes]
@@ -33,5 +35,6 @@ class DirectAxes:
             positions[i] = p.measured_mm
 
     def reset(self) -> None:
+        """Every plant back to rest at position zero."""
         for p in self.plants:
             p.reset()

@@ -23,6 +23,9 @@ _channels = itertools.count()
 
 
 class PumpedVirtualBus(BusABC):
+    """The driver's bus: a python-can ``virtual`` channel with an ``Emulator`` on it that runs in the
+    caller's thread whenever the driver sends or receives (see the module docstring)."""
+
     def __init__(self, machine: Machine, clock: Callable[[], float] = time.monotonic, **kwargs: Any):
         channel = f"pumped-{next(_channels)}"
         self.channel_info = f"virtual channel {channel!r} with an in-process emulator"

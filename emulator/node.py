@@ -50,6 +50,11 @@ class WatchdogState(Enum):
 
 
 class ServoNode:
+    """One emulated servo pack as a CANopen-style node: NMT states, the command RPDO, the
+    feedback TPDOs on SYNC, the watchdog, EMCY and heartbeat. Frames come in through the ``on_*`` methods
+    (the Emulator routes them) and go out through the injected ``send(can_id, data)``; it never sees a
+    bus or a clock of its own."""
+
     def __init__(self, spec: AxisSpec, settings: EmulatorSettings, period_s: float, send: Send, seed: int):
         self.spec = spec
         self.node_id = spec.node_id
@@ -109,6 +114,7 @@ class ServoNode:
 
     # -- frame handlers ---------------------------------------------------------------------------
     def note_malformed(self, now_s: float, code: EmcyCode = EmcyCode.PDO_LENGTH) -> None:
+        """Count a malformed frame addressed to this node and report it by EMCY ``code`` (the drive runs on)."""
         self.malformed += 1
         self.malformed_since_feedback = True
         if now_s - self.last_malformed_emcy_s >= self.settings.heartbeat_period_s:
@@ -118,6 +124,7 @@ class ServoNode:
                                                           sync_counter=self.last_sync))
 
     def on_nmt(self, data: bytes, now_s: float) -> None:
+        """An NMT frame: start, stop, pre-operational, reset node or communication (this node or all)."""
         v = protocol.decode_nmt(data)
         if v is None:
             self.note_malformed(now_s, EmcyCode.PROTOCOL)
@@ -145,6 +152,7 @@ class ServoNode:
             self.note_malformed(now_s, EmcyCode.PROTOCOL)
 
     def on_command(self, data: bytes, now_s: float) -> None:
+        """The command RPDO: the D/A code and control word to apply at the next SYNC (refused while faulted)."""
         v = protocol.decode_command(data)
         if v is None:
             self.note_malformed(now_s)
@@ -177,6 +185,7 @@ class ServoNode:
             self.watchdog = WatchdogState.ARMED
 
     def on_sync(self, data: bytes, now_s: float) -> None:
+        """SYNC k: step the plant with the command of cycle k-1, latch the encoder, send the feedback of k."""
         counter = protocol.decode_sync(data)
         if counter is None:
             self.note_malformed(now_s)
@@ -251,6 +260,7 @@ class ServoNode:
                                                       sync_counter=self.last_sync))
 
     def heartbeat(self) -> None:
+        """Send the heartbeat (NMT state) and, while OPERATIONAL, the counters TPDO."""
         self._send(self.heartbeat_id, protocol.encode_heartbeat(self.state))
         if self.state is NmtState.OPERATIONAL:
             self._send(self.counters_id, protocol.encode_counters(

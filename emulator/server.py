@@ -49,6 +49,10 @@ class SyncPredictor:
 
 
 class Emulator:
+    """The emulated servo packs of a machine on one bus: one ``ServoNode`` per axis (node id = axis
+    index + 1), the heartbeat producer and the SYNC watchdog. ``handle`` takes every received frame,
+    ``poll_timers`` runs heartbeats and timeouts; bus and clock are injected."""
+
     def __init__(self, bus: can.BusABC, machine: Machine, clock: Callable[[], float] = time.monotonic):
         self.bus = bus
         self.machine = machine
@@ -77,6 +81,8 @@ class Emulator:
             self.tx_errors += 1               # a full or failing bus is counted, never fatal
 
     def handle(self, msg: can.Message, now_s: float | None = None) -> None:
+        """Route one received frame to the nodes (NMT, SYNC, their commands); other identifiers are counted
+        as foreign and ignored, malformed ones reported by EMCY."""
         now = self.clock() if now_s is None else now_s
         self.frames_in += 1
         route = self.routes.get(msg.arbitration_id)
@@ -121,6 +127,7 @@ class Emulator:
 
     # -- time ---------------------------------------------------------------------------------------
     def poll_timers(self, now_s: float | None = None) -> None:
+        """Send the heartbeats that are due at ``now_s`` (default: the clock)."""
         now = self.clock() if now_s is None else now_s
         if now >= self.next_heartbeat_s:
             for node in self.nodes:
@@ -135,7 +142,7 @@ class Emulator:
         """Serve until ``should_stop()`` is true; then shut the nodes down cleanly.
 
         Waiting policy, for low latency without a busy core (a sleeping receiver costs its sender a
-        wake-up of tens of microseconds on a VM, see driver.localbus):
+        wake-up of tens of microseconds on a VM, see driver.bus.local):
 
         * ``command_window_s`` > 0: after a SYNC, poll (do not sleep) until every node has its command
           for the cycle, or the window has passed;
@@ -184,10 +191,12 @@ class Emulator:
             self.shutdown()
 
     def shutdown(self) -> None:
+        """Every node stops driving its axis (outputs to zero)."""
         for node in self.nodes:
             node.shutdown()
 
     def counters(self) -> dict[str, int]:
+        """Frame counters of the emulator and of each node (frames, malformed, misses, watchdog trips)."""
         return {"frames_in": self.frames_in, "frames_out": self.frames_out, "tx_errors": self.tx_errors,
                 "foreign": self.foreign,
                 "malformed": sum(n.malformed for n in self.nodes),

@@ -1,7 +1,7 @@
 """The machine description: what the controller and the emulator know about a machine.
 
 A machine is described in TOML (the packaged default is the paper's DYNA 1007,
-``motioncard/data/dyna1007.toml``). Loading validates every field and raises ``MachineError``
+``machine/data/dyna1007.toml``). Loading validates every field and raises ``MachineError``
 with one line naming the field, the value and the allowed range; nothing downstream has to
 re-check what is here.
 """

@@ -18,6 +18,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from driver.analysis import statistics
 from driver.bus.config import choose_bus
 from driver.card import realtime as rt
 from driver.card.can_backend import CanBackend
@@ -58,13 +59,8 @@ def with_axes(machine: Machine, n: int, workdir: Path) -> Machine:
 
 
 def percentiles(x_s: np.ndarray, keys=("p50", "p99")) -> dict[str, float]:
-    x = np.asarray(x_s, float) * 1e6
-    x = x[np.isfinite(x)]
-    q = {"p50": 50, "p99": 99, "p999": 99.9}
-    out = {k: float(np.percentile(x, q[k])) if x.size else float("nan") for k in keys if k in q}
-    if "max" in keys:
-        out["max"] = float(x.max()) if x.size else float("nan")
-    return out
+    """Percentiles of durations in seconds, in microseconds (missing values skipped)."""
+    return statistics.percentiles(x_s, keys, scale=1e6)
 
 
 def longest_run(flags: np.ndarray) -> int:
@@ -84,13 +80,7 @@ def bare_loop(seconds: float, period_s: float, spin_s: float) -> np.ndarray:
     slot = 0
     for k in range(n):
         target = t0 + slot * period_s
-        coarse = target - clock() - spin_s
-        if coarse > 0:
-            time.sleep(coarse)
-        while True:
-            now = clock()
-            if now >= target:
-                break
+        now = rt.wait_until(target, clock, time.sleep, spin_s)
         late[k] = now - target
         slot += 1 + (int((now - target) // period_s) if now - target >= period_s else 0)
     return np.array(late)

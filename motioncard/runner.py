@@ -32,7 +32,7 @@ from machine.model import Machine, load_machine
 from motioncard.emulator_process import EmulatorProcess
 
 EMULATOR_START_TIMEOUT_S = 60.0
-SPIN_S = 300e-6          # local bus: poll this long for feedback before sleeping (see driver.localbus)
+SPIN_S = 300e-6          # local bus: poll this long for feedback before sleeping (see driver.bus.local)
 REALTIME_LOST_AFTER_S = 0.1    # real time: silence must also last this long (host vCPU stalls of tens of ms happen)
 
 
@@ -47,7 +47,7 @@ class RunSpec:
     realtime: RealtimeSettings = RealtimeSettings()       # the controller's measures (realtime mode)
     emulator_cpu: int | None = None       # the emulator's CPU when it runs with --rt (privileged realtime runs)
     emulator_args: list[str] = field(default_factory=list)
-    inject: str = ""                      # FaultBus spec (driver/faultbus.py): faults on the driver's bus
+    inject: str = ""                      # FaultBus spec (driver/bus/fault_injection.py): faults on the driver's bus
     resume_after_reboot: bool = False     # re-home and go on when a node reboots mid-run
 
 
@@ -120,21 +120,64 @@ def emulator_machine_file(machine: Machine) -> str:
     return str(path)
 
 
+def _driver_bus(spec: RunSpec, choice: BusChoice):
+    """The driver's bus for the run: (bus, the FaultBus on it or None, its outages (start_s, duration_s))."""
+    bus = open_bus(choice, **({"spin_s": SPIN_S} if choice.interface == "local" else {}))
+    if not spec.inject:
+        return bus, None, []
+    from driver.bus.fault_injection import FaultBus, parse_spec
+    try:
+        opts = parse_spec(spec.inject)
+    except ValueError as exc:
+        bus.shutdown()
+        raise MotionCardError(f"--inject: {exc}") from None
+    outages = opts.pop("outages")
+    faults = FaultBus(bus, **opts)
+    return faults, faults, outages
+
+
+def _refuse_busy_nodes(card: MotionCard, choice: BusChoice) -> None:
+    """A run that starts its own emulator refuses a bus on which nodes already answer."""
+    card.service(0.3)
+    busy = [n.node_id for n in card.backend.nodes if n.state is not None]
+    if busy:
+        raise MotionCardError(f"node(s) {busy} already answer on {choice.interface}:{choice.channel}; "
+                              "use --attach to run against them, or another channel")
+
+
+def run_metadata(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice: BusChoice,
+                 run_info: dict[str, Any] | None) -> dict[str, dict[str, str]]:
+    """The MCAP metadata of a run: machine, design, software and run records."""
+    return {"machine": {"name": machine.name, "source": machine.source, "toml": machine.text},
+            "design": {"json": json.dumps(design_doc)},
+            "software": software_versions(),
+            "run": metadata_strings({"case": spec.case.value, "mode": spec.mode.value,
+                                     "trajectory": spec.trajectory.description,
+                                     "params": json.dumps(spec.trajectory.params),
+                                     "bus": f"{choice.interface}:{choice.channel}", "attach": str(spec.attach),
+                                     "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                                     **(run_info or {})})}
+
+
+def _emulator_process_args(spec: RunSpec) -> list[str]:
+    """Arguments of the run's own emulator process beyond bus and machine."""
+    if spec.mode is Mode.LOCKSTEP:
+        # the next SYNC follows at once, and pauses of the controller are not deaths
+        args = ["--idle-poll-us", "300", "--sync-timeout-ms", "10000"]
+    elif spec.realtime.privileged:
+        args = ["--rt"] + (["--cpu", str(spec.emulator_cpu)] if spec.emulator_cpu is not None else [])
+    else:
+        args = []
+    return args + list(spec.emulator_args)
+
+
 def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice: BusChoice,
              stop: Callable[[], bool], run_info: dict[str, Any] | None = None) -> RunOutcome:
+    """One run: open the bus, fork the log writer, start the emulator (unless ``spec.attach``), wait
+    for its nodes, run the scheduler, stop, finish the log. Every way out closes what was opened."""
     machine_file = None if spec.attach else emulator_machine_file(machine)
     controller = Controller(machine, design_doc, spec.case)
-    bus = open_bus(choice, **({"spin_s": SPIN_S} if choice.interface == "local" else {}))
-    faults = None
-    if spec.inject:
-        from driver.bus.fault_injection import FaultBus, parse_spec
-        try:
-            opts = parse_spec(spec.inject)
-        except ValueError as exc:
-            bus.shutdown()
-            raise MotionCardError(f"--inject: {exc}") from None
-        outages = opts.pop("outages")
-        bus = faults = FaultBus(bus, **opts)
+    bus, faults, outages = _driver_bus(spec, choice)
     backend = CanBackend(bus, [a.node_id for a in machine.axes],
                          lost_after_s=REALTIME_LOST_AFTER_S if spec.mode is Mode.REALTIME else 0.0)
     card = MotionCard(backend, machine)
@@ -142,22 +185,9 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
     recorder = None
     try:
         if not spec.attach:
-            card.service(0.3)
-            busy = [n.node_id for n in backend.nodes if n.state is not None]
-            if busy:
-                raise MotionCardError(f"node(s) {busy} already answer on {choice.interface}:{choice.channel}; "
-                                      "use --attach to run against them, or another channel")
-        meta = {"machine": {"name": machine.name, "source": machine.source, "toml": machine.text},
-                "design": {"json": json.dumps(design_doc)},
-                "software": software_versions(),
-                "run": metadata_strings({"case": spec.case.value, "mode": spec.mode.value,
-                                         "trajectory": spec.trajectory.description,
-                                         "params": json.dumps(spec.trajectory.params),
-                                         "bus": f"{choice.interface}:{choice.channel}", "attach": str(spec.attach),
-                                         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-                                         **(run_info or {})})}
-        recorder = Recorder(spec.log_path, list(machine.axis_names), meta, spec.trajectory,
-                            channel=f"{choice.interface}:{choice.channel}")
+            _refuse_busy_nodes(card, choice)
+        recorder = Recorder(spec.log_path, list(machine.axis_names), run_metadata(spec, machine, design_doc, choice, run_info),
+                            spec.trajectory, channel=f"{choice.interface}:{choice.channel}")
         recorder.start()
         recorder.attach_backend(backend)
         if faults is not None:
@@ -167,11 +197,7 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
             for start, duration in outages:
                 faults.outage(t0 + start, duration)
         if not spec.attach:
-            # lockstep: the next SYNC follows at once, and pauses of the controller are not deaths
-            rt_args = ["--idle-poll-us", "300", "--sync-timeout-ms", "10000"] if spec.mode is Mode.LOCKSTEP else []
-            if spec.mode is Mode.REALTIME and spec.realtime.privileged:
-                rt_args = ["--rt"] + (["--cpu", str(spec.emulator_cpu)] if spec.emulator_cpu is not None else [])
-            emulator = EmulatorProcess(choice, machine_file, rt_args + list(spec.emulator_args))
+            emulator = EmulatorProcess(choice, machine_file, _emulator_process_args(spec))
             emulator.wait_ready(card, EMULATOR_START_TIMEOUT_S)
         in_effect = rt.apply(spec.realtime) if spec.mode is Mode.REALTIME else {}
         config = SchedulerConfig(mode=spec.mode, lockstep_expect_losses=bool(spec.inject))

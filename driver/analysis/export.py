@@ -2,7 +2,8 @@
 
 candump ``-L`` lines are ``(seconds.microseconds) interface ID#DATA`` (``ID##FDATA`` for CAN FD with
 the flags nibble F, ``ID#R`` for remote frames; 3 hex digits for 11-bit identifiers, 8 for 29-bit),
-which can-utils' ``canplayer`` replays and ``cantools decode`` decodes.
+which can-utils' ``canplayer`` replays and ``cantools decode`` decodes. python-can's
+``CanutilsLogWriter`` writes them.
 """
 
 from __future__ import annotations
@@ -12,7 +13,11 @@ import re
 from pathlib import Path
 from typing import Any
 
+from can.io.canutils import CanutilsLogWriter
+
+from driver.recording.frames import frame_message
 from driver.recording.reader import LogContents
+from driver.recording.schema import CAN_TOPIC
 from machine.errors import MotionCardError
 
 INTERFACE_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,14}$")
@@ -55,30 +60,19 @@ def export_csv(contents: LogContents, out_dir: str | Path) -> list[Path]:
     return files
 
 
-def candump_line(frame: dict[str, Any], interface: str) -> str:
-    t = frame["timestamp_ns"]
-    stamp = f"({t // 1_000_000_000}.{(t % 1_000_000_000) // 1000:06d})"
-    ident = f"{frame['id']:08X}" if frame["extended"] else f"{frame['id']:03X}"
-    if frame["remote"]:
-        body = f"{ident}#R" + (str(frame["dlc"]) if frame["dlc"] else "")
-    elif frame["fd"]:
-        flags = (1 if frame["brs"] else 0) | (2 if frame["esi"] else 0)
-        body = f"{ident}##{flags:X}{frame['data'].upper()}"
-    else:
-        body = f"{ident}#{frame['data'].upper()}"
-    return f"{stamp} {interface} {body}"
-
-
 def export_candump(contents: LogContents, path: str | Path, interface: str = "vcan0",
                    directions: tuple[str, ...] = ("rx", "tx")) -> int:
+    """Write the raw frames in ``directions`` as a candump ``-L`` log on ``interface``, with python-can's
+    own ``CanutilsLogWriter`` (each line ends in R or T, the direction, which canplayer and cantools
+    ignore); return how many were written."""
     if not INTERFACE_RE.match(interface):
         raise MotionCardError(f"interface name {interface!r}: must look like a Linux interface name (e.g. vcan0)")
-    frames = sorted((m for m in contents.decoded("/can") if m["direction"] in directions),
+    frames = sorted((m for m in contents.decoded(CAN_TOPIC) if m["direction"] in directions),
                     key=lambda m: m["timestamp_ns"])
     try:
-        with open(path, "w", encoding="ascii") as f:
+        with CanutilsLogWriter(path, channel=interface) as writer:
             for m in frames:
-                f.write(candump_line(m, interface) + "\n")
+                writer.on_message_received(frame_message(m, keep_channel=False))
     except OSError as exc:
         raise MotionCardError(f"{path}: cannot write: {exc.strerror or exc}") from None
     return len(frames)

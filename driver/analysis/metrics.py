@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from driver.analysis.statistics import max_abs, rms
 from driver.motion.trajectory import Trajectory
 
 
@@ -20,10 +21,6 @@ class PathErrors:
 
     def as_dict(self) -> dict:
         return asdict(self)
-
-
-def _rms(x: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.square(x)))) if x.size else float("nan")
 
 
 def path_errors(trajectory: Trajectory, positions_mm: np.ndarray, ref_mm: np.ndarray | None = None,
@@ -41,6 +38,6 @@ def path_errors(trajectory: Trajectory, positions_mm: np.ndarray, ref_mm: np.nda
     mask = measured if fresh is None else measured & np.asarray(fresh[:n], bool)
     contour = trajectory.contour_error_mm(positions_mm - offset)[mask]
     tracking = np.linalg.norm(positions_mm[mask] - ref[mask], axis=-1)
-    return PathErrors(contour_rms_mm=_rms(contour), contour_max_mm=float(np.max(np.abs(contour))) if contour.size else float("nan"),
-                      tracking_rms_mm=_rms(tracking), tracking_max_mm=float(np.max(tracking)) if tracking.size else float("nan"),
+    return PathErrors(contour_rms_mm=rms(contour), contour_max_mm=max_abs(contour),
+                      tracking_rms_mm=rms(tracking), tracking_max_mm=max_abs(tracking),
                       samples=int(mask.sum()), stale=int(measured.sum() - mask.sum()))

@@ -16,9 +16,12 @@ import can
 import numpy as np
 
 from driver.card.dac import DacConverter
+from driver.card.realtime import wait_until
 from driver.control.controller import Case, Controller
+from driver.recording.frames import frame_message
 from driver.recording.reader import LogContents
 from driver.recording.runlog import RunLog
+from driver.recording.schema import CAN_TOPIC
 
 SPIN_S = 200e-6
 
@@ -76,16 +79,8 @@ def check(log: RunLog, design: dict[str, Any] | None = None) -> CheckResult:
 def recorded_frames(contents: LogContents, directions: Iterable[str] = ("tx",)) -> list[tuple[int, can.Message]]:
     """(timestamp ns, message) of the recorded raw frames in the given directions, in time order."""
     wanted = set(directions)
-    out = []
-    for m in contents.decoded("/can"):
-        if m["direction"] not in wanted:
-            continue
-        data = bytes.fromhex(m["data"])
-        msg = can.Message(timestamp=m["timestamp_ns"] / 1e9, arbitration_id=m["id"], is_extended_id=m["extended"],
-                          is_remote_frame=m["remote"], is_error_frame=m["error"], is_fd=m["fd"],
-                          bitrate_switch=m["brs"], error_state_indicator=m["esi"], dlc=m["dlc"],
-                          data=b"" if m["remote"] else data, is_rx=m["direction"] == "rx")
-        out.append((m["timestamp_ns"], msg))
+    out = [(m["timestamp_ns"], frame_message(m, keep_channel=False))
+           for m in contents.decoded(CAN_TOPIC) if m["direction"] in wanted]
     out.sort(key=lambda x: x[0])
     return out
 
@@ -112,11 +107,7 @@ def replay_to_bus(frames: list[tuple[int, can.Message]], bus: can.BusABC, rate: 
             if should_stop():
                 return stats
             target = start + (t_ns - t_first) / 1e9 / rate
-            coarse = target - clock() - SPIN_S
-            if coarse > 0:
-                sleep(coarse)
-            while clock() < target:
-                pass
+            wait_until(target, clock, sleep, SPIN_S)
             stats.max_late_s = max(stats.max_late_s, clock() - target)
             try:
                 bus.send(msg)

@@ -1,7 +1,7 @@
 """``motioncard report``: what a machine-tool engineer looks at after a circular test, from the logs.
 
 Per log: the paper's Table I quantities (contour and tracking error, RMS and max, over the measured
-ticks with fresh feedback), the ISO 230-4 circular-test figures and diagnostics (driver/circletest.py)
+ticks with fresh feedback), the ISO 230-4 circular-test figures and diagnostics (driver/analysis/circletest.py)
 for circle runs, and the run's timing. Logs of the same test in both directions are combined into
 the bidirectional figures.
 """
@@ -14,16 +14,9 @@ from typing import Any
 import numpy as np
 
 from driver.analysis import circletest
+from driver.analysis.statistics import max_abs, percentiles, rms
 from driver.recording.runlog import RunLog
 from machine.paper import TABLE_I
-
-
-def _rms(x: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.square(x)))) if x.size else float("nan")
-
-
-def _pct(x: np.ndarray, q: float) -> float:
-    return float(np.percentile(x, q)) if x.size else float("nan")
 
 
 def measured_points(log: RunLog) -> tuple[np.ndarray, np.ndarray]:
@@ -48,15 +41,13 @@ def log_summary(log: RunLog) -> dict[str, Any]:
     out: dict[str, Any] = {
         "log": log.path, "label": log.label, "case": log.case, "mode": log.mode,
         "recovery": log.contents.recovery.describe(), "ticks": log.ticks,
-        "contour_rms_mm": _rms(contour), "contour_max_mm": float(np.max(np.abs(contour))) if contour.size else float("nan"),
-        "tracking_rms_mm": _rms(tracking), "tracking_max_mm": float(np.max(tracking)) if tracking.size else float("nan"),
+        "contour_rms_mm": rms(contour), "contour_max_mm": max_abs(contour),
+        "tracking_rms_mm": rms(tracking), "tracking_max_mm": max_abs(tracking),
         "samples": int(mask.sum()), "stale_samples": int((pe["measured"][:n] & ~log.fresh()[:n]).sum()),
-        "timing": {"lateness_us": {"p50": _pct(late, 50), "p99": _pct(late, 99), "p999": _pct(late, 99.9),
-                                   "max": float(late.max()) if late.size else float("nan")},
+        "timing": {"lateness_us": percentiles(late, ("p50", "p99", "p999", "max")),
                    "missed_deadlines": int(t["missed_slots"][-1]) if late.size else 0,
                    "stale_ticks": int((t["feedback"] != "fresh").sum()),
-                   "rtt_us": {"p50": _pct(t["rtt_us"][t["feedback"] == "fresh"], 50),
-                              "p99": _pct(t["rtt_us"][t["feedback"] == "fresh"], 99)}},
+                   "rtt_us": percentiles(t["rtt_us"][t["feedback"] == "fresh"])},
     }
     p = log.params
     if p.get("kind") == "circle":

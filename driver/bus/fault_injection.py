@@ -22,6 +22,10 @@ FAULTS = ("drop", "delay", "duplicate", "reorder", "corrupt")
 
 
 class FaultBus(BusABC):
+    """A python-can bus over ``inner`` that drops, delays, duplicates, reorders or corrupts frames, each
+    at its rate, and cuts the bus off during outages; every fault is counted in ``stats`` and reported
+    to ``on_fault(kind, direction, msg)``. Seeded, so a fault pattern can be repeated."""
+
     def __init__(self, inner: can.BusABC, *, drop: float = 0.0, delay: float = 0.0, duplicate: float = 0.0,
                  reorder: float = 0.0, corrupt: float = 0.0, delay_frames: int = 3, seed: int = 0,
                  directions: tuple[str, ...] = ("tx", "rx"), clock: Callable[[], float] = time.monotonic,

@@ -96,6 +96,8 @@ class CardBackend(ABC):
         self.alarm = False             # a node was lost or booted unexpectedly: look at ``nodes``
 
     def emit(self, node_id: int, kind: str, detail: str) -> None:
+        """Queue an event for the log (kinds: boot_up, emcy, emcy_reset, lost, found, state, fault); a
+        loss, boot-up, EMCY or fault also raises ``alarm``, which the scheduler checks once per tick."""
         self.events.append(Event(self.clock(), node_id, kind, detail))
         if kind in ("lost", "boot_up", "emcy", "fault"):
             self.alarm = True

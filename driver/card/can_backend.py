@@ -22,6 +22,10 @@ DEFAULT_HEARTBEAT_TIMEOUT_S = 0.35
 
 
 class CanBackend(CardBackend):
+    """A ``CardBackend`` speaking motioncard's CANopen-style protocol over a python-can bus: SYNC to
+    latch, RPDO1 commands, TPDO1/TPDO2 feedback, heartbeats, EMCY and counters. ``tap``, when set, sees
+    every frame in and out (the recorder's); ``dispatch`` is the one way in for received frames."""
+
     def __init__(self, bus: can.BusABC, node_ids: list[int], clock: Callable[[], float] = time.monotonic, *,
                  exact_positions: bool = False, lost_after_cycles: int = DEFAULT_LOST_AFTER_CYCLES,
                  lost_after_s: float = 0.0, heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S):
@@ -78,6 +82,7 @@ class CanBackend(CardBackend):
             self.tap(msg, True)
 
     def nmt(self, command: NmtCommand, node_id: int = ids.NMT_ALL_NODES) -> None:
+        """Send an NMT command to ``node_id`` (0: every node)."""
         self._send(ids.NMT_ID, protocol.encode_nmt(command, node_id))
 
     def _start(self) -> None:

@@ -27,6 +27,12 @@ class FeedbackStatus(Enum):
 
 
 class MotionCard:
+    """The motion card a controller sees: per axis a D/A output in volts and an encoder input in mm.
+
+    One cycle is ``sync()``, ``read_feedback(timeout_s)``, then ``write_volts`` (or ``write_code``) for
+    every axis before the next ``sync()``. ``position_mm``, ``fresh``, ``status`` and ``codes`` are
+    per-axis lists updated in place each cycle. Hardware is behind ``backend`` (a ``CardBackend``)."""
+
     def __init__(self, backend: CardBackend, machine: Machine):
         if len(backend.node_ids) != len(machine.axes):
             raise MotionCardError(f"backend has {len(backend.node_ids)} nodes, machine {len(machine.axes)} axes")
@@ -70,9 +76,11 @@ class MotionCard:
         self.rehome()
 
     def enable(self) -> None:
+        """Set ENABLE in every following command: the drives apply the D/A codes."""
         self.control |= int(ControlWord.ENABLE)
 
     def disable(self) -> None:
+        """Clear ENABLE in every following command: the drives ignore the D/A codes."""
         self.control &= ~int(ControlWord.ENABLE)
 
     def fault_reset(self) -> None:
@@ -93,11 +101,15 @@ class MotionCard:
 
     # -- the cycle --------------------------------------------------------------------------------
     def sync(self) -> int:
+        """Begin the next cycle: latch every encoder now; return the SYNC counter (1..240)."""
         self.cycle = next_sync_counter(self.cycle)
         self.backend.latch(self.cycle)
         return self.cycle
 
     def read_feedback(self, timeout_s: float) -> FeedbackStatus:
+        """Wait at most ``timeout_s`` for the encoder values of this cycle; update ``position_mm`` (mm,
+        unwrapped across the int32 counter, home offset added), ``fresh`` and ``status``. A missing value
+        is a status, never an exception."""
         b = self.backend
         n_fresh = b.collect(self.cycle, b.clock() + timeout_s)
         self.cycles += 1
@@ -134,6 +146,8 @@ class MotionCard:
         return [d.clamped for d in self.dacs]
 
     def write_code(self, axis: int, code: int) -> None:
+        """Write D/A code ``code`` (already within the converter) for ``axis``, with the control word (and a
+        pending FAULT_RESET); it takes effect at the next SYNC."""
         control = self.control
         if self._reset_pending[axis]:
             control |= CW_FAULT_RESET
@@ -142,21 +156,26 @@ class MotionCard:
         self.backend.output(axis, code, control, self.cycle)
 
     def write_volts(self, axis: int, volts: float) -> int:
+        """Write ``volts`` for ``axis`` (clamped to the D/A range and counted, rounded); return the code."""
         code = self.volts_to_code(axis, volts)
         self.write_code(axis, code)
         return code
 
     # -- status -----------------------------------------------------------------------------------
     def node(self, axis: int) -> NodeInfo:
+        """What the backend knows of the node of ``axis`` (NMT state, heartbeat, EMCY, counters)."""
         return self.backend.nodes[axis]
 
     def all_in_state(self, state: NmtState) -> bool:
+        """Every node reported ``state`` in its latest heartbeat."""
         return all(n.state is state for n in self.backend.nodes)
 
     def lost_nodes(self) -> list[int]:
+        """Node ids that stopped answering (no feedback for several cycles, or no heartbeat)."""
         return [n.node_id for n in self.backend.nodes if n.lost]
 
     def rebooted_nodes(self) -> list[int]:
+        """Node ids that sent an unexpected boot-up since the last ``rehome``."""
         return [n.node_id for n in self.backend.nodes if n.rebooted]
 
     def faulted_nodes(self) -> list[int]:

@@ -13,6 +13,7 @@ import ctypes.util
 import gc
 import os
 from dataclasses import dataclass
+from typing import Callable
 
 PR_SET_TIMERSLACK = 29
 MCL_CURRENT, MCL_FUTURE = 1, 2
@@ -118,3 +119,16 @@ def apply(settings: RealtimeSettings) -> dict[str, str]:
         gc.freeze()
         done["gc_freeze"] = "on (collector off inside the loop)"
     return done
+
+
+def wait_until(target_s: float, clock: Callable[[], float], sleep: Callable[[float], None], spin_s: float) -> float:
+    """Sleep until ``spin_s`` before ``target_s`` (on ``clock``), then spin the rest; return the time it
+    is when the wait ends (>= ``target_s``). The spin absorbs the wake-up latency of the sleep: the one
+    way the scheduler's grid, the benchmark's bare loop and replay wait for a point in time."""
+    coarse = target_s - clock() - spin_s
+    if coarse > 0:
+        sleep(coarse)
+    while True:
+        now = clock()
+        if now >= target_s:
+            return now

@@ -33,6 +33,9 @@ class SteppedAxes(Protocol):
 
 
 class SteppedBackend(CardBackend):
+    """A card whose axes are ``axes``, stepped once per latch in this process. The nodes are ``OPERATIONAL``
+    between ``start`` and ``stop``; every value is fresh then, and none before."""
+
     def __init__(self, axes: SteppedAxes, node_ids: list[int], clock: Callable[[], float]):
         super().__init__(node_ids, clock)
         self.axes = axes

@@ -24,6 +24,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from driver.card.motion_card import FeedbackStatus, MotionCard
+from driver.card.realtime import wait_until
 from driver.control.controller import Controller
 from driver.control.log_level import LogLevel
 from driver.control.tick_record import TickRecord
@@ -38,6 +39,8 @@ PRIMING_TRIES = 3
 
 
 class Mode(Enum):
+    """How SYNCs are paced: on the absolute real-time grid, or as soon as a cycle is done."""
+
     REALTIME = "realtime"
     LOCKSTEP = "lockstep"
 
@@ -50,6 +53,8 @@ class Mode(Enum):
 
 
 class RunStatus(Enum):
+    """How a run ended."""
+
     COMPLETED = "completed"
     INTERRUPTED = "interrupted"            # Ctrl-C / SIGTERM
     FOLLOWING_ERROR = "following_error"
@@ -75,6 +80,8 @@ class TickSink(Protocol):
 
 @dataclass
 class SchedulerConfig:
+    """Pacing and waiting of the scheduler (the defaults are those of ``motioncard run``)."""
+
     mode: Mode = Mode.LOCKSTEP
     lockstep_timeout_s: float = 1.0         # bounded wait for feedback in lockstep
     # lockstep where frames are lost on purpose (fault injection): wait only LOCKSTEP_RTT_FACTOR round
@@ -89,6 +96,8 @@ class SchedulerConfig:
 
 @dataclass
 class RunResult:
+    """What a run did, tick by tick (arrays over the ticks run) and as a whole."""
+
     status: RunStatus
     message: str
     ticks: int                              # ticks run
@@ -106,6 +115,10 @@ class RunResult:
 
 
 class Scheduler:
+    """The cyclic executive of one run: a ``MotionCard``, a ``Controller`` for one case and a
+    ``Trajectory``, in ``config.mode`` (realtime or lockstep); ``sink`` (the recorder) gets every tick's
+    ``TickRecord`` and every event. ``clock`` and ``sleep`` are injected, so tests run it on simulated time."""
+
     def __init__(self, card: MotionCard, controller: Controller, trajectory: Trajectory,
                  config: SchedulerConfig | None = None, sink: TickSink | None = None,
                  clock: Callable[[], float] = time.perf_counter, sleep: Callable[[float], None] = time.sleep):
@@ -213,6 +226,9 @@ class Scheduler:
 
     # -- the loop ----------------------------------------------------------------------------------
     def run(self, should_stop: Callable[[], bool] = lambda: False) -> RunResult:
+        """Bring the nodes up, run the whole trajectory from where the axes stand, shut down; return what
+        happened. ``should_stop`` is polled once per tick (Ctrl-C). Every way out leaves zero outputs,
+        disabled drives and the nodes in PRE-OPERATIONAL; expected faults are a ``RunStatus``, not raised."""
         if self.config.disable_gc:
             gc.collect()                              # now, not once the nodes hold a command
         problem = self._start()
@@ -238,17 +254,6 @@ class Scheduler:
         self._shutdown()                              # zero and disabled; resume() starts them again
         return self._result(status, message, k)
 
-    def _wait_until(self, target: float) -> float:
-        clock = self.clock
-        now = clock()
-        coarse = target - now - self.config.spin_s
-        if coarse > 0:
-            self.sleep(coarse)
-        while True:                                   # spin the last stretch
-            now = clock()
-            if now >= target:
-                return now
-
     def _loop(self, should_stop, k0: int = 0) -> tuple[RunStatus, str, int]:
         card, ctl = self.card, self.controller
         backend = card.backend
@@ -263,7 +268,7 @@ class Scheduler:
         fb_window = self.config.feedback_fraction * T
         lockstep_timeout = self.config.lockstep_timeout_s
         expect_losses = self.config.lockstep_expect_losses
-        clock = self.clock
+        clock, sleep, spin_s = self.clock, self.sleep, self.config.spin_s
         positions, fresh, limits, dacs = card.position_mm, card.fresh, self.limits, card.dacs
         pos_rec, fresh_rec, late_rec = self._pos_rec, self._fresh_rec, self._late_rec
         compute_rec, rtt_rec, handoff_rec, delay_rec = self._compute_rec, self._rtt_rec, self._handoff_rec, self._delay_rec
@@ -278,7 +283,7 @@ class Scheduler:
                 return RunStatus.INTERRUPTED, "stopped by signal", k
             if realtime:
                 planned = self.t0 + slot * T
-                actual = self._wait_until(planned)
+                actual = wait_until(planned, clock, sleep, spin_s)
                 late = actual - planned
                 if late >= T:                         # whole slots passed: skip them, never burst
                     skipped = int(late // T)

@@ -15,6 +15,7 @@ from driver.control.controller import AxisController, Controller
 
 
 class TickRecord:
+    """One tick, as the scheduler hands it to its sink (see the module docstring)."""
     __slots__ = ("tick", "sync", "t_planned_s", "t_sync_s", "t_feedback_s", "t_commands_s", "handoff_s",
                  "feedback", "missed_slots", "axes", "codes", "positions_mm", "fresh", "status")
 

@@ -28,6 +28,8 @@ def _strip(line: str) -> str:
 
 
 def parse_gcode(text: str, machine: Machine, source: str = "<gcode>") -> list[tuple[Segment, float]]:
+    """The moves of a G-code program: (segment, path speed in mm/s), rapids at the slower axis limit.
+    Every error names ``source`` and the line."""
     rapid = min(a.limits.max_velocity_mm_s for a in machine.axes[:2])
     pos = (0.0, 0.0)
     feed_mm_s = None
@@ -37,60 +39,73 @@ def parse_gcode(text: str, machine: Machine, source: str = "<gcode>") -> list[tu
         line = _strip(raw)
         if not line:
             continue
-        consumed = WORD.sub("", line).strip()
-        if consumed:
-            raise MotionCardError(f"{source}:{lineno}: cannot parse {consumed!r} in {raw.strip()!r}")
-        words: dict[str, float] = {}
-        codes_g: list[float] = []
-        codes_m: list[float] = []
-        for letter, value in WORD.findall(line):
-            letter = letter.upper()
-            if letter == "G":
-                codes_g.append(float(value))
-            elif letter == "M":
-                codes_m.append(float(value))
-            elif letter == "N":
-                continue
-            elif letter in "XYIJRF":
-                if letter in words:
-                    raise MotionCardError(f"{source}:{lineno}: {letter} given twice")
-                words[letter] = float(value)
-            else:
-                raise MotionCardError(f"{source}:{lineno}: unsupported word {letter}{value} "
-                                      "(supported: G0 G1 G2 G3 G90 G21 F X Y I J R N M2 M30)")
-        for g in codes_g:
-            if g in (0, 1, 2, 3):
-                motion = int(g)
-            elif g in (90, 21):
-                pass
-            elif g == 91:
-                raise MotionCardError(f"{source}:{lineno}: G91 (incremental) is not supported; use G90 absolute")
-            elif g == 20:
-                raise MotionCardError(f"{source}:{lineno}: G20 (inches) is not supported; use G21 millimetres")
-            else:
-                raise MotionCardError(f"{source}:{lineno}: unsupported G{g:g}")
+        where = f"{source}:{lineno}"
+        words, codes_g, codes_m = _words(line, raw, where)
+        motion = _motion(codes_g, motion, where)
         if any(m in (2, 30) for m in codes_m):
             break
         if "F" in words:
             if not words["F"] > 0:
-                raise MotionCardError(f"{source}:{lineno}: feed F{words['F']:g} must be > 0")
+                raise MotionCardError(f"{where}: feed F{words['F']:g} must be > 0")
             feed_mm_s = words["F"] / 60.0
         if "X" not in words and "Y" not in words:
             continue
         target = (words.get("X", pos[0]), words.get("Y", pos[1]))
         if motion is None:
-            raise MotionCardError(f"{source}:{lineno}: a move without G0/G1/G2/G3")
+            raise MotionCardError(f"{where}: a move without G0/G1/G2/G3")
         if motion == 0:
             moves.append((Line(pos, target), rapid))
         else:
             if feed_mm_s is None:
-                raise MotionCardError(f"{source}:{lineno}: G{motion} before any feed F")
+                raise MotionCardError(f"{where}: G{motion} before any feed F")
             seg = Line(pos, target) if motion == 1 else _arc(pos, target, words, motion == 3, source, lineno)
             moves.append((seg, feed_mm_s))
         pos = target
     if not moves:
         raise MotionCardError(f"{source}: no moves")
     return [(s, f) for s, f in moves if s.length > 0]
+
+
+def _words(line: str, raw: str, where: str) -> tuple[dict[str, float], list[float], list[float]]:
+    """(address words X Y I J R F, G codes, M codes) of one line; N is ignored, anything else refused."""
+    consumed = WORD.sub("", line).strip()
+    if consumed:
+        raise MotionCardError(f"{where}: cannot parse {consumed!r} in {raw.strip()!r}")
+    words: dict[str, float] = {}
+    codes_g: list[float] = []
+    codes_m: list[float] = []
+    for letter, value in WORD.findall(line):
+        letter = letter.upper()
+        if letter == "G":
+            codes_g.append(float(value))
+        elif letter == "M":
+            codes_m.append(float(value))
+        elif letter == "N":
+            continue
+        elif letter in "XYIJRF":
+            if letter in words:
+                raise MotionCardError(f"{where}: {letter} given twice")
+            words[letter] = float(value)
+        else:
+            raise MotionCardError(f"{where}: unsupported word {letter}{value} "
+                                  "(supported: G0 G1 G2 G3 G90 G21 F X Y I J R N M2 M30)")
+    return words, codes_g, codes_m
+
+
+def _motion(codes_g: list[float], motion: int | None, where: str) -> int | None:
+    """The modal motion (0-3) after a line's G codes; G90 and G21 are the only modes there are."""
+    for g in codes_g:
+        if g in (0, 1, 2, 3):
+            motion = int(g)
+        elif g in (90, 21):
+            pass
+        elif g == 91:
+            raise MotionCardError(f"{where}: G91 (incremental) is not supported; use G90 absolute")
+        elif g == 20:
+            raise MotionCardError(f"{where}: G20 (inches) is not supported; use G21 millimetres")
+        else:
+            raise MotionCardError(f"{where}: unsupported G{g:g}")
+    return motion
 
 
 def _arc(start, end, words, ccw: bool, source: str, lineno: int) -> Arc:

@@ -1,7 +1,7 @@
 """The DBC description of the bus protocol, generated from the codec's own layout.
 
-``driver/data/motioncard.dbc`` is this module's output (``python -m driver.dbc > driver/data/motioncard.dbc``);
-a test keeps the two identical and decodes captured traffic with cantools against ``driver.protocol``.
+``driver/protocol/data/motioncard.dbc`` is this module's output (``python -m driver.protocol.codec.dbc > driver/protocol/data/motioncard.dbc``);
+a test keeps the two identical and decodes captured traffic with cantools against ``driver.protocol.codec``.
 Signals are little-endian (``@1``); ``-`` marks signed fields, and the float64 position is declared
 with ``SIG_VALTYPE_ ... : 2``.
 """

@@ -3,7 +3,7 @@ write the raw-frame channel (``/can``, schema ``motioncard.CanFrame``) of motion
 
 Registered under the entry point groups ``can.io.message_writer`` and ``can.io.message_reader`` with
 the key ``.mcap``. The reader reads any motioncard recording, unfinished ones included (it keeps what
-``driver.logreader`` recovers); the writer writes a file that the reader, ``motioncard export`` and
+``driver.recording.reader`` recovers); the writer writes a file that the reader, ``motioncard export`` and
 Foxglove understand.
 """
 
@@ -18,25 +18,10 @@ from can.io.generic import MessageReader, SizedMessageWriter
 from mcap.writer import CompressionType, Writer
 
 from driver.recording import schema as logschema
+from driver.recording.frames import frame_json, frame_message
 from driver.recording.reader import read_log
 
 _dumps = json.JSONEncoder(separators=(",", ":")).encode
-
-
-def frame_json(msg: can.Message, timestamp_ns: int, channel: str) -> dict[str, Any]:
-    data = b"" if msg.is_remote_frame else bytes(msg.data)
-    return {"timestamp_ns": timestamp_ns, "id": msg.arbitration_id, "extended": bool(msg.is_extended_id),
-            "remote": bool(msg.is_remote_frame), "error": bool(msg.is_error_frame), "fd": bool(msg.is_fd),
-            "brs": bool(msg.bitrate_switch), "esi": bool(msg.error_state_indicator), "dlc": int(msg.dlc),
-            "data": data.hex(), "direction": "rx" if msg.is_rx else "tx", "channel": channel}
-
-
-def frame_message(m: dict[str, Any]) -> can.Message:
-    channel = m.get("channel") or None
-    return can.Message(timestamp=m["timestamp_ns"] / 1e9, arbitration_id=m["id"], is_extended_id=m["extended"],
-                       is_remote_frame=m["remote"], is_error_frame=m["error"], is_fd=m["fd"], bitrate_switch=m["brs"],
-                       error_state_indicator=m["esi"], dlc=m["dlc"], data=b"" if m["remote"] else bytes.fromhex(m["data"]),
-                       is_rx=m["direction"] == "rx", channel=channel)
 
 
 class McapWriter(SizedMessageWriter):

@@ -46,6 +46,8 @@ class Recovery:
 
 @dataclass
 class LogMessage:
+    """One recorded message: topic, schema name, log and publish time (ns), JSON payload bytes."""
+
     topic: str
     schema: str
     log_time_ns: int
@@ -58,6 +60,8 @@ class LogMessage:
 
 @dataclass
 class LogContents:
+    """What could be read of a recording: messages by topic, metadata, schemas and how complete it was."""
+
     path: str
     recovery: Recovery
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)

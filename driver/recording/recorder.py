@@ -60,6 +60,11 @@ BACKEND_EVENT_LEVELS = {"lost": LogLevel.ERROR, "emcy": LogLevel.ERROR, "boot_up
 
 
 class Recorder:
+    """The control loop's side of the MCAP log of one run (see the module docstring): ``start()`` forks
+    the writer, ``attach_backend`` taps the backend's frames and events, ``tick``/``frame``/``event``
+    hand data over without waiting, ``close()`` finishes the file and returns the writer's counters
+    (messages, lost ticks, frames and events, flushes)."""
+
     def __init__(self, path: str | Path, axis_names: list[str], metadata: dict[str, dict[str, str]],
                  trajectory=None, clock: Callable[[], float] = time.perf_counter, channel: str = "",
                  tick_capacity: int = 1 << 16, frame_capacity: int = 1 << 19, flush_interval_s: float = 0.5):
@@ -83,6 +88,7 @@ class Recorder:
         self._backend_events = None
 
     def epoch_ns(self, t: float) -> int:
+        """Time ``t`` of the recorder's clock as ns since the epoch (the log's time base)."""
         return self.wall0_ns + int(round((t - self.clock0) * 1e9))
 
     # -- life cycle -------------------------------------------------------------------------------
@@ -165,6 +171,7 @@ class Recorder:
             self._forward_backend_events()
 
     def frame(self, msg: can.Message, tx: bool) -> None:
+        """Hand one raw frame to the writer (the backend's tap); ``tx``: sent by this process."""
         if tx:                                    # our own frames: classic data frames, stamped now
             data = msg.data
             self.frames.put(self.wall0_ns + int((self.clock() - self.clock0) * 1e9), msg.arbitration_id, F_TX,

@@ -1,6 +1,6 @@
 """A recorded run, interpreted: its machine, design, case and trajectory, and its signals as arrays.
 
-Built from what ``driver.logreader.read_log`` returns; used by the replay check, the report and the
+Built from what ``driver.recording.reader.read_log`` returns; used by the replay check, the report and the
 exports. Works on unfinished files (whatever ticks were recovered).
 """
 
@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from driver.recording import schema
 from driver.recording.reader import LogContents, read_log
 from machine.errors import MotionCardError
 from machine.model import Machine, parse_machine
@@ -40,6 +41,9 @@ def _column(rows: list[dict], key: str, dtype=float) -> np.ndarray:
 
 
 class RunLog:
+    """A recorded run read back: its machine, design, case, mode and trajectory from the metadata, and
+    its signals as arrays (per axis, timing, path errors). The replay check and the report start here."""
+
     def __init__(self, contents: LogContents):
         self.contents = contents
         self.path = contents.path
@@ -98,7 +102,7 @@ class RunLog:
     def axes(self) -> list[AxisSignals]:
         out = []
         for name in self.machine.axis_names:
-            rows = self.contents.decoded(f"/axis/{name}")
+            rows = self.contents.decoded(schema.axis_topic(name))
             out.append(AxisSignals(
                 name=name, tick=_column(rows, "tick", int), reference_mm=_column(rows, "reference_mm"),
                 shaped_reference_mm=_column(rows, "shaped_reference_mm"), position_mm=_column(rows, "position_mm"),
@@ -120,7 +124,7 @@ class RunLog:
 
     @cached_property
     def timing(self) -> dict[str, np.ndarray]:
-        rows = self.contents.decoded("/timing")
+        rows = self.contents.decoded(schema.TIMING_TOPIC)
         keys = ("tick", "lateness_us", "rtt_us", "compute_us", "handoff_us", "missed_slots", "fresh_axes")
         out = {k: _column(rows, k) for k in keys}
         out["feedback"] = np.array([r["feedback"] for r in rows])
@@ -128,7 +132,7 @@ class RunLog:
 
     @cached_property
     def path_errors(self) -> dict[str, np.ndarray]:
-        rows = self.contents.decoded("/path")
+        rows = self.contents.decoded(schema.PATH_TOPIC)
         return {"tick": _column(rows, "tick", int), "contour_error_mm": _column(rows, "contour_error_mm"),
                 "tracking_error_mm": _column(rows, "tracking_error_mm"), "measured": _column(rows, "measured", bool)}
 

@@ -18,6 +18,7 @@ from mcap.writer import CompressionType, Writer
 
 from driver.card.realtime import all_cpus
 from driver.recording import schema as logschema
+from driver.recording.frames import frame_fields
 from driver.recording.layout import (
     C_DONE,
     C_ERROR,
@@ -180,13 +181,11 @@ class _Writer:
     def _frame(self, fr) -> None:
         flags = int(fr["flags"])
         t_ns = int(fr["t_ns"])
-        n = int(fr["len"])
-        self._add(self.channels[logschema.CAN_TOPIC], t_ns, t_ns, {
-            "timestamp_ns": t_ns, "id": int(fr["id"]), "extended": bool(flags & F_EXTENDED),
-            "remote": bool(flags & F_REMOTE), "error": bool(flags & F_ERROR), "fd": bool(flags & F_FD),
-            "brs": bool(flags & F_BRS), "esi": bool(flags & F_ESI), "dlc": int(fr["dlc"]),
-            "data": bytes(fr["data"])[:n].hex(), "direction": "tx" if flags & F_TX else "rx",
-            "channel": self.rec.channel})
+        self._add(self.channels[logschema.CAN_TOPIC], t_ns, t_ns, frame_fields(
+            t_ns, int(fr["id"]), extended=bool(flags & F_EXTENDED), remote=bool(flags & F_REMOTE),
+            error=bool(flags & F_ERROR), fd=bool(flags & F_FD), brs=bool(flags & F_BRS), esi=bool(flags & F_ESI),
+            dlc=int(fr["dlc"]), data=bytes(fr["data"])[:int(fr["len"])], tx=bool(flags & F_TX),
+            channel=self.rec.channel))
 
     def _event(self, ev) -> None:
         t_ns = int(ev["t_ns"])

@@ -12,7 +12,7 @@ from machine.errors import MotionCardError
 def add_machine_arg(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--machine", metavar="FILE", default=None,
                         help="machine description (TOML); default: the packaged DYNA 1007 "
-                             "(motioncard/data/dyna1007.toml)")
+                             "(machine/data/dyna1007.toml)")
 
 
 def load_machine_arg(args: argparse.Namespace):

@@ -13,7 +13,7 @@ HELP = "run the emulated servo packs (one CANopen-style node per axis) on a bus 
 EPILOG = """\
 Each axis of the machine file becomes node <index + 1>. The nodes boot (boot-up message), wait in
 PRE-OPERATIONAL for an NMT start, and then answer every SYNC with their feedback frame, per the
-timing contract of design/timing.py. Frames are documented in driver/protocol.py and in the DBC
+timing contract of design/timing.py. Frames are documented in driver/protocol/codec.py and in the DBC
 file driver/data/motioncard.dbc.
 
 examples:

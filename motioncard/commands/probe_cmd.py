@@ -38,10 +38,8 @@ def add_parser(sub) -> None:
 def _percentiles(samples_s: list[float]) -> dict[str, float]:
     if not samples_s:
         return {}
-    import numpy as np
-    a = np.asarray(samples_s) * 1e6
-    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max()),
-            "n": int(a.size)}
+    from driver.analysis.statistics import percentiles
+    return {**percentiles(samples_s, ("p50", "p99", "max"), scale=1e6), "n": len(samples_s)}
 
 
 def run(args: argparse.Namespace) -> int:

@@ -47,12 +47,10 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from driver.bus.config import choose_bus
-    from driver.control.controller import Case
-    from driver.control.scheduler import Mode, RunStatus
+    from driver.control.scheduler import Mode
     from driver.motion.trajectory import circle_test
     from machine.errors import MotionCardError
-    from machine.paper import TABLE_I
-    from motioncard.runner import RunSpec, StopFlag, private_channel, run_case
+    from motioncard.runner import StopFlag
 
     if not 0 <= args.stall_retries <= 10:
         raise MotionCardError(f"--stall-retries {args.stall_retries}: must be in [0, 10]")
@@ -71,35 +69,14 @@ def run(args: argparse.Namespace) -> int:
         for feed in FEEDS:
             traj = circle_test(machine, args.radius, feed, args.direction, turns=args.turns)
             for case_name in CASES:
-                n = len(outcomes) + 1
-                label = f"[{n}/{total}] case {case_name} {feed:g} mm/min"
+                label = f"[{len(outcomes) + 1}/{total}] case {case_name} {feed:g} mm/min"
                 if not args.json:
                     print(f"{label}: {traj.duration_s:.1f} s of trajectory ...", file=sys.stderr, flush=True)
-                log_path = log_dir / f"{case_name}-{feed:g}.mcap"
-                for attempt in range(args.stall_retries + 1):
-                    choice = base_choice if args.attach else private_channel(base_choice, explicit_channel(args))
-                    spec = RunSpec(case=Case(case_name), trajectory=traj, mode=mode, log_path=log_path,
-                                   attach=args.attach, label=label, realtime=realtime, emulator_cpu=emulator_cpu,
-                                   emulator_args=args.emulator_arg)
-                    outcome = run_case(spec, machine, doc, choice, stop, {"label": label, "table1": "true"})
-                    r = outcome.result
-                    if r.status is not RunStatus.NODE_FAULT or not r.host_stall_s or attempt == args.stall_retries \
-                            or stop():
-                        break
-                    kept = log_dir / "stalled" / f"{case_name}-{feed:g}-{attempt + 1}.mcap"
-                    kept.parent.mkdir(parents=True, exist_ok=True)
-                    log_path.rename(kept)
-                    print(f"{label}: a host stall ({r.host_stall_s * 1e3:.1f} ms without SYNC) tripped the nodes' "
-                          f"SYNC timeout at tick {r.ticks}; running it again (log kept as {kept})",
-                          file=sys.stderr, flush=True)
+                outcome, attempt = _run_retrying_stalls(
+                    args, machine, doc, mode, base_choice, traj, case_name, log_dir / f"{case_name}-{feed:g}.mcap",
+                    label, realtime, emulator_cpu, stop)
                 outcomes.append(outcome)
-                s = outcome.summary()
-                results.append({"case": case_name, "feed_mm_min": feed, "contour_rms_mm": s["contour_rms_mm"],
-                                "tracking_rms_mm": s["tracking_rms_mm"], "contour_max_mm": s["contour_max_mm"],
-                                "tracking_max_mm": s["tracking_max_mm"], "status": s["status"], "log": s["log"],
-                                "stall_retries": attempt,
-                                "paper_contour_rms_mm": TABLE_I[(feed, case_name)][0],
-                                "paper_tracking_rms_mm": TABLE_I[(feed, case_name)][1]})
+                results.append(_result_row(case_name, feed, outcome, attempt))
                 if stop():
                     break
             if stop():
@@ -113,6 +90,45 @@ def run(args: argparse.Namespace) -> int:
     if stop():
         return 130
     return 0 if all(o.ok for o in outcomes) and len(outcomes) == total else 1
+
+
+def _run_retrying_stalls(args, machine, doc, mode, base_choice, traj, case_name: str, log_path, label: str,
+                         realtime, emulator_cpu, stop):
+    """Run one case; run it again (up to --stall-retries times) while a host stall tripped the nodes'
+    SYNC timeout, keeping each stalled log under stalled/. Returns (outcome, retries made)."""
+    from driver.control.controller import Case
+    from driver.control.scheduler import RunStatus
+    from motioncard.runner import RunSpec, private_channel, run_case
+
+    attempt = 0
+    while True:
+        choice = base_choice if args.attach else private_channel(base_choice, explicit_channel(args))
+        spec = RunSpec(case=Case(case_name), trajectory=traj, mode=mode, log_path=log_path,
+                       attach=args.attach, label=label, realtime=realtime, emulator_cpu=emulator_cpu,
+                       emulator_args=args.emulator_arg)
+        outcome = run_case(spec, machine, doc, choice, stop, {"label": label, "table1": "true"})
+        r = outcome.result
+        if r.status is not RunStatus.NODE_FAULT or not r.host_stall_s or attempt == args.stall_retries or stop():
+            return outcome, attempt
+        kept = log_path.parent / "stalled" / f"{log_path.stem}-{attempt + 1}.mcap"
+        kept.parent.mkdir(parents=True, exist_ok=True)
+        log_path.rename(kept)
+        print(f"{label}: a host stall ({r.host_stall_s * 1e3:.1f} ms without SYNC) tripped the nodes' "
+              f"SYNC timeout at tick {r.ticks}; running it again (log kept as {kept})",
+              file=sys.stderr, flush=True)
+        attempt += 1
+
+
+def _result_row(case_name: str, feed: float, outcome, attempt: int) -> dict:
+    """One row of the table: this run's figures beside the paper's."""
+    from machine.paper import TABLE_I
+    s = outcome.summary()
+    return {"case": case_name, "feed_mm_min": feed, "contour_rms_mm": s["contour_rms_mm"],
+            "tracking_rms_mm": s["tracking_rms_mm"], "contour_max_mm": s["contour_max_mm"],
+            "tracking_max_mm": s["tracking_max_mm"], "status": s["status"], "log": s["log"],
+            "stall_retries": attempt,
+            "paper_contour_rms_mm": TABLE_I[(feed, case_name)][0],
+            "paper_tracking_rms_mm": TABLE_I[(feed, case_name)][1]}
 
 
 def _print_table(results, radius, mode, elapsed, log_dir) -> None:

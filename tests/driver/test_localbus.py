@@ -97,11 +97,15 @@ def test_dead_member_never_blocks_a_sender_and_is_counted(root):
     a, b = bus(), bus()
     try:
         # a member that never reads: its queue fills and further frames are dropped, not waited for
-        t0 = time.monotonic()
+        # (a send that waited would hang here): every frame is either delivered, in order, or counted
         for i in range(20000):
             a.send(msg(i % 0x7FF))
-        assert time.monotonic() - t0 < 10.0
-        assert a.stats["dropped_full"] > 0
+        assert a.stats["dropped_full"] > 0 and a.stats["sent"] == 20000
+        delivered = []
+        while (m := b.recv(0.05)) is not None:
+            delivered.append(m.arbitration_id)
+        assert delivered and delivered == [i % 0x7FF for i in range(len(delivered))]
+        assert len(delivered) + a.stats["dropped_full"] == 20000
         # a member whose process died without closing: ECONNREFUSED, counted, file cleaned up
         proc = subprocess.run([sys.executable, "-c",
                                "import can,os; b=can.Bus(interface='local', channel='t'); os._exit(0)"],

@@ -57,6 +57,7 @@ def test_every_channel_has_a_registered_jsonschema_and_every_message_validates(l
             assert channel.message_encoding == "json"
             validators[channel.schema_id].validate(json.loads(message.data))
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    assert len(logschema.topics(["x", "y"])) == 6
     assert all(counts.get(t, 0) > 0 for t in logschema.topics(["x", "y"]))
 
 
@@ -148,3 +149,37 @@ def test_recorder_hand_off_never_blocks_when_the_writer_lags(tmp_path):
                            flush_interval_s=0.5)
     assert result.status.value == "completed"
     assert stats["lost_ticks"] + stats["lost_frames"] > 0
+
+
+def _stopped(pid: int) -> bool:
+    with open(f"/proc/{pid}/stat") as f:
+        return f.read().rsplit(")", 1)[1].split()[0] == "T"
+
+
+def test_the_hand_off_never_waits_for_a_writer_that_does_not_read(tmp_path):
+    """The writer is stopped (SIGSTOP) for the whole run: the loop still completes, the rings keep the
+    newest records and the overrun is counted exactly."""
+    import signal
+    import time
+
+    from driver.motion.trajectory import circle_test
+    rig = Rig()
+    traj = circle_test(rig.machine, 30.0, 5000.0, turns=0.2)
+    path = tmp_path / "stopped.mcap"
+    rec = Recorder(path, list(rig.machine.axis_names), {"run": {"case": "C"}}, traj, clock=rig.clock,
+                   tick_capacity=64, frame_capacity=256)
+    rec.start()
+    rec.attach_backend(rig.backend)
+    os.kill(rec.pid, signal.SIGSTOP)
+    try:
+        while not _stopped(rec.pid):
+            time.sleep(0.001)
+        _, _, result, _ = run_scheduler(rig=rig, case="C", trajectory=traj, sink=rec)
+    finally:
+        os.kill(rec.pid, signal.SIGCONT)
+    stats = rec.close()
+    assert result.status.value == "completed" and result.ticks > 64
+    assert stats["lost_ticks"] == result.ticks - 64 and stats["lost_frames"] > 0
+    c = read_log(path)
+    assert [m.json()["tick"] for m in c.topic("/timing")] == list(range(result.ticks - 64, result.ticks))
+    assert len(c.topic("/can")) == 256

@@ -154,7 +154,7 @@ def test_export_candump_decodes_with_cantools(env, run_log, tmp_path):
     assert p.returncode == 0, p.stderr
     lines = dump.read_text().splitlines()
     assert lines[0].startswith("(") and " vcan0 " in lines[0]
-    dbc = os.path.join(os.path.dirname(__file__), "..", "..", "driver", "data", "motioncard.dbc")
+    dbc = os.path.join(os.path.dirname(__file__), "..", "..", "driver", "protocol", "data", "motioncard.dbc")
     dec = subprocess.run([sys.executable, "-m", "cantools", "decode", dbc], input="\n".join(lines[:300]),
                          capture_output=True, text=True, timeout=120)
     assert dec.returncode == 0, dec.stderr
