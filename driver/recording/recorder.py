@@ -23,19 +23,8 @@ import numpy as np
 from driver.card.motion_card import FeedbackStatus
 from driver.control.log_level import LogLevel
 from driver.control.tick_record import TickRecord
+from driver.recording import layout
 from driver.recording.layout import (
-    C_DONE,
-    C_FLUSHES,
-    C_LOST_EVENTS,
-    C_LOST_FRAMES,
-    C_LOST_TICKS,
-    C_MESSAGES,
-    C_STOP,
-    CONTROL_SLOTS,
-    EVENT,
-    EVENT_DTYPE,
-    EVENT_MESSAGE_BYTES,
-    EVENT_NAME_BYTES,
     F_BRS,
     F_ERROR,
     F_ESI,
@@ -43,11 +32,8 @@ from driver.recording.layout import (
     F_FD,
     F_REMOTE,
     F_TX,
-    FRAME,
-    FRAME_DTYPE,
     N_AXIS_VALUES,
     N_TICK_VALUES,
-    tick_layout,
 )
 from driver.recording.ring import ShmRing
 from driver.recording.writer import writer_main
@@ -75,13 +61,13 @@ class Recorder:
         self.clock = clock
         self.channel = channel
         self.flush_interval_s = flush_interval_s
-        layout, dtype = tick_layout(len(self.axis_names))
-        self.ticks = ShmRing(layout, dtype, tick_capacity)
+        tick_struct, tick_dtype = layout.tick_layout(len(self.axis_names))
+        self.ticks = ShmRing(tick_struct, tick_dtype, tick_capacity)
         self._values = [0] * (N_TICK_VALUES + N_AXIS_VALUES * len(self.axis_names))   # reused every tick
-        self.frames = ShmRing(FRAME, FRAME_DTYPE, frame_capacity)
-        self.events = ShmRing(EVENT, EVENT_DTYPE, 4096)
-        self._control_mem = mmap.mmap(-1, 8 * CONTROL_SLOTS, flags=mmap.MAP_SHARED | mmap.MAP_ANONYMOUS)
-        self.control = np.frombuffer(self._control_mem, dtype=np.int64, count=CONTROL_SLOTS)
+        self.frames = ShmRing(layout.FRAME, layout.FRAME_DTYPE, frame_capacity)
+        self.events = ShmRing(layout.EVENT, layout.EVENT_DTYPE, 4096)
+        self._control_mem = mmap.mmap(-1, 8 * layout.CONTROL_SLOTS, flags=mmap.MAP_SHARED | mmap.MAP_ANONYMOUS)
+        self.control = np.frombuffer(self._control_mem, dtype=np.int64, count=layout.CONTROL_SLOTS)
         self.wall0_ns = time.time_ns()
         self.clock0 = clock()
         self.pid: int | None = None
@@ -118,7 +104,7 @@ class Recorder:
         if self.pid is None:
             return {}
         self._forward_backend_events()
-        self.control[C_STOP] = 1
+        self.control[layout.C_STOP] = 1
         deadline = time.monotonic() + timeout_s
         status = None
         while time.monotonic() < deadline:
@@ -130,9 +116,9 @@ class Recorder:
             os.kill(self.pid, 9)
             os.waitpid(self.pid, 0)
         self.pid = None
-        return {"messages": int(self.control[C_MESSAGES]), "lost_ticks": int(self.control[C_LOST_TICKS]),
-                "lost_frames": int(self.control[C_LOST_FRAMES]), "lost_events": int(self.control[C_LOST_EVENTS]),
-                "flushes": int(self.control[C_FLUSHES]), "finished": int(self.control[C_DONE]),
+        return {"messages": int(self.control[layout.C_MESSAGES]), "lost_ticks": int(self.control[layout.C_LOST_TICKS]),
+                "lost_frames": int(self.control[layout.C_LOST_FRAMES]), "lost_events": int(self.control[layout.C_LOST_EVENTS]),
+                "flushes": int(self.control[layout.C_FLUSHES]), "finished": int(self.control[layout.C_DONE]),
                 "writer_exit": -1 if status is None else os.waitstatus_to_exitcode(status)}
 
     # -- hand-off (the control loop) --------------------------------------------------------------
@@ -186,7 +172,8 @@ class Recorder:
 
     def event(self, level: LogLevel, name: str, message: str) -> None:
         """Hand one ``foxglove.Log`` line to the writer (name and message cut to their record fields)."""
-        self.events.put(self.epoch_ns(self.clock()), level, name.encode()[:EVENT_NAME_BYTES], message.encode()[:EVENT_MESSAGE_BYTES])
+        self.events.put(self.epoch_ns(self.clock()), level, name.encode()[:layout.EVENT_NAME_BYTES],
+                        message.encode()[:layout.EVENT_MESSAGE_BYTES])
 
     def _forward_backend_events(self) -> None:
         q = self._backend_events

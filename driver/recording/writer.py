@@ -17,26 +17,9 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from driver.card.realtime import all_cpus
+from driver.recording import layout
 from driver.recording import schema as logschema
 from driver.recording.frames import frame_fields
-from driver.recording.layout import (
-    C_DONE,
-    C_ERROR,
-    C_FLUSHES,
-    C_LOST_EVENTS,
-    C_LOST_FRAMES,
-    C_LOST_TICKS,
-    C_MESSAGES,
-    C_STOP,
-    F_BRS,
-    F_ERROR,
-    F_ESI,
-    F_EXTENDED,
-    F_FD,
-    F_REMOTE,
-    F_TX,
-    FEEDBACK_NAMES,
-)
 
 POLL_S = 0.02
 WRITER_NICE = 10         # background, but never starved: see _set_priority
@@ -64,7 +47,7 @@ def writer_main(rec, parent_pid: int) -> int:
             w = _Writer(rec, f)
             next_flush = time.monotonic() + rec.flush_interval_s
             while True:
-                finishing = rec.control[C_STOP] or stop["term"] or os.getppid() != parent_pid
+                finishing = rec.control[layout.C_STOP] or stop["term"] or os.getppid() != parent_pid
                 if finishing:
                     _set_priority(0)                      # nothing left to yield to: finish even on a busy host
                 w.drain()
@@ -76,10 +59,10 @@ def writer_main(rec, parent_pid: int) -> int:
                     next_flush = time.monotonic() + rec.flush_interval_s
                 time.sleep(POLL_S)
             w.finish()
-        rec.control[C_DONE] = 1
+        rec.control[layout.C_DONE] = 1
         return 0
     except Exception:                                     # report, never hang the parent
-        rec.control[C_ERROR] = 1
+        rec.control[layout.C_ERROR] = 1
         import traceback
         traceback.print_exc()
         return 1
@@ -126,18 +109,18 @@ class _Writer:
     def drain(self) -> None:
         rec = self.rec
         ticks, self.seen_ticks, lost = rec.ticks.read_since(self.seen_ticks)
-        rec.control[C_LOST_TICKS] += lost
+        rec.control[layout.C_LOST_TICKS] += lost
         if len(ticks):
             self._ticks(ticks)
         frames, self.seen_frames, lost_f = rec.frames.read_since(self.seen_frames)
-        rec.control[C_LOST_FRAMES] += lost_f
+        rec.control[layout.C_LOST_FRAMES] += lost_f
         for fr in frames:
             self._frame(fr)
         events, self.seen_events, lost_e = rec.events.read_since(self.seen_events)
-        rec.control[C_LOST_EVENTS] += lost_e
+        rec.control[layout.C_LOST_EVENTS] += lost_e
         for ev in events:
             self._event(ev)
-        rec.control[C_MESSAGES] = self.messages
+        rec.control[layout.C_MESSAGES] = self.messages
 
     def _ticks(self, ticks: np.ndarray) -> None:
         rec = self.rec
@@ -164,7 +147,7 @@ class _Writer:
                 "lateness_us": (t_sync - float(t["t_planned"])) * 1e6, "feedback_ns": fb_ns,
                 "rtt_us": (t_fb - t_sync) * 1e6, "compute_us": (float(t["t_commands"]) - t_fb) * 1e6,
                 "handoff_us": float(t["handoff"]) * 1e6, "fresh_axes": int(t["fresh_axes"]),
-                "feedback": FEEDBACK_NAMES[int(t["feedback"])], "missed_slots": int(t["missed"])})
+                "feedback": layout.FEEDBACK_NAMES[int(t["feedback"])], "missed_slots": int(t["missed"])})
             ref = np.array([float(r["ref"]) for r in rows])
             pos = np.array([float(r["pos"]) for r in rows])
             if traj is not None and n_axes >= 2 and k < traj.ticks:
@@ -182,9 +165,9 @@ class _Writer:
         flags = int(fr["flags"])
         t_ns = int(fr["t_ns"])
         self._add(self.channels[logschema.CAN_TOPIC], t_ns, t_ns, frame_fields(
-            t_ns, int(fr["id"]), extended=bool(flags & F_EXTENDED), remote=bool(flags & F_REMOTE),
-            error=bool(flags & F_ERROR), fd=bool(flags & F_FD), brs=bool(flags & F_BRS), esi=bool(flags & F_ESI),
-            dlc=int(fr["dlc"]), data=bytes(fr["data"])[:int(fr["len"])], tx=bool(flags & F_TX),
+            t_ns, int(fr["id"]), extended=bool(flags & layout.F_EXTENDED), remote=bool(flags & layout.F_REMOTE),
+            error=bool(flags & layout.F_ERROR), fd=bool(flags & layout.F_FD), brs=bool(flags & layout.F_BRS), esi=bool(flags & layout.F_ESI),
+            dlc=int(fr["dlc"]), data=bytes(fr["data"])[:int(fr["len"])], tx=bool(flags & layout.F_TX),
             channel=self.rec.channel))
 
     def _event(self, ev) -> None:
@@ -197,7 +180,7 @@ class _Writer:
     def flush(self) -> None:
         self.mcap.flush()
         self.flushes += 1
-        self.rec.control[C_FLUSHES] = self.flushes
+        self.rec.control[layout.C_FLUSHES] = self.flushes
 
     def finish(self) -> None:
         self.mcap.finish()
