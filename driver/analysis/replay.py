@@ -96,7 +96,12 @@ class ReplayStats:
 def replay_to_bus(frames: list[tuple[int, can.Message]], bus: can.BusABC, rate: float = 1.0, loop: bool = False,
                   should_stop: Callable[[], bool] = lambda: False, clock: Callable[[], float] = time.perf_counter,
                   sleep: Callable[[float], None] = time.sleep) -> ReplayStats:
-    """Send ``frames`` at their recorded relative times divided by ``rate``; again and again with ``loop``."""
+    """Send ``frames`` at their recorded relative times divided by ``rate``; again and again with ``loop``.
+
+    Not python-can's ``MessageSync``, for three reasons: it has no rate, no injectable clock (tests run
+    this on simulated time), and it sleeps right up to each due time without a final spin, so its
+    frames leave late by the sleep's wake-up latency: 68-79 us median against 4-6 us here, 1000
+    frames 1 ms apart, same run (``bench/replay_pacing.py``)."""
     stats = ReplayStats()
     if not frames:
         return stats

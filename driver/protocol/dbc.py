@@ -1,9 +1,10 @@
 """The DBC description of the bus protocol, generated from the codec's own layout.
 
-``driver/protocol/data/motioncard.dbc`` is this module's output (``python -m driver.protocol.codec.dbc > driver/protocol/data/motioncard.dbc``);
+``driver/protocol/data/motioncard.dbc`` is this module's output (``python -m driver.protocol.dbc > driver/protocol/data/motioncard.dbc``);
 a test keeps the two identical and decodes captured traffic with cantools against ``driver.protocol.codec``.
 Signals are little-endian (``@1``); ``-`` marks signed fields, and the float64 position is declared
-with ``SIG_VALTYPE_ ... : 2``.
+with ``SIG_VALTYPE_ ... : 2``. The layout is written here once; cantools' ``Database`` writes the DBC
+syntax.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from driver.protocol import ids
 
 DBC_NODES = 8          # messages are listed for nodes 1..8 (axes of one machine)
 
-# (name, start bit, length, signed, unit, minimum, maximum)
+# (name, start bit, length, signed, unit)
 _COMMAND = [("dac_code", 0, 32, True, "code"), ("control_word", 32, 16, False, ""), ("cycle", 48, 8, False, ""),
             ("reserved", 56, 8, False, "")]
 _FEEDBACK = [("encoder_count", 0, 32, True, "counts"), ("status_word", 32, 16, False, ""),
@@ -30,54 +31,52 @@ _HEARTBEAT = [("nmt_state", 0, 8, False, "")]
 _NMT = [("nmt_command", 0, 8, False, ""), ("nmt_node_id", 8, 8, False, "")]
 _SYNC = [("sync_counter", 0, 8, False, "")]
 
-_STATE_VALUES = " ".join(f'{s.value} "{s.name}"' for s in ids.NmtState)
-_NMT_VALUES = " ".join(f'{c.value} "{c.name}"' for c in ids.NmtCommand)
-
-
 def _range(length: int, signed: bool) -> tuple[int, int]:
     return (-(1 << (length - 1)), (1 << (length - 1)) - 1) if signed else (0, (1 << length) - 1)
 
 
-def _message(can_id: int, name: str, size: int, sender: str, signals, receivers: str) -> list[str]:
-    out = [f"BO_ {can_id} {name}: {size} {sender}"]
-    for sig, start, length, signed, unit in signals:
-        lo, hi = _range(length, signed)
-        if sig == "position_mm":
-            lo, hi = -1e9, 1e9
-        out.append(f' SG_ {sig} : {start}|{length}@1{"-" if signed else "+"} (1,0) [{lo}|{hi}] "{unit}" {receivers}')
-    return out + [""]
+def _message(can_id: int, name: str, size: int, sender: str, fields, receivers: list[str], comment: str):
+    from cantools.database.can import Message, Signal
+    from cantools.database.conversion import BaseConversion
+    signals = []
+    for sig, start, length, signed, unit in fields:
+        is_float = sig == "position_mm"
+        lo, hi = (-1e9, 1e9) if is_float else _range(length, signed)
+        choices = ({s.value: s.name for s in ids.NmtState} if sig == "nmt_state" else
+                   {c.value: c.name for c in ids.NmtCommand} if sig == "nmt_command" else None)
+        signals.append(Signal(sig, start, length, byte_order="little_endian", is_signed=signed,
+                              conversion=BaseConversion.factory(scale=1, offset=0, choices=choices, is_float=is_float),
+                              minimum=lo, maximum=hi, unit=unit, receivers=list(receivers)))
+    return Message(can_id, name, size, signals, senders=[sender], comment=comment)
 
 
 def render() -> str:
+    """The DBC text, built as a cantools ``Database`` (cantools, a test dependency, writes the syntax)."""
+    from cantools.database.can import Database, Node
     nodes = [f"Node{n}" for n in range(1, DBC_NODES + 1)]
-    all_nodes = ",".join(nodes)
-    lines = ['VERSION "motioncard 1"', "", "NS_ :", "", "BS_:", "", f"BU_: Controller {' '.join(nodes)}", ""]
-    lines += _message(ids.NMT_ID, "NMT", 2, "Controller", _NMT, all_nodes)
-    lines += _message(ids.SYNC_ID, "SYNC", 1, "Controller", _SYNC, all_nodes)
-    comments = ['CM_ BO_ 0 "NMT node control (CiA 301): command, node id (0 = all nodes)";',
-                'CM_ BO_ 128 "SYNC: starts cycle k; the counter runs 1..240";']
-    valtypes, values = [], [f"VAL_ {ids.NMT_ID} nmt_command {_NMT_VALUES} ;"]
+    messages = [
+        _message(ids.NMT_ID, "NMT", 2, "Controller", _NMT, nodes,
+                 "NMT node control (CiA 301): command, node id (0 = all nodes)"),
+        _message(ids.SYNC_ID, "SYNC", 1, "Controller", _SYNC, nodes, "SYNC: starts cycle k; the counter runs 1..240")]
     for n in range(1, DBC_NODES + 1):
         node = f"Node{n}"
         cmd, fb, pos = (ids.cob_id(b, n) for b in (ids.RPDO1_BASE, ids.TPDO1_BASE, ids.TPDO2_BASE))
         cnt, emcy, hb = (ids.cob_id(b, n) for b in (ids.TPDO3_BASE, ids.EMCY_BASE, ids.HEARTBEAT_BASE))
-        lines += _message(cmd, f"COMMAND_{n}", 8, "Controller", _COMMAND, node)
-        lines += _message(fb, f"FEEDBACK_{n}", 8, node, _FEEDBACK, "Controller")
-        lines += _message(pos, f"POSITION_{n}", 8, node, _POSITION, "Controller")
-        lines += _message(cnt, f"COUNTERS_{n}", 8, node, _COUNTERS, "Controller")
-        lines += _message(emcy, f"EMCY_{n}", 8, node, _EMCY, "Controller")
-        lines += _message(hb, f"HEARTBEAT_{n}", 1, node, _HEARTBEAT, "Controller")
-        comments += [
-            f'CM_ BO_ {cmd} "RPDO1 of node {n}: D/A code, control word (bit 0 enable, bit 7 fault reset), cycle it answers";',
-            f'CM_ BO_ {fb} "TPDO1 of node {n}: encoder count latched at SYNC, status word, SYNC counter echo";',
-            f'CM_ BO_ {pos} "TPDO2 of node {n}: exact position (float64 mm), only with encoder quantization off";',
-            f'CM_ BO_ {cnt} "TPDO3 of node {n}: node counters, sent with each heartbeat while operational";',
-            f'CM_ BO_ {emcy} "EMCY of node {n} (CiA 301): 0x8250 watchdog, 0x8210 PDO length, 0x8200 protocol, 0 reset";',
-            f'CM_ BO_ {hb} "Heartbeat of node {n}: NMT state (0 = boot-up)";']
-        valtypes.append(f"SIG_VALTYPE_ {pos} position_mm : 2;")
-        values.append(f"VAL_ {hb} nmt_state {_STATE_VALUES} ;")
-        values.append(f"VAL_ {cnt} nmt_state {_STATE_VALUES} ;")
-    return "\n".join(lines + comments + [""] + values + [""] + valtypes) + "\n"
+        messages += [
+            _message(cmd, f"COMMAND_{n}", 8, "Controller", _COMMAND, [node],
+                     f"RPDO1 of node {n}: D/A code, control word (bit 0 enable, bit 7 fault reset), cycle it answers"),
+            _message(fb, f"FEEDBACK_{n}", 8, node, _FEEDBACK, ["Controller"],
+                     f"TPDO1 of node {n}: encoder count latched at SYNC, status word, SYNC counter echo"),
+            _message(pos, f"POSITION_{n}", 8, node, _POSITION, ["Controller"],
+                     f"TPDO2 of node {n}: exact position (float64 mm), only with encoder quantization off"),
+            _message(cnt, f"COUNTERS_{n}", 8, node, _COUNTERS, ["Controller"],
+                     f"TPDO3 of node {n}: node counters, sent with each heartbeat while operational"),
+            _message(emcy, f"EMCY_{n}", 8, node, _EMCY, ["Controller"],
+                     f"EMCY of node {n} (CiA 301): 0x8250 watchdog, 0x8210 PDO length, 0x8200 protocol, 0 reset"),
+            _message(hb, f"HEARTBEAT_{n}", 1, node, _HEARTBEAT, ["Controller"],
+                     f"Heartbeat of node {n}: NMT state (0 = boot-up)")]
+    db = Database(messages, [Node("Controller"), *(Node(n) for n in nodes)], version="motioncard 1")
+    return db.as_dbc_string().replace("\r\n", "\n")        # cantools writes CRLF; the shipped file is LF
 
 
 def shipped_text() -> str:
