@@ -25,7 +25,6 @@ import numpy as np
 from . import poly
 from .tf import DiscreteTF
 
-DEFAULT_PERIOD_S = 1e-3
 COMMAND_DELAY_SAMPLES = 0   # extra delay between u_k and the plant beyond V's own z^-1 (none)
 INTEGRATOR = np.array([1.0, -1.0])   # 1 - z^-1
 

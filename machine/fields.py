@@ -46,9 +46,6 @@ class Table:
             raise MachineError(f"{self.source}: {self.where(key)} is missing (required)")
         return default
 
-    def has(self, key: str) -> bool:
-        return key in self._data
-
     def keys(self) -> Iterable[str]:
         return self._data.keys()
 

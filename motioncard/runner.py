@@ -33,7 +33,7 @@ from motioncard.emulator_process import EmulatorProcess
 
 EMULATOR_START_TIMEOUT_S = 60.0
 SPIN_S = 300e-6          # local bus: poll this long for feedback before sleeping (see driver.bus.local)
-REALTIME_LOST_AFTER_S = 0.1    # real time: silence must also last this long (host vCPU stalls of tens of ms happen)
+REALTIME_LOST_AFTER_S = 0.1    # real time: silence must also last this long (a virtual CPU may stall for tens of ms)
 
 
 @dataclass

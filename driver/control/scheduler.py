@@ -135,8 +135,8 @@ class Scheduler:
         self.period_s = card.machine.period_s
         self.ref = trajectory.ref_mm                  # replaced by the shifted copy at start (_start)
         # the loop's reference, as Python floats (no numpy scalars per tick), built now: between the
-        # priming cycle and the first tick there is no time for it (a 60 s run took 13 ms, past the
-        # nodes' 10 ms SYNC timeout). The start offset is added per tick.
+        # priming cycle and the first tick there is no time for it (for a long trajectory it takes
+        # longer than the nodes' SYNC timeout). The start offset is added per tick.
         self._ref_lists = [trajectory.ref_mm[:, i].tolist() for i in range(n_axes)]
         self._ref_shift = [0.0] * n_axes
         self.limits = [a.limits.following_error_mm for a in card.machine.axes]

@@ -55,9 +55,6 @@ class Trajectory:
                 out[sel] = np.minimum(out[sel], self.segments[j].distance(p[sel]))
         return out
 
-    def tracking_error_mm(self, positions_mm: np.ndarray) -> np.ndarray:
-        return np.linalg.norm(np.asarray(positions_mm, float) - self.ref_mm[: len(positions_mm)], axis=-1)
-
 
 def ramp_profile(length_mm: float, feed_mm_s: float, accel_mm_s2: float, dt_s: float,
                  hold_s: float = 0.0) -> tuple[np.ndarray, float]:
