@@ -21,6 +21,7 @@ COMMANDS = {
     "replay": "replay_cmd",
     "export": "export_cmd",
     "bench": "bench_cmd",
+    "sweep": "sweep_cmd",
 }
 
 DESCRIPTION = """\

@@ -44,6 +44,11 @@ class Pid:
         self._pgain = g.pgain
         self.reset(0.0)
 
+    @property
+    def p_only(self) -> bool:
+        """Every term but the P gain is zero (the fast path of ``update``)."""
+        return self._p_only
+
     def reset(self, command_mm: float) -> None:
         self.error_i = 0.0
         self.prev_error = 0.0

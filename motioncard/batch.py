@@ -1,0 +1,299 @@
+"""The batch simulator: many lockstep runs of the pure simulation at once, one tick per numpy step.
+
+A batch is a list of members (a machine, its design document) that share the case, the trajectory
+and the sampling period; everything else may differ: plant, mismatch, friction, offsets, noise,
+D/A and encoder, gains, feedforward and DOB filters. Each member is configured by the code the
+scalar path runs, not by a second reading of the paper: the emulator's ``AxisPlant`` (mismatch,
+friction levels, offset, noise seed), the driver's ``Controller`` (PID gains, feedforward F_i of
+eq. (4), DOB Q, N_n, D_n of eqs. (17)-(20)) and ``DacConverter``; the batch then steps the same
+difference equations for all members together, the state as arrays over the flattened
+(member, axis) index. It follows the scalar lockstep run over ``SteppedBackend(DirectAxes)`` step
+for step: one priming cycle with the drives disabled, the start offset taken from the position it
+reads, then per tick the plant step with the previous tick's D/A codes (the timing contract),
+feedback, feedforward, PID, DOB, D/A; so every recorded position equals the scalar run's to
+rounding (``tests/test_batch.py`` checks 1e-9 mm over random settings).
+
+Two differences are by construction, not by accident: the feedforward's shaped reference depends
+only on the trajectory, so it is computed for the whole run before the loop (``scipy.signal.lfilter``,
+the same transposed direct form II as ``design.filters.Filter``); and a member that trips its
+following-error limit is marked at that tick (status, ticks) while the batch steps on, its later
+values ignored. Not supported, and refused by name: ``stiction = true`` (Karnopp stick-slip is a
+per-sample branch the scalar path keeps) and trajectories whose axes leave the int32 encoder range.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+from scipy import signal
+
+from design.filters import Filter
+from driver.card.dac import DacConverter
+from driver.control.controller import Case, Controller
+from driver.control.scheduler import RunStatus
+from driver.motion.trajectory import Trajectory
+from emulator.plant import AxisPlant, axis_seed
+from machine.errors import MotionCardError
+from machine.model import Machine
+
+
+@dataclass
+class BatchResult:
+    """Per member: status, ticks run, positions (ticks, axes) in mm, the D/A clamp share."""
+    status: list[RunStatus]
+    ticks: np.ndarray                       # (members,) ticks run (the trip tick + 1 for a trip)
+    positions_mm: np.ndarray                # (members, ticks, axes), measured positions the controller read
+    references_mm: np.ndarray               # (members, ticks, axes), the references it used (start offset in)
+    saturated_share: np.ndarray             # (members, axes) share of ticks whose D/A command was clamped
+    messages: list[str]
+
+
+class _Filters:
+    """Transposed direct form II of one filter per lane (lane = member x axis), coefficients padded with
+    zeros to a common order (which changes no value)."""
+
+    def __init__(self, filters: Sequence[Filter]):
+        n = max(f.n for f in filters)
+        lanes = len(filters)
+        self.b = np.zeros((n + 1, lanes))
+        self.a = np.zeros((n + 1, lanes))
+        for j, f in enumerate(filters):
+            self.b[: f.n + 1, j] = f.b
+            self.a[: f.n + 1, j] = f.a
+        self.n = n
+        self.z = np.zeros((max(n, 1), lanes))
+
+    def step(self, x: np.ndarray) -> np.ndarray:
+        z, b, a, n = self.z, self.b, self.a, self.n
+        y = b[0] * x + z[0] if n else b[0] * x
+        if n > 1:
+            z[:-1] = z[1:] + b[1:n] * x - a[1:n] * y
+        if n:
+            z[n - 1] = b[n] * x - a[n] * y
+        return y
+
+
+def _lanes(values) -> np.ndarray:
+    return np.asarray(values, dtype=float)
+
+
+class BatchSimulator:
+    """Members ``(machine, design_doc)``, all with ``case`` on ``trajectory`` (see the module docstring)."""
+
+    def __init__(self, members: Sequence[tuple[Machine, dict[str, Any]]], case: Case, trajectory: Trajectory):
+        if not members:
+            raise MotionCardError("batch: no members")
+        m0 = members[0][0]
+        self.n_members = len(members)
+        self.n_axes = len(m0.axes)
+        for i, (m, _) in enumerate(members):
+            if len(m.axes) != self.n_axes or abs(m.period_s - m0.period_s) > 1e-15:
+                raise MotionCardError(f"batch member {i}: {len(m.axes)} axes at {m.period_s} s, the batch has "
+                                      f"{self.n_axes} axes at {m0.period_s} s")
+            bad = [a.name for a in m.axes if a.emulation.stiction and m.emulator.friction]
+            if bad:
+                raise MotionCardError(f"batch member {i}: axis {bad[0]} has stiction = true, which the batch "
+                                      "simulator does not model (use the scalar simulation)")
+        if trajectory.ref_mm.shape[1] != self.n_axes:
+            raise MotionCardError(f"trajectory has {trajectory.ref_mm.shape[1]} axes, the batch {self.n_axes}")
+        self.case, self.trajectory, self.dt = case, trajectory, m0.period_s
+        self.members = list(members)
+        plants = [AxisPlant(a, m.emulator, m.period_s, axis_seed(m.emulator.seed, a.index))
+                  for m, _ in members for a in m.axes]
+        self.controllers = [Controller(m, doc, case) for m, doc in members]
+        self.exact = np.repeat([not m.emulator.encoder_quantization for m, _ in members], self.n_axes)
+        self.plants = plants
+        self._setup_plant(plants)
+        self._setup_control(members)
+
+    # -- configuration, from the scalar objects -----------------------------------------------------
+    def _setup_plant(self, plants: list[AxisPlant]) -> None:
+        self.loop = _Filters([p.loop for p in plants])
+        self.min_code = _lanes([p.min_code for p in plants])
+        self.max_code = _lanes([p.max_code for p in plants])
+        self.lsb_v = _lanes([p.lsb_v for p in plants])
+        self.scale = _lanes([p.scale for p in plants])
+        self.cpm = _lanes([p.cpm for p in plants])
+        self.offset = _lanes([p.offset_mm_s for p in plants])
+        self.friction_on = np.array([p.friction_on for p in plants])
+        self.fc, self.fs_minus_fc = _lanes([p.fc for p in plants]), _lanes([p.fs_minus_fc for p in plants])
+        self.vs, self.veps, self.viscous = (_lanes([p.vs for p in plants]), _lanes([p.veps for p in plants]),
+                                            _lanes([p.viscous for p in plants]))
+        self.disturbance_on = np.array([p.disturbance_on for p in plants])
+        self.step_amp, self.step_t = _lanes([p.step_amp for p in plants]), _lanes([p.step_t for p in plants])
+        self.sine_amp, self.sine_w = _lanes([p.sine_amp for p in plants]), _lanes([p.sine_w for p in plants])
+        self.noise_sd = _lanes([p.noise_sd for p in plants])
+
+    def _setup_control(self, members) -> None:
+        axes = [a for c in self.controllers for a in c.axes]
+        g = [a.pid.g for a in axes]
+        self.pgain, self.igain, self.dgain = _lanes([x.pgain for x in g]), _lanes([x.igain for x in g]), _lanes([x.dgain for x in g])
+        self.bias, self.ff0, self.ff1, self.ff2 = (_lanes([x.bias for x in g]), _lanes([x.ff0 for x in g]),
+                                                   _lanes([x.ff1 for x in g]), _lanes([x.ff2 for x in g]))
+        self.deadband, self.maxerror = _lanes([x.deadband_mm for x in g]), _lanes([x.maxerror_mm for x in g])
+        self.maxoutput = _lanes([x.maxoutput_mm_s for x in g])
+        self.pid_full = not all(a.pid.p_only for a in axes)
+        self.ctl_scale = _lanes([a.scale for a in axes])
+        self.applied_per_code = _lanes([a.applied_per_code for a in axes])
+        dacs = [DacConverter(a.dac) for m, _ in members for a in m.axes]
+        self.range_v, self.dac_lsb = _lanes([d.range_v for d in dacs]), _lanes([d.lsb_v for d in dacs])
+        self.limits = _lanes([a.limits.following_error_mm for m, _ in members for a in m.axes])
+        if self.case is not Case.A:
+            self.q = _Filters([a.dob.q for a in axes])
+            self.dn = _Filters([a.dob.dn for a in axes])
+            self.nn = _Filters([a.dob.nn for a in axes])
+
+    # -- the run ------------------------------------------------------------------------------------
+    def _noise(self, n_steps: int) -> np.ndarray | None:
+        """Every lane's encoder noise for ``n_steps`` plant steps, drawn from the plant's own generator in
+        the order the scalar plant draws it."""
+        if not self.noise_sd.any():
+            return None
+        out = np.zeros((n_steps, len(self.plants)))
+        for j, p in enumerate(self.plants):
+            if p.noise_sd:
+                gauss, sd = p.rng.gauss, p.noise_sd
+                out[:, j] = [gauss(0.0, sd) for _ in range(n_steps)]
+        return out
+
+    def run(self) -> BatchResult:
+        traj = self.trajectory
+        n_ticks = traj.ticks
+        lanes = len(self.plants)
+        A = self.n_axes
+        dt = self.dt
+        noise = self._noise(n_ticks + 1)
+        # plant state
+        vel = np.zeros(lanes)
+        pos = np.zeros(lanes)
+        t = 0.0
+        codes = np.zeros(lanes)
+        enabled = np.zeros(lanes, bool)
+
+        def plant_step(step: int) -> np.ndarray:
+            nonlocal t, vel, pos
+            c = np.clip(codes, self.min_code, self.max_code)
+            w = np.where(enabled, c * self.lsb_v * self.scale, 0.0)
+            w = w + np.where(enabled, self.offset, 0.0)
+            if self.disturbance_on.any():
+                d = np.where(t >= self.step_t, self.step_amp, 0.0) + self.sine_amp * np.sin(self.sine_w * t)
+                w = w + np.where(self.disturbance_on, d, 0.0)
+            if self.friction_on.any():
+                r = vel / self.vs
+                f = (self.fc + self.fs_minus_fc * np.exp(-r * r)) * np.tanh(vel / self.veps) + self.viscous * vel
+                w = w - np.where(self.friction_on & (vel != 0.0), f, 0.0)
+            vel = self.loop.step(w)
+            pos = pos + dt * vel
+            t += dt
+            measured = pos if noise is None else pos + noise[step]
+            count = np.rint(measured * self.cpm)
+            if np.abs(count).max(initial=0.0) > 2**31 - 1:
+                raise MotionCardError("batch: an encoder count left the int32 range (use the scalar simulation)")
+            return np.where(self.exact, measured, count / self.cpm)
+
+        p = plant_step(0)                                   # the priming cycle: drives disabled
+        shift = p.reshape(-1, A) - traj.ref_mm[0]           # (members, axes): the trajectory starts there
+        ref = traj.ref_mm[None, :, :] + shift[:, None, :]   # (members, ticks, axes)
+        preview = np.array([c.preview for c in self.controllers])
+        shaped = self._shaped_reference(ref, p, preview) if self.case is Case.C else ref
+        ref_l = ref.transpose(1, 0, 2).reshape(n_ticks, lanes)       # (ticks, lanes)
+        shaped_l = shaped.transpose(1, 0, 2).reshape(n_ticks, lanes)
+        p_prev = p.copy()
+        velocity = np.zeros(lanes)
+        error_i = np.zeros(lanes)
+        prev_error = np.zeros(lanes)
+        prev_cmd = p.copy()                                  # Pid.reset(position) at the start
+        prev_cmd_d = np.zeros(lanes)
+        saturated = np.zeros(lanes, bool)
+        positions = np.empty((n_ticks, lanes))
+        clamped = np.zeros(lanes)
+        trip_tick = np.full(lanes, -1)
+        enabled[:] = False                                   # tick 0 steps with the priming commands
+        for k in range(n_ticks):
+            p = plant_step(k + 1)
+            positions[k] = p
+            r = ref_l[k]
+            cmd = shaped_l[k]
+            velocity = (p - p_prev) / dt
+            p_prev = p
+            e = cmd - p
+            if self.pid_full:
+                u, error_i, prev_error, prev_cmd, prev_cmd_d, saturated = self._pid_full(
+                    cmd, e, error_i, prev_error, prev_cmd, prev_cmd_d, saturated)
+            else:
+                u = self.pgain * e                          # Pid's P-only path
+            if self.case is not Case.A:
+                nn_eps = self.nn.z[0] if self.nn.n else 0.0
+                u = u - self.q.step(self.dn.step(velocity) - nn_eps)
+            volts = u / self.ctl_scale
+            out_of_range = ~((volts <= self.range_v) & (volts >= -self.range_v))
+            clamped += out_of_range
+            volts = np.where(out_of_range, np.where(np.isnan(volts), 0.0, np.copysign(self.range_v, volts)), volts)
+            codes = np.clip(np.rint(volts / self.dac_lsb), self.min_code, self.max_code)
+            if self.case is not Case.A:
+                self.nn.step(codes * self.applied_per_code)
+            enabled[:] = True
+            newly = (trip_tick < 0) & (np.abs(r - p) > self.limits)
+            if newly.any():
+                trip_tick[newly] = k
+        return self._result(positions, ref, clamped, trip_tick)
+
+    def _pid_full(self, cmd, e, error_i, prev_error, prev_cmd, prev_cmd_d, saturated):
+        """LinuxCNC pid (driver/control/pid.py) over every lane: error limit, deadband, integrator hold,
+        derivative, feedforward terms, output limit."""
+        dt = self.dt
+        e = np.where(self.maxerror > 0.0, np.clip(e, -self.maxerror, self.maxerror), e)
+        db = self.deadband
+        e = np.where(db > 0.0, np.where(e > db, e - db, np.where(e < -db, e + db, 0.0)), e)
+        error_i = np.where(saturated, error_i, error_i + e * dt)
+        error_d = (e - prev_error) / dt
+        cmd_d = (cmd - prev_cmd) / dt
+        cmd_dd = (cmd_d - prev_cmd_d) / dt
+        u = (self.bias + self.pgain * e + self.igain * error_i + self.dgain * error_d
+             + self.ff0 * cmd + self.ff1 * cmd_d + self.ff2 * cmd_dd)
+        m = self.maxoutput
+        saturated = (m > 0.0) & ((u > m) | (u < -m))
+        u = np.where(saturated, np.clip(u, -m, m), u)
+        return u, error_i, e, cmd, cmd_d, saturated
+
+    def _shaped_reference(self, ref: np.ndarray, p0: np.ndarray, preview: np.ndarray) -> np.ndarray:
+        """Case C: the feedforward output F_i(r_{k+preview}) of every tick (eq. 4), from the steady state
+        at the start position, as ``Feedforward.step`` would produce it tick by tick."""
+        n_ticks = ref.shape[1]
+        out = np.empty_like(ref)
+        A = self.n_axes
+        for i, ctl in enumerate(self.controllers):
+            ahead = np.minimum(np.arange(n_ticks) + preview[i], n_ticks - 1)
+            for j, a in enumerate(ctl.axes):
+                f = Filter(a.ff.filter.b, a.ff.filter.a)
+                f.reset(p0[i * A + j])
+                x = ref[i, ahead, j]
+                if f.n:
+                    out[i, :, j] = signal.lfilter(f.b, f.a, x, zi=np.array(f.z))[0]
+                else:
+                    out[i, :, j] = f.b[0] * x
+        return out
+
+    def _result(self, positions, ref, clamped, trip_tick) -> BatchResult:
+        n_ticks = positions.shape[0]
+        A = self.n_axes
+        pos = positions.reshape(n_ticks, self.n_members, A).transpose(1, 0, 2)
+        trips = trip_tick.reshape(self.n_members, A)
+        status, ticks, messages = [], np.full(self.n_members, n_ticks), []
+        for i in range(self.n_members):
+            tripped = [(int(trips[i, j]), j) for j in range(A) if trips[i, j] >= 0]
+            if tripped:
+                k, j = min(tripped)
+                status.append(RunStatus.FOLLOWING_ERROR)
+                ticks[i] = k + 1
+                name = self.members[i][0].axes[j].name
+                messages.append(f"following error on axis {name}: {abs(ref[i, k, j] - pos[i, k, j]):.4f} mm "
+                                f"> limit {self.members[i][0].axes[j].limits.following_error_mm:g} mm at tick {k}")
+            else:
+                status.append(RunStatus.COMPLETED)
+                messages.append(f"{n_ticks} ticks")
+        share = clamped.reshape(self.n_members, A) / max(n_ticks, 1)
+        return BatchResult(status=status, ticks=ticks, positions_mm=pos, references_mm=ref,
+                           saturated_share=share, messages=messages)
