@@ -45,14 +45,20 @@ class BatchResult:
     status: list[RunStatus]
     ticks: np.ndarray                       # (members,) ticks run (the trip tick + 1 for a trip)
     positions_mm: np.ndarray                # (members, ticks, axes), measured positions the controller read
-    references_mm: np.ndarray               # (members, ticks, axes), the references it used (start offset in)
+    shift_mm: np.ndarray                    # (members, axes), start offset: the reference is trajectory + it
+    trajectory: Trajectory
     saturated_share: np.ndarray             # (members, axes) share of ticks whose D/A command was clamped
     messages: list[str]
+
+    def references_mm(self, member: int) -> np.ndarray:
+        """(ticks, axes): the reference member ``member`` ran (the trajectory from where it started)."""
+        return self.trajectory.ref_mm + self.shift_mm[member]
 
 
 class _Filters:
     """Transposed direct form II of one filter per lane (lane = member x axis), coefficients padded with
-    zeros to a common order (which changes no value)."""
+    zeros to a common order (which changes no value); the same operations in the same order as
+    ``design.filters.Filter``, into buffers allocated once."""
 
     def __init__(self, filters: Sequence[Filter]):
         n = max(f.n for f in filters)
@@ -63,15 +69,24 @@ class _Filters:
             self.b[: f.n + 1, j] = f.b
             self.a[: f.n + 1, j] = f.a
         self.n = n
+        self.fir = not self.a[1:].any()                 # no feedback terms: skip them (they add zeros)
         self.z = np.zeros((max(n, 1), lanes))
+        self._bx = np.zeros((max(n, 1), lanes))
+        self._ay = np.zeros((max(n, 1), lanes))
 
     def step(self, x: np.ndarray) -> np.ndarray:
-        z, b, a, n = self.z, self.b, self.a, self.n
-        y = b[0] * x + z[0] if n else b[0] * x
-        if n > 1:
-            z[:-1] = z[1:] + b[1:n] * x - a[1:n] * y
-        if n:
-            z[n - 1] = b[n] * x - a[n] * y
+        z, n = self.z, self.n
+        y = self.b[0] * x
+        if not n:
+            return y
+        y += z[0]
+        bx = self._bx
+        np.multiply(self.b[1:], x, out=bx)               # b_{i+1} x
+        bx[:-1] += z[1:]                                 # z_{i+1} + b_{i+1} x (z_{n} = 0)
+        if not self.fir:
+            np.multiply(self.a[1:], y, out=self._ay)
+            bx -= self._ay                               # ... - a_{i+1} y
+        z[:] = bx
         return y
 
 
@@ -102,7 +117,15 @@ class BatchSimulator:
         self.members = list(members)
         plants = [AxisPlant(a, m.emulator, m.period_s, axis_seed(m.emulator.seed, a.index))
                   for m, _ in members for a in m.axes]
-        self.controllers = [Controller(m, doc, case) for m, doc in members]
+        # one Controller per distinct configuration (design document and the axes' PID, scale and D/A):
+        # members of a robustness study share one; it is read for coefficients, never stepped
+        shared: dict[Any, Controller] = {}
+        self.controllers = []
+        for m, doc in members:
+            key = (id(doc), tuple((a.pid, a.velocity_scale_mm_s_per_v, a.dac) for a in m.axes))
+            if key not in shared:
+                shared[key] = Controller(m, doc, case)
+            self.controllers.append(shared[key])
         self.exact = np.repeat([not m.emulator.encoder_quantization for m, _ in members], self.n_axes)
         self.plants = plants
         self._setup_plant(plants)
@@ -165,41 +188,51 @@ class BatchSimulator:
         A = self.n_axes
         dt = self.dt
         noise = self._noise(n_ticks + 1)
-        # plant state
+        # plant state; effects a lane does not have are zero coefficients, which add exactly nothing
         vel = np.zeros(lanes)
         pos = np.zeros(lanes)
         t = 0.0
         codes = np.zeros(lanes)
-        enabled = np.zeros(lanes, bool)
+        on = False                                          # drives enabled (all at once, as card.enable)
+        loop, min_code, max_code = self.loop, self.min_code, self.max_code
+        lsb_v, scale, offset, cpm = self.lsb_v, self.scale, self.offset, self.cpm
+        fr = self.friction_on
+        fc, fs_minus_fc = np.where(fr, self.fc, 0.0), np.where(fr, self.fs_minus_fc, 0.0)
+        viscous, vs, veps = np.where(fr, self.viscous, 0.0), self.vs, self.veps
+        friction = bool(fr.any())
+        dist = self.disturbance_on
+        step_amp, sine_amp = np.where(dist, self.step_amp, 0.0), np.where(dist, self.sine_amp, 0.0)
+        step_t, sine_w = self.step_t, self.sine_w
+        disturbance, sine = bool(dist.any()), bool(sine_amp.any())
+        exact_all, exact_none = bool(self.exact.all()), not self.exact.any()
 
         def plant_step(step: int) -> np.ndarray:
             nonlocal t, vel, pos
-            c = np.clip(codes, self.min_code, self.max_code)
-            w = np.where(enabled, c * self.lsb_v * self.scale, 0.0)
-            w = w + np.where(enabled, self.offset, 0.0)
-            if self.disturbance_on.any():
-                d = np.where(t >= self.step_t, self.step_amp, 0.0) + self.sine_amp * np.sin(self.sine_w * t)
-                w = w + np.where(self.disturbance_on, d, 0.0)
-            if self.friction_on.any():
-                r = vel / self.vs
-                f = (self.fc + self.fs_minus_fc * np.exp(-r * r)) * np.tanh(vel / self.veps) + self.viscous * vel
-                w = w - np.where(self.friction_on & (vel != 0.0), f, 0.0)
-            vel = self.loop.step(w)
+            if on:
+                w = np.clip(codes, min_code, max_code) * lsb_v * scale + offset
+            else:
+                w = np.zeros(lanes)
+            if disturbance:
+                d = np.where(t >= step_t, step_amp, 0.0)
+                if sine:
+                    d += sine_amp * np.sin(sine_w * t)
+                w += d
+            if friction:
+                r = vel / vs
+                w -= (fc + fs_minus_fc * np.exp(-r * r)) * np.tanh(vel / veps) + viscous * vel
+            vel = loop.step(w)
             pos = pos + dt * vel
             t += dt
             measured = pos if noise is None else pos + noise[step]
-            count = np.rint(measured * self.cpm)
-            if np.abs(count).max(initial=0.0) > 2**31 - 1:
-                raise MotionCardError("batch: an encoder count left the int32 range (use the scalar simulation)")
-            return np.where(self.exact, measured, count / self.cpm)
+            if exact_all:
+                return measured
+            counts = np.rint(measured * cpm) / cpm
+            return counts if exact_none else np.where(self.exact, measured, counts)
 
         p = plant_step(0)                                   # the priming cycle: drives disabled
         shift = p.reshape(-1, A) - traj.ref_mm[0]           # (members, axes): the trajectory starts there
-        ref = traj.ref_mm[None, :, :] + shift[:, None, :]   # (members, ticks, axes)
-        preview = np.array([c.preview for c in self.controllers])
-        shaped = self._shaped_reference(ref, p, preview) if self.case is Case.C else ref
-        ref_l = ref.transpose(1, 0, 2).reshape(n_ticks, lanes)       # (ticks, lanes)
-        shaped_l = shaped.transpose(1, 0, 2).reshape(n_ticks, lanes)
+        shaped_of = self._shaped_reference(shift) if self.case is Case.C else None
+        traj_ref = traj.ref_mm
         p_prev = p.copy()
         velocity = np.zeros(lanes)
         error_i = np.zeros(lanes)
@@ -210,12 +243,15 @@ class BatchSimulator:
         positions = np.empty((n_ticks, lanes))
         clamped = np.zeros(lanes)
         trip_tick = np.full(lanes, -1)
-        enabled[:] = False                                   # tick 0 steps with the priming commands
-        for k in range(n_ticks):
+        pgain, ctl_scale, range_v, dac_lsb, limits = self.pgain, self.ctl_scale, self.range_v, self.dac_lsb, self.limits
+        dob = self.case is not Case.A
+        if dob:
+            q, dn, nn, applied_per_code = self.q, self.dn, self.nn, self.applied_per_code
+        for k in range(n_ticks):                             # tick 0 steps with the priming commands (off)
             p = plant_step(k + 1)
             positions[k] = p
-            r = ref_l[k]
-            cmd = shaped_l[k]
+            r = (traj_ref[k] + shift).ravel()                # this tick's reference of every lane
+            cmd = r if shaped_of is None else shaped_of(k)
             velocity = (p - p_prev) / dt
             p_prev = p
             e = cmd - p
@@ -223,22 +259,24 @@ class BatchSimulator:
                 u, error_i, prev_error, prev_cmd, prev_cmd_d, saturated = self._pid_full(
                     cmd, e, error_i, prev_error, prev_cmd, prev_cmd_d, saturated)
             else:
-                u = self.pgain * e                          # Pid's P-only path
-            if self.case is not Case.A:
-                nn_eps = self.nn.z[0] if self.nn.n else 0.0
-                u = u - self.q.step(self.dn.step(velocity) - nn_eps)
-            volts = u / self.ctl_scale
-            out_of_range = ~((volts <= self.range_v) & (volts >= -self.range_v))
-            clamped += out_of_range
-            volts = np.where(out_of_range, np.where(np.isnan(volts), 0.0, np.copysign(self.range_v, volts)), volts)
-            codes = np.clip(np.rint(volts / self.dac_lsb), self.min_code, self.max_code)
-            if self.case is not Case.A:
-                self.nn.step(codes * self.applied_per_code)
-            enabled[:] = True
-            newly = (trip_tick < 0) & (np.abs(r - p) > self.limits)
-            if newly.any():
+                u = pgain * e                               # Pid's P-only path
+            if dob:
+                u = u - q.step(dn.step(velocity) - (nn.z[0] if nn.n else 0.0))
+            volts = u / ctl_scale
+            limited = np.clip(volts, -range_v, range_v)     # DacConverter: clamp and count (NaN too) ...
+            clamped += limited != volts
+            if np.isnan(limited).any():
+                limited = np.nan_to_num(limited, nan=0.0)   # ... and NaN is 0 V
+            codes = np.clip(np.rint(limited / dac_lsb), min_code, max_code)
+            if dob:
+                nn.step(codes * applied_per_code)
+            on = True
+            if (np.abs(r - p) > limits).any():
+                newly = (trip_tick < 0) & (np.abs(r - p) > limits)
                 trip_tick[newly] = k
-        return self._result(positions, ref, clamped, trip_tick)
+        if not exact_all and np.abs(positions).max(initial=0.0) * cpm.max() > 2**31 - 1:
+            raise MotionCardError("batch: an encoder count left the int32 range (use the scalar simulation)")
+        return self._result(positions, shift, clamped, trip_tick)
 
     def _pid_full(self, cmd, e, error_i, prev_error, prev_cmd, prev_cmd_d, saturated):
         """LinuxCNC pid (driver/control/pid.py) over every lane: error limit, deadband, integrator hold,
@@ -258,28 +296,46 @@ class BatchSimulator:
         u = np.where(saturated, np.clip(u, -m, m), u)
         return u, error_i, e, cmd, cmd_d, saturated
 
-    def _shaped_reference(self, ref: np.ndarray, p0: np.ndarray, preview: np.ndarray) -> np.ndarray:
-        """Case C: the feedforward output F_i(r_{k+preview}) of every tick (eq. 4), from the steady state
-        at the start position, as ``Feedforward.step`` would produce it tick by tick."""
-        n_ticks = ref.shape[1]
-        out = np.empty_like(ref)
-        A = self.n_axes
+    def _shaped_reference(self, shift: np.ndarray):
+        """Case C: a function of the tick giving every lane's feedforward output F_i(r_{k+preview})
+        (eq. 4), from the steady state at the start position, as ``Feedforward.step`` produces it. F_i
+        is linear and starts in steady state, so a member's output is that of the trajectory itself
+        plus F_i(1) times its start offset: one ``lfilter`` per distinct controller and axis."""
+        traj = self.trajectory.ref_mm
+        n_ticks, A = traj.shape
+        groups: dict[int, list[int]] = {}
         for i, ctl in enumerate(self.controllers):
-            ahead = np.minimum(np.arange(n_ticks) + preview[i], n_ticks - 1)
+            groups.setdefault(id(ctl), []).append(i)
+        bases, offsets = [], np.empty_like(shift)
+        for idx in groups.values():
+            ctl = self.controllers[idx[0]]
+            ahead = np.minimum(np.arange(n_ticks) + ctl.preview, n_ticks - 1)
+            base = np.empty((n_ticks, A))
             for j, a in enumerate(ctl.axes):
-                f = Filter(a.ff.filter.b, a.ff.filter.a)
-                f.reset(p0[i * A + j])
-                x = ref[i, ahead, j]
+                f = a.ff.filter
+                x = traj[ahead, j]
                 if f.n:
-                    out[i, :, j] = signal.lfilter(f.b, f.a, x, zi=np.array(f.z))[0]
+                    f.reset(traj[0, j])                          # Feedforward.reset(position)
+                    base[:, j] = signal.lfilter(f.b, f.a, x, zi=np.array(f.z))[0]
                 else:
-                    out[i, :, j] = f.b[0] * x
-        return out
+                    base[:, j] = f.b[0] * x
+                offsets[idx, j] = float(np.sum(f.b) / np.sum(f.a)) * shift[idx, j]
+            bases.append((idx, base))
+        if len(bases) == 1:                                      # one design: a row plus the offsets
+            base = bases[0][1]
+            return lambda k: (base[k] + offsets).ravel()
+        full = np.empty((n_ticks, self.n_members, A))
+        for idx, base in bases:
+            full[:, idx, :] = base[:, None, :]
+        full += offsets[None, :, :]
+        full = full.reshape(n_ticks, -1)
+        return lambda k: full[k]
 
-    def _result(self, positions, ref, clamped, trip_tick) -> BatchResult:
+    def _result(self, positions, shift, clamped, trip_tick) -> BatchResult:
         n_ticks = positions.shape[0]
         A = self.n_axes
         pos = positions.reshape(n_ticks, self.n_members, A).transpose(1, 0, 2)
+        ref = self.trajectory.ref_mm
         trips = trip_tick.reshape(self.n_members, A)
         status, ticks, messages = [], np.full(self.n_members, n_ticks), []
         for i in range(self.n_members):
@@ -289,11 +345,11 @@ class BatchSimulator:
                 status.append(RunStatus.FOLLOWING_ERROR)
                 ticks[i] = k + 1
                 name = self.members[i][0].axes[j].name
-                messages.append(f"following error on axis {name}: {abs(ref[i, k, j] - pos[i, k, j]):.4f} mm "
+                messages.append(f"following error on axis {name}: {abs(ref[k, j] + shift[i, j] - pos[i, k, j]):.4f} mm "
                                 f"> limit {self.members[i][0].axes[j].limits.following_error_mm:g} mm at tick {k}")
             else:
                 status.append(RunStatus.COMPLETED)
                 messages.append(f"{n_ticks} ticks")
         share = clamped.reshape(self.n_members, A) / max(n_ticks, 1)
-        return BatchResult(status=status, ticks=ticks, positions_mm=pos, references_mm=ref,
+        return BatchResult(status=status, ticks=ticks, positions_mm=pos, shift_mm=shift, trajectory=self.trajectory,
                            saturated_share=share, messages=messages)

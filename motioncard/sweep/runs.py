@@ -106,7 +106,7 @@ def run_batch(base: Machine, runs: Sequence[Run]) -> dict[str, Any]:
         res = BatchSimulator(members, case, traj).run()
         for i, run in enumerate(member_runs):
             n = int(res.ticks[i])
-            pos, ref = res.positions_mm[i, :n], res.references_mm[i, :n]
+            pos, ref = res.positions_mm[i, :n], res.references_mm(i)[:n]
             e = path_errors(traj, pos, ref)
             metrics = {"contour_rms_mm": e.contour_rms_mm, "contour_max_mm": e.contour_max_mm,
                        "tracking_rms_mm": e.tracking_rms_mm, "tracking_max_mm": e.tracking_max_mm,
