@@ -29,6 +29,7 @@ from driver.motion.trajectory import circle_test
 from driver.recording.recorder import Recorder
 from machine.errors import MotionCardError
 from machine.model import Machine, load_machine, with_axis_copy
+from motioncard.bench_batch import batch_figures, sweep_figures
 from motioncard.runner import SPIN_S, RunSpec, private_channel, run_case
 
 LATE_S = 500e-6
@@ -193,7 +194,8 @@ def realtime_summary(result: RunResult, period_s: float) -> dict[str, Any]:
 
 def run_bench(machine: Machine, doc: dict, seconds: float, case: Case = Case.C, fifo: bool = True,
               progress: Callable[[str], None] = lambda s: None, lockstep_s: float = 5.0,
-              sync_timeout_s: float = BENCH_SYNC_TIMEOUT_S, workdir: Path | None = None) -> dict[str, Any]:
+              sync_timeout_s: float = BENCH_SYNC_TIMEOUT_S, workdir: Path | None = None,
+              batch_members: int = 1000, sweep_samples: int = 500) -> dict[str, Any]:
     tmp = workdir or Path(tempfile.mkdtemp(prefix="motioncard-bench-"))
     ctl_cpu, emu_cpu = rt.cpu_split() if fifo else (None, None)
     realtime = rt.RealtimeSettings.controller(ctl_cpu) if fifo else rt.RealtimeSettings()
@@ -219,6 +221,14 @@ def run_bench(machine: Machine, doc: dict, seconds: float, case: Case = Case.C, 
     cps_in = in_process_cps(machine, doc, case, lockstep_s, tmp)
     progress("lockstep pure simulation, no bus")
     cps_sim = simulation_cps(machine, doc, case, lockstep_s, tmp)
+    rt.reset_inherited()                      # batch and sweep: normal scheduling on every CPU (workers inherit it)
+    batch = sweep = None
+    if batch_members:
+        progress(f"batch simulator, {batch_members} runs of {lockstep_s:g} s at once, against the scalar simulation")
+        batch = batch_figures(machine, doc, case, _traj_for(machine, lockstep_s), batch_members)
+    if sweep_samples:
+        progress(f"sweep: the robustness example, {2 * sweep_samples} runs, on 1 and on 2 Dask workers")
+        sweep = sweep_figures(machine, sweep_samples)
     bare_p = percentiles(bare, ("p50", "p99", "p999", "max"))
     ours = rt_part["lateness_us"]
     return {
@@ -236,5 +246,6 @@ def run_bench(machine: Machine, doc: dict, seconds: float, case: Case = Case.C, 
                       "emulator_sync_timeout_ms": sync_timeout_s * 1e3,
                       "spin_us": SchedulerConfig().spin_s * 1e6, "feedback_spin_us": SPIN_S * 1e6},
         "host_noise": noise,
+        "batch": batch, "sweep": sweep,
         "axes": len(machine.axes), "case": case.value, "seconds": seconds, "logs": str(tmp),
     }

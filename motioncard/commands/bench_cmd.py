@@ -38,6 +38,10 @@ def add_parser(sub) -> None:
                    help="the emulated nodes' SYNC timeout during the real-time part (default 1000: a host stall is "
                         "measured as lateness, not ended by the watchdog; the machine file's value applies to runs)")
     p.add_argument("--no-rt", action="store_true", help="no SCHED_FIFO / mlockall (timer slack and gc stay)")
+    p.add_argument("--batch-members", type=int, default=1000, metavar="N",
+                   help="runs in the batch-simulator part (default 1000; 0: leave it out)")
+    p.add_argument("--sweep-samples", type=int, default=500, metavar="N",
+                   help="random samples per feed of the robustness sweep part (default 500, i.e. 1000 runs; 0: leave it out)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=run)
 
@@ -55,6 +59,10 @@ def run(args: argparse.Namespace) -> int:
         raise MotionCardError(f"--lockstep-seconds {args.lockstep_seconds:g}: must be in [0.2, 600]")
     if not 1 <= args.sync_timeout_ms <= 3_600_000:
         raise MotionCardError(f"--sync-timeout-ms {args.sync_timeout_ms:g}: must be in [1, 3600000]")
+    if not 0 <= args.batch_members <= 100_000:
+        raise MotionCardError(f"--batch-members {args.batch_members}: must be in [0, 100000]")
+    if not 0 <= args.sweep_samples <= 100_000:
+        raise MotionCardError(f"--sweep-samples {args.sweep_samples}: must be in [0, 100000]")
     workdir = Path(tempfile.mkdtemp(prefix="motioncard-bench-"))
     machine = with_axes(load_machine_arg(args), args.axes, workdir)
     doc = build_document(design_machine(machine))
@@ -63,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
         if not args.json:
             print(f"bench: {text} ...", file=sys.stderr, flush=True)
     r = run_bench(machine, doc, args.seconds, Case.parse(args.case), fifo=not args.no_rt, progress=progress,
-                  lockstep_s=args.lockstep_seconds, sync_timeout_s=args.sync_timeout_ms / 1e3, workdir=workdir)
+                  lockstep_s=args.lockstep_seconds, sync_timeout_s=args.sync_timeout_ms / 1e3, workdir=workdir,
+                  batch_members=args.batch_members, sweep_samples=args.sweep_samples)
     if args.json:
         print(json.dumps(r))
         return 0 if r["status"] == "completed" else 1
@@ -80,6 +89,14 @@ def run(args: argparse.Namespace) -> int:
     c = r["lockstep_cps"]
     print(f"  lockstep cycles/s: local bus {c['local_bus']:.0f}, in process (virtual) {c['in_process']:.0f}, "
           f"simulation {c['simulation']:.0f}")
+    if r["batch"]:
+        b = r["batch"]
+        print(f"  batch: {b['members']} runs x {b['ticks']} ticks at once, {b['axis_ticks_per_s'] / 1e6:.2f} M axis-ticks/s "
+              f"on one core, {b['vs_scalar']:.0f}x the scalar simulation ({b['scalar_axis_ticks_per_s'] / 1e3:.0f} k/s)")
+    if r["sweep"]:
+        w = r["sweep"]
+        print(f"  sweep: robustness, {w['runs']} runs, {w['seconds']:.1f} s on 2 workers ({w['runs_per_s']:.1f} runs/s), "
+              f"2 workers / 1 = {w['scaling_2_vs_1']:.2f}x")
     n = r["host_noise"]
     print(f"  host noise: {n['gaps_per_s_over_5us']:.0f} interruptions/s of a busy loop (median {n['median_gap_us']:.0f} us, "
           f"{n['gaps_per_s_over_100us']:.0f}/s over 100 us, max {n['max_gap_us']:.0f} us, {n['time_lost_percent']:.2f} % lost)")

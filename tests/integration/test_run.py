@@ -138,7 +138,8 @@ def test_sigkill_leaves_all_but_the_last_second_readable(env, tmp_path):
 def test_bench_prints_the_figures_it_promises(env):
     """A short `motioncard bench --json`: every figure of the issue's contract, measured (finite), and a
     completed real-time part. No timing is asserted: the host is shared."""
-    proc = motioncard(env, "bench", "--seconds", "0.5", "--lockstep-seconds", "0.2", "--no-rt", "--json")
+    proc = motioncard(env, "bench", "--seconds", "0.5", "--lockstep-seconds", "0.2", "--no-rt", "--json",
+                      "--batch-members", "20", "--sweep-samples", "3")
     assert proc.returncode == 0, proc.stderr
     r = json.loads(proc.stdout)
     assert r["status"] == "completed" and r["ticks"] > 0
@@ -150,6 +151,10 @@ def test_bench_prints_the_figures_it_promises(env):
     assert 0 <= r["late_500us_fraction"] <= 1 and r["max_consecutive_misses"] >= 0
     assert all(r["lockstep_cps"][k] > 0 for k in ("local_bus", "in_process", "simulation"))
     assert r["in_effect"]["controller"] and r["in_effect"]["emulator_sync_timeout_ms"] == 1000.0
+    b, w = r["batch"], r["sweep"]
+    assert b["members"] == 20 and b["axis_ticks_per_s"] > 0 and b["vs_scalar"] > 0 and b["scalar_members"] == 10
+    assert w["runs"] == 6 and w["workers_1"]["failed"] == w["workers_2"]["failed"] == 0
+    assert w["runs_per_s"] > 0 and w["scaling_2_vs_1"] > 0
 
 
 def test_table1_runs_a_case_again_after_a_sync_timeout_stall(env, tmp_path):
