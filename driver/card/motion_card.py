@@ -19,6 +19,8 @@ from driver.protocol.ids import CW_FAULT_RESET, ControlWord, NmtState, next_sync
 from machine.errors import MotionCardError
 from machine.model import Machine
 
+START_RETRY_S = 0.25          # NMT start again if the nodes are not OPERATIONAL by then
+
 
 class FeedbackStatus(Enum):
     FRESH = "fresh"          # every axis answered this cycle
@@ -185,6 +187,18 @@ class MotionCard:
     def service(self, duration_s: float) -> None:
         """Handle heartbeats, emergencies and boot-ups for ``duration_s`` (between cycles)."""
         self.backend.service(self.backend.clock() + duration_s)
+
+    def bring_up(self, timeout_s: float, retry_s: float = START_RETRY_S) -> bool:
+        """NMT start, sent again every ``retry_s`` (a lost frame, or a node that booted after it), until
+        every node reports OPERATIONAL by heartbeat (True) or ``timeout_s`` passes (False)."""
+        clock = self.backend.clock
+        deadline = clock() + timeout_s
+        while True:
+            self.start()
+            if self.wait_for_state(NmtState.OPERATIONAL, min(retry_s, max(0.0, deadline - clock()))):
+                return True
+            if clock() >= deadline:
+                return False
 
     def wait_for_state(self, state: NmtState, timeout_s: float, step_s: float = 0.02) -> bool:
         """Service the bus until every node reports ``state`` by heartbeat, or ``timeout_s`` passes."""

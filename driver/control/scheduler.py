@@ -32,7 +32,6 @@ from driver.motion.trajectory import Trajectory
 from driver.protocol.ids import NmtState
 from machine.errors import MotionCardError
 
-START_RETRY_S = 0.25          # NMT start again if the nodes are not OPERATIONAL by then (a lost frame)
 LOCKSTEP_RTT_FACTOR = 50.0    # lockstep with expected losses waits up to this many average round trips ...
 LOCKSTEP_MIN_WAIT_S = 0.005   # ... but at least this long
 PRIMING_TRIES = 3
@@ -165,14 +164,9 @@ class Scheduler:
         cycle that reads every axis. Returns a problem, or None."""
         card = self.card
         card.service(0.05)
-        deadline = self.clock() + self.config.start_timeout_s
-        while True:
-            card.start()
-            if card.wait_for_state(NmtState.OPERATIONAL, min(START_RETRY_S, max(0.0, deadline - self.clock()))):
-                break
-            if self.clock() >= deadline:
-                missing = [n.node_id for n in card.backend.nodes if n.state is not NmtState.OPERATIONAL]
-                return f"node(s) {missing} did not become OPERATIONAL within {self.config.start_timeout_s:g} s"
+        if not card.bring_up(self.config.start_timeout_s):
+            missing = [n.node_id for n in card.backend.nodes if n.state is not NmtState.OPERATIONAL]
+            return f"node(s) {missing} did not become OPERATIONAL within {self.config.start_timeout_s:g} s"
         card.rehome()
         for _ in range(PRIMING_TRIES):                # read where the axes are, command nothing
             card.sync()

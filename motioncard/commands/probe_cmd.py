@@ -46,7 +46,6 @@ def run(args: argparse.Namespace) -> int:
     from driver.bus.config import choose_bus, open_bus
     from driver.card.can_backend import CanBackend
     from driver.card.motion_card import FeedbackStatus, MotionCard
-    from driver.protocol.ids import NmtState
     from machine.errors import MotionCardError
 
     if args.cycles < 1:
@@ -64,8 +63,7 @@ def run(args: argparse.Namespace) -> int:
     rtt: list[float] = []
     try:
         card.service(min(args.timeout_s, 0.3))
-        card.start()
-        operational = card.wait_for_state(NmtState.OPERATIONAL, max(args.timeout_s, 0.3) * 2)
+        operational = card.bring_up(max(args.timeout_s, 0.3) * 2)    # again and again: a node may boot late
         for n in backend.nodes:
             n.counters = None
         done = 0
