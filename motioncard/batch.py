@@ -94,6 +94,11 @@ def _lanes(values) -> np.ndarray:
     return np.asarray(values, dtype=float)
 
 
+def _uniform(values: np.ndarray):
+    """The one value every lane has (a scalar is cheaper in numpy's clip), else the array."""
+    return float(values[0]) if values.size and (values == values[0]).all() else values
+
+
 class BatchSimulator:
     """Members ``(machine, design_doc)``, all with ``case`` on ``trajectory`` (see the module docstring)."""
 
@@ -162,6 +167,7 @@ class BatchSimulator:
         self.applied_per_code = _lanes([a.applied_per_code for a in axes])
         dacs = [DacConverter(a.dac) for m, _ in members for a in m.axes]
         self.range_v, self.dac_lsb = _lanes([d.range_v for d in dacs]), _lanes([d.lsb_v for d in dacs])
+        self._ctl_min_code, self._ctl_max_code = _lanes([d.min_code for d in dacs]), _lanes([d.max_code for d in dacs])
         self.limits = _lanes([a.limits.following_error_mm for m, _ in members for a in m.axes])
         if self.case is not Case.A:
             self.q = _Filters([a.dob.q for a in axes])
@@ -206,10 +212,14 @@ class BatchSimulator:
         disturbance, sine = bool(dist.any()), bool(sine_amp.any())
         exact_all, exact_none = bool(self.exact.all()), not self.exact.any()
 
+        # the plant's D/A clamps what the controller's converter clamped already, to the same codes
+        plant_clamps = not (np.array_equal(min_code, self._ctl_min_code) and np.array_equal(max_code, self._ctl_max_code))
+
         def plant_step(step: int) -> np.ndarray:
             nonlocal t, vel, pos
             if on:
-                w = np.clip(codes, min_code, max_code) * lsb_v * scale + offset
+                c = np.clip(codes, min_code, max_code) if plant_clamps else codes
+                w = c * lsb_v * scale + offset
             else:
                 w = np.zeros(lanes)
             if disturbance:
@@ -243,7 +253,9 @@ class BatchSimulator:
         positions = np.empty((n_ticks, lanes))
         clamped = np.zeros(lanes)
         trip_tick = np.full(lanes, -1)
-        pgain, ctl_scale, range_v, dac_lsb, limits = self.pgain, self.ctl_scale, self.range_v, self.dac_lsb, self.limits
+        pgain, ctl_scale, dac_lsb, limits = self.pgain, self.ctl_scale, self.dac_lsb, self.limits
+        range_v = _uniform(self.range_v)
+        code_lo, code_hi = _uniform(self._ctl_min_code), _uniform(self._ctl_max_code)
         dob = self.case is not Case.A
         if dob:
             q, dn, nn, applied_per_code = self.q, self.dn, self.nn, self.applied_per_code
@@ -264,10 +276,11 @@ class BatchSimulator:
                 u = u - q.step(dn.step(velocity) - (nn.z[0] if nn.n else 0.0))
             volts = u / ctl_scale
             limited = np.clip(volts, -range_v, range_v)     # DacConverter: clamp and count (NaN too) ...
-            clamped += limited != volts
-            if np.isnan(limited).any():
+            hit = limited != volts
+            if hit.any():
+                clamped += hit
                 limited = np.nan_to_num(limited, nan=0.0)   # ... and NaN is 0 V
-            codes = np.clip(np.rint(limited / dac_lsb), min_code, max_code)
+            codes = np.clip(np.rint(limited / dac_lsb), code_lo, code_hi)
             if dob:
                 nn.step(codes * applied_per_code)
             on = True
