@@ -1,0 +1,110 @@
+"""Instructions per control tick (valgrind callgrind): the scheduler over the pure simulation, lockstep.
+
+Counts instructions, not seconds, so the figure does not depend on what else the host is doing. Two
+trajectory lengths are run and differenced, which cancels start-up (imports, design). With
+``--baseline-tree DIR`` the same is measured for an older checkout of this repository (for example
+``git worktree add /tmp/base <commit>``, which must have the same layout) and the two are printed
+side by side. Needs valgrind.
+
+    .venv/bin/python bench/tick_instructions.py
+    git worktree add /tmp/base ebc7ab9
+    .venv/bin/python bench/tick_instructions.py --baseline-tree /tmp/base --flat-layout
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+SCRIPT = r'''
+import sys, time
+sys.path.insert(0, sys.argv[2])
+from design.document import build_document
+from design.machine_design import design_machine
+from driver.card.motion_card import MotionCard
+from driver.card.stepped_backend import SteppedBackend
+from driver.control.controller import Case, Controller
+from driver.control.scheduler import Mode, Scheduler, SchedulerConfig
+from driver.motion.trajectory import circle_test
+from emulator.direct import DirectAxes
+from machine.model import load_machine
+
+
+class NullSink:
+    def tick(self, record): pass
+    def event(self, *args): pass
+
+
+m = load_machine()
+doc = build_document(design_machine(m))
+axes = DirectAxes(m)
+card = MotionCard(SteppedBackend(axes, axes.node_ids, time.perf_counter), m)
+traj = circle_test(m, 30.0, 5000.0, turns=float(sys.argv[1]))
+r = Scheduler(card, Controller(m, doc, Case.C), traj, SchedulerConfig(mode=Mode.LOCKSTEP, disable_gc=False),
+              sink=NullSink()).run()
+print("TICKS", r.ticks)
+'''
+
+
+# the same run in the flat layout before the layered packages (commit ebc7ab9 and older)
+FLAT_LAYOUT_SCRIPT = r'''
+import sys, time
+sys.path.insert(0, sys.argv[2])
+from design.document import build_document
+from design.machine_design import design_machine
+from driver.card import MotionCard
+from driver.controller import Case, Controller
+from driver.scheduler import Mode, Scheduler, SchedulerConfig
+from driver.trajectory import circle_test
+from emulator.direct import DirectBackend
+from motioncard.machine import load_machine
+
+
+class NullSink:
+    handoff = 0.0
+    def tick(self, k, sched): pass
+    def event(self, *args): pass
+
+
+m = load_machine()
+doc = build_document(design_machine(m))
+card = MotionCard(DirectBackend(m, time.perf_counter), m)
+traj = circle_test(m, 30.0, 5000.0, turns=float(sys.argv[1]))
+r = Scheduler(card, Controller(m, doc, Case.C), traj, SchedulerConfig(mode=Mode.LOCKSTEP, disable_gc=False),
+              sink=NullSink()).run()
+print("TICKS", r.ticks)
+'''
+
+
+def count(tree: Path, turns: float, script: str = SCRIPT) -> tuple[int, int]:
+    out = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", sys.executable, "-c",
+                          script, str(turns), str(tree)], capture_output=True, text=True, cwd="/tmp")
+    if out.returncode:
+        raise SystemExit(out.stderr[-2000:])
+    return int(re.search(r"TICKS (\d+)", out.stdout).group(1)), int(re.search(r"Collected : (\d+)", out.stderr).group(1))
+
+
+def per_tick(tree: Path, script: str = SCRIPT) -> float:
+    t1, i1 = count(tree, 0.1, script)
+    t2, i2 = count(tree, 0.3, script)
+    return (i2 - i1) / (t2 - t1)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--baseline-tree", type=Path, help="an older checkout to measure the same way")
+    p.add_argument("--flat-layout", action="store_true",
+                   help="the baseline has the flat layout from before the layered packages (ebc7ab9 and older)")
+    args = p.parse_args()
+    here = Path(__file__).resolve().parents[1]
+    print(f"this tree: {per_tick(here):.0f} instructions per tick")
+    if args.baseline_tree:
+        script = FLAT_LAYOUT_SCRIPT if args.flat_layout else SCRIPT
+        print(f"baseline:  {per_tick(args.baseline_tree, script):.0f} instructions per tick")
+
+
+if __name__ == "__main__":
+    main()
