@@ -13,6 +13,14 @@ from .machine_design import MachineDesign
 from .tf import DiscreteTF
 
 
+def save_figure(fig, path, dpi: int = 110) -> Path:
+    """Lay out, write and close ``fig`` (PNG at ``dpi``); return its path."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    pyplot().close(fig)
+    return Path(path)
+
+
 def pyplot():
     """matplotlib.pyplot on the headless Agg backend, or a clear error without the plot extra."""
     try:
@@ -39,10 +47,7 @@ def _bode(plt, title: str, curves: list[tuple[str, np.ndarray, dict]], f: np.nda
         axes[1, 0].set_ylabel("phase (deg)")
         axes[1, 0].grid(True, which="both", alpha=0.3)
     axes[-1, 0].set_xlabel("frequency (Hz)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def write_design_plots(d: MachineDesign, out_dir: str | Path) -> list[Path]:

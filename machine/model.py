@@ -19,6 +19,7 @@ import numpy as np
 
 from machine.errors import MachineError
 from machine.fields import Table
+from machine.files import read_text
 
 FORMAT_VERSION = 1
 DEFAULT_MACHINE = "dyna1007.toml"
@@ -164,11 +165,7 @@ def default_machine_path() -> Path:
 def load_machine(path: str | Path | None = None) -> Machine:
     """Read and validate a machine file; ``None`` means the packaged DYNA 1007."""
     path = Path(path) if path is not None else default_machine_path()
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise MachineError(f"{path}: cannot read machine file: {exc.strerror or exc}") from None
-    return parse_machine(text, source=str(path))
+    return parse_machine(read_text(path, "machine file", MachineError), source=str(path))
 
 
 _TABLE_HEADER = re.compile(r"^[ \t]*\[(?!\[)([^\]]+)\][ \t]*(#.*)?$", re.M)

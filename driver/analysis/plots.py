@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from design.plots import pyplot
+from design.plots import pyplot, save_figure
 from driver.analysis.report import measured_points
 from driver.recording.runlog import RunLog
 
@@ -37,10 +37,7 @@ def polar_contour(plt, logs: list[RunLog], path: Path, magnification: float) -> 
     ax.set_rmin(R * 0.75)
     ax.set_title(f"contour error x{magnification:g} (radial scale)")
     ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.15), fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def time_plots(plt, log: RunLog, out: Path) -> list[Path]:
@@ -63,10 +60,8 @@ def time_plots(plt, log: RunLog, out: Path) -> list[Path]:
     axes[2].legend(fontsize=8)
     axes[2].set_xlabel("time (s)")
     fig.suptitle(log.label)
-    fig.tight_layout()
     p = out / f"{_slug(log)}-signals.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
+    save_figure(fig, p)
     files.append(p)
     late = log.timing["lateness_us"]
     if late.size:
@@ -77,10 +72,8 @@ def time_plots(plt, log: RunLog, out: Path) -> list[Path]:
         ax.set_xlabel("SYNC lateness (us)")
         ax.set_ylabel("ticks")
         ax.set_title(f"lateness, {log.label} ({log.mode})")
-        fig.tight_layout()
         p = out / f"{_slug(log)}-lateness.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
+        save_figure(fig, p)
         files.append(p)
     return files
 

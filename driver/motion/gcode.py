@@ -16,6 +16,7 @@ from pathlib import Path
 from driver.motion.paths import Arc, Line, Segment
 from driver.motion.trajectory import Trajectory, path_trajectory
 from machine.errors import MotionCardError
+from machine.files import read_text
 from machine.model import Machine
 
 WORD = re.compile(r"([A-Za-z])\s*([-+]?(?:\d+\.?\d*|\.\d+))")
@@ -139,11 +140,7 @@ def _arc(start, end, words, ccw: bool, source: str, lineno: int) -> Arc:
 
 
 def gcode_trajectory(machine: Machine, path: str | Path) -> Trajectory:
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise MotionCardError(f"{path}: cannot read G-code: {exc.strerror or exc}") from None
-    return gcode_text_trajectory(machine, text, str(path))
+    return gcode_text_trajectory(machine, read_text(path, "G-code"), str(path))
 
 
 def gcode_text_trajectory(machine: Machine, text: str, source: str = "<gcode>") -> Trajectory:

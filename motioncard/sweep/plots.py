@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from design.plots import pyplot
+from design.plots import pyplot, save_figure
 from motioncard.sweep.runs import STATUS_OK
 from motioncard.sweep.spec import SweepSpec
 
@@ -41,10 +41,8 @@ def write_sweep_plots(rows: list[dict[str, Any]], spec: SweepSpec, out_dir: str 
                 ax.set_xticks(range(len(labels)), [str(v) for v in labels], rotation=30)
             ax.grid(True, alpha=0.3)
         fig.suptitle(f"{metric_title(spec)}: metrics vs {key}")
-        fig.tight_layout()
         p = out / f"vs_{_safe(key)}.png"
-        fig.savefig(p, dpi=90)
-        plt.close(fig)
+        save_figure(fig, p, dpi=90)
         paths.append(p)
     if len(spec.grid) == 2:
         paths.append(_heatmap(plt, ok, spec, out))
@@ -82,10 +80,8 @@ def _heatmap(plt, ok, spec: SweepSpec, out: Path) -> Path:
             if not math.isnan(grid[iy, ix]):
                 ax.text(ix, iy, f"{grid[iy, ix]:.2f}", ha="center", va="center", color="w", fontsize=8)
     fig.colorbar(im, label="contour error RMS, um (mean over samples)")
-    fig.tight_layout()
     p = out / "heatmap_contour_rms.png"
-    fig.savefig(p, dpi=90)
-    plt.close(fig)
+    save_figure(fig, p, dpi=90)
     return p
 
 
@@ -107,8 +103,6 @@ def _envelope(plt, ok, spec: SweepSpec, out: Path) -> Path:
     ax.set_title(f"envelope over {spec.n_random} random samples")
     ax.legend()
     ax.grid(True, alpha=0.3)
-    fig.tight_layout()
     p = out / "envelope_contour_rms.png"
-    fig.savefig(p, dpi=90)
-    plt.close(fig)
+    save_figure(fig, p, dpi=90)
     return p

@@ -35,6 +35,7 @@ from typing import Any
 
 from driver.control.controller import Case
 from machine.errors import MachineError, MotionCardError
+from machine.files import read_text
 from machine.model import Machine
 from machine.overrides import with_overrides
 
@@ -158,11 +159,7 @@ class SweepSpec:
 
 
 def load_spec(path: str | Path, machine: Machine) -> SweepSpec:
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise SpecError(f"{path}: cannot read sweep spec: {exc.strerror or exc}") from None
-    return parse_spec(text, machine, str(path))
+    return parse_spec(read_text(path, "sweep spec", SpecError), machine, str(path))
 
 
 def parse_spec(text: str, machine: Machine, source: str = "<spec>") -> SweepSpec:
