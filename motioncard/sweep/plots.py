@@ -56,6 +56,14 @@ def metric_title(spec: SweepSpec) -> str:
     return f"case {r['case']}, {r['feed']:g} mm/min, radius {r['radius']:g} mm"
 
 
+def _order(text: str) -> tuple:
+    """Sort key of a grid value shown as text: numbers by value, before anything else."""
+    try:
+        return (0, float(text), "")
+    except ValueError:
+        return (1, 0.0, text)
+
+
 def _safe(key: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in key)
 
@@ -90,7 +98,7 @@ def _envelope(plt, ok, spec: SweepSpec, out: Path) -> Path:
     points: dict[tuple, list[float]] = {}
     for r in ok:
         points.setdefault(tuple(str(r[k]) for k in spec.grid), []).append(r["contour_rms_mm"] * 1e3)
-    keys = sorted(points)
+    keys = sorted(points, key=lambda k: tuple(_order(v) for v in k))
     stats = np.array([[np.median(points[k]), np.percentile(points[k], 95), np.max(points[k])] for k in keys])
     fig, ax = plt.subplots(figsize=(max(6, 0.5 * len(keys)), 4))
     x = np.arange(len(keys))
