@@ -86,7 +86,7 @@ class _Filters:
         if not self.fir:
             np.multiply(self.a[1:], y, out=self._ay)
             bx -= self._ay                               # ... - a_{i+1} y
-        z[:] = bx
+        self.z, self._bx = bx, z                         # the new state; the old buffer is reused next step
         return y
 
 
@@ -252,8 +252,7 @@ class BatchSimulator:
         saturated = np.zeros(lanes, bool)
         positions = np.empty((n_ticks, lanes))
         clamped = np.zeros(lanes)
-        trip_tick = np.full(lanes, -1)
-        pgain, ctl_scale, dac_lsb, limits = self.pgain, self.ctl_scale, self.dac_lsb, self.limits
+        pgain, ctl_scale, dac_lsb = self.pgain, self.ctl_scale, self.dac_lsb
         range_v = _uniform(self.range_v)
         code_lo, code_hi = _uniform(self._ctl_min_code), _uniform(self._ctl_max_code)
         dob = self.case is not Case.A
@@ -262,8 +261,7 @@ class BatchSimulator:
         for k in range(n_ticks):                             # tick 0 steps with the priming commands (off)
             p = plant_step(k + 1)
             positions[k] = p
-            r = (traj_ref[k] + shift).ravel()                # this tick's reference of every lane
-            cmd = r if shaped_of is None else shaped_of(k)
+            cmd = (traj_ref[k] + shift).ravel() if shaped_of is None else shaped_of(k)
             velocity = (p - p_prev) / dt
             p_prev = p
             e = cmd - p
@@ -284,12 +282,9 @@ class BatchSimulator:
             if dob:
                 nn.step(codes * applied_per_code)
             on = True
-            if (np.abs(r - p) > limits).any():
-                newly = (trip_tick < 0) & (np.abs(r - p) > limits)
-                trip_tick[newly] = k
         if not exact_all and np.abs(positions).max(initial=0.0) * cpm.max() > 2**31 - 1:
             raise MotionCardError("batch: an encoder count left the int32 range (use the scalar simulation)")
-        return self._result(positions, shift, clamped, trip_tick)
+        return self._result(positions, shift, clamped, self._trip_ticks(positions, shift))
 
     def _pid_full(self, cmd, e, error_i, prev_error, prev_cmd, prev_cmd_d, saturated):
         """LinuxCNC pid (driver/control/pid.py) over every lane: error limit, deadband, integrator hold,
@@ -343,6 +338,13 @@ class BatchSimulator:
         full += offsets[None, :, :]
         full = full.reshape(n_ticks, -1)
         return lambda k: full[k]
+
+    def _trip_ticks(self, positions: np.ndarray, shift: np.ndarray) -> np.ndarray:
+        """Per lane, the first tick whose following error |r - p| exceeds the axis limit (the scalar
+        run's trip), or -1. A trip does not change what the batch steps, so it is found afterwards."""
+        ref = (self.trajectory.ref_mm[:, None, :] + shift[None, :, :]).reshape(positions.shape)
+        over = np.abs(ref - positions) > self.limits
+        return np.where(over.any(axis=0), over.argmax(axis=0), -1)
 
     def _result(self, positions, shift, clamped, trip_tick) -> BatchResult:
         n_ticks = positions.shape[0]
