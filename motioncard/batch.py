@@ -5,7 +5,7 @@ and the sampling period; everything else may differ: plant, mismatch, friction, 
 D/A and encoder, gains, feedforward and DOB filters. Each member is configured by the code the
 scalar path runs, not by a second reading of the paper: the emulator's ``AxisPlant`` (mismatch,
 friction levels, offset, noise seed), the driver's ``Controller`` (PID gains, feedforward F_i of
-eq. (4), DOB Q, N_n, D_n of eqs. (17)-(20)) and ``DacConverter``; the batch then steps the same
+eq. (4), DOB Q, N_n, D_n of eqs. (17)-(20)) and the DacSpec ``DacConverter`` reads; the batch steps the same
 difference equations for all members together, the state as arrays over the flattened
 (member, axis) index. It follows the scalar lockstep run over ``SteppedBackend(DirectAxes)`` step
 for step: one priming cycle with the drives disabled, the start offset taken from the position it
@@ -30,7 +30,6 @@ import numpy as np
 from scipy import signal
 
 from design.filters import Filter
-from driver.card.dac import DacConverter
 from driver.control.controller import Case, Controller
 from driver.control.scheduler import RunStatus
 from driver.motion.trajectory import Trajectory
@@ -165,9 +164,8 @@ class BatchSimulator:
         self.pid_full = not all(a.pid.p_only for a in axes)
         self.ctl_scale = _lanes([a.scale for a in axes])
         self.applied_per_code = _lanes([a.applied_per_code for a in axes])
-        dacs = [DacConverter(a.dac) for m, _ in members for a in m.axes]
-        self.range_v, self.dac_lsb = _lanes([d.range_v for d in dacs]), _lanes([d.lsb_v for d in dacs])
-        self._ctl_min_code, self._ctl_max_code = _lanes([d.min_code for d in dacs]), _lanes([d.max_code for d in dacs])
+        # DacConverter's range; its LSB and code limits are the plant's (the same DacSpec): self.lsb_v, ...
+        self.range_v = _lanes([a.dac.range_v for m, _ in members for a in m.axes])
         self.limits = _lanes([a.limits.following_error_mm for m, _ in members for a in m.axes])
         if self.case is not Case.A:
             self.q = _Filters([a.dob.q for a in axes])
@@ -200,7 +198,7 @@ class BatchSimulator:
         t = 0.0
         codes = np.zeros(lanes)
         on = False                                          # drives enabled (all at once, as card.enable)
-        loop, min_code, max_code = self.loop, self.min_code, self.max_code
+        loop = self.loop
         lsb_v, scale, offset, cpm = self.lsb_v, self.scale, self.offset, self.cpm
         fr = self.friction_on
         fc, fs_minus_fc = np.where(fr, self.fc, 0.0), np.where(fr, self.fs_minus_fc, 0.0)
@@ -212,14 +210,10 @@ class BatchSimulator:
         disturbance, sine = bool(dist.any()), bool(sine_amp.any())
         exact_all, exact_none = bool(self.exact.all()), not self.exact.any()
 
-        # the plant's D/A clamps what the controller's converter clamped already, to the same codes
-        plant_clamps = not (np.array_equal(min_code, self._ctl_min_code) and np.array_equal(max_code, self._ctl_max_code))
-
         def plant_step(step: int) -> np.ndarray:
             nonlocal t, vel, pos
-            if on:
-                c = np.clip(codes, min_code, max_code) if plant_clamps else codes
-                w = c * lsb_v * scale + offset
+            if on:                                          # codes are within the D/A's limits already (below)
+                w = codes * lsb_v * scale + offset
             else:
                 w = np.zeros(lanes)
             if disturbance:
@@ -244,7 +238,6 @@ class BatchSimulator:
         shaped_of = self._shaped_reference(shift) if self.case is Case.C else None
         traj_ref = traj.ref_mm
         p_prev = p.copy()
-        velocity = np.zeros(lanes)
         error_i = np.zeros(lanes)
         prev_error = np.zeros(lanes)
         prev_cmd = p.copy()                                  # Pid.reset(position) at the start
@@ -252,9 +245,9 @@ class BatchSimulator:
         saturated = np.zeros(lanes, bool)
         positions = np.empty((n_ticks, lanes))
         clamped = np.zeros(lanes)
-        pgain, ctl_scale, dac_lsb = self.pgain, self.ctl_scale, self.dac_lsb
+        pgain, ctl_scale, dac_lsb = self.pgain, self.ctl_scale, self.lsb_v
         range_v = _uniform(self.range_v)
-        code_lo, code_hi = _uniform(self._ctl_min_code), _uniform(self._ctl_max_code)
+        code_lo, code_hi = _uniform(self.min_code), _uniform(self.max_code)
         dob = self.case is not Case.A
         if dob:
             q, dn, nn, applied_per_code = self.q, self.dn, self.nn, self.applied_per_code

@@ -108,9 +108,7 @@ def dask_client(workers: int | None, scheduler_address: str | None) -> Iterator[
             yield client
         return
     n = workers or os.cpu_count() or 1
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0,
-                          "distributed.worker.daemon": False,
-                          "distributed.admin.tick.limit": "10s"}):
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
         with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                           dashboard_address=None, silence_logs=40) as cluster, Client(cluster) as client:
             yield client

@@ -47,8 +47,7 @@ def _cell(v: Any) -> Any:
 
 
 def _margins(doc: dict, case: Case) -> dict[str, Any]:
-    key = "margins_case_a"
-    ms = [ax[key] if case is Case.A else ax["dob"]["margins"] for ax in doc["axes"].values()]
+    ms = [ax["margins_case_a"] if case is Case.A else ax["dob"]["margins"] for ax in doc["axes"].values()]
     return {"margin_stable": all(m["stable"] for m in ms), "margin_gain_low": max(m["gain_low"] for m in ms),
             "margin_gain_high": min(m["gain_high"] for m in ms),
             "margin_delay_samples": min(m["delay_samples"] for m in ms)}
