@@ -142,7 +142,10 @@ def _run_on(client, machine: Machine, work: list[list[Run]], store: ResultStore,
             tick: Callable[[], None]) -> None:
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
-    base = client.scatter(machine, broadcast=True)
+    # hash=False: a key of its own per sweep. The default key is the machine's token, so a sweep right
+    # after an interrupted one on the same client would scatter onto the key the first one is releasing,
+    # and the scheduler cancels the new batches ("lost dependencies") or trips on the half-released task.
+    base = client.scatter(machine, broadcast=True, hash=False)
     tries = [0] * len(work)
     token = secrets.token_hex(4)                   # this invocation's keys: never an earlier sweep's result
     futures = {client.submit(run_batch, base, b, pure=False, key=f"sweep-{token}-{i}-0"): i for i, b in enumerate(work)}
