@@ -335,9 +335,22 @@ class BatchSimulator:
     def _trip_ticks(self, positions: np.ndarray, shift: np.ndarray) -> np.ndarray:
         """Per lane, the first tick whose following error |r - p| exceeds the axis limit (the scalar
         run's trip), or -1. A trip does not change what the batch steps, so it is found afterwards."""
-        ref = (self.trajectory.ref_mm[:, None, :] + shift[None, :, :]).reshape(positions.shape)
-        over = np.abs(ref - positions) > self.limits
-        return np.where(over.any(axis=0), over.argmax(axis=0), -1)
+        n_ticks, lanes = positions.shape
+        first = np.full(lanes, -1)
+        rows = max(1, (1 << 15) // max(lanes, 1))        # blocks of ticks that stay in cache
+        err = np.empty((rows, lanes))
+        shift = shift.ravel()
+        for k0 in range(0, n_ticks, rows):
+            k1 = min(k0 + rows, n_ticks)
+            e = err[: k1 - k0]
+            ref = self.trajectory.ref_mm[k0:k1]
+            np.subtract(np.tile(ref, (1, self.n_members)), positions[k0:k1], out=e)
+            e += shift
+            over = np.abs(e, out=e) > self.limits
+            hit = over.any(axis=0) & (first < 0)
+            if hit.any():
+                first[hit] = k0 + over[:, hit].argmax(axis=0)
+        return first
 
     def _result(self, positions, shift, clamped, trip_tick) -> BatchResult:
         n_ticks = positions.shape[0]
