@@ -44,6 +44,15 @@ def _mismatched(num, den, gain: float, pole_factor: float) -> tuple[list[float],
     return num, list(den)
 
 
+def actual_velocity_loop(spec: AxisSpec, settings: EmulatorSettings) -> tuple[list[float], list[float]]:
+    """The velocity loop the emulated axis really has (num with its leading 0, den): the file's
+    nominal V with the axis's mismatch applied when ``settings.mismatch`` is on."""
+    num, den = list(spec.velocity_num), list(spec.velocity_den)
+    if settings.mismatch:
+        num, den = _mismatched(num, den, spec.emulation.mismatch_gain, spec.emulation.mismatch_pole_factor)
+    return num, den
+
+
 SEED_STRIDE = 7919          # axis i draws its noise from seed + SEED_STRIDE * i (a prime: no overlap)
 
 
@@ -68,9 +77,7 @@ class AxisPlant:
         self.scale = spec.velocity_scale_mm_s_per_v
         self.cpm = spec.counts_per_mm
         self.quantize = settings.encoder_quantization
-        num, den = list(spec.velocity_num), list(spec.velocity_den)
-        if settings.mismatch:
-            num, den = _mismatched(num, den, em.mismatch_gain, em.mismatch_pole_factor)
+        num, den = actual_velocity_loop(spec, settings)
         # V's leading z^-1 is the cycle delay (see the module docstring): run its numerator without it
         self.loop = Filter(num[1:], den)
         self.friction_on = settings.friction and (em.coulomb_friction_mm_s > 0 or em.static_friction_mm_s > 0

@@ -54,6 +54,7 @@ class AxisLimits:
     max_velocity_mm_s: float
     max_acceleration_mm_s2: float
     following_error_mm: float
+    travel_mm: float | None = None   # usable travel; identification stays within +- travel/2 of its start
 
 
 @dataclass(frozen=True)
@@ -319,6 +320,8 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
         max_velocity_mm_s=lim_t.number("max_velocity_mm_s", low=0.0, low_open=True, unit="mm/s"),
         max_acceleration_mm_s2=lim_t.number("max_acceleration_mm_s2", low=0.0, low_open=True, unit="mm/s^2"),
         following_error_mm=lim_t.number("following_error_mm", low=0.0, low_open=True, unit="mm"),
+        travel_mm=(lim_t.number("travel_mm", low=0.0, low_open=True, high=1e5, unit="mm")
+                   if "travel_mm" in lim_t.keys() else None),
     )
     lim_t.finish()
     scale = t.number("velocity_scale_mm_s_per_v", low=0.0, low_open=True, unit="mm/s per V")

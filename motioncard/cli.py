@@ -22,6 +22,7 @@ COMMANDS = {
     "export": "export_cmd",
     "bench": "bench_cmd",
     "sweep": "sweep_cmd",
+    "identify": "identify_cmd",
 }
 
 DESCRIPTION = """\

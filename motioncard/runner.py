@@ -172,11 +172,13 @@ def _emulator_process_args(spec: RunSpec) -> list[str]:
 
 
 def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice: BusChoice,
-             stop: Callable[[], bool], run_info: dict[str, Any] | None = None) -> RunOutcome:
+             stop: Callable[[], bool], run_info: dict[str, Any] | None = None, controller: Any = None) -> RunOutcome:
     """One run: open the bus, fork the log writer, start the emulator (unless ``spec.attach``), wait
-    for its nodes, run the scheduler, stop, finish the log. Every way out closes what was opened."""
+    for its nodes, run the scheduler, stop, finish the log. Every way out closes what was opened.
+    ``controller``: one with the interface of ``Controller`` (an identification run's); default the
+    case's controller from ``design_doc``."""
     machine_file = None if spec.attach else emulator_machine_file(machine)
-    controller = Controller(machine, design_doc, spec.case)
+    controller = controller if controller is not None else Controller(machine, design_doc, spec.case)
     bus, faults, outages = _driver_bus(spec, choice)
     backend = CanBackend(bus, [a.node_id for a in machine.axes],
                          lost_after_s=REALTIME_LOST_AFTER_S if spec.mode is Mode.REALTIME else 0.0)

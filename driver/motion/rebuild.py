@@ -1,12 +1,14 @@
 """Rebuild a trajectory from the ``params`` it recorded in a log's run metadata (replay, report).
 
 Here, and not in trajectory.py, because it needs every kind of trajectory: the circle test of
-trajectory.py and the G-code paths of gcode.py, which itself builds on trajectory.py.
+trajectory.py, the G-code paths of gcode.py and the identification runs of identification.py, which
+build on trajectory.py.
 """
 
 from __future__ import annotations
 
 from driver.motion.gcode import gcode_text_trajectory
+from driver.motion.identification import identification_trajectory, plans_from_params
 from driver.motion.trajectory import Trajectory, circle_test
 from machine.errors import MotionCardError
 from machine.model import Machine
@@ -20,4 +22,6 @@ def trajectory_from_params(machine: Machine, params: dict) -> Trajectory:
                            params.get("start_angle_deg", 0.0), params.get("turns", 1.0), params.get("settle_s", 0.3))
     if kind == "gcode":
         return gcode_text_trajectory(machine, params["text"], params.get("source", "<gcode>"))
-    raise MotionCardError(f"cannot rebuild a trajectory of kind {kind!r} (known: circle, gcode)")
+    if kind == "identify":
+        return identification_trajectory(machine, plans_from_params(params))
+    raise MotionCardError(f"cannot rebuild a trajectory of kind {kind!r} (known: circle, gcode, identify)")

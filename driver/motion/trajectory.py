@@ -41,15 +41,17 @@ class Trajectory:
     def duration_s(self) -> float:
         return self.ticks * self.dt_s
 
-    def contour_error_mm(self, positions_mm: np.ndarray) -> np.ndarray:
-        """Distance from each position to the nominal path (signed, outside > 0, for a circle)."""
+    def contour_error_mm(self, positions_mm: np.ndarray, ticks: np.ndarray | None = None) -> np.ndarray:
+        """Distance from each position to the nominal path (signed, outside > 0, for a circle). Row i
+        is the position at tick ``ticks[i]`` (default: row i is tick i, from the first tick on)."""
         p = np.asarray(positions_mm, float)[:, :2]
         if self.circle is not None:
             return self.circle.signed_error(p)
         out = np.full(p.shape[0], np.inf)
         n = len(self.segments)
+        index = self.segment_index[:p.shape[0]] if ticks is None else self.segment_index[np.asarray(ticks)]
         for offset in (-1, 0, 1):                      # the reference's segment and its neighbours
-            idx = np.clip(self.segment_index + offset, 0, n - 1)
+            idx = np.clip(index + offset, 0, n - 1)
             for j in np.unique(idx):
                 sel = idx == j
                 out[sel] = np.minimum(out[sel], self.segments[j].distance(p[sel]))

@@ -153,7 +153,7 @@ class _Writer:
             if traj is not None and n_axes >= 2 and k < traj.ticks:
                 if self.offset is None:
                     self.offset = ref - traj.ref_mm[k]
-                contour = float(traj.contour_error_mm((pos - self.offset)[None, :])[0])
+                contour = float(traj.contour_error_mm((pos - self.offset)[None, :], np.array([k]))[0])
                 measured = bool(traj.measured[k])
             else:
                 contour, measured = float("nan"), False
