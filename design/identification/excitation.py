@@ -32,6 +32,7 @@ from machine.errors import MotionCardError
 TRAVEL_MARGIN = 0.8           # legs use this share of the travel window
 MIN_CRUISE_S = 1.0            # shortest cruise part of a leg
 SPEED_SHARES = (0.15, 0.30)   # mean speeds, as shares of the velocity limit
+MIN_FULL_LEGS = 3             # two to estimate from (with the half legs) and one held out
 LFSR_BITS = 15                # PRBS: maximum-length sequence of 2^15 - 1 bits
 LFSR_TAPS = (15, 14)          # x^15 + x^14 + 1, primitive
 
@@ -110,8 +111,18 @@ def plan_excitation(period_s: float, max_velocity_mm_s: float, max_accel_mm_s2: 
     if hi + amplitude_mm_s > max_velocity_mm_s:
         raise MotionCardError(f"identify: high speed {hi:g} + amplitude {amplitude_mm_s:g} mm/s exceeds the "
                               f"velocity limit {max_velocity_mm_s:g} mm/s")
-    return ExcitationPlan(period_s=period_s, seconds=seconds, speeds_mm_s=(lo, hi), amplitude_mm_s=amplitude_mm_s,
+    plan = ExcitationPlan(period_s=period_s, seconds=seconds, speeds_mm_s=(lo, hi), amplitude_mm_s=amplitude_mm_s,
                           bit_ticks=bit_ticks, excursion_mm=excursion, ramp_accel_mm_s2=ramp_accel, seed=seed)
+    legs, _ = legs_and_velocity(plan)
+    if len(legs) - 2 < MIN_FULL_LEGS:
+        need = seconds
+        while len(legs) - 2 < MIN_FULL_LEGS:
+            need += 1.0
+            legs, _ = legs_and_velocity(ExcitationPlan(**{**plan.to_params(), "seconds": need,
+                                                         "speeds_mm_s": plan.speeds_mm_s}))
+        raise MotionCardError(f"identify seconds {seconds:g}: gives {len(legs_and_velocity(plan)[0]) - 2} full legs of "
+                              f"{excursion:g} mm, identification needs {MIN_FULL_LEGS}: at least {need:g} s per axis")
+    return plan
 
 
 @dataclass(frozen=True)

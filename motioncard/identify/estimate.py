@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
+from design.identification.excitation import MIN_FULL_LEGS
 from design.identification.fit import Segment, VelocityLoopFit, fit_velocity_loop
 from design.identification.frf import FrequencyResponse, model_deviation, welch_response
 from driver.motion.identification import AxisPart, identification_parts, plans_from_params
@@ -139,8 +140,8 @@ def identify_from_log(log: RunLog, orders: tuple[int, int] = (3, 3), window_samp
         v[1:] = np.diff(p) / T
         ok = fresh & np.concatenate([[False], fresh[:-1]]) & np.isfinite(u)
         full = [i for i, leg in enumerate(part.legs) if 0 < i < len(part.legs) - 1]
-        if len(full) < 3:
-            raise MotionCardError(f"axis {part.axis}: {len(full)} full legs; identify needs at least 3 "
+        if len(full) < MIN_FULL_LEGS:
+            raise MotionCardError(f"axis {part.axis}: {len(full)} full legs; identify needs at least {MIN_FULL_LEGS} "
                                   "(run longer: --seconds)")
         held_out = full[-1]
         est_legs = [i for i in range(len(part.legs)) if i != held_out]
