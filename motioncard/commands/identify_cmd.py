@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from .common import float_pair, load_machine_arg
-from .run_common import DEFAULT_LOG_DIR, explicit_channel, realtime_settings, stamp
+from .run_common import DEFAULT_LOG_DIR, realtime_settings, run_bus, stamp
 
 HELP = "identify the axes' velocity loops over the bus (excitation, fit, check) and write the machine file"
 
@@ -121,20 +121,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _experiment(args) -> Path | None:
-    from driver.bus.config import choose_bus
     from driver.control.scheduler import Mode
     from motioncard.identify.experiment import plans_for, run_identification
-    from motioncard.runner import StopFlag, private_channel
+    from motioncard.runner import StopFlag
 
     machine = load_machine_arg(args)
     axes = [a.strip() for a in args.axes.split(",")] if args.axes else None
     plans = plans_for(machine, axes, args.seconds, args.band_hz, args.amplitude, args.speeds)
     log = Path(args.log) if args.log else DEFAULT_LOG_DIR / f"{stamp()}-identify.mcap"
-    choice = choose_bus(args)
-    if not args.attach:
-        choice = private_channel(choice, explicit_channel(args))
+    choice = run_bus(args)
     if not args.json:
-        print(choice.describe(), file=sys.stderr)
         for name, plan in plans.items():
             print(f"axis {name}: {plan.seconds:g} s, legs at {plan.speeds_mm_s[0]:.3g} / {plan.speeds_mm_s[1]:.3g} mm/s "
                   f"within +-{plan.excursion_mm / 2:.4g} mm, PRBS +-{plan.amplitude_mm_s:.3g} mm/s, bit "

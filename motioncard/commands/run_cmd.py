@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from .common import load_machine_arg
-from .run_common import DEFAULT_LOG_DIR, add_run_args, explicit_channel, load_design, realtime_settings, stamp
+from .run_common import DEFAULT_LOG_DIR, add_run_args, load_design, realtime_settings, run_bus, stamp
 
 HELP = "run one control case (circular test or G-code) against the emulator over the bus, log to MCAP"
 
@@ -45,12 +45,11 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from driver.bus.config import choose_bus
     from driver.control.controller import Case
     from driver.control.scheduler import Mode
     from driver.motion.gcode import gcode_trajectory
     from driver.motion.trajectory import circle_test
-    from motioncard.runner import RunSpec, StopFlag, exit_code_for, private_channel, run_case
+    from motioncard.runner import RunSpec, StopFlag, exit_code_for, run_case
 
     machine = load_machine_arg(args)
     case = Case.parse(args.case)
@@ -63,11 +62,7 @@ def run(args: argparse.Namespace) -> int:
         traj = circle_test(machine, args.radius, args.feed, args.direction, turns=args.turns)
         tag = f"{args.feed:g}"
     log = Path(args.log) if args.log else DEFAULT_LOG_DIR / f"{stamp()}-{case.value}-{tag}.mcap"
-    choice = choose_bus(args)
-    if not args.attach:
-        choice = private_channel(choice, explicit_channel(args))
-    if not args.json:
-        print(choice.describe(), file=sys.stderr)
+    choice = run_bus(args)
     realtime, emulator_cpu = realtime_settings(args)
     spec = RunSpec(case=case, trajectory=traj, mode=mode, log_path=log, attach=args.attach,
                    label=f"case {case.value} {traj.description}", realtime=realtime, emulator_cpu=emulator_cpu,

@@ -56,3 +56,18 @@ def stamp() -> str:
 
 def explicit_channel(args) -> bool:
     return "channel" in args
+
+
+def run_bus(args):
+    """The bus of a run from the bus flags (python-can's conventions): a private local channel for
+    the run's own emulator unless ``--attach`` or a channel was given; said on stderr unless ``--json``."""
+    import sys
+
+    from driver.bus.config import choose_bus
+    from motioncard.runner import private_channel
+    choice = choose_bus(args)
+    if not args.attach:
+        choice = private_channel(choice, explicit_channel(args))
+    if not args.json:
+        print(choice.describe(), file=sys.stderr)
+    return choice

@@ -97,3 +97,14 @@ def test_path_trajectory_respects_axis_limits():
     assert np.abs(acc).max() <= M.axes[0].limits.max_acceleration_mm_s2 * 1.05
     on_path = t.contour_error_mm(t.ref_mm)
     assert np.max(on_path) < 1e-9
+
+
+def test_contour_error_of_some_ticks_uses_those_ticks_segments():
+    """The log writer asks for one tick at a time: row i is tick ticks[i] (before, one position was set
+    against every tick's segment index and the writer crashed on any non-circle trajectory)."""
+    moves = [(Line((0, 0), (50, 0)), 100.0), (Line((50, 0), (50, 50)), 100.0)]
+    t = path_trajectory(M, moves, "test")
+    k = int(np.argmax(t.segment_index == 1)) + 200            # on the second line
+    p = t.ref_mm[k] + np.array([-0.01, 0.0] + [0.0] * (t.ref_mm.shape[1] - 2))
+    assert t.contour_error_mm(p[None, :], np.array([k]))[0] == pytest.approx(0.01)
+    assert t.contour_error_mm(t.ref_mm[:k]).shape == (k,)     # fewer rows than ticks: the first ones
