@@ -209,12 +209,36 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
             result = sched.resume(stop)
         errors = path_errors(spec.trajectory, result.positions_mm, sched.ref, result.fresh)
     finally:
+        if spec.mode is Mode.REALTIME:
+            rt.reset_inherited()          # what the process computes next runs normally (see reset_inherited)
         stats = recorder.close() if recorder is not None else {}
         exit_code = emulator.stop() if emulator is not None else None
         bus.shutdown()
     return RunOutcome(spec=spec, result=result, errors=errors, log_path=spec.log_path, log_stats=stats,
                       in_effect=in_effect, emulator_exit=exit_code,
                       fault_stats={k: v for k, v in faults.stats.items() if v} if faults is not None else {})
+
+
+def retry_host_stalls(run_once: Callable[[], RunOutcome], log_path: Path, retries: int, stop: Callable[[], bool],
+                      label: str) -> tuple[RunOutcome, int]:
+    """``run_once()``, and again (up to ``retries`` times) while a host stall tripped the nodes' SYNC
+    timeout (a NODE_FAULT with ``host_stall_s``): this shared host may hold a process up for tens of ms
+    whatever its priority. Each stalled log is kept under ``stalled/`` beside ``log_path``. Returns
+    (the last outcome, retries made)."""
+    import sys
+    attempt = 0
+    while True:
+        outcome = run_once()
+        r = outcome.result
+        if r.status is not RunStatus.NODE_FAULT or not r.host_stall_s or attempt >= retries or stop():
+            return outcome, attempt
+        kept = log_path.parent / "stalled" / f"{log_path.stem}-{attempt + 1}.mcap"
+        kept.parent.mkdir(parents=True, exist_ok=True)
+        log_path.rename(kept)
+        print(f"{label}: a host stall ({r.host_stall_s * 1e3:.1f} ms without SYNC) tripped the nodes' "
+              f"SYNC timeout at tick {r.ticks}; running it again (log kept as {kept})",
+              file=sys.stderr, flush=True)
+        attempt += 1
 
 
 def exit_code_for(status: RunStatus) -> int:

@@ -49,7 +49,7 @@ def welch_response(segments: Sequence[tuple[np.ndarray, np.ndarray]], period_s: 
     return FrequencyResponse(freq_hz=f, response=h, coherence=np.nan_to_num(coh), windows=windows)
 
 
-def model_deviation(frf: FrequencyResponse, num, den, period_s: float, min_coherence: float = 0.9) -> tuple[float, int]:
+def model_deviation(frf: FrequencyResponse, num, den, period_s: float, min_coherence: float = 0.97) -> tuple[float, int]:
     """Median of |H_model / H1 - 1| over the bins (f > 0) where the coherence is at least
     ``min_coherence``, and how many bins that is: how far a parametric model departs from what was
     measured, independent of the noise level that bounds the time-domain fit (nan without such bins)."""

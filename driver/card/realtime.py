@@ -75,7 +75,9 @@ def cpu_split() -> tuple[int | None, int | None]:
 
 
 def reset_inherited() -> None:
-    """For a child of a real-time parent: back to normal scheduling on every CPU (it applies its own)."""
+    """Back to normal scheduling on every CPU: in a child of a real-time parent (it applies its own), and
+    in the process itself once its real-time part is over (numpy's BLAS threads, pinned to the one CPU
+    of a SCHED_FIFO thread that waits for them, would never run: a livelock)."""
     try:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     except (OSError, AttributeError):

@@ -60,7 +60,7 @@ def add_parser(sub) -> None:
                    help=f"least validation fit to write the file (default {DEFAULT_MIN_FIT_PERCENT:g})")
     p.add_argument("--max-deviation", type=float, default=100 * DEFAULT_MAX_FRF_DEVIATION, metavar="PERCENT",
                    help="largest median departure of the model from the measured frequency response where the "
-                        f"coherence is >= 0.9, to write the file (default {100 * DEFAULT_MAX_FRF_DEVIATION:g})")
+                        f"coherence is >= 0.97, to write the file (default {100 * DEFAULT_MAX_FRF_DEVIATION:g})")
     p.add_argument("--log", metavar="PATH", help="MCAP file of the experiment (default logs/<time>-identify.mcap)")
     p.add_argument("--report", metavar="FILE", help="JSON report (default OUT with .identify.json)")
     p.add_argument("--plot", metavar="DIR", help="write the Bode plots (PNG) here")
@@ -70,6 +70,9 @@ def add_parser(sub) -> None:
     p.add_argument("--emulator-arg", action="append", default=[], metavar="ARG",
                    help="extra argument for the emulator process, repeatable")
     p.add_argument("--no-rt", action="store_true", help="realtime mode without SCHED_FIFO, CPU affinity and mlockall")
+    p.add_argument("--stall-retries", type=int, default=4, metavar="N",
+                   help="run the experiment again when a host stall tripped the nodes' SYNC timeout, up to N times "
+                        "(default 4)")
     add_bus_args(p)
     p.set_defaults(func=run)
 
@@ -122,8 +125,9 @@ def run(args: argparse.Namespace) -> int:
 
 def _experiment(args) -> Path | None:
     from driver.control.scheduler import Mode
+    from machine.errors import MotionCardError
     from motioncard.identify.experiment import plans_for, run_identification
-    from motioncard.runner import StopFlag
+    from motioncard.runner import StopFlag, retry_host_stalls
 
     machine = load_machine_arg(args)
     axes = [a.strip() for a in args.axes.split(",")] if args.axes else None
@@ -138,9 +142,13 @@ def _experiment(args) -> Path | None:
     mode = Mode.parse(args.mode)
     realtime, emulator_cpu = realtime_settings(args) if mode is Mode.REALTIME else (None, None)
     kw = {"realtime": realtime, "emulator_cpu": emulator_cpu} if realtime is not None else {}
+    if not 0 <= args.stall_retries <= 10:
+        raise MotionCardError(f"--stall-retries {args.stall_retries}: must be in [0, 10]")
     with StopFlag() as stop:
-        outcome = run_identification(machine, plans, choice, mode, log, stop, attach=args.attach,
-                                     loop_hz=args.loop_hz, emulator_args=args.emulator_arg, **kw)
+        outcome, _ = retry_host_stalls(
+            lambda: run_identification(machine, plans, choice, mode, log, stop, attach=args.attach,
+                                       loop_hz=args.loop_hz, emulator_args=args.emulator_arg, **kw),
+            log, args.stall_retries, stop, "identify")
     if not outcome.ok:
         r = outcome.result
         hint = (" (an axis that does not follow its command, e.g. no gain or a disabled drive, cannot be identified)"

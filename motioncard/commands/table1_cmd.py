@@ -97,26 +97,15 @@ def _run_retrying_stalls(args, machine, doc, mode, base_choice, traj, case_name:
     """Run one case; run it again (up to --stall-retries times) while a host stall tripped the nodes'
     SYNC timeout, keeping each stalled log under stalled/. Returns (outcome, retries made)."""
     from driver.control.controller import Case
-    from driver.control.scheduler import RunStatus
-    from motioncard.runner import RunSpec, private_channel, run_case
+    from motioncard.runner import RunSpec, private_channel, retry_host_stalls, run_case
 
-    attempt = 0
-    while True:
+    def once():
         choice = base_choice if args.attach else private_channel(base_choice, explicit_channel(args))
         spec = RunSpec(case=Case(case_name), trajectory=traj, mode=mode, log_path=log_path,
                        attach=args.attach, label=label, realtime=realtime, emulator_cpu=emulator_cpu,
                        emulator_args=args.emulator_arg)
-        outcome = run_case(spec, machine, doc, choice, stop, {"label": label, "table1": "true"})
-        r = outcome.result
-        if r.status is not RunStatus.NODE_FAULT or not r.host_stall_s or attempt == args.stall_retries or stop():
-            return outcome, attempt
-        kept = log_path.parent / "stalled" / f"{log_path.stem}-{attempt + 1}.mcap"
-        kept.parent.mkdir(parents=True, exist_ok=True)
-        log_path.rename(kept)
-        print(f"{label}: a host stall ({r.host_stall_s * 1e3:.1f} ms without SYNC) tripped the nodes' "
-              f"SYNC timeout at tick {r.ticks}; running it again (log kept as {kept})",
-              file=sys.stderr, flush=True)
-        attempt += 1
+        return run_case(spec, machine, doc, choice, stop, {"label": label, "table1": "true"})
+    return retry_host_stalls(once, log_path, args.stall_retries, stop, label)
 
 
 def _result_row(case_name: str, feed: float, outcome, attempt: int) -> dict:

@@ -50,7 +50,7 @@ class AxisIdentification:
 
     @property
     def frf_deviation(self) -> tuple[float, int]:
-        """(median |V / H1 - 1| where the coherence is >= 0.9, bins): ``design.identification.frf.model_deviation``."""
+        """(median |V / H1 - 1| where the coherence is >= 0.97, bins): ``design.identification.frf.model_deviation``."""
         return model_deviation(self.frf, self.fit.num, self.fit.den, self.frf_period_s)
 
     def compare_to_truth(self, band_hz=COMPARE_BAND_HZ, points: int = 400) -> dict[str, float] | None:
@@ -148,7 +148,10 @@ def identify_from_log(log: RunLog, orders: tuple[int, int] = (3, 3), window_samp
         est = _segments(part, u, v, ok, history, est_legs)
         val = _segments(part, u, v, ok, history, [held_out])
         fit = fit_velocity_loop(est, val, nb, na)
-        frf = welch_response([(s.u[s.history:], s.v[s.history:]) for s in est + val], T, window_samples)
+        # the spectra from whole cruise parts: cut at every late answer, the pieces of a real-time run are
+        # too short for Welch windows, and a few windows make the coherence look high whatever the noise
+        whole = _segments(part, u, v, np.isfinite(u) & np.isfinite(v), history, list(range(len(part.legs))))
+        frf = welch_response([(s.u[s.history:], s.v[s.history:]) for s in whole], T, window_samples)
         k0, k1 = part.start, part.start + part.legs[-1].end
         following = np.abs(ref[k0:k1, part.index] + (p[0] - ref[0, part.index]) - p[k0:k1])
         limit = spec.dac.max_code

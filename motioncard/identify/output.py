@@ -27,7 +27,7 @@ from machine.toml_edit import edited_text
 from motioncard.identify.estimate import AxisIdentification, Identification, axis_summary
 
 DEFAULT_MIN_FIT_PERCENT = 50.0
-DEFAULT_MAX_FRF_DEVIATION = 0.03
+DEFAULT_MAX_FRF_DEVIATION = 0.02
 
 
 def _g(x: float) -> float:
@@ -47,7 +47,7 @@ def problems(ident: Identification, min_fit_percent: float = DEFAULT_MIN_FIT_PER
         dev, bins = a.frf_deviation
         if not dev <= max_frf_deviation:
             out.append(f"axis {a.axis}: its frequency response departs from the measured one by a median "
-                       f"{100 * dev:.1f} % over {bins} bins of coherence >= 0.9 (limit {100 * max_frf_deviation:g} %): "
+                       f"{100 * dev:.1f} % over {bins} bins of coherence >= 0.97 (limit {100 * max_frf_deviation:g} %): "
                        "try other --orders")
     return out
 
@@ -111,7 +111,7 @@ def report_text(ident: Identification) -> str:
                      f"(held-out leg {a.held_out_leg});  Coulomb friction {f.coulomb_mm_s:.4g} mm/s, command offset "
                      f"{f.offset_mm_s:.4g} mm/s")
         lines.append(f"  against the Welch estimate: median deviation {100 * a.frf_deviation[0]:.2f} % over "
-                     f"{a.frf_deviation[1]} bins of coherence >= 0.9")
+                     f"{a.frf_deviation[1]} bins of coherence >= 0.97")
         lines.append(f"  experiment: largest following error {a.following_error_max_mm:.3f} mm, farthest "
                      f"{a.travel_max_mm:.1f} mm from the start, D/A saturated {100 * a.dac_saturated_share:.2f} % of ticks")
         t = s.get("truth")
