@@ -103,6 +103,19 @@ def test_offline_estimation_from_the_log_gives_the_same_model(identified, env):
     assert [a["velocity_num"] for a in again["axes"]] == [a["velocity_num"] for a in report["axes"]]
 
 
+def test_orders_that_do_not_fit_the_data_are_refused_and_nothing_is_written(identified, env):
+    d, _ = identified
+    out = d / "bad-orders.toml"
+    proc = motioncard(env, "identify", "--from", str(d / "id.mcap"), "--orders", "13,3", "--out", str(out))
+    errors = [line for line in proc.stderr.splitlines() if line.startswith("motioncard: error:")]
+    assert proc.returncode == 2 and len(errors) == 1 and "need 1 <= nb <= 12" in errors[0]
+    proc = motioncard(env, "identify", "--from", str(d / "id.mcap"), "--orders", "2,1", "--out", str(out))
+    errors = [line for line in proc.stderr.splitlines() if line.startswith("motioncard: error:")]
+    assert proc.returncode == 1 and len(errors) == 1
+    assert "departs from the measured one" in errors[0] and "try other --orders" in errors[0]
+    assert not out.exists()
+
+
 def test_a_design_from_the_identified_file_does_as_well_as_one_from_the_true_plant(identified, env):
     """Both designs run against the same emulated plant (the real machine, attached), case C."""
     d, _ = identified

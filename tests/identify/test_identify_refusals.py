@@ -1,6 +1,6 @@
 """`motioncard identify` refuses what it cannot identify with one clear error line, and writes nothing:
-an axis that does not move, a log without an identify run, orders that do not fit the data, a
-machine without travel."""
+an axis that does not move, a log without an identify run, a machine without travel or without
+time for the legs (orders that do not fit the data: test_identify_emulator.py, on its log)."""
 
 import os
 import subprocess
@@ -42,7 +42,7 @@ def test_an_axis_that_does_not_move_is_an_error_and_nothing_is_written(env, tmp_
     assert not out.exists()
 
 
-def test_a_log_without_an_identify_run_and_bad_orders_are_refused(env, tmp_path):
+def test_a_log_without_an_identify_run_is_refused(env, tmp_path):
     circle = tmp_path / "circle.mcap"
     assert motioncard(env, "run", "--mode", "lockstep", "--turns", "0.1", "--log", str(circle)).returncode == 0
     out = tmp_path / "id.toml"
@@ -50,18 +50,6 @@ def test_a_log_without_an_identify_run_and_bad_orders_are_refused(env, tmp_path)
     assert proc.returncode == 2
     (line,) = _error_lines(proc)
     assert "holds no identify run" in line and not out.exists()
-
-    log = tmp_path / "x.mcap"
-    proc = motioncard(env, "identify", "--axes", "x", "--seconds", "17", "--mode", "lockstep", "--out", str(out),
-                      "--log", str(log))
-    assert proc.returncode == 0, proc.stderr
-    out.unlink()
-    proc = motioncard(env, "identify", "--from", str(log), "--orders", "13,3", "--out", str(out))
-    assert proc.returncode == 2 and "need 1 <= nb <= 12" in _error_lines(proc)[0] and not out.exists()
-    proc = motioncard(env, "identify", "--from", str(log), "--orders", "2,1", "--out", str(out))
-    assert proc.returncode == 1 and not out.exists()
-    (line,) = _error_lines(proc)
-    assert "departs from the measured one" in line and "try other --orders" in line
 
 
 def test_a_machine_without_travel_or_time_for_the_legs_is_refused_before_anything_runs(env, tmp_path):
