@@ -1,7 +1,7 @@
 """Replaying a recording: its frames onto a bus (like canplayer), and its controller offline.
 
 ``check`` re-runs the controller of a recorded run from the log's own metadata (machine, design,
-case, trajectory) against the recorded feedback, tick by tick, and compares every D/A code and
+case, trajectory; for an identification run its loop bandwidth) against the recorded feedback, tick by tick, and compares every D/A code and
 voltage with what was recorded, bit for bit: the regression check after a change to the control
 code. ``replay_to_bus`` re-emits recorded frames with their original relative timing.
 """
@@ -18,6 +18,7 @@ import numpy as np
 from driver.card.dac import DacConverter
 from driver.card.realtime import wait_until
 from driver.control.controller import Case, Controller
+from driver.control.identification import DEFAULT_LOOP_HZ, IdentificationController
 from driver.recording.frames import frame_message
 from driver.recording.reader import LogContents
 from driver.recording.runlog import RunLog
@@ -50,9 +51,16 @@ class CheckResult:
         return self.divergence is None
 
 
+def _controller(log: RunLog, design: dict[str, Any] | None):
+    """The controller the run used: the case's from the design, or an identification run's."""
+    if log.run.get("kind") == "identify":
+        return IdentificationController(log.machine, float(log.run.get("loop_hz", DEFAULT_LOOP_HZ)))
+    return Controller(log.machine, design if design is not None else log.design, Case.parse(log.case))
+
+
 def check(log: RunLog, design: dict[str, Any] | None = None) -> CheckResult:
     machine = log.machine
-    ctl = Controller(machine, design if design is not None else log.design, Case.parse(log.case))
+    ctl = _controller(log, design)
     traj = log.trajectory
     axes = log.axes
     n = log.ticks

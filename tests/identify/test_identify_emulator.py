@@ -101,6 +101,9 @@ def test_offline_estimation_from_the_log_gives_the_same_model(identified, env):
     assert proc.returncode == 0, proc.stderr
     again = json.loads(proc.stdout)
     assert [a["velocity_num"] for a in again["axes"]] == [a["velocity_num"] for a in report["axes"]]
+    # and the experiment's controller is reproduced from the log, bit for bit
+    proc = motioncard(env, "replay", str(d / "id.mcap"), "--check")
+    assert proc.returncode == 0 and "every D/A code and voltage reproduced bit for bit" in proc.stdout, proc.stderr
 
 
 def test_orders_that_do_not_fit_the_data_are_refused_and_nothing_is_written(identified, env):
