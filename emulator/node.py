@@ -19,6 +19,7 @@ from typing import Callable
 
 from driver.protocol import codec as protocol
 from driver.protocol import ids
+from driver.protocol.dictionary import ERROR_HISTORY_LENGTH
 from driver.protocol.ids import (
     CW_ENABLE,
     CW_FAULT_RESET,
@@ -75,6 +76,7 @@ class ServoNode:
     # -- life cycle ----------------------------------------------------------------------------
     def _reset_application(self) -> None:
         self.plant.reset()
+        self.error_history: list[int] = []    # CiA 301 0x1003: EMCY codes, newest first (SDO reads it)
         self.malformed = 0
         self.missed_total = 0
         self.trips = 0
@@ -94,6 +96,7 @@ class ServoNode:
         self.ramp_left = 0
         self.malformed_since_feedback = False
         self.last_malformed_emcy_s = -1e9
+        self.last_status = 0               # the status word of the last cycle (what TPDO1 carried)
 
     def boot(self) -> None:
         """Power-on / reset node: initialise, send the boot-up message, enter PRE-OPERATIONAL."""
@@ -119,6 +122,7 @@ class ServoNode:
         self.malformed_since_feedback = True
         if now_s - self.last_malformed_emcy_s >= self.settings.heartbeat_period_s:
             self.last_malformed_emcy_s = now_s          # at most one EMCY per heartbeat period
+            self._record_error(code)
             self._send(self.emcy_id, protocol.encode_emcy(code, ErrorRegister.COMMUNICATION,
                                                           detail=1, count=self.malformed,
                                                           sync_counter=self.last_sync))
@@ -243,6 +247,7 @@ class ServoNode:
             if self.malformed_since_feedback:
                 status |= SW_MALFORMED_SEEN
                 self.malformed_since_feedback = False
+            self.last_status = status
             self._send(self.feedback_id, protocol.encode_feedback(plant.count, status, counter,
                                                                   self.consecutive_misses))
             if not plant.quantize:
@@ -254,10 +259,22 @@ class ServoNode:
         self.ramp_from_mm_s = self.plant.command_mm_s
         self.ramp_left = self.ramp_cycles
         self.enabled = False
+        self._record_error(EmcyCode.RPDO_TIMEOUT)
         self._send(self.emcy_id, protocol.encode_emcy(EmcyCode.RPDO_TIMEOUT,
                                                       ErrorRegister.GENERIC | ErrorRegister.COMMUNICATION,
                                                       detail=self.consecutive_misses, count=self.trips,
                                                       sync_counter=self.last_sync))
+
+    def _record_error(self, code: int) -> None:
+        self.error_history.insert(0, int(code))
+        del self.error_history[ERROR_HISTORY_LENGTH:]
+
+    @property
+    def error_register(self) -> int:
+        """CiA 301 0x1001: generic and communication error while the watchdog fault is latched."""
+        if self.watchdog is WatchdogState.TRIPPED:
+            return int(ErrorRegister.GENERIC | ErrorRegister.COMMUNICATION)
+        return int(ErrorRegister.NONE)
 
     def heartbeat(self) -> None:
         """Send the heartbeat (NMT state) and, while OPERATIONAL, the counters TPDO."""

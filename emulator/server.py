@@ -17,6 +17,7 @@ from machine.model import Machine
 
 from .node import ServoNode, WatchdogState
 from .plant import axis_seed
+from .sdo import SdoResponder
 
 MAX_RECV_WAIT_S = 0.05
 
@@ -65,8 +66,10 @@ class Emulator:
                                 seed=axis_seed(machine.emulator.seed, spec.index)) for spec in machine.axes]
         self.routes: dict[int, Callable[[bytes, float], None]] = {
             ids.NMT_ID: self._on_nmt, ids.SYNC_ID: self._on_sync}
-        for node in self.nodes:
+        self.sdo = [SdoResponder(node, machine, self._send) for node in self.nodes]
+        for node, sdo in zip(self.nodes, self.sdo):
             self.routes[node.command_id] = node.on_command
+            self.routes[sdo.request_id] = sdo.on_request
         self._own_ids = set(self.routes)
         self.next_heartbeat_s = self.clock() + machine.emulator.heartbeat_period_s
         self.last_sync_s = self.clock()             # when the last SYNC (or free-running cycle) happened

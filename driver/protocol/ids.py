@@ -17,6 +17,8 @@ RPDO1_BASE = 0x200         # command: D/A code, control word, cycle
 TPDO2_BASE = 0x280         # high-resolution position (float64 mm), only with encoder quantization off
 TPDO3_BASE = 0x380         # node counters, sent with every heartbeat while operational
 HEARTBEAT_BASE = 0x700     # + node id
+SDO_TX_BASE = 0x580        # SDO server -> client (response), + node id
+SDO_RX_BASE = 0x600        # SDO client -> server (request), + node id
 
 MIN_NODE_ID = 1
 MAX_NODE_ID = 127

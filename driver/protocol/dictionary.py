@@ -1,0 +1,218 @@
+"""The object dictionary of a node, CiA 301, as ``canopen.objectdictionary`` objects; its EDS file.
+
+The ``card`` profile describes the node exactly as it behaves (``emulator/node.py``, the frame
+layouts of ``codec.py``): the communication objects of CiA 301 and the PDOs with their fixed
+mapping onto manufacturer objects (0x2000-0x2023), plus the axis's parameters read-only (0x2100-).
+Nothing is described that the node does not do: the PDO communication and mapping objects are
+``const`` (today's mapping is fixed), TPDO2 (the exact position) carries COB-ID bit 31 (not valid)
+when the machine quantizes its encoders (then the node never sends it), and the counters TPDO3 is
+event-driven at the heartbeat period (transmission type 254, event timer = 0x1017).
+
+Device type 0x00000000 (0x1000 low word 0: no standard device profile; the card profile is
+manufacturer-specific); identity (0x1018): vendor 0 (no CiA vendor id is registered for this
+project), product code ``PRODUCT_CARD``, revision ``REVISION_CARD``, serial the node id.
+
+COB-IDs are written relative (``$NODEID+0x180``), so one EDS serves every node id and
+``canopen.objectdictionary.import_od(path, node_id)`` resolves them (or absolute for one node id);
+``eds_text`` writes it with canopen's own exporter, so the library reads back exactly what it wrote.
+``data/card.eds`` is the one for the packaged machine's axis x (a test keeps it equal to this code).
+"""
+
+from __future__ import annotations
+
+import io
+from typing import Any
+
+from canopen import objectdictionary as od
+from canopen.objectdictionary import datatypes as dt
+from canopen.objectdictionary.eds import export_eds
+
+from driver.protocol import codec, ids
+from machine.errors import MotionCardError
+from machine.model import AxisSpec, Machine
+from machine.version import __version__
+
+PROFILES = ("card",)
+DEVICE_TYPE_CARD = 0x00000000
+VENDOR_ID = 0x00000000
+PRODUCT_CARD = 0x4D430001              # "MC" 0001
+REVISION_CARD = 1                      # of the card profile's dictionary: raised when it changes
+DICTIONARY_DATE = "12-16-2026"         # of that revision (EDS FileInfo dates)
+DEVICE_NAME = "motioncard emulated servo pack"
+PDO_TRANSMISSION_SYNC = 1               # act on / send at every SYNC
+PDO_TRANSMISSION_EVENT = 254            # manufacturer-specific event (here: the heartbeat timer)
+COB_ID_NOT_VALID = 0x80000000
+ERROR_HISTORY_LENGTH = 8
+
+# manufacturer objects: (index, name, data type, access, PDO-mappable)
+COMMAND_OBJECTS = ((0x2000, "D/A code", dt.INTEGER32), (0x2001, "Control word", dt.UNSIGNED16),
+                   (0x2002, "Command cycle", dt.UNSIGNED8))
+FEEDBACK_OBJECTS = ((0x2010, "Encoder count", dt.INTEGER32), (0x2011, "Status word", dt.UNSIGNED16),
+                    (0x2012, "SYNC counter echo", dt.UNSIGNED8), (0x2013, "Consecutive misses", dt.UNSIGNED8))
+POSITION_OBJECT = (0x2014, "Position mm", dt.REAL64)
+COUNTER_OBJECTS = ((0x2020, "Malformed frames", dt.UNSIGNED16), (0x2021, "Missed commands", dt.UNSIGNED16),
+                   (0x2022, "Watchdog trips", dt.UNSIGNED16), (0x2013, "Consecutive misses", dt.UNSIGNED8),
+                   (0x2023, "NMT state", dt.UNSIGNED8))
+DUMMY_UNSIGNED8 = 0x0005               # CiA 301 dummy mapping of a data type entry (the reserved byte)
+
+
+def _var(name: str, index: int, subindex: int = 0, data_type: int = dt.UNSIGNED32, access: str = "ro",
+         default: Any = None, default_raw: str | None = None, mappable: bool = False, description: str = "",
+         unit: str = "") -> od.ODVariable:
+    v = od.ODVariable(name, index, subindex)
+    v.data_type, v.access_type, v.pdo_mappable = data_type, access, mappable
+    if default_raw is not None:
+        v.default_raw = default_raw
+        v.relative = "$NODEID" in default_raw
+        if not v.relative:
+            default = int(default_raw, 0)             # an absolute COB-ID: the value itself
+    v.default = default
+    v.description, v.unit = description, unit
+    return v
+
+
+def _record(name: str, index: int, entries: list[od.ODVariable], array: bool = False):
+    rec = od.ODArray(name, index) if array else od.ODRecord(name, index)
+    count = _var("Highest sub-index supported", index, 0, dt.UNSIGNED8, "const", len(entries))
+    rec.add_member(count)
+    for i, e in enumerate(entries, start=1):
+        e.index, e.subindex = index, i
+        rec.add_member(e)
+    return rec
+
+
+def _mapping_entry(index: int, subindex: int, data_type: int) -> int:
+    bits = od.ODVariable("", index, subindex)
+    bits.data_type = data_type
+    return (index << 16) | (subindex << 8) | len(bits)
+
+
+def _cob(base: int, node_id: int | None) -> str:
+    """A COB-ID relative to the node id (``$NODEID+0x180``), or absolute for ``node_id``."""
+    return f"$NODEID+0x{base:X}" if node_id is None else f"0x{base + node_id:X}"
+
+
+def _pdo(dictionary: od.ObjectDictionary, comm_index: int, name: str, base: int, transmission: int,
+         objects, node_id: int | None, valid: bool = True, dummy_tail: bool = False, event_timer_ms: int = 0) -> None:
+    cob = _cob(base | (0 if valid else COB_ID_NOT_VALID), node_id)
+    comm = [_var("COB-ID", comm_index, data_type=dt.UNSIGNED32, access="const", default_raw=cob),
+            _var("Transmission type", comm_index, data_type=dt.UNSIGNED8, access="const", default=transmission)]
+    if comm_index >= 0x1800:
+        comm += [_var("Inhibit time", comm_index, data_type=dt.UNSIGNED16, access="const", default=0),
+                 _var("Reserved", comm_index, data_type=dt.UNSIGNED8, access="const", default=0),
+                 _var("Event timer", comm_index, data_type=dt.UNSIGNED16, access="const", default=event_timer_ms)]
+    dictionary.add_object(_record(f"{name} communication parameter", comm_index, comm))
+    entries = [_mapping_entry(i, 0, t) for i, _, t in objects]
+    if dummy_tail:
+        entries.append(_mapping_entry(DUMMY_UNSIGNED8, 0, dt.UNSIGNED8))
+    mapping = [_var(f"Mapped object {k}", comm_index + 0x200, data_type=dt.UNSIGNED32, access="const", default=e)
+               for k, e in enumerate(entries, start=1)]
+    dictionary.add_object(_record(f"{name} mapping parameter", comm_index + 0x200, mapping))
+
+
+def card_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = None) -> od.ObjectDictionary:
+    """The ``card`` profile's object dictionary of ``axis``'s node (module docstring); COB-IDs
+    relative to the node id, or absolute for ``node_id``."""
+    d = od.ObjectDictionary()
+    d.device_information.allowed_baudrates = {machine.bitrate_bps}
+    d.device_information.product_name = DEVICE_NAME
+    d.device_information.vendor_number = VENDOR_ID
+    d.device_information.product_number = PRODUCT_CARD
+    d.device_information.nr_of_RXPDO = 1
+    d.device_information.nr_of_TXPDO = 3
+    period_us = int(round(machine.period_s * 1e6))
+    heartbeat_ms = int(round(machine.emulator.heartbeat_period_s * 1e3))
+    for v in (
+        _var("Device type", 0x1000, access="const", default=DEVICE_TYPE_CARD),
+        _var("Error register", 0x1001, data_type=dt.UNSIGNED8, default=0),
+        _var("COB-ID SYNC", 0x1005, access="const", default=ids.SYNC_ID),
+        _var("Communication cycle period", 0x1006, access="const", default=period_us, unit="us"),
+        _var("Manufacturer device name", 0x1008, data_type=dt.VISIBLE_STRING, access="const",
+             default=f"{DEVICE_NAME} (card profile), axis {axis.name}"),
+        _var("Manufacturer hardware version", 0x1009, data_type=dt.VISIBLE_STRING, access="const", default="emulated"),
+        _var("Manufacturer software version", 0x100A, data_type=dt.VISIBLE_STRING, access="const", default=__version__),
+        _var("Producer heartbeat time", 0x1017, data_type=dt.UNSIGNED16, access="const", default=heartbeat_ms,
+             unit="ms"),
+        _var("Synchronous counter overflow value", 0x1019, data_type=dt.UNSIGNED8, access="const",
+             default=ids.SYNC_COUNTER_MAX),
+    ):
+        d.add_object(v)
+    errors = [_var(f"Standard error field {i}", 0x1003, data_type=dt.UNSIGNED32, default=0)
+              for i in range(1, ERROR_HISTORY_LENGTH + 1)]
+    history = _record("Pre-defined error field", 0x1003, errors, array=True)
+    history[0].access_type, history[0].default = "rw", 0          # number of errors; writing 0 clears
+    d.add_object(history)
+    d.add_object(_record("Identity object", 0x1018, [
+        _var("Vendor-ID", 0x1018, access="const", default=VENDOR_ID),
+        _var("Product code", 0x1018, access="const", default=PRODUCT_CARD),
+        _var("Revision number", 0x1018, access="const", default=REVISION_CARD),
+        _var("Serial number", 0x1018, access="const", default_raw=_cob(0, node_id))]))
+    _pdo(d, 0x1400, "RPDO1 (command)", ids.RPDO1_BASE, PDO_TRANSMISSION_SYNC, COMMAND_OBJECTS, node_id,
+         dummy_tail=True)
+    _pdo(d, 0x1800, "TPDO1 (feedback)", ids.TPDO1_BASE, PDO_TRANSMISSION_SYNC, FEEDBACK_OBJECTS, node_id)
+    _pdo(d, 0x1801, "TPDO2 (exact position)", ids.TPDO2_BASE, PDO_TRANSMISSION_SYNC, (POSITION_OBJECT,), node_id,
+         valid=not machine.emulator.encoder_quantization)
+    _pdo(d, 0x1802, "TPDO3 (counters)", ids.TPDO3_BASE, PDO_TRANSMISSION_EVENT, COUNTER_OBJECTS, node_id,
+         event_timer_ms=heartbeat_ms)
+    seen = set()
+    for index, name, data_type in COMMAND_OBJECTS:
+        d.add_object(_var(name, index, data_type=data_type, access="rww", default=0, mappable=True))
+    for index, name, data_type in FEEDBACK_OBJECTS + (POSITION_OBJECT,) + COUNTER_OBJECTS:
+        if index not in seen:
+            seen.add(index)
+            d.add_object(_var(name, index, data_type=data_type, access="ro", default=0, mappable=True))
+    for index, name, data_type, value, unit in (
+        (0x2100, "Encoder counts per mm", dt.REAL64, axis.counts_per_mm, "counts/mm"),
+        (0x2101, "D/A range", dt.REAL64, axis.dac.range_v, "V"),
+        (0x2102, "D/A bits", dt.UNSIGNED8, axis.dac.bits, "bit"),
+        (0x2103, "Velocity scale", dt.REAL64, axis.velocity_scale_mm_s_per_v, "mm/s per V"),
+    ):
+        d.add_object(_var(name, index, data_type=data_type, access="const", default=value, unit=unit))
+    return d
+
+
+def dictionary(machine: Machine, axis_name: str, profile: str = "card",
+               node_id: int | None = None) -> od.ObjectDictionary:
+    if profile not in PROFILES:
+        raise MotionCardError(f"profile {profile!r}: must be one of {', '.join(PROFILES)}")
+    if node_id is not None and not ids.MIN_NODE_ID <= node_id <= ids.MAX_NODE_ID:
+        raise MotionCardError(f"node id {node_id}: must be in [{ids.MIN_NODE_ID}, {ids.MAX_NODE_ID}]")
+    return card_dictionary(machine, machine.axis(axis_name), node_id)
+
+
+def eds_text(machine: Machine, axis_name: str, profile: str = "card", node_id: int | None = None) -> str:
+    """The EDS file of ``axis_name``'s node, written by ``canopen``'s exporter (the same text for the
+    same machine: the file dates are the dictionary's revision date, not the clock's)."""
+    buf = io.StringIO()
+    info = {"FileName": f"motioncard-{profile}.eds", "FileVersion": REVISION_CARD, "FileRevision": 0,
+            "EdsVersion": "4.0", "Description": f"{DEVICE_NAME}, {profile} profile, axis {axis_name} of {machine.name}",
+            "CreationDate": DICTIONARY_DATE, "CreationTime": "12:00PM", "CreatedBy": "motioncard",
+            "ModificationDate": DICTIONARY_DATE, "ModificationTime": "12:00PM", "ModifiedBy": "motioncard"}
+    export_eds(dictionary(machine, axis_name, profile, node_id), buf, info)
+    return buf.getvalue()
+
+
+def mapping_layout(dictionary_: od.ObjectDictionary, comm_index: int) -> str:
+    """The ``struct`` format (little-endian) a PDO's mapping describes, e.g. '<iHBB' for TPDO1: the
+    check that the dictionary says what ``codec.py`` does."""
+    chars = {dt.INTEGER8: "b", dt.UNSIGNED8: "B", dt.INTEGER16: "h", dt.UNSIGNED16: "H", dt.INTEGER32: "i",
+             dt.UNSIGNED32: "I", dt.REAL32: "f", dt.REAL64: "d"}
+    mapping = dictionary_[comm_index + 0x200]
+    out = "<"
+    for sub in range(1, mapping[0].default + 1):
+        entry = mapping[sub].default
+        index, subindex = entry >> 16, (entry >> 8) & 0xFF
+        if index == DUMMY_UNSIGNED8:
+            out += "B"
+            continue
+        obj = dictionary_[index]
+        var = obj if isinstance(obj, od.ODVariable) else obj[subindex]
+        if len(var) != entry & 0xFF:
+            raise ValueError(f"mapping 0x{comm_index + 0x200:04X}:{sub} gives {entry & 0xFF} bits for "
+                             f"0x{index:04X}, which has {len(var)}")
+        out += chars[var.data_type]
+    return out
+
+
+CODEC_LAYOUTS = {0x1400: codec.COMMAND.format, 0x1800: codec.FEEDBACK.format, 0x1801: codec.POSITION.format,
+                 0x1802: codec.COUNTERS.format}

@@ -1,0 +1,42 @@
+"""``motioncard eds``: the EDS file of a node's object dictionary (CiA 306), for CANopen tools."""
+
+from __future__ import annotations
+
+import argparse
+
+from .common import add_machine_arg, load_machine_arg, write_text_output
+
+HELP = "write the EDS file (CANopen electronic data sheet) of an emulated node's object dictionary"
+
+EPILOG = """\
+The EDS describes the node as it behaves: CiA 301 communication objects (device type, error
+register and history, SYNC, cycle period, heartbeat, identity, SYNC counter overflow), the PDOs with
+their mapping (today's fixed card layout, the frames of docs/architecture.md), manufacturer objects
+for the mapped values (0x2000-0x2023) and the axis's parameters (0x2100-). COB-IDs are relative
+($NODEID+0x180) unless --node-id is given. python-can's canopen library reads it with
+canopen.objectdictionary.import_od(FILE, node_id).
+
+examples:
+  motioncard eds > card.eds
+  motioncard eds --machine my-mill.toml --axis y --node-id 2 --out y.eds
+"""
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("eds", help=HELP, description=HELP, epilog=EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_machine_arg(p)
+    p.add_argument("--axis", help="the axis whose node it describes (default the first)")
+    p.add_argument("--profile", default="card", choices=("card",), help="device profile (default card)")
+    p.add_argument("--node-id", type=int, metavar="N", help="write absolute COB-IDs for this node id")
+    p.add_argument("--out", metavar="FILE", help="write here (default standard output)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from driver.protocol.dictionary import eds_text
+    machine = load_machine_arg(args)
+    axis = args.axis or machine.axes[0].name
+    machine.axis(axis)                                  # a clear error for an unknown axis
+    write_text_output(eds_text(machine, axis, args.profile, args.node_id), args.out)
+    return 0

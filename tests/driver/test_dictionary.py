@@ -1,0 +1,54 @@
+"""The node's object dictionary and EDS: canopen's importer reads the shipped file, the file is what
+the code generates, and the PDO mappings describe exactly the frames of the codec."""
+
+from pathlib import Path
+
+import pytest
+from canopen.objectdictionary import import_od
+
+from driver import protocol
+from driver.protocol import ids
+from driver.protocol.dictionary import CODEC_LAYOUTS, PRODUCT_CARD, eds_text, mapping_layout
+from machine.errors import MotionCardError
+from machine.model import load_machine
+from tests.helpers import ideal
+
+M = load_machine()
+SHIPPED = Path(protocol.__file__).parent / "data" / "card.eds"
+
+
+def test_the_shipped_eds_is_what_the_code_generates():
+    assert SHIPPED.read_text() == eds_text(M, "x")
+
+
+@pytest.mark.parametrize("node_id", [1, 2, 127])
+def test_canopen_reads_the_eds_for_any_node_id(node_id):
+    d = import_od(str(SHIPPED), node_id)
+    assert d[0x1400][1].default == ids.RPDO1_BASE + node_id
+    assert d[0x1800][1].default == ids.TPDO1_BASE + node_id
+    assert d[0x1018][2].default == PRODUCT_CARD and d[0x1018][4].default == node_id
+    assert d[0x1006].default == 1000 and d[0x1019].default == 240 and d[0x1005].default == 0x80
+    assert d[0x2100].default == M.axes[0].counts_per_mm
+
+
+@pytest.mark.parametrize("comm", sorted(CODEC_LAYOUTS))
+def test_each_pdo_mapping_is_the_codecs_frame_layout(comm):
+    d = import_od(str(SHIPPED), 1)
+    assert mapping_layout(d, comm) == CODEC_LAYOUTS[comm]
+
+
+def test_tpdo2_is_valid_only_when_the_node_sends_it(tmp_path):
+    quantized = import_od(str(SHIPPED), 1)
+    assert quantized[0x1801][1].default & 0x80000000                      # packaged machine quantizes
+    exact = tmp_path / "exact.eds"
+    exact.write_text(eds_text(ideal(M, encoder_quantization=False), "x"))
+    assert import_od(str(exact), 1)[0x1801][1].default == ids.TPDO2_BASE + 1
+
+
+def test_absolute_node_id_and_bad_arguments():
+    text = eds_text(M, "y", node_id=7)
+    assert "DefaultValue=0x187" in text and "$NODEID" not in text
+    with pytest.raises(MotionCardError, match=r"node id 0: must be in \[1, 127\]"):
+        eds_text(M, "x", node_id=0)
+    with pytest.raises(MotionCardError, match="profile 'cia402': must be one of card"):
+        eds_text(M, "x", profile="cia402")
