@@ -13,6 +13,7 @@ import can
 
 from driver.card.backend import CardBackend
 from driver.protocol import codec as protocol
+from driver.protocol import sdo
 from driver.protocol import ids
 from driver.protocol.codec import FrameKind
 from driver.protocol.ids import NmtCommand, NmtState
@@ -53,6 +54,8 @@ class CanBackend(CardBackend):
                                (ids.HEARTBEAT_BASE, FrameKind.HEARTBEAT)):
                 self.routes[ids.cob_id(base, n)] = (kind, i)
         self.command_ids = [ids.cob_id(ids.RPDO1_BASE, n) for n in node_ids]
+        # SDO answers (0x580 + id) are kept per node for ``sdo_upload``, nothing else reads them
+        self._sdo_answers: dict[int, list[bytes]] = {ids.cob_id(ids.SDO_TX_BASE, n): [] for n in node_ids}
         self._tx: dict[int, can.Message] = {}
         self._handlers = {
             FrameKind.FEEDBACK: (protocol.decode_feedback, self._on_feedback),
@@ -118,6 +121,9 @@ class CanBackend(CardBackend):
             self.tap(msg, False)
         route = self.routes.get(msg.arbitration_id)
         if route is None or msg.is_extended_id or msg.is_remote_frame:
+            answers = self._sdo_answers.get(msg.arbitration_id)
+            if answers is not None and not msg.is_extended_id:
+                answers.append(bytes(msg.data))
             return                                   # SYNC/commands echoed, other nodes: not ours
         kind, i = route
         self.nodes[i].heard = True
@@ -220,6 +226,43 @@ class CanBackend(CardBackend):
                     self.emit(node.node_id, "lost", f"nothing received for {node.missing_cycles} cycles")
         self._check_heartbeats(clock())
         return fresh
+
+    # -- SDO (identification, configuration; never in the cycle) ----------------------------------
+    def sdo_upload(self, axis: int, index: int, subindex: int, timeout_s: float = 0.5) -> bytes | None:
+        """Read object ``index:subindex`` of ``axis``'s node by SDO (expedited or segmented), serving
+        the bus while it waits. None when the node does not answer within ``timeout_s`` per frame
+        (no SDO server); raises ``driver.protocol.sdo.SdoAbort`` when the node refuses."""
+        node_id = self.node_ids[axis]
+        answers = self._sdo_answers[ids.cob_id(ids.SDO_TX_BASE, node_id)]
+        request_id = ids.cob_id(ids.SDO_RX_BASE, node_id)
+
+        def exchange(frame: bytes, parse):
+            answers.clear()
+            self._send(request_id, frame)
+            deadline = self.clock() + timeout_s
+            while True:
+                while answers:
+                    got = parse(answers.pop(0))
+                    if got is not None:
+                        return got
+                if self.clock() >= deadline:
+                    return None
+                self._service(min(deadline, self.clock() + 0.01))
+
+        first = exchange(sdo.upload_request(index, subindex), lambda f: sdo.initiate_answer(f, index, subindex))
+        if first is None:
+            return None
+        if first.data is not None:
+            return first.data
+        data, toggle = b"", 0
+        while True:
+            seg = exchange(sdo.segment_request(toggle), lambda f, t=toggle: sdo.segment_answer(f, t, index, subindex))
+            if seg is None:
+                return None
+            data += seg[0]
+            toggle ^= 0x10
+            if seg[1]:
+                return data if first.size is None else data[:first.size]
 
     def _service(self, deadline_s: float) -> None:
         bus = self.bus

@@ -63,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
     rtt: list[float] = []
     try:
         card.service(min(args.timeout_s, 0.3))
+        identities = [_identity(backend, i, args.timeout_s) for i in range(len(machine.axes))]   # PRE-OPERATIONAL
         operational = card.bring_up(max(args.timeout_s, 0.3) * 2)    # again and again: a node may boot late
         for n in backend.nodes:
             n.counters = None
@@ -85,6 +86,8 @@ def run(args: argparse.Namespace) -> int:
             if done >= args.cycles:
                 card.service(0.001)
         report = _report(args.cycles, choice, machine, card, fresh_cycles, rtt, operational)
+        for node, identity in zip(report["nodes"], identities):
+            node["identity"] = identity
     finally:
         card.stop()
         card.service(0.05)
@@ -94,6 +97,35 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print(report)
     return 0 if all(n["answered"] for n in report["nodes"]) else 1
+
+
+IDENTITY_OBJECTS = (("device_type", 0x1000, 0), ("vendor_id", 0x1018, 1), ("product_code", 0x1018, 2),
+                    ("revision", 0x1018, 3), ("serial", 0x1018, 4))
+
+
+def _identity(backend, axis: int, timeout_s: float) -> dict:
+    """Device type, identity, name and TPDO1 mapping by SDO; an object the node lacks is None (real
+    drives leave out many), a node without an SDO server says so."""
+    from driver.protocol.sdo import SdoAbort
+
+    def read(index, sub):
+        try:
+            return backend.sdo_upload(axis, index, sub, min(timeout_s, 0.5))
+        except SdoAbort:
+            return None
+    first = read(0x1000, 0)
+    if first is None:
+        return {"sdo": "no answer"}
+    out = {"sdo": "ok", "device_type": int.from_bytes(first, "little")}
+    for key, index, sub in IDENTITY_OBJECTS[1:]:
+        raw = read(index, sub)
+        out[key] = None if raw is None else int.from_bytes(raw, "little")
+    name = read(0x1008, 0)
+    out["name"] = None if name is None else name.decode("latin-1").rstrip("\0")
+    count = read(0x1A00, 0)
+    mapping = [read(0x1A00, k) for k in range(1, count[0] + 1)] if count else []
+    out["tpdo1_mapping"] = [f"0x{int.from_bytes(m, 'little'):08X}" for m in mapping if m is not None]
+    return out
 
 
 def _report(cycles, choice, machine, card, fresh_cycles, rtt, operational) -> dict:
@@ -130,3 +162,12 @@ def _print(report: dict) -> None:
               + (f", malformed {c['malformed']}, missed {c['missed_commands']}, trips {c['watchdog_trips']}"
                  if c else ", no counters received")
               + ("" if n["answered"] else "  <-- DID NOT ANSWER"))
+        ident = n.get("identity", {})
+        if ident.get("sdo") == "ok":
+            def hx(v):
+                return "-" if v is None else f"0x{v:08X}"
+            print(f"  identity: device type {hx(ident['device_type'])}, vendor {hx(ident['vendor_id'])}, product "
+                  f"{hx(ident['product_code'])}, revision {hx(ident['revision'])}, serial {ident['serial']}; "
+                  f"{ident['name'] or 'no name'}; TPDO1 maps {', '.join(ident['tpdo1_mapping']) or 'nothing'}")
+        elif ident:
+            print("  identity: no SDO answer (a node without an SDO server)")
