@@ -13,8 +13,7 @@ import can
 
 from driver.card.backend import CardBackend
 from driver.protocol import codec as protocol
-from driver.protocol import sdo
-from driver.protocol import ids
+from driver.protocol import ids, sdo
 from driver.protocol.codec import FrameKind
 from driver.protocol.ids import NmtCommand, NmtState
 
