@@ -31,7 +31,9 @@ from machine.errors import MotionCardError
 from machine.model import Machine, load_machine
 from motioncard.emulator_process import EmulatorProcess
 
-EMULATOR_START_TIMEOUT_S = 60.0
+# how long a run waits for its own emulator's nodes; MOTIONCARD_EMULATOR_START_TIMEOUT_S for slow
+# hosts (CI's vcan-vm is a qemu TCG guest, ~15x slower, and slower still when its host is busy)
+EMULATOR_START_TIMEOUT_S = float(os.environ.get("MOTIONCARD_EMULATOR_START_TIMEOUT_S", "60"))
 SPIN_S = 300e-6          # local bus: poll this long for feedback before sleeping (see driver.bus.local)
 REALTIME_LOST_AFTER_S = 0.1    # real time: silence must also last this long (a virtual CPU may stall for tens of ms)
 

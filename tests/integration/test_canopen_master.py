@@ -28,6 +28,7 @@ def master(bus_config):
     try:
         nodes = [network.add_node(n, EDS) for n in (1, 2)]
         for n in nodes:
+            n.sdo.RESPONSE_TIMEOUT = 5.0                  # vcan-vm is a slow qemu guest
             n.nmt.wait_for_heartbeat(60)          # booted before we listened: its heartbeat says it is there
         yield network, nodes
     finally:
@@ -36,7 +37,8 @@ def master(bus_config):
         assert code == 0, err
 
 
-def test_a_canopen_master_identifies_and_reads_every_node(master):
+def test_a_canopen_master_identifies_reads_and_decodes_every_node(master):
+    """One emulator for all of it: in vcan-vm each emulator start costs tens of seconds."""
     network, (x, y) = master
     for node, axis in ((x, "x"), (y, "y")):
         assert node.sdo[0x1000].raw == 0
@@ -47,16 +49,17 @@ def test_a_canopen_master_identifies_and_reads_every_node(master):
     assert x.tpdo[1].cob_id == ids.TPDO1_BASE + 1
     assert [v.name for v in x.tpdo[1].map] == ["Encoder count", "Status word", "SYNC counter echo",
                                                "Consecutive misses"]
+    _refusals_are_cia301_abort_codes(x)
+    _the_feedback_pdo_decodes_with_the_mapping_the_master_read(network, x)
     # last: the scanner's answers arrive on the nodes' SDO channels, which the reads above also use
     network.scanner.search()
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + 30
     while sorted(network.scanner.nodes) != [1, 2] and time.monotonic() < deadline:
         time.sleep(0.05)
     assert sorted(network.scanner.nodes) == [1, 2]
 
 
-def test_refusals_are_cia301_abort_codes(master):
-    _, (x, _) = master
+def _refusals_are_cia301_abort_codes(x):
     for call, code in [(lambda: x.sdo.upload(0x1234, 0), 0x06020000),
                        (lambda: x.sdo.upload(0x1018, 9), 0x06090011),
                        (lambda: x.sdo.download(0x1000, 0, b"\0\0\0\0"), 0x06010002),
@@ -67,15 +70,13 @@ def test_refusals_are_cia301_abort_codes(master):
         assert exc.value.code == code
 
 
-def test_the_feedback_pdo_decodes_with_the_mapping_the_master_read(master):
-    network, (x, _) = master
-    x.tpdo.read()
+def _the_feedback_pdo_decodes_with_the_mapping_the_master_read(network, x):
     x.nmt.state = "OPERATIONAL"
     got = []
     x.tpdo[1].add_callback(lambda m: got.append({v.name: v.raw for v in m}))
     for k in range(1, 6):
         network.sync.transmit(k)
-        time.sleep(0.05)
+        time.sleep(0.2)
     assert got and all(set(g) == {"Encoder count", "Status word", "SYNC counter echo", "Consecutive misses"}
                        for g in got)
     assert [g["SYNC counter echo"] for g in got] == list(range(1, len(got) + 1))
