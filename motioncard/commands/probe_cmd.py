@@ -63,8 +63,9 @@ def run(args: argparse.Namespace) -> int:
     rtt: list[float] = []
     try:
         card.service(min(args.timeout_s, 0.3))
-        identities = [_identity(backend, i, args.timeout_s) for i in range(len(machine.axes))]   # PRE-OPERATIONAL
         operational = card.bring_up(max(args.timeout_s, 0.3) * 2)    # again and again: a node may boot late
+        # by SDO once the nodes are there (a slow one boots late), before any command: no watchdog is armed
+        identities = [_identity(backend, i, args.timeout_s) for i in range(len(machine.axes))]
         for n in backend.nodes:
             n.counters = None
         done = 0
@@ -110,7 +111,7 @@ def _identity(backend, axis: int, timeout_s: float) -> dict:
 
     def read(index, sub):
         try:
-            return backend.sdo_upload(axis, index, sub, min(timeout_s, 0.5))
+            return backend.sdo_upload(axis, index, sub, timeout_s)
         except SdoAbort:
             return None
     first = read(0x1000, 0)
