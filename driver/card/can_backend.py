@@ -53,8 +53,10 @@ class CanBackend(CardBackend):
                                (ids.HEARTBEAT_BASE, FrameKind.HEARTBEAT)):
                 self.routes[ids.cob_id(base, n)] = (kind, i)
         self.command_ids = [ids.cob_id(ids.RPDO1_BASE, n) for n in node_ids]
-        # SDO answers (0x580 + id) are kept per node for ``sdo_upload``, nothing else reads them
-        self._sdo_answers: dict[int, list[bytes]] = {ids.cob_id(ids.SDO_TX_BASE, n): [] for n in node_ids}
+        # SDO answers (0x580 + id) of the node ``sdo_upload`` is reading, only while it waits: another
+        # master's SDO traffic during a run is not collected (no allocation, no growth in the cycle)
+        self._sdo_answer_id = -1
+        self._sdo_answers: list[bytes] = []
         self._tx: dict[int, can.Message] = {}
         self._handlers = {
             FrameKind.FEEDBACK: (protocol.decode_feedback, self._on_feedback),
@@ -120,9 +122,8 @@ class CanBackend(CardBackend):
             self.tap(msg, False)
         route = self.routes.get(msg.arbitration_id)
         if route is None or msg.is_extended_id or msg.is_remote_frame:
-            answers = self._sdo_answers.get(msg.arbitration_id)
-            if answers is not None and not msg.is_extended_id:
-                answers.append(bytes(msg.data))
+            if msg.arbitration_id == self._sdo_answer_id and not msg.is_extended_id:
+                self._sdo_answers.append(bytes(msg.data))
             return                                   # SYNC/commands echoed, other nodes: not ours
         kind, i = route
         self.nodes[i].heard = True
@@ -232,9 +233,18 @@ class CanBackend(CardBackend):
         the bus while it waits. None when the node does not answer within ``timeout_s`` per frame
         (no SDO server); raises ``driver.protocol.sdo.SdoAbort`` when the node refuses."""
         node_id = self.node_ids[axis]
-        answers = self._sdo_answers[ids.cob_id(ids.SDO_TX_BASE, node_id)]
+        answers = self._sdo_answers
         request_id = ids.cob_id(ids.SDO_RX_BASE, node_id)
+        self._sdo_answer_id = ids.cob_id(ids.SDO_TX_BASE, node_id)
+        try:
+            return self._sdo_upload(answers, request_id, index, subindex, timeout_s)
+        finally:
+            self._sdo_answer_id = -1
+            answers.clear()
 
+    def _sdo_upload(self, answers: list[bytes], request_id: int, index: int, subindex: int,
+                    timeout_s: float) -> bytes | None:
+        """The transfer itself: initiate, then segments while the server says more follow."""
         def exchange(frame: bytes, parse):
             answers.clear()
             self._send(request_id, frame)

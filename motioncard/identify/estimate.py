@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -48,7 +49,7 @@ class AxisIdentification:
     dac_saturated_share: float = 0.0
     frf_period_s: float = 0.001
 
-    @property
+    @cached_property
     def frf_deviation(self) -> tuple[float, int]:
         """(median |V / H1 - 1| where the coherence is >= 0.97, bins): ``design.identification.frf.model_deviation``."""
         return model_deviation(self.frf, self.fit.num, self.fit.den, self.frf_period_s)
@@ -77,8 +78,9 @@ class Identification:
     truth_known: bool
 
 
-def _by_tick(values: np.ndarray, ticks: np.ndarray, n: int, fill=np.nan) -> np.ndarray:
-    out = np.full(n, fill, dtype=np.asarray(values).dtype if fill is not np.nan else float)
+def _by_tick(values: np.ndarray, ticks: np.ndarray, n: int, fill: float = np.nan) -> np.ndarray:
+    """``values`` (one per logged row) placed at their ticks, as floats; ``fill`` where no row came."""
+    out = np.full(n, fill)
     out[ticks] = values
     return out
 

@@ -1,6 +1,7 @@
 """The driver's SDO upload (CiA 301 client side), byte level and against the in-process emulator on a
 simulated clock: expedited and segmented answers, aborts, silence."""
 
+import can
 import pytest
 
 from driver.protocol import sdo
@@ -32,6 +33,10 @@ def test_upload_from_the_emulated_node():
     with pytest.raises(sdo.SdoAbort) as exc:
         b.sdo_upload(0, 0x1234, 0)
     assert exc.value.code == 0x06020000
+    stray = can.Message(arbitration_id=0x581, data=bytes([0x43, 0x00, 0x10, 0, 0, 0, 0, 0]), is_extended_id=False)
+    b.dispatch(stray)                           # another master's answer, between uploads: not kept
+    assert b.sdo_upload(0, 0x1018, 2) == (0x4D430001).to_bytes(4, "little")
+    assert b._sdo_answers == []
     b.nmt(NmtCommand.STOP)                      # a stopped node answers no SDO (CiA 301)
     t0 = rig.clock()
     assert b.sdo_upload(0, 0x1000, 0, timeout_s=0.2) is None
