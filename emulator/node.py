@@ -19,7 +19,6 @@ from typing import Callable
 
 from driver.protocol import codec as protocol
 from driver.protocol import ids
-from driver.protocol.dictionary import ERROR_HISTORY_LENGTH
 from driver.protocol.ids import (
     CW_ENABLE,
     CW_FAULT_RESET,
@@ -31,14 +30,14 @@ from driver.protocol.ids import (
     SW_SATURATED,
     EmcyCode,
     ErrorRegister,
-    NmtCommand,
     NmtState,
 )
 from machine.model import AxisSpec, EmulatorSettings
 
+from .device import CanopenDevice, Send
 from .plant import AxisPlant
 
-Send = Callable[[int, bytes], None]
+ABORT_LOCAL_CONTROL = 0x08000021         # SDO write refused: the object is written by the RPDO only
 
 
 REST_VELOCITY_MM_S = 1e-4      # a tripped axis free-runs until it is this slow: it coasts to rest in real time
@@ -50,62 +49,50 @@ class WatchdogState(Enum):
     TRIPPED = "tripped"          # fault latched
 
 
-class ServoNode:
-    """One emulated servo pack as a CANopen-style node: NMT states, the command RPDO, the
-    feedback TPDOs on SYNC, the watchdog, EMCY and heartbeat. Frames come in through the ``on_*`` methods
-    (the Emulator routes them) and go out through the injected ``send(can_id, data)``; it never sees a
-    bus or a clock of its own."""
+class ServoNode(CanopenDevice):
+    """One emulated servo pack in the ``card`` profile: the command RPDO, the feedback TPDOs on
+    SYNC, the watchdog; NMT, heartbeat and EMCY are the device's (``device.CanopenDevice``). Frames
+    come in through the ``on_*`` methods (the Emulator routes them) and go out through the injected
+    ``send(can_id, data)``; it never sees a bus or a clock of its own."""
+
+    profile = "card"
 
     def __init__(self, spec: AxisSpec, settings: EmulatorSettings, period_s: float, send: Send, seed: int):
+        super().__init__(spec.node_id, settings.heartbeat_period_s, settings.heartbeat_period_s, send)
         self.spec = spec
-        self.node_id = spec.node_id
         self.settings = settings
         self.period_s = period_s
-        self._send = send
         self.plant = AxisPlant(spec, settings, period_s, seed)
         self.feedback_id = ids.cob_id(ids.TPDO1_BASE, self.node_id)
         self.position_id = ids.cob_id(ids.TPDO2_BASE, self.node_id)
         self.counters_id = ids.cob_id(ids.TPDO3_BASE, self.node_id)
-        self.emcy_id = ids.cob_id(ids.EMCY_BASE, self.node_id)
-        self.heartbeat_id = ids.cob_id(ids.HEARTBEAT_BASE, self.node_id)
         self.command_id = ids.cob_id(ids.RPDO1_BASE, self.node_id)
         self.ramp_cycles = max(1, round(settings.watchdog_ramp_s / period_s))
-        self.state = NmtState.BOOT_UP
         self.boot()
 
+    def receive_routes(self) -> dict[int, Callable[[bytes, float], None]]:
+        """The PDO identifiers this node receives, with their handlers (fixed in this profile)."""
+        return {self.command_id: self.on_command}
+
     # -- life cycle ----------------------------------------------------------------------------
-    def _reset_application(self) -> None:
+    def _reset_drive(self) -> None:
         self.plant.reset()
-        self.error_history: list[int] = []    # CiA 301 0x1003: EMCY codes, newest first (SDO reads it)
-        self.malformed = 0
         self.missed_total = 0
         self.trips = 0
         self.syncs = 0
         self.commands = 0
-        self._reset_communication()
 
-    def _reset_communication(self) -> None:
+    def _reset_drive_communication(self) -> None:
         self.code = 0                      # held D/A code
         self.control = 0
         self.enabled = False
         self.watchdog = WatchdogState.DISARMED
         self.consecutive_misses = 0
         self.fresh = False                 # a command arrived for the cycle now ending
-        self.last_sync = 0
         self.ramp_from_mm_s = 0.0
         self.ramp_left = 0
         self.malformed_since_feedback = False
-        self.last_malformed_emcy_s = -1e9
         self.last_status = 0               # the status word of the last cycle (what TPDO1 carried)
-
-    def boot(self) -> None:
-        """Power-on / reset node: initialise, send the boot-up message, enter PRE-OPERATIONAL."""
-        self._reset_application()
-        self._boot_up()
-
-    def _boot_up(self) -> None:
-        self._send(self.heartbeat_id, protocol.encode_heartbeat(NmtState.BOOT_UP))
-        self.state = NmtState.PRE_OPERATIONAL
 
     def shutdown(self) -> None:
         """Clean stop: output to zero, heartbeat says STOPPED."""
@@ -115,45 +102,27 @@ class ServoNode:
         self.state = NmtState.STOPPED
         self._send(self.heartbeat_id, protocol.encode_heartbeat(NmtState.STOPPED))
 
-    # -- frame handlers ---------------------------------------------------------------------------
-    def note_malformed(self, now_s: float, code: EmcyCode = EmcyCode.PDO_LENGTH) -> None:
-        """Count a malformed frame addressed to this node and report it by EMCY ``code`` (the drive runs on)."""
-        self.malformed += 1
-        self.malformed_since_feedback = True
-        if now_s - self.last_malformed_emcy_s >= self.settings.heartbeat_period_s:
-            self.last_malformed_emcy_s = now_s          # at most one EMCY per heartbeat period
-            self._record_error(code)
-            self._send(self.emcy_id, protocol.encode_emcy(code, ErrorRegister.COMMUNICATION,
-                                                          detail=1, count=self.malformed,
-                                                          sync_counter=self.last_sync))
+    # -- device hooks ---------------------------------------------------------------------------
+    def _on_start(self) -> None:
+        if self.watchdog is not WatchdogState.TRIPPED:
+            self.watchdog = WatchdogState.DISARMED      # re-armed by the first command
+            self.consecutive_misses = 0
 
-    def on_nmt(self, data: bytes, now_s: float) -> None:
-        """An NMT frame: start, stop, pre-operational, reset node or communication (this node or all)."""
-        v = protocol.decode_nmt(data)
-        if v is None:
-            self.note_malformed(now_s, EmcyCode.PROTOCOL)
-            return
-        command, target = v
-        if target not in (ids.NMT_ALL_NODES, self.node_id):
-            return
-        if command == NmtCommand.START:
-            if self.state is not NmtState.OPERATIONAL and self.watchdog is not WatchdogState.TRIPPED:
-                self.watchdog = WatchdogState.DISARMED      # re-armed by the first command
-                self.consecutive_misses = 0
-            self.state = NmtState.OPERATIONAL
-        elif command == NmtCommand.STOP:
-            self.state = NmtState.STOPPED
-            self.enabled = False
-        elif command == NmtCommand.ENTER_PRE_OPERATIONAL:
-            self.state = NmtState.PRE_OPERATIONAL
-            self.enabled = False
-        elif command == NmtCommand.RESET_NODE:
-            self.boot()
-        elif command == NmtCommand.RESET_COMMUNICATION:
-            self._reset_communication()
-            self._boot_up()
-        else:
-            self.note_malformed(now_s, EmcyCode.PROTOCOL)
+    def _on_leave_operational(self) -> None:
+        self.enabled = False
+
+    def _on_malformed(self) -> None:
+        self.malformed_since_feedback = True
+
+    def _master_lost(self) -> None:
+        """The master's heartbeat stopped (0x1016): trip as when its commands stop."""
+        if self.watchdog is WatchdogState.ARMED:
+            self._trip()
+
+    def _on_heartbeat_sent(self) -> None:
+        if self.state is NmtState.OPERATIONAL:
+            self._send(self.counters_id, protocol.encode_counters(
+                self.malformed, self.missed_total, self.trips, self.consecutive_misses, int(self.state)))
 
     def on_command(self, data: bytes, now_s: float) -> None:
         """The command RPDO: the D/A code and control word to apply at the next SYNC (refused while faulted)."""
@@ -176,8 +145,7 @@ class ServoNode:
                 self.ramp_left = 0
                 self.code = 0
                 self.enabled = False
-                self._send(self.emcy_id, protocol.encode_emcy(EmcyCode.NO_ERROR, ErrorRegister.NONE,
-                                                              sync_counter=self.last_sync))
+                self.emergency(EmcyCode.NO_ERROR, ErrorRegister.NONE)
             return                                        # refused until reset; the reset frame itself moves nothing
         if cycle != self.last_sync:
             return                                        # late: meant for an earlier cycle, not applied
@@ -259,15 +227,8 @@ class ServoNode:
         self.ramp_from_mm_s = self.plant.command_mm_s
         self.ramp_left = self.ramp_cycles
         self.enabled = False
-        self._record_error(EmcyCode.RPDO_TIMEOUT)
-        self._send(self.emcy_id, protocol.encode_emcy(EmcyCode.RPDO_TIMEOUT,
-                                                      ErrorRegister.GENERIC | ErrorRegister.COMMUNICATION,
-                                                      detail=self.consecutive_misses, count=self.trips,
-                                                      sync_counter=self.last_sync))
-
-    def _record_error(self, code: int) -> None:
-        self.error_history.insert(0, int(code))
-        del self.error_history[ERROR_HISTORY_LENGTH:]
+        self.emergency(EmcyCode.RPDO_TIMEOUT, ErrorRegister.GENERIC | ErrorRegister.COMMUNICATION,
+                       detail=self.consecutive_misses, count=self.trips)
 
     @property
     def error_register(self) -> int:
@@ -276,9 +237,18 @@ class ServoNode:
             return int(ErrorRegister.GENERIC | ErrorRegister.COMMUNICATION)
         return int(ErrorRegister.NONE)
 
-    def heartbeat(self) -> None:
-        """Send the heartbeat (NMT state) and, while OPERATIONAL, the counters TPDO."""
-        self._send(self.heartbeat_id, protocol.encode_heartbeat(self.state))
-        if self.state is NmtState.OPERATIONAL:
-            self._send(self.counters_id, protocol.encode_counters(
-                self.malformed, self.missed_total, self.trips, self.consecutive_misses, int(self.state)))
+    # -- SDO: the live values of the manufacturer objects ------------------------------------------
+    def _drive_read(self, index: int, subindex: int):
+        plant = self.plant
+        if index == 0x2011:
+            return self.last_status
+        live = {0x2000: self.code, 0x2001: self.control, 0x2002: self.last_sync, 0x2010: plant.count,
+                0x2012: self.last_sync, 0x2013: self.consecutive_misses, 0x2014: plant.measured_mm,
+                0x2020: self.malformed & 0xFFFF, 0x2021: self.missed_total & 0xFFFF, 0x2022: self.trips & 0xFFFF,
+                0x2023: int(self.state)}
+        return live.get(index)
+
+    def _drive_write(self, index: int, subindex: int, value: int) -> int | None:
+        if 0x2000 <= index <= 0x2002:
+            return ABORT_LOCAL_CONTROL            # the command objects are the RPDO's
+        return None

@@ -7,19 +7,24 @@ they produce through one seam (``_send``); bus and clock are injected, so tests 
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Callable
 
 import can
 
 from driver.protocol import ids
+from driver.protocol.dictionary import dictionary
 from machine.model import Machine
 
+from .drive402 import Cia402Node
 from .node import ServoNode, WatchdogState
 from .plant import axis_seed
 from .sdo import SdoResponder
 
 MAX_RECV_WAIT_S = 0.05
+HEARTBEAT_FIRST = ids.HEARTBEAT_BASE + ids.MIN_NODE_ID
+HEARTBEAT_LAST = ids.HEARTBEAT_BASE + ids.MAX_NODE_ID
 
 
 class SyncPredictor:
@@ -62,18 +67,42 @@ class Emulator:
         self.frames_out = 0
         self.tx_errors = 0
         self.foreign = 0                      # frames of other nodes or unknown ids (ignored)
-        self.nodes = [ServoNode(spec, machine.emulator, machine.period_s, self._send,
-                                seed=axis_seed(machine.emulator.seed, spec.index)) for spec in machine.axes]
-        self.routes: dict[int, Callable[[bytes, float], None]] = {
-            ids.NMT_ID: self._on_nmt, ids.SYNC_ID: self._on_sync}
-        self.sdo = [SdoResponder(node, machine, self._send) for node in self.nodes]
-        for node, sdo in zip(self.nodes, self.sdo):
-            self.routes[node.command_id] = node.on_command
-            self.routes[sdo.request_id] = sdo.on_request
-        self._own_ids = set(self.routes)
-        self.next_heartbeat_s = self.clock() + machine.emulator.heartbeat_period_s
-        self.last_sync_s = self.clock()             # when the last SYNC (or free-running cycle) happened
+        self.routes: dict[int, Callable[[bytes, float], None]] = {}
+        self.nodes: list[ServoNode | Cia402Node] = []
+        self.sdo: list[SdoResponder] = []
+        for spec in machine.axes:
+            seed = axis_seed(machine.emulator.seed, spec.index)
+            od = dictionary(machine, spec.name, node_id=spec.node_id)
+            if spec.profile == "cia402":
+                node = Cia402Node(spec, machine.emulator, machine.period_s, self._send, seed, od,
+                                  on_routes_changed=self._route)
+            else:
+                node = ServoNode(spec, machine.emulator, machine.period_s, self._send, seed=seed)
+            self.nodes.append(node)
+            self.sdo.append(SdoResponder(node, od, self._send))
+        self._route()
+        now = self.clock()
+        for node in self.nodes:
+            node.poll(now)                          # the heartbeat grid starts now
+        self.last_sync_s = now                      # when the last SYNC (or free-running cycle) happened
         self.sync_timeouts = 0
+
+    def _route(self) -> None:
+        """Which handler takes which identifier: NMT, SYNC, each node's PDOs and SDO requests (a CiA 402
+        node's RPDOs follow its configuration: it calls this after every change)."""
+        if len(self.sdo) < len(self.machine.axes):
+            return                                  # still constructing
+        routes: dict[int, Callable[[bytes, float], None]] = {ids.NMT_ID: self._on_nmt, ids.SYNC_ID: self._on_sync}
+        for node, sdo in zip(self.nodes, self.sdo):
+            routes.update(node.receive_routes())
+            routes[sdo.request_id] = sdo.on_request
+        self.routes = routes
+
+    @property
+    def next_heartbeat_s(self) -> float:
+        """When the next heartbeat of any node is due (inf when none produces one)."""
+        due = [n.next_heartbeat_s for n in self.nodes if n.heartbeat_period_s > 0 and n.next_heartbeat_s is not None]
+        return min(due) if due else math.inf
 
     # -- the two seams ----------------------------------------------------------------------------
     def _send(self, can_id: int, data: bytes) -> None:
@@ -88,8 +117,12 @@ class Emulator:
         as foreign and ignored, malformed ones reported by EMCY."""
         now = self.clock() if now_s is None else now_s
         self.frames_in += 1
-        route = self.routes.get(msg.arbitration_id)
+        can_id = msg.arbitration_id
+        route = self.routes.get(can_id)
         if route is None or msg.is_extended_id:
+            if HEARTBEAT_FIRST <= can_id <= HEARTBEAT_LAST and not msg.is_extended_id and not msg.is_remote_frame:
+                for node in self.nodes:               # another node's heartbeat: the consumers (0x1016)
+                    node.on_heartbeat(can_id - ids.HEARTBEAT_BASE, bytes(msg.data), now)
             self.foreign += 1
             return
         if msg.is_remote_frame or msg.is_error_frame or msg.is_fd:
@@ -130,15 +163,11 @@ class Emulator:
 
     # -- time ---------------------------------------------------------------------------------------
     def poll_timers(self, now_s: float | None = None) -> None:
-        """Send the heartbeats that are due at ``now_s`` (default: the clock)."""
+        """Send the heartbeats (and event-timer TPDOs) due at ``now_s`` (default: the clock) and check
+        the consumed heartbeats."""
         now = self.clock() if now_s is None else now_s
-        if now >= self.next_heartbeat_s:
-            for node in self.nodes:
-                node.heartbeat()
-            period = self.machine.emulator.heartbeat_period_s
-            self.next_heartbeat_s += period
-            if self.next_heartbeat_s <= now:      # fell behind (suspended): do not burst
-                self.next_heartbeat_s = now + period
+        for node in self.nodes:
+            node.poll(now)
 
     def run(self, should_stop: Callable[[], bool], anticipate_s: float = 0.0, command_window_s: float = 0.0,
             idle_poll_s: float = 0.0) -> None:

@@ -26,6 +26,7 @@ DEFAULT_MACHINE = "dyna1007.toml"
 GAIN_MATCHING = ("balanced", "min_damping", "none")   # what case A matches once every axis has its damping
 DOB_LPF_ORDERS = (1, 12)     # allowed orders of the DOB's Butterworth low-pass (eq. 19), inclusive
 DPF_ORDERS = (0, 60)         # allowed orders N of the optimal digital pre-filter (eqs. 5-13), inclusive
+PROFILES = ("card", "cia402")  # device profiles of a node: the card's D/A + encoder PDOs, or a CiA 402 servo drive (CSV)
 MAX_FRICTION_SLOPE = 4.0   # (mm/s)/(mm/s): friction feedback steeper than this destabilises typical velocity loops
 
 
@@ -47,6 +48,18 @@ class DacSpec:
     @property
     def min_code(self) -> int:
         return -(1 << (self.bits - 1))
+
+
+@dataclass(frozen=True)
+class CommandSpec:
+    """What one velocity-command code of an axis means, in the converter's terms: a D/A code of the
+    card (``DacSpec``), or the target velocity of a CiA 402 drive in encoder increments per second
+    (lsb = 1 / (velocity scale x counts per mm) volt-equivalents, up to what the D/A could command)."""
+    range_v: float
+    lsb_v: float
+    min_code: int
+    max_code: int
+    unit: str
 
 
 @dataclass(frozen=True)
@@ -103,10 +116,21 @@ class AxisSpec:
     limits: AxisLimits
     emulation: AxisEmulation
     pid: PidSettings = PidSettings()
+    profile: str = "card"               # one of PROFILES: the device profile of its node (docs/architecture.md)
 
     @property
     def node_id(self) -> int:
         return self.index + 1
+
+    @property
+    def command(self) -> CommandSpec:
+        """The unit of the commands the driver sends this axis's node (its profile's)."""
+        if self.profile == "cia402":
+            per_v = self.velocity_scale_mm_s_per_v * self.counts_per_mm
+            top = int(self.dac.range_v * per_v)
+            return CommandSpec(self.dac.range_v, 1.0 / per_v, -top, top, "inc/s")
+        d = self.dac
+        return CommandSpec(d.range_v, d.lsb_v, d.min_code, d.max_code, "D/A code")
 
 
 @dataclass(frozen=True)
@@ -329,6 +353,7 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
     if limits.max_velocity_mm_s > reach:
         raise lim_t.fail("max_velocity_mm_s", limits.max_velocity_mm_s,
                          f"exceeds what the D/A can command (range_v x velocity_scale = {reach:g} mm/s)")
+    profile = t.string("profile", "card", choices=PROFILES)
     pid_t = t.table("pid", {})
     pid = PidSettings(**{k: pid_t.number(k, 0.0, low=0.0 if k in ("deadband_mm", "maxerror_mm", "maxoutput_mm_s") else None)
                          for k in PidSettings.__dataclass_fields__})
@@ -343,7 +368,7 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
     t.finish()
     return AxisSpec(name=name, index=index, velocity_num=num, velocity_den=den,
                     velocity_scale_mm_s_per_v=scale, dac=dac, counts_per_mm=counts_per_mm, limits=limits,
-                    emulation=emulation, pid=pid)
+                    emulation=emulation, pid=pid, profile=profile)
 
 
 def _velocity_model(t: Table) -> tuple[tuple[float, ...], tuple[float, ...]]:

@@ -21,22 +21,24 @@ COB-IDs are written relative (``$NODEID+0x180``), so one EDS serves every node i
 from __future__ import annotations
 
 import io
+from dataclasses import replace
 from typing import Any
 
 from canopen import objectdictionary as od
 from canopen.objectdictionary import datatypes as dt
 from canopen.objectdictionary.eds import export_eds
 
-from driver.protocol import codec, ids
+from driver.protocol import cia402, codec, ids
 from machine.errors import MotionCardError
-from machine.model import AxisSpec, Machine
+from machine.model import PROFILES, AxisSpec, Machine
 from machine.version import __version__
 
-PROFILES = ("card",)
 DEVICE_TYPE_CARD = 0x00000000
 VENDOR_ID = 0x00000000
 PRODUCT_CARD = 0x4D430001              # "MC" 0001
-REVISION_CARD = 1                      # of the card profile's dictionary: raised when it changes
+REVISION_CARD = 2                      # of the card profile's dictionary: raised when it changes (2: 0x1016, rw 0x1017)
+PRODUCT_CIA402 = 0x4D430402            # "MC" 0402
+REVISION_CIA402 = 1
 DICTIONARY_DATE = "12-16-2026"         # of that revision (EDS FileInfo dates)
 DEVICE_NAME = "motioncard emulated servo pack"
 PDO_TRANSMISSION_SYNC = 1               # act on / send at every SYNC
@@ -93,46 +95,56 @@ def _cob(base: int, node_id: int | None) -> str:
 
 
 def _pdo(dictionary: od.ObjectDictionary, comm_index: int, name: str, base: int, transmission: int,
-         objects, node_id: int | None, valid: bool = True, dummy_tail: bool = False, event_timer_ms: int = 0) -> None:
+         objects, node_id: int | None, valid: bool = True, dummy_tail: bool = False, event_timer_ms: int = 0,
+         access: str = "const", slots: int = 0) -> None:
+    """A PDO's communication and mapping records. ``access`` "rw" makes them configurable (then the
+    mapping has ``slots`` entries, the unused ones 0, and RPDOs get the event timer as a deadline,
+    sub-index 5, as CiA 301 has it); "const" describes a fixed PDO."""
     cob = _cob(base | (0 if valid else COB_ID_NOT_VALID), node_id)
-    comm = [_var("COB-ID", comm_index, data_type=dt.UNSIGNED32, access="const", default_raw=cob),
-            _var("Transmission type", comm_index, data_type=dt.UNSIGNED8, access="const", default=transmission)]
-    if comm_index >= 0x1800:
-        comm += [_var("Inhibit time", comm_index, data_type=dt.UNSIGNED16, access="const", default=0),
-                 _var("Reserved", comm_index, data_type=dt.UNSIGNED8, access="const", default=0),
-                 _var("Event timer", comm_index, data_type=dt.UNSIGNED16, access="const", default=event_timer_ms)]
+    comm = [_var("COB-ID", comm_index, data_type=dt.UNSIGNED32, access=access, default_raw=cob),
+            _var("Transmission type", comm_index, data_type=dt.UNSIGNED8, access=access, default=transmission)]
+    if comm_index >= 0x1800 or access != "const":
+        comm += [_var("Inhibit time", comm_index, data_type=dt.UNSIGNED16, access=access, default=0, unit="100 us"),
+                 _var("Reserved", comm_index, data_type=dt.UNSIGNED8, access=access, default=0),
+                 _var("Event timer", comm_index, data_type=dt.UNSIGNED16, access=access, default=event_timer_ms,
+                      unit="ms")]
     dictionary.add_object(_record(f"{name} communication parameter", comm_index, comm))
     entries = [_mapping_entry(i, 0, t) for i, _, t in objects]
     if dummy_tail:
         entries.append(_mapping_entry(DUMMY_UNSIGNED8, 0, dt.UNSIGNED8))
-    mapping = [_var(f"Mapped object {k}", comm_index + 0x200, data_type=dt.UNSIGNED32, access="const", default=e)
+    count = len(entries)
+    entries += [0] * max(0, slots - count)
+    mapping = [_var(f"Mapped object {k}", comm_index + 0x200, data_type=dt.UNSIGNED32, access=access, default=e)
                for k, e in enumerate(entries, start=1)]
-    dictionary.add_object(_record(f"{name} mapping parameter", comm_index + 0x200, mapping))
+    rec = _record(f"{name} mapping parameter", comm_index + 0x200, mapping)
+    rec[0].access_type, rec[0].default = access, count
+    dictionary.add_object(rec)
 
 
-def card_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = None) -> od.ObjectDictionary:
-    """The ``card`` profile's object dictionary of ``axis``'s node (module docstring); COB-IDs
-    relative to the node id, or absolute for ``node_id``."""
-    d = od.ObjectDictionary()
+CONSUMER_HEARTBEAT_SLOTS = 4           # 0x1016 entries: the producers (master) a node watches
+
+
+def _communication_objects(d: od.ObjectDictionary, machine: Machine, axis: AxisSpec, node_id: int | None,
+                           device_type: int, product: int, revision: int, profile: str) -> None:
+    """CiA 301 objects both profiles have: device type, error register and history, SYNC, names,
+    consumer (0x1016) and producer (0x1017) heartbeat, identity, SYNC counter overflow."""
     d.device_information.allowed_baudrates = {machine.bitrate_bps}
     d.device_information.product_name = DEVICE_NAME
     d.device_information.vendor_number = VENDOR_ID
-    d.device_information.product_number = PRODUCT_CARD
-    d.device_information.nr_of_RXPDO = 1
-    d.device_information.nr_of_TXPDO = 3
+    d.device_information.product_number = product
     period_us = int(round(machine.period_s * 1e6))
     heartbeat_ms = int(round(machine.emulator.heartbeat_period_s * 1e3))
     for v in (
-        _var("Device type", 0x1000, access="const", default=DEVICE_TYPE_CARD),
+        _var("Device type", 0x1000, access="const", default=device_type),
         _var("Error register", 0x1001, data_type=dt.UNSIGNED8, default=0),
         _var("COB-ID SYNC", 0x1005, access="const", default=ids.SYNC_ID),
         _var("Communication cycle period", 0x1006, access="const", default=period_us, unit="us"),
         _var("Manufacturer device name", 0x1008, data_type=dt.VISIBLE_STRING, access="const",
-             default=f"{DEVICE_NAME} (card profile), axis {axis.name}"),
+             default=f"{DEVICE_NAME} ({profile} profile), axis {axis.name}"),
         _var("Manufacturer hardware version", 0x1009, data_type=dt.VISIBLE_STRING, access="const", default="emulated"),
         _var("Manufacturer software version", 0x100A, data_type=dt.VISIBLE_STRING, access="const", default=__version__),
-        _var("Producer heartbeat time", 0x1017, data_type=dt.UNSIGNED16, access="const", default=heartbeat_ms,
-             unit="ms"),
+        _var("Producer heartbeat time", 0x1017, data_type=dt.UNSIGNED16, access="rw", default=heartbeat_ms,
+             unit="ms", description="0 stops the heartbeat"),
         _var("Synchronous counter overflow value", 0x1019, data_type=dt.UNSIGNED8, access="const",
              default=ids.SYNC_COUNTER_MAX),
     ):
@@ -142,11 +154,25 @@ def card_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = None
     history = _record("Pre-defined error field", 0x1003, errors, array=True)
     history[0].access_type, history[0].default = "rw", 0          # number of errors; writing 0 clears
     d.add_object(history)
+    consumers = [_var(f"Consumer heartbeat time {i}", 0x1016, data_type=dt.UNSIGNED32, access="rw", default=0,
+                      description="bits 16-23 the producer's node id, bits 0-15 the time in ms (0: not watched)")
+                 for i in range(1, CONSUMER_HEARTBEAT_SLOTS + 1)]
+    d.add_object(_record("Consumer heartbeat time", 0x1016, consumers, array=True))
     d.add_object(_record("Identity object", 0x1018, [
         _var("Vendor-ID", 0x1018, access="const", default=VENDOR_ID),
-        _var("Product code", 0x1018, access="const", default=PRODUCT_CARD),
-        _var("Revision number", 0x1018, access="const", default=REVISION_CARD),
+        _var("Product code", 0x1018, access="const", default=product),
+        _var("Revision number", 0x1018, access="const", default=revision),
         _var("Serial number", 0x1018, access="const", default_raw=_cob(0, node_id))]))
+
+
+def card_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = None) -> od.ObjectDictionary:
+    """The ``card`` profile's object dictionary of ``axis``'s node (module docstring); COB-IDs
+    relative to the node id, or absolute for ``node_id``."""
+    d = od.ObjectDictionary()
+    _communication_objects(d, machine, axis, node_id, DEVICE_TYPE_CARD, PRODUCT_CARD, REVISION_CARD, "card")
+    d.device_information.nr_of_RXPDO = 1
+    d.device_information.nr_of_TXPDO = 3
+    heartbeat_ms = int(round(machine.emulator.heartbeat_period_s * 1e3))
     _pdo(d, 0x1400, "RPDO1 (command)", ids.RPDO1_BASE, PDO_TRANSMISSION_SYNC, COMMAND_OBJECTS, node_id,
          dummy_tail=True)
     _pdo(d, 0x1800, "TPDO1 (feedback)", ids.TPDO1_BASE, PDO_TRANSMISSION_SYNC, FEEDBACK_OBJECTS, node_id)
@@ -171,20 +197,91 @@ def card_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = None
     return d
 
 
-def dictionary(machine: Machine, axis_name: str, profile: str = "card",
+# CiA 402 process objects: (index, name, data type, access, default, unit, description)
+DRIVE_OBJECTS = (
+    (0x603F, "Error code", dt.UNSIGNED16, "ro", 0, "", "the EMCY code of the last fault"),
+    (0x6040, "Controlword", dt.UNSIGNED16, "rww", 0, "", "CiA 402 device control"),
+    (0x6041, "Statusword", dt.UNSIGNED16, "ro", 0, "", "CiA 402 device state"),
+    (0x6060, "Modes of operation", dt.INTEGER8, "rww", 0, "", "9 cyclic synchronous velocity (the only one)"),
+    (0x6061, "Modes of operation display", dt.INTEGER8, "ro", 0, "", ""),
+    (0x6064, "Position actual value", dt.INTEGER32, "ro", 0, "inc", "encoder increments (0x2100 per mm)"),
+    (0x606C, "Velocity actual value", dt.INTEGER32, "ro", 0, "inc/s", "encoder increments per second"),
+    (0x60FF, "Target velocity", dt.INTEGER32, "rww", 0, "inc/s",
+     "encoder increments per second, applied at the SYNC after it arrives"),
+)
+DRIVE_PDO_SLOTS = 8                      # mapping entries per PDO (CiA 301 allows up to 64)
+DRIVE_PDOS = 4                           # RPDO1-4 and TPDO1-4
+RPDO_BASES = (ids.RPDO1_BASE, 0x300, 0x400, 0x500)
+TPDO_BASES = (ids.TPDO1_BASE, ids.TPDO2_BASE, ids.TPDO3_BASE, 0x480)
+# default mapping, as drives ship it: RPDO1 controlword + target velocity, TPDO1 statusword + position
+DRIVE_RPDO1 = ((0x6040, "", dt.UNSIGNED16), (0x60FF, "", dt.INTEGER32))
+DRIVE_TPDO1 = ((0x6041, "", dt.UNSIGNED16), (0x6064, "", dt.INTEGER32))
+DRIVE_TPDO2 = ((0x6041, "", dt.UNSIGNED16), (0x606C, "", dt.INTEGER32))
+
+
+def drive_max_velocity_inc_s(axis: AxisSpec) -> int:
+    """The emulated drive's speed limit: what the card's D/A could command (range x scale), in inc/s."""
+    return axis.command.max_code if axis.profile == "cia402" else replace(axis, profile="cia402").command.max_code
+
+
+def cia402_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = None) -> od.ObjectDictionary:
+    """The ``cia402`` profile's object dictionary: a servo drive in cyclic synchronous velocity mode
+    with 4 RPDOs and 4 TPDOs, configurable by SDO in PRE-OPERATIONAL (``emulator/pdo.py`` has the
+    rules). Default mapping RPDO1 = 0x6040 + 0x60FF and TPDO1 = 0x6041 + 0x6064, both on every SYNC;
+    TPDO2 (0x6041 + 0x606C) present but not valid; the RPDO1 deadline (event timer) is the
+    watchdog's, ``watchdog_misses`` periods."""
+    d = od.ObjectDictionary()
+    _communication_objects(d, machine, axis, node_id, cia402.DEVICE_TYPE_SERVO, PRODUCT_CIA402, REVISION_CIA402,
+                           "cia402")
+    d.device_information.nr_of_RXPDO = DRIVE_PDOS
+    d.device_information.nr_of_TXPDO = DRIVE_PDOS
+    deadline_ms = int(round(machine.emulator.watchdog_misses * machine.period_s * 1e3))
+    for k in range(DRIVE_PDOS):
+        _pdo(d, 0x1400 + k, f"RPDO{k + 1}", RPDO_BASES[k], PDO_TRANSMISSION_SYNC, DRIVE_RPDO1 if k == 0 else (),
+             node_id, valid=k == 0, event_timer_ms=deadline_ms if k == 0 else 0, access="rw", slots=DRIVE_PDO_SLOTS)
+        _pdo(d, 0x1800 + k, f"TPDO{k + 1}", TPDO_BASES[k], PDO_TRANSMISSION_SYNC,
+             {0: DRIVE_TPDO1, 1: DRIVE_TPDO2}.get(k, ()), node_id, valid=k == 0, access="rw", slots=DRIVE_PDO_SLOTS)
+    for index, name, data_type, access, default, unit, description in DRIVE_OBJECTS:
+        d.add_object(_var(name, index, data_type=data_type, access=access, default=default, unit=unit,
+                          mappable=True, description=description))
+    d.add_object(_var("Abort connection option code", 0x6007, data_type=dt.INTEGER16, access="rw",
+                      default=int(cia402.AbortConnectionOption.FAULT),
+                      description="master lost (0x1016): 0 none, 1 fault, 2 disable voltage, 3 quick stop"))
+    d.add_object(_record("Interpolation time period", 0x60C2, [
+        _var("Interpolation time period value", 0x60C2, data_type=dt.UNSIGNED8, access="const",
+             default=int(round(machine.period_s * 1e3))),
+        _var("Interpolation time index", 0x60C2, data_type=dt.INTEGER8, access="const", default=-3)]))
+    d.add_object(_var("Supported drive modes", 0x6502, access="const",
+                      default=cia402.supported_mode_bit(cia402.Mode.CYCLIC_SYNCHRONOUS_VELOCITY)))
+    d.add_object(_var("Max motor speed", 0x6080, access="const", default=drive_max_velocity_inc_s(axis),
+                      unit="inc/s", description="target velocities beyond it are clipped (statusword bit 11)"))
+    d.add_object(_var("Encoder counts per mm", 0x2100, data_type=dt.REAL64, access="const",
+                      default=axis.counts_per_mm, unit="counts/mm"))
+    return d
+
+
+BUILDERS = {"card": card_dictionary, "cia402": cia402_dictionary}
+
+
+def dictionary(machine: Machine, axis_name: str, profile: str | None = None,
                node_id: int | None = None) -> od.ObjectDictionary:
+    """The object dictionary of ``axis_name``'s node in ``profile`` (default: the axis's own)."""
+    axis = machine.axis(axis_name)
+    profile = axis.profile if profile is None else profile
     if profile not in PROFILES:
         raise MotionCardError(f"profile {profile!r}: must be one of {', '.join(PROFILES)}")
     if node_id is not None and not ids.MIN_NODE_ID <= node_id <= ids.MAX_NODE_ID:
         raise MotionCardError(f"node id {node_id}: must be in [{ids.MIN_NODE_ID}, {ids.MAX_NODE_ID}]")
-    return card_dictionary(machine, machine.axis(axis_name), node_id)
+    return BUILDERS[profile](machine, axis, node_id)
 
 
-def eds_text(machine: Machine, axis_name: str, profile: str = "card", node_id: int | None = None) -> str:
+def eds_text(machine: Machine, axis_name: str, profile: str | None = None, node_id: int | None = None) -> str:
     """The EDS file of ``axis_name``'s node, written by ``canopen``'s exporter (the same text for the
     same machine: the file dates are the dictionary's revision date, not the clock's)."""
+    profile = machine.axis(axis_name).profile if profile is None else profile
     buf = io.StringIO()
-    info = {"FileName": f"motioncard-{profile}.eds", "FileVersion": REVISION_CARD, "FileRevision": 0,
+    info = {"FileName": f"motioncard-{profile}.eds",
+            "FileVersion": REVISION_CARD if profile == "card" else REVISION_CIA402, "FileRevision": 0,
             "EdsVersion": "4.0", "Description": f"{DEVICE_NAME}, {profile} profile, axis {axis_name} of {machine.name}",
             "CreationDate": DICTIONARY_DATE, "CreationTime": "12:00PM", "CreatedBy": "motioncard",
             "ModificationDate": DICTIONARY_DATE, "ModificationTime": "12:00PM", "ModifiedBy": "motioncard"}

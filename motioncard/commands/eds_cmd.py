@@ -4,20 +4,27 @@ from __future__ import annotations
 
 import argparse
 
+from machine.model import PROFILES
+
 from .common import add_machine_arg, load_machine_arg, write_text_output
 
 HELP = "write the EDS file (CANopen electronic data sheet) of an emulated node's object dictionary"
 
 EPILOG = """\
 The EDS describes the node as it behaves: CiA 301 communication objects (device type, error
-register and history, SYNC, cycle period, heartbeat, identity, SYNC counter overflow), the PDOs with
-their mapping (today's fixed card layout, the frames of docs/architecture.md), manufacturer objects
-for the mapped values (0x2000-0x2023) and the axis's parameters (0x2100-). COB-IDs are relative
-($NODEID+0x180) unless --node-id is given. python-can's canopen library reads it with
+register and history, SYNC, cycle period, consumer and producer heartbeat, identity, SYNC counter
+overflow) and the PDOs with their mapping. Profile "card" (the axis's default): the fixed card
+layout (the frames of docs/architecture.md), manufacturer objects for the mapped values
+(0x2000-0x2023) and the axis's parameters (0x2100-). Profile "cia402": a CiA 402 servo drive in
+cyclic synchronous velocity mode (0x6040/0x6041, 0x6060/0x6061, 0x60FF, 0x6064, 0x606C, 0x6007,
+0x60C2, 0x6502), 4 RPDOs and 4 TPDOs configurable by SDO in PRE-OPERATIONAL; drive units are
+encoder increments and increments per second (0x2100 increments per mm). COB-IDs are relative
+($NODEID+0x180) unless --node-id is given. python's canopen library reads it with
 canopen.objectdictionary.import_od(FILE, node_id).
 
 examples:
   motioncard eds > card.eds
+  motioncard eds --profile cia402 --out drive.eds
   motioncard eds --machine my-mill.toml --axis y --node-id 2 --out y.eds
 """
 
@@ -27,7 +34,7 @@ def add_parser(sub) -> None:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_machine_arg(p)
     p.add_argument("--axis", help="the axis whose node it describes (default the first)")
-    p.add_argument("--profile", default="card", choices=("card",), help="device profile (default card)")
+    p.add_argument("--profile", choices=PROFILES, help="device profile (default: the axis's, `profile` in the machine file)")
     p.add_argument("--node-id", type=int, metavar="N", help="write absolute COB-IDs for this node id")
     p.add_argument("--out", metavar="FILE", help="write here (default standard output)")
     p.set_defaults(func=run)

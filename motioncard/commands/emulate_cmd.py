@@ -6,19 +6,24 @@ import argparse
 import signal
 import sys
 
+from machine.model import PROFILES
+
 from .common import add_machine_arg, load_machine_arg
 
 HELP = "run the emulated servo packs (one CANopen-style node per axis) on a bus until Ctrl-C/SIGTERM"
 
 EPILOG = """\
-Each axis of the machine file becomes node <index + 1>. The nodes boot (boot-up message), wait in
-PRE-OPERATIONAL for an NMT start, and then answer every SYNC with their feedback frame, per the
-timing contract of design/timing.py. Frames are documented in driver/protocol/codec.py and in the DBC
-file driver/data/motioncard.dbc.
+Each axis of the machine file becomes node <index + 1>, a CANopen device with an SDO server and
+the object dictionary of its profile (`motioncard eds`). The nodes boot (boot-up message), wait in
+PRE-OPERATIONAL for an NMT start, and then answer every SYNC with their feedback, per the timing
+contract of design/timing.py. Card frames are documented in driver/protocol/codec.py and in the
+DBC file driver/protocol/data/motioncard.dbc; a cia402 node maps CiA 402 objects (default RPDO1
+0x6040 + 0x60FF, TPDO1 0x6041 + 0x6064) and can be remapped by SDO in PRE-OPERATIONAL.
 
 examples:
   motioncard emulate                       # default bus: vcan0 if present, else the local bus
   motioncard emulate -i local -c mc0 --ideal
+  motioncard emulate -i local -c mc0 --profile cia402
   motioncard emulate -i socketcan -c vcan0 --seed 7
 """
 
@@ -29,6 +34,10 @@ def add_parser(sub) -> None:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_machine_arg(p)
     add_bus_args(p)
+    p.add_argument("--profile", choices=PROFILES,
+                   help="device profile of every node: card (D/A code + encoder count PDOs) or cia402 "
+                        "(a CiA 402 servo drive in cyclic synchronous velocity mode; `motioncard eds --profile "
+                        "cia402` writes its EDS); default: each axis's `profile` in the machine file")
     g = p.add_argument_group("emulated effects (default: as in the machine file)")
     g.add_argument("--ideal", action="store_true",
                    help="switch every effect off: no friction, disturbance, noise, mismatch, encoder quantization")
@@ -68,6 +77,9 @@ def emulator_settings_from_args(machine, args: argparse.Namespace):
     if args.no_quantization:
         switches["encoder_quantization"] = False
     machine = with_overrides(machine, {f"emulator.{k}": v for k, v in switches.items()}, source="emulator switches")
+    if getattr(args, "profile", None):
+        machine = with_overrides(machine, {f"axes.{a.name}.profile": args.profile for a in machine.axes},
+                                 source=f"--profile {args.profile}")
     for flag, path, value, shown in (
             ("--seed", "emulator.seed", args.seed, args.seed),
             ("--watchdog-misses", "emulator.watchdog_misses", args.watchdog_misses, args.watchdog_misses),
@@ -87,7 +99,8 @@ def run(args: argparse.Namespace) -> int:
     machine = emulator_settings_from_args(load_machine_arg(args), args)
     load = bus_load(len(machine.axes), machine.period_s, machine.bitrate_bps,
                     high_resolution_position=not machine.emulator.encoder_quantization,
-                    heartbeat_period_s=machine.emulator.heartbeat_period_s)
+                    heartbeat_period_s=machine.emulator.heartbeat_period_s,
+                    profile="cia402" if all(a.profile == "cia402" for a in machine.axes) else "card")
     warning = check_bus_load(load)
     from driver.card import realtime as rt
     anticipate = args.anticipate_us if args.anticipate_us is not None else (250.0 if args.rt else 0.0)
@@ -108,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     emu = Emulator(bus, machine)
     if not args.quiet:
         print(choice.describe(), file=sys.stderr)
-        print(f"emulating {machine.name}: " + ", ".join(f"axis {n.spec.name} = node {n.node_id}" for n in emu.nodes)
+        print(f"emulating {machine.name}: " + ", ".join(f"axis {n.spec.name} = node {n.node_id} ({n.profile})" for n in emu.nodes)
               + f"; {load.describe()}", file=sys.stderr)
         if warning:
             print(warning, file=sys.stderr)

@@ -8,17 +8,32 @@ from canopen.objectdictionary import import_od
 
 from driver import protocol
 from driver.protocol import ids
-from driver.protocol.dictionary import CODEC_LAYOUTS, PRODUCT_CARD, eds_text, mapping_layout
+from driver.protocol.dictionary import CODEC_LAYOUTS, PRODUCT_CARD, PRODUCT_CIA402, eds_text, mapping_layout
 from machine.errors import MotionCardError
 from machine.model import load_machine
 from tests.helpers import ideal
 
 M = load_machine()
 SHIPPED = Path(protocol.__file__).parent / "data" / "card.eds"
+SHIPPED_DRIVE = Path(protocol.__file__).parent / "data" / "cia402.eds"
 
 
-def test_the_shipped_eds_is_what_the_code_generates():
+def test_the_shipped_eds_files_are_what_the_code_generates():
     assert SHIPPED.read_text() == eds_text(M, "x")
+    assert SHIPPED_DRIVE.read_text() == eds_text(M, "x", "cia402")
+
+
+def test_canopen_reads_the_drive_eds_as_a_cia402_servo_in_csv():
+    d = import_od(str(SHIPPED_DRIVE), 3)
+    assert d[0x1000].default == 0x00020192 and d[0x1018][2].default == PRODUCT_CIA402
+    assert d[0x6502].default == 1 << 8                                      # CSV only
+    assert mapping_layout(d, 0x1400) == "<Hi" and mapping_layout(d, 0x1800) == "<Hi"
+    assert [d[0x1600][k].default >> 16 for k in (1, 2)] == [0x6040, 0x60FF]
+    assert [d[0x1A00][k].default >> 16 for k in (1, 2)] == [0x6041, 0x6064]
+    assert d[0x1400][1].default == ids.RPDO1_BASE + 3 and d[0x1801][1].default & 0x7FF == ids.TPDO2_BASE + 3
+    assert d[0x1801][1].default & 0x80000000 and d[0x1400][5].default == 5    # TPDO2 off; 5 ms deadline
+    assert d[0x60FF].unit == "inc/s" and d[0x6064].unit == "inc" and d[0x2100].default == M.axes[0].counts_per_mm
+    assert d[0x1600][0].writable and d[0x1400][1].writable and d[0x1A00][8].writable
 
 
 @pytest.mark.parametrize("node_id", [1, 2, 127])
@@ -50,5 +65,5 @@ def test_absolute_node_id_and_bad_arguments():
     assert "DefaultValue=0x187" in text and "$NODEID" not in text
     with pytest.raises(MotionCardError, match=r"node id 0: must be in \[1, 127\]"):
         eds_text(M, "x", node_id=0)
-    with pytest.raises(MotionCardError, match="profile 'cia402': must be one of card"):
-        eds_text(M, "x", profile="cia402")
+    with pytest.raises(MotionCardError, match="profile 'servo': must be one of card, cia402"):
+        eds_text(M, "x", profile="servo")

@@ -9,6 +9,7 @@ import pytest
 
 from driver.protocol import codec as protocol
 from driver.protocol import ids
+from driver.protocol.dictionary import dictionary
 from driver.protocol.ids import ControlWord, NmtCommand
 from emulator.node import ServoNode
 from emulator.sdo import SdoResponder
@@ -23,7 +24,7 @@ SDO_TX = ids.SDO_TX_BASE + 1
 def rig():
     sent = Sent()
     node = ServoNode(M.axes[0], M.emulator, M.period_s, sent, seed=1)
-    return node, SdoResponder(node, M, sent), sent
+    return node, SdoResponder(node, dictionary(M, "x", node_id=1), sent), sent
 
 
 def request(sdo, data: bytes):
