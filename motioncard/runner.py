@@ -12,7 +12,7 @@ import os
 import secrets
 import signal
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -20,6 +20,7 @@ from driver.analysis.metrics import PathErrors, path_errors
 from driver.bus.config import BusChoice, open_bus
 from driver.card import realtime as rt
 from driver.card.can_backend import CanBackend
+from driver.card.cia402_backend import Cia402Backend
 from driver.card.motion_card import MotionCard
 from driver.card.realtime import RealtimeSettings
 from driver.control.controller import Case, Controller
@@ -109,13 +110,22 @@ def private_channel(choice: BusChoice, explicit_channel: bool) -> BusChoice:
     return BusChoice(config=config, reason=choice.reason + "; a private channel for this run's emulator")
 
 
-def emulator_machine_file(machine: Machine) -> str:
+def emulator_machine_file(machine: Machine, scratch_dir: Path | None = None) -> str:
     """The file the emulator process is given: it must describe this very machine, or controller and
-    emulator would disagree without a word (a machine changed in memory after loading)."""
+    emulator would disagree without a word (a machine changed in memory after loading). A machine
+    with command-line overrides (``--profile``) is written with them to ``scratch_dir`` first."""
     path = Path(machine.source)
     if not path.is_file():
         raise MotionCardError(f"machine {machine.name!r} has no file ({machine.source}) for the emulator process "
                               "to load; write it to a TOML file first")
+    if machine.overrides and scratch_dir is not None:
+        from machine.toml_edit import edited_text
+        effective = Path(scratch_dir) / f"{path.stem}-effective.toml"
+        effective.parent.mkdir(parents=True, exist_ok=True)
+        effective.write_text(edited_text(path.read_text(encoding="utf-8"), dict(machine.overrides), str(path)),
+                             encoding="utf-8")
+        if replace(load_machine(effective), source=machine.source, overrides=machine.overrides) == machine:
+            return str(effective)
     if load_machine(path) != machine:
         raise MotionCardError(f"{path}: the machine in memory differs from this file (changed after loading); "
                               "the emulator process would run the file, so the run is refused")
@@ -173,17 +183,34 @@ def _emulator_process_args(spec: RunSpec) -> list[str]:
     return args + list(spec.emulator_args)
 
 
+def make_backend(bus, machine: Machine, **kw) -> CanBackend:
+    """The backend the machine file's profiles call for: ``Cia402Backend`` when every axis is on a
+    CiA 402 drive, ``CanBackend`` when every axis is a card node (``prepare`` checks the devices)."""
+    profiles = {a.profile for a in machine.axes}
+    if len(profiles) > 1:
+        raise MotionCardError("axes on different profiles (" + ", ".join(f"{a.name}: {a.profile}" for a in machine.axes)
+                              + "): one run drives one kind of node; put every axis on the same profile")
+    node_ids = [a.node_id for a in machine.axes]
+    if profiles == {"cia402"}:
+        return Cia402Backend(bus, node_ids, period_s=machine.period_s, **kw)
+    return CanBackend(bus, node_ids, **kw)
+
+
+def watchdog_ms(machine: Machine) -> int:
+    """The command deadline the driver gives a drive: the card's watchdog, in ms."""
+    return max(1, int(round(machine.emulator.watchdog_misses * machine.period_s * 1e3)))
+
+
 def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice: BusChoice,
              stop: Callable[[], bool], run_info: dict[str, Any] | None = None, controller: Any = None) -> RunOutcome:
     """One run: open the bus, fork the log writer, start the emulator (unless ``spec.attach``), wait
     for its nodes, run the scheduler, stop, finish the log. Every way out closes what was opened.
     ``controller``: one with the interface of ``Controller`` (an identification run's); default the
     case's controller from ``design_doc``."""
-    machine_file = None if spec.attach else emulator_machine_file(machine)
+    machine_file = None if spec.attach else emulator_machine_file(machine, spec.log_path.parent)
     controller = controller if controller is not None else Controller(machine, design_doc, spec.case)
     bus, faults, outages = _driver_bus(spec, choice)
-    backend = CanBackend(bus, [a.node_id for a in machine.axes],
-                         lost_after_s=REALTIME_LOST_AFTER_S if spec.mode is Mode.REALTIME else 0.0)
+    backend = make_backend(bus, machine, lost_after_s=REALTIME_LOST_AFTER_S if spec.mode is Mode.REALTIME else 0.0)
     card = MotionCard(backend, machine)
     emulator = None
     recorder = None
@@ -203,6 +230,7 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
         if not spec.attach:
             emulator = EmulatorProcess(choice, machine_file, _emulator_process_args(spec))
             emulator.wait_ready(card, EMULATOR_START_TIMEOUT_S)
+        backend.prepare(backend.clock() + EMULATOR_START_TIMEOUT_S, watchdog_ms(machine))
         in_effect = rt.apply(spec.realtime) if spec.mode is Mode.REALTIME else {}
         config = SchedulerConfig(mode=spec.mode, lockstep_expect_losses=bool(spec.inject))
         sched = Scheduler(card, controller, spec.trajectory, config, sink=recorder)

@@ -69,7 +69,7 @@ def check(log: RunLog, design: dict[str, Any] | None = None) -> CheckResult:
     ref = traj.ref_mm.copy()
     ref += np.array([a.reference_mm[0] for a in axes]) - ref[0]      # the run's start-position offset
     ctl.reset(ref[0])                                                 # the scheduler makes ref[0] = p0
-    dacs = [DacConverter(a.dac) for a in machine.axes]
+    dacs = [DacConverter(a.command) for a in machine.axes]
     last = ref.shape[0] - 1
     preview = ctl.preview
     for k in range(n):

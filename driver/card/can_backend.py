@@ -16,6 +16,7 @@ from driver.protocol import codec as protocol
 from driver.protocol import ids, sdo
 from driver.protocol.codec import FrameKind
 from driver.protocol.ids import NmtCommand, NmtState
+from machine.errors import MotionCardError
 
 DEFAULT_LOST_AFTER_CYCLES = 3
 DEFAULT_HEARTBEAT_TIMEOUT_S = 0.35
@@ -227,6 +228,20 @@ class CanBackend(CardBackend):
         self._check_heartbeats(clock())
         return fresh
 
+    # -- before the run --------------------------------------------------------------------------
+    def prepare(self, deadline_s: float, deadline_ms: int) -> None:
+        """Check, by SDO, that no node is something other than a card node (a CiA 402 drive needs
+        ``Cia402Backend``: the machine file's ``profile``). A node without an SDO server passes."""
+        from driver.card.configuration import profile_of
+        for axis, node_id in enumerate(self.node_ids):
+            data = self.sdo_upload(axis, 0x1000, 0, timeout_s=0.2)
+            if data is None:
+                continue
+            device_type = int.from_bytes(data[:4].ljust(4, b"\0"), "little")
+            if profile_of(device_type, None) == "cia402":
+                raise MotionCardError(f"node {node_id} is a CiA 402 drive (device type 0x{device_type:08X}), the "
+                                      f"machine file says profile \"card\": set profile = \"cia402\" for its axis")
+
     # -- SDO (identification, configuration; never in the cycle) ----------------------------------
     def sdo_upload(self, axis: int, index: int, subindex: int, timeout_s: float = 0.5) -> bytes | None:
         """Read object ``index:subindex`` of ``axis``'s node by SDO (expedited or segmented), serving
@@ -242,21 +257,40 @@ class CanBackend(CardBackend):
             self._sdo_answer_id = -1
             answers.clear()
 
+    def sdo_download(self, axis: int, index: int, subindex: int, data: bytes, timeout_s: float = 0.5) -> bool:
+        """Write 1-4 bytes to ``index:subindex`` of ``axis``'s node by SDO (expedited), serving the bus
+        while it waits. False when the node does not answer within ``timeout_s``; raises
+        ``driver.protocol.sdo.SdoAbort`` when it refuses."""
+        node_id = self.node_ids[axis]
+        self._sdo_answer_id = ids.cob_id(ids.SDO_TX_BASE, node_id)
+        try:
+            got = self._sdo_exchange(self._sdo_answers, ids.cob_id(ids.SDO_RX_BASE, node_id),
+                                     sdo.download_request(index, subindex, data),
+                                     lambda f: sdo.download_answer(f, index, subindex), timeout_s)
+            return got is not None
+        finally:
+            self._sdo_answer_id = -1
+            self._sdo_answers.clear()
+
+    def _sdo_exchange(self, answers: list[bytes], request_id: int, frame: bytes, parse, timeout_s: float):
+        """Send one SDO request and serve the bus until ``parse`` accepts an answer (or ``timeout_s``)."""
+        answers.clear()
+        self._send(request_id, frame)
+        deadline = self.clock() + timeout_s
+        while True:
+            while answers:
+                got = parse(answers.pop(0))
+                if got is not None:
+                    return got
+            if self.clock() >= deadline:
+                return None
+            self._service(min(deadline, self.clock() + 0.01))
+
     def _sdo_upload(self, answers: list[bytes], request_id: int, index: int, subindex: int,
                     timeout_s: float) -> bytes | None:
         """The transfer itself: initiate, then segments while the server says more follow."""
         def exchange(frame: bytes, parse):
-            answers.clear()
-            self._send(request_id, frame)
-            deadline = self.clock() + timeout_s
-            while True:
-                while answers:
-                    got = parse(answers.pop(0))
-                    if got is not None:
-                        return got
-                if self.clock() >= deadline:
-                    return None
-                self._service(min(deadline, self.clock() + 0.01))
+            return self._sdo_exchange(answers, request_id, frame, parse, timeout_s)
 
         first = exchange(sdo.upload_request(index, subindex), lambda f: sdo.initiate_answer(f, index, subindex))
         if first is None:

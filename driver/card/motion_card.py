@@ -42,7 +42,7 @@ class MotionCard:
         self.machine = machine
         n = len(machine.axes)
         self.axis_names = machine.axis_names
-        self.dacs = [DacConverter(a.dac) for a in machine.axes]
+        self.dacs = [DacConverter(a.command) for a in machine.axes]
         self._cpm = [a.counts_per_mm for a in machine.axes]
         self.cycle = 0
         self.control = int(ControlWord.NONE)

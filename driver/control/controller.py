@@ -55,7 +55,7 @@ class AxisController:
         self.dob = (DisturbanceObserver(dob["q_num"], dob["q_den"], doc_axis["velocity_num"], doc_axis["velocity_den"])
                     if case is not Case.A else None)
         self.scale = spec.velocity_scale_mm_s_per_v
-        self.applied_per_code = spec.dac.lsb_v * spec.velocity_scale_mm_s_per_v
+        self.applied_per_code = spec.command.lsb_v * spec.velocity_scale_mm_s_per_v
         self.reset(0.0)
 
     @property

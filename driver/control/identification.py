@@ -43,7 +43,7 @@ class IdentificationAxis(AxisController):
         self.ff = Feedforward([1.0], [1.0], 1)
         self.dob = None
         self.scale = spec.velocity_scale_mm_s_per_v
-        self.applied_per_code = spec.dac.lsb_v * spec.velocity_scale_mm_s_per_v
+        self.applied_per_code = spec.command.lsb_v * spec.velocity_scale_mm_s_per_v
         self.reset(0.0)
 
 

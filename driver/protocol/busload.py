@@ -10,6 +10,9 @@ floor((34 + 8n - 1) / 4)). So the worst-case length is
 e.g. 65 bits for a 1-byte SYNC and 135 bits for an 8-byte PDO. Per cycle the bus carries one SYNC,
 one command and one feedback frame per axis (plus the float64 position frame when encoder
 quantization is off); heartbeats and counter frames are amortised over the heartbeat period.
+Profile ``card``: 8-byte command (D/A code, control word, cycle), 7-byte feedback, 8-byte counters
+with every heartbeat. Profile ``cia402`` (the default mapping the driver configures): 6-byte RPDO
+(controlword, target velocity), 6-byte TPDO (statusword, position actual), no counters frame.
 """
 
 from __future__ import annotations
@@ -42,27 +45,40 @@ class BusLoad:
     def percent(self) -> float:
         return 100.0 * self.fraction
 
+    profile: str = "card"
+
     def describe(self) -> str:
         return (f"worst-case bus load {self.percent:.1f} % ({self.bits_per_cycle:.0f} bits per "
-                f"{self.period_s * 1e3:g} ms cycle at {self.bitrate_bps / 1e6:g} Mbit/s, {self.axes} axes)")
+                f"{self.period_s * 1e3:g} ms cycle at {self.bitrate_bps / 1e6:g} Mbit/s, {self.axes} axes, "
+                f"{self.profile} profile)")
+
+
+CIA402_COMMAND_BYTES = 6      # 0x6040 (U16) + 0x60FF (I32)
+CIA402_FEEDBACK_BYTES = 6     # 0x6041 (U16) + 0x6064 (I32)
 
 
 def bus_load(axes: int, period_s: float, bitrate_bps: int, *, high_resolution_position: bool = False,
-             heartbeat_period_s: float = 0.1) -> BusLoad:
+             heartbeat_period_s: float = 0.1, profile: str = "card") -> BusLoad:
     if axes < 1:
         raise MotionCardError(f"{axes} axes: need at least one")
     if not (period_s > 0 and math.isfinite(period_s)):
         raise MotionCardError(f"cycle period {period_s!r} s: must be positive")
     if bitrate_bps <= 0:
         raise MotionCardError(f"bitrate {bitrate_bps!r} bit/s: must be positive")
+    if profile not in ("card", "cia402"):
+        raise MotionCardError(f"profile {profile!r}: must be card or cia402")
     per_cycle = frame_bits_worst_case(protocol.SYNC.size)
-    per_axis = frame_bits_worst_case(protocol.COMMAND.size) + frame_bits_worst_case(protocol.FEEDBACK.size)
-    if high_resolution_position:
-        per_axis += frame_bits_worst_case(protocol.POSITION.size)
-    periodic = frame_bits_worst_case(protocol.HEARTBEAT.size) + frame_bits_worst_case(protocol.COUNTERS.size)
+    if profile == "cia402":
+        per_axis = frame_bits_worst_case(CIA402_COMMAND_BYTES) + frame_bits_worst_case(CIA402_FEEDBACK_BYTES)
+        periodic = frame_bits_worst_case(protocol.HEARTBEAT.size)
+    else:
+        per_axis = frame_bits_worst_case(protocol.COMMAND.size) + frame_bits_worst_case(protocol.FEEDBACK.size)
+        if high_resolution_position:
+            per_axis += frame_bits_worst_case(protocol.POSITION.size)
+        periodic = frame_bits_worst_case(protocol.HEARTBEAT.size) + frame_bits_worst_case(protocol.COUNTERS.size)
     bits = per_cycle + axes * (per_axis + periodic * period_s / heartbeat_period_s)
     return BusLoad(axes=axes, period_s=period_s, bitrate_bps=bitrate_bps, bits_per_cycle=bits,
-                   fraction=bits / (bitrate_bps * period_s))
+                   fraction=bits / (bitrate_bps * period_s), profile=profile)
 
 
 def check_bus_load(load: BusLoad) -> str | None:

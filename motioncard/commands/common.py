@@ -15,9 +15,24 @@ def add_machine_arg(parser: argparse.ArgumentParser) -> None:
                              "(machine/data/dyna1007.toml)")
 
 
+def add_profile_arg(parser: argparse.ArgumentParser) -> None:
+    from machine.model import PROFILES
+    parser.add_argument("--profile", choices=PROFILES,
+                        help="device profile of every axis's node, overriding the machine file's `profile`: "
+                             "card (D/A code + encoder count PDOs) or cia402 (CiA 402 drives in cyclic "
+                             "synchronous velocity mode, configured by SDO before the run)")
+
+
 def load_machine_arg(args: argparse.Namespace):
+    """The machine of ``--machine`` (default the packaged one), with ``--profile`` when the command has it."""
     from machine.model import load_machine
-    return load_machine(args.machine)
+    machine = load_machine(args.machine)
+    profile = getattr(args, "profile", None)
+    if profile:
+        from machine.overrides import with_overrides
+        machine = with_overrides(machine, {f"axes.{a.name}.profile": profile for a in machine.axes},
+                                 source=f"--profile {profile}")
+    return machine
 
 
 def write_text_output(text: str, path: str | None) -> None:

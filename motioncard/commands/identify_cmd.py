@@ -39,8 +39,9 @@ def add_parser(sub) -> None:
     from motioncard.identify.output import DEFAULT_MAX_FRF_DEVIATION, DEFAULT_MIN_FIT_PERCENT
     p = sub.add_parser("identify", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    from .common import add_machine_arg
+    from .common import add_machine_arg, add_profile_arg
     add_machine_arg(p)
+    add_profile_arg(p)
     p.add_argument("--out", metavar="FILE", required=True, help="the machine file to write (TOML)")
     p.add_argument("--from", dest="from_log", metavar="LOG.mcap", help="estimate from this identify log, run nothing")
     p.add_argument("--axes", metavar="X,Y", help="axes to identify, comma-separated (default all)")

@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from .common import add_machine_arg
+from .common import add_machine_arg, add_profile_arg
 
 DEFAULT_RADIUS_MM = 30.0
 DEFAULT_LOG_DIR = Path("logs")
@@ -15,6 +15,7 @@ DEFAULT_LOG_DIR = Path("logs")
 def add_run_args(p: argparse.ArgumentParser) -> None:
     from driver.bus.config import add_bus_args
     add_machine_arg(p)
+    add_profile_arg(p)
     p.add_argument("--design", metavar="FILE", help="design document from `motioncard design --json` "
                                                     "(default: designed now from the machine file)")
     p.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime",

@@ -31,3 +31,14 @@ def test_overload_is_refused_with_the_figures():
 def test_high_resolution_position_frames_count():
     assert bus_load(2, 1e-3, 1_000_000, high_resolution_position=True).bits_per_cycle == pytest.approx(
         bus_load(2, 1e-3, 1_000_000).bits_per_cycle + 2 * 135)
+
+
+def test_cia402_profile_load_is_its_6_byte_pdos_and_heartbeats():
+    two = bus_load(2, 1e-3, 1_000_000, profile="cia402")
+    heartbeat = 8 + 47 + (34 + 8 - 1) // 4
+    assert two.bits_per_cycle == pytest.approx(65 + 2 * (2 * (48 + 47 + (34 + 48 - 1) // 4) + heartbeat * 1e-3 / 0.1))
+    assert two.bits_per_cycle < bus_load(2, 1e-3, 1_000_000).bits_per_cycle
+    assert "cia402 profile" in two.describe()
+    assert check_bus_load(bus_load(3, 1e-3, 1_000_000, profile="cia402")) is not None    # 3 axes: above 70 %
+    with pytest.raises(MotionCardError, match="profile 'x'"):
+        bus_load(2, 1e-3, 1_000_000, profile="x")

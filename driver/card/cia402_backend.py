@@ -1,0 +1,173 @@
+"""``CardBackend`` for CiA 402 servo drives in cyclic synchronous velocity mode (CSV), over a
+python-can bus: the driver as a configuring CANopen master.
+
+Where the card has a D/A code and an encoder count, a CSV drive has a target velocity (0x60FF) and a
+position actual value (0x6064); ``AxisSpec.command`` makes the controller's code a target velocity
+in increments per second, so everything above the seam is unchanged.
+
+* ``prepare()`` (before the run, nodes in PRE-OPERATIONAL): reads each node's device type (0x1000)
+  and identity (0x1018) by SDO and refuses a node that is not a CiA 402 drive, or one whose 0x6502
+  lacks CSV; then maps RPDO1 = 0x6040 + 0x60FF and TPDO1 = 0x6041 + 0x6064 (transmission type 1:
+  on every SYNC), sets the RPDO1 deadline (0x1400:05) to the card's watchdog, invalidates TPDO2-4,
+  writes the cycle period (0x1006) and interpolation period (0x60C2) where the drive has them
+  (optional on real drives: absent or read-only is not an error), selects mode 9 (0x6060) and reads
+  0x1019: the SYNC carries a counter only when the drive asks for one (``driver.card.configuration``).
+* Per cycle: the card's control word becomes the controlword that walks the power state machine
+  one step per cycle toward OPERATION ENABLED while ENABLE is set (shutdown, switch on, enable
+  operation); without ENABLE a driving drive gets a quick stop (it ramps down to SWITCH ON
+  DISABLED rather than coasting), an idle one shutdown (READY TO SWITCH ON); in FAULT disable
+  voltage, and a fault reset (rising edge) for FAULT_RESET. The statusword maps onto the card's status bits (ENABLED in
+  OPERATION ENABLED, FAULT in FAULT and FAULT REACTION ACTIVE, SATURATED for bit 11, COMMAND_HELD
+  for the warning bit); ``drive_states`` keeps the decoded state, ``statuswords`` the raw word.
+  A CSV TPDO has no SYNC echo: a TPDO1 received after SYNC k counts as cycle k's.
+* ``stop()`` is the safe stop: quick stop (controlword 0x0002) SYNC by SYNC until no drive is in
+  OPERATION ENABLED or ramping (at most ``STOP_TIMEOUT_S``), then disable voltage, then NMT
+  PRE-OPERATIONAL.
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+from typing import Callable
+
+import can
+
+from driver.card.can_backend import CanBackend
+from driver.card.configuration import configure_cia402_drive
+from driver.protocol import ids
+from driver.protocol.cia402 import (
+    CMD_DISABLE_VOLTAGE,
+    CMD_ENABLE_OPERATION,
+    CMD_FAULT_RESET,
+    CMD_QUICK_STOP,
+    CMD_SHUTDOWN,
+    CMD_SWITCH_ON,
+    SW_INTERNAL_LIMIT,
+    SW_WARNING,
+    DriveState,
+)
+from driver.protocol.codec import FrameKind
+from driver.protocol.ids import CW_ENABLE, CW_FAULT_RESET, NmtCommand
+
+DRIVE_COMMAND = struct.Struct("<Hi")      # RPDO1: controlword, target velocity (inc/s)
+DRIVE_FEEDBACK = struct.Struct("<Hi")     # TPDO1: statusword, position actual (inc)
+STOP_TIMEOUT_S = 2.0
+MOVING = (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE, DriveState.FAULT_REACTION_ACTIVE)
+FAULTS = (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE)
+ENABLE_STEP = {DriveState.SWITCH_ON_DISABLED: CMD_SHUTDOWN, DriveState.READY_TO_SWITCH_ON: CMD_SWITCH_ON,
+               DriveState.SWITCHED_ON: CMD_ENABLE_OPERATION, DriveState.OPERATION_ENABLED: CMD_ENABLE_OPERATION}
+
+
+def decode_drive_feedback(data: bytes) -> tuple[int, int] | None:
+    return DRIVE_FEEDBACK.unpack(data) if len(data) == DRIVE_FEEDBACK.size else None
+
+
+def card_status(statusword: int, state: DriveState | None) -> int:
+    """The card's status bits (``driver.protocol.ids.StatusWord``) for a CiA 402 statusword."""
+    status = 0
+    if state is DriveState.OPERATION_ENABLED:
+        status |= ids.SW_ENABLED
+    if state in FAULTS:
+        status |= ids.SW_FAULT
+    if statusword & SW_INTERNAL_LIMIT:
+        status |= ids.SW_SATURATED
+    if statusword & SW_WARNING:
+        status |= ids.SW_COMMAND_HELD
+    return status
+
+
+def controlword_for(state: DriveState | None, control: int) -> int:
+    """The controlword that moves a drive in ``state`` one step toward what the card's ``control``
+    asks (module docstring)."""
+    if state in FAULTS:
+        return CMD_FAULT_RESET if control & CW_FAULT_RESET else CMD_DISABLE_VOLTAGE
+    if state in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE) and not control & CW_ENABLE:
+        return CMD_QUICK_STOP                   # disabled while driving: ramp down, do not coast
+    if state is DriveState.QUICK_STOP_ACTIVE:
+        return CMD_QUICK_STOP                   # let the ramp finish (then SWITCH ON DISABLED)
+    if not control & CW_ENABLE:
+        return CMD_SHUTDOWN
+    return ENABLE_STEP.get(state, CMD_DISABLE_VOLTAGE) if state is not None else CMD_SHUTDOWN
+
+
+class Cia402Backend(CanBackend):
+    """``CanBackend`` whose nodes are CiA 402 drives in CSV (module docstring)."""
+
+    def __init__(self, bus: can.BusABC, node_ids: list[int], clock: Callable[[], float] = time.monotonic, *,
+                 period_s: float, **kw):
+        super().__init__(bus, node_ids, clock, exact_positions=False, **kw)
+        self.period_s = period_s
+        for n in node_ids:                             # a drive has no exact-position or counters TPDO
+            self.routes.pop(ids.cob_id(ids.TPDO2_BASE, n), None)
+            self.routes.pop(ids.cob_id(ids.TPDO3_BASE, n), None)
+        self._handlers[FrameKind.FEEDBACK] = (decode_drive_feedback, self._on_drive_feedback)
+        self.drive_states: list[DriveState | None] = [None] * len(node_ids)
+        self.statuswords = [0] * len(node_ids)
+        self.controlwords = [0] * len(node_ids)
+        self.identities: list[dict] = []
+        self.sync_counter = True
+
+    # -- before the run --------------------------------------------------------------------------
+    def prepare(self, deadline_s: float, deadline_ms: int) -> None:
+        """Identify and configure every drive by SDO (module docstring); raises ``MotionCardError``
+        naming the node, the object and the reason when one cannot be used."""
+        self.nmt(NmtCommand.ENTER_PRE_OPERATIONAL)
+        self.identities = [configure_cia402_drive(self, axis, self.period_s, deadline_ms, deadline_s)
+                           for axis in range(len(self.node_ids))]
+        self.sync_counter = all(i["sync_counter_overflow"] for i in self.identities)
+
+    # -- the cycle -------------------------------------------------------------------------------
+    def _latch(self, cycle: int) -> float:
+        if self.sync_counter:
+            return super()._latch(cycle)
+        self._cycle = cycle
+        complete = self._complete
+        for i in range(len(complete)):
+            complete[i] = False
+        self._pending = len(complete)
+        t = self.clock()
+        self._send(ids.SYNC_ID, b"")                  # 0x1019 = 0 (or absent): SYNC without a counter
+        return t
+
+    def _output(self, axis: int, code: int, control: int, cycle: int) -> None:
+        word = controlword_for(self.drive_states[axis], control)
+        self.controlwords[axis] = word
+        self._send(self.command_ids[axis], DRIVE_COMMAND.pack(word, code))
+
+    def _on_drive_feedback(self, i: int, v: tuple[int, int]) -> None:
+        statusword, position = v
+        state = DriveState.from_statusword(statusword)
+        self.statuswords[i] = statusword
+        if state is not self.drive_states[i]:
+            if self.drive_states[i] is not None:
+                self.emit(self.node_ids[i], "drive_state", f"{self.drive_states[i].name} -> "
+                          f"{state.name if state else f'unknown 0x{statusword:04X}'}")
+            self.drive_states[i] = state
+        self._on_feedback(i, (position, card_status(statusword, state), self._cycle, 0))
+
+    # -- the safe stop ---------------------------------------------------------------------------
+    def _stop(self) -> None:
+        self.safe_stop()
+        self.nmt(NmtCommand.ENTER_PRE_OPERATIONAL)
+
+    def safe_stop(self, timeout_s: float = STOP_TIMEOUT_S) -> bool:
+        """Quick stop every moving drive, SYNC by SYNC, until none is moving; then disable voltage.
+        True when every drive stopped within ``timeout_s``."""
+        clock = self.clock
+        deadline = clock() + timeout_s
+        cycle = self._cycle
+        stopped = False
+        while True:
+            moving = [s in MOVING for s in self.drive_states]
+            stopped = not any(moving)
+            for i, m in enumerate(moving):
+                self._send(self.command_ids[i], DRIVE_COMMAND.pack(CMD_QUICK_STOP if m else CMD_DISABLE_VOLTAGE, 0))
+            cycle = ids.next_sync_counter(cycle)
+            t = self.latch(cycle)
+            self.collect(cycle, t + max(0.1, self.period_s))
+            if stopped or clock() >= deadline:
+                break
+            self._service(t + self.period_s)          # one SYNC per period, as the drives expect
+        self._cycle = cycle
+        return stopped
