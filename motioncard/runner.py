@@ -196,6 +196,16 @@ def make_backend(bus, machine: Machine, **kw) -> CanBackend:
     return CanBackend(bus, node_ids, **kw)
 
 
+def describe_identity(info: dict) -> str:
+    """One line on a configured node: identity, and the optional settings it does not have."""
+    text = (f"node {info['node_id']}: device type 0x{info['device_type']:08X}, vendor 0x{info['vendor_id'] or 0:08X}, "
+            f"product 0x{info['product_code'] or 0:08X}, revision 0x{info['revision'] or 0:08X}, "
+            f"serial 0x{info['serial'] or 0:08X}, SYNC {'with' if info['sync_counter_overflow'] else 'without'} counter")
+    if info.get("skipped"):
+        text += "; not set (optional): " + ", ".join(info["skipped"])
+    return text
+
+
 def watchdog_ms(machine: Machine) -> int:
     """The command deadline the driver gives a drive: the card's watchdog, in ms."""
     return max(1, int(round(machine.emulator.watchdog_misses * machine.period_s * 1e3)))
@@ -231,6 +241,8 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
             emulator = EmulatorProcess(choice, machine_file, _emulator_process_args(spec))
             emulator.wait_ready(card, EMULATOR_START_TIMEOUT_S)
         backend.prepare(backend.clock() + EMULATOR_START_TIMEOUT_S, watchdog_ms(machine))
+        for info in getattr(backend, "identities", []):
+            recorder.event(LogLevel.INFO, "canopen.configured", describe_identity(info))
         in_effect = rt.apply(spec.realtime) if spec.mode is Mode.REALTIME else {}
         config = SchedulerConfig(mode=spec.mode, lockstep_expect_losses=bool(spec.inject))
         sched = Scheduler(card, controller, spec.trajectory, config, sink=recorder)

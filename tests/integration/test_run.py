@@ -58,6 +58,17 @@ def test_table1_lockstep_orderings_and_json(env, tmp_path):
     assert c[(600.0, "B")] < 0.2 * c[(600.0, "A")] and c[(600.0, "C")] < 0.2 * c[(600.0, "A")]
     assert sorted(p.name for p in (tmp_path / "t1").iterdir()) == sorted(
         f"{case}-{feed}.mcap" for feed in ("5000", "600") for case in "ABC")
+    # the same table on CiA 402 drives (CSV): units and quantization aside, the control is the same
+    proc = motioncard(env, "table1", "--mode", "lockstep", "--json", "--turns", "0.5", "--profile", "cia402",
+                      "--log-dir", str(tmp_path / "t1-cia402"))
+    assert proc.returncode == 0, proc.stderr
+    drives = {(x["feed_mm_min"], x["case"]): x for x in json.loads(proc.stdout)["results"]}
+    assert sorted(drives) == sorted(r)
+    for key, card in r.items():
+        assert drives[key]["status"] == "completed"
+        assert drives[key]["contour_rms_mm"] == pytest.approx(card["contour_rms_mm"], rel=0.05), key
+    frames = {f["id"]: f["dlc"] for f in read_log(tmp_path / "t1-cia402" / "C-5000.mcap").decoded("/can")}
+    assert frames[0x201] == 6 and frames[0x181] == 6 and 0x381 not in frames      # CiA 402 PDOs, no counters
 
 
 def test_invariant_holds_through_the_whole_stack(env, tmp_path):
