@@ -9,9 +9,17 @@ import time
 
 from .common import add_machine_arg, load_machine_arg
 
-HELP = "start the nodes, run SYNC cycles with zero commands, print each node's state, feedback and counters"
+HELP = ("identify the nodes by SDO, start them, run SYNC cycles with zero commands, print each node's "
+        "identity, mapping, state, feedback and counters")
 
 EPILOG = """\
+First each node's device type (0x1000), identity (0x1018), name (0x1008) and SYNC counter overflow
+(0x1019) are read by SDO. The device types pick the backend: CiA 402 drives (0x1000 low word
+0x0192) are configured for cyclic synchronous velocity as a run would configure them (RPDO1 0x6040
++ 0x60FF, TPDO1 0x6041 + 0x6064, mode 9), card nodes keep their layout; RPDO1 and TPDO1 are printed
+as the node has them. Then the nodes are started and the cycles run with zero commands, outputs disabled
+(a drive goes to READY TO SWITCH ON and no further: probe never enables a drive).
+
 Exits 0 when every node of the machine answered every cycle; 1 when a node did not answer (no
 heartbeat, or cycles without feedback); 2 on bad arguments. The SYNC-to-all-feedback round trip is
 reported as percentiles over the cycles run. The nodes are left in PRE-OPERATIONAL.
@@ -45,6 +53,7 @@ def _percentiles(samples_s: list[float]) -> dict[str, float]:
 def run(args: argparse.Namespace) -> int:
     from driver.bus.config import choose_bus, open_bus
     from driver.card.can_backend import CanBackend
+    from driver.card.cia402_backend import Cia402Backend
     from driver.card.motion_card import FeedbackStatus, MotionCard
     from machine.errors import MotionCardError
 
@@ -57,22 +66,30 @@ def run(args: argparse.Namespace) -> int:
     if not args.json:
         print(choice.describe(), file=sys.stderr)
     bus = open_bus(choice)
-    backend = CanBackend(bus, [a.node_id for a in machine.axes])
-    card = MotionCard(backend, machine)
-    fresh_cycles = [0] * len(machine.axes)
-    rtt: list[float] = []
+    node_ids = [a.node_id for a in machine.axes]
+    card = None
     try:
-        card.service(min(args.timeout_s, 0.3))
+        # by SDO, in PRE-OPERATIONAL, before any command (no watchdog armed); a slow node boots late
+        scout = CanBackend(bus, node_ids)
+        MotionCard(scout, machine).service(min(args.timeout_s, 0.3))
+        identities = _identities(scout, args.timeout_s, time.monotonic() + max(args.timeout_s, 0.3) * 2)
+        backend = _backend_for(bus, machine, identities, args.timeout_s)
+        for axis, identity in enumerate(identities):
+            if identity.get("sdo") == "ok":
+                identity["mapping"] = _mappings(backend, axis, args.timeout_s)
+        card = MotionCard(backend, machine)
+        fresh_cycles = [0] * len(machine.axes)
+        rtt: list[float] = []
         operational = card.bring_up(max(args.timeout_s, 0.3) * 2)    # again and again: a node may boot late
-        # by SDO once the nodes are there (a slow one boots late), before any command: no watchdog is armed
-        identities = [_identity(backend, i, args.timeout_s) for i in range(len(machine.axes))]
         for n in backend.nodes:
             n.counters = None
         done = 0
         keep_until = time.monotonic() + max(args.timeout_s, 0.3) + 2 * machine.emulator.heartbeat_period_s
-        # the requested cycles, then on (zero commands, nothing counted) until every node's counters
+        # the requested cycles, then on (zero commands, nothing counted) until every card node's counters
         # came with its heartbeat: a pause while a command is held would trip the node's SYNC watchdog
-        while done < args.cycles or (any(n.counters is None for n in backend.nodes) and time.monotonic() < keep_until):
+        wants_counters = not isinstance(backend, Cia402Backend)
+        while done < args.cycles or (wants_counters and any(n.counters is None for n in backend.nodes)
+                                     and time.monotonic() < keep_until):
             t0 = time.perf_counter()
             card.sync()
             status = card.read_feedback(args.timeout_s)
@@ -90,8 +107,9 @@ def run(args: argparse.Namespace) -> int:
         for node, identity in zip(report["nodes"], identities):
             node["identity"] = identity
     finally:
-        card.stop()
-        card.service(0.05)
+        if card is not None:
+            card.stop()
+            card.service(0.05)
         bus.shutdown()
     if args.json:
         print(json.dumps(report, indent=2))
@@ -100,32 +118,54 @@ def run(args: argparse.Namespace) -> int:
     return 0 if all(n["answered"] for n in report["nodes"]) else 1
 
 
-IDENTITY_OBJECTS = (("device_type", 0x1000, 0), ("vendor_id", 0x1018, 1), ("product_code", 0x1018, 2),
-                    ("revision", 0x1018, 3), ("serial", 0x1018, 4))
-
-
-def _identity(backend, axis: int, timeout_s: float) -> dict:
-    """Device type, identity, name and TPDO1 mapping by SDO; an object the node lacks is None (real
-    drives leave out many), a node without an SDO server says so."""
+def _identities(backend, timeout_s: float, deadline: float) -> list[dict]:
+    """Each node's identity (``driver.card.configuration.read_identity``) and name (0x1008), asked
+    again until ``deadline`` while a node does not answer (it may boot late)."""
+    from driver.card.configuration import read_identity
     from driver.protocol.sdo import SdoAbort
+    out: list[dict | None] = [None] * len(backend.node_ids)
+    while True:
+        for axis in range(len(out)):
+            if out[axis] is None:
+                out[axis] = read_identity(backend, axis, timeout_s)
+        if all(out) or time.monotonic() >= deadline:
+            break
+    for axis, info in enumerate(out):
+        if info:
+            try:
+                name = backend.sdo_upload(axis, 0x1008, 0, timeout_s)
+            except SdoAbort:
+                name = None
+            info["name"] = None if name is None else name.decode("latin-1").rstrip("\0")
+    return [dict(i, sdo="ok") if i else {"sdo": "no answer"} for i in out]
 
-    def read(index, sub):
+
+def _backend_for(bus, machine, identities: list[dict], timeout_s: float):
+    """The backend the device types call for: CiA 402 drives are configured by SDO for CSV (as a
+    run does); card nodes, and nodes that do not answer SDO, get the card backend."""
+    from driver.card.can_backend import CanBackend
+    from driver.card.cia402_backend import Cia402Backend
+    from motioncard.runner import watchdog_ms
+    node_ids = [a.node_id for a in machine.axes]
+    if all(i.get("profile") == "cia402" for i in identities):
+        backend = Cia402Backend(bus, node_ids, period_s=machine.period_s)
+        backend.prepare(time.monotonic() + max(timeout_s, 0.3) * 2, watchdog_ms(machine))
+        for identity, configured in zip(identities, backend.identities):
+            identity["not_set"] = configured["skipped"]
+        return backend
+    return CanBackend(bus, node_ids)
+
+
+def _mappings(backend, axis: int, timeout_s: float) -> dict:
+    """RPDO1 and TPDO1 of the node as it is configured now (COB-ID, type, mapped objects)."""
+    from driver.card.configuration import read_mapping
+    from driver.protocol.sdo import SdoAbort
+    out = {}
+    for name, comm in (("rpdo1", 0x1400), ("tpdo1", 0x1800)):
         try:
-            return backend.sdo_upload(axis, index, sub, timeout_s)
-        except SdoAbort:
-            return None
-    first = read(0x1000, 0)
-    if first is None:
-        return {"sdo": "no answer"}
-    out = {"sdo": "ok", "device_type": int.from_bytes(first, "little")}
-    for key, index, sub in IDENTITY_OBJECTS[1:]:
-        raw = read(index, sub)
-        out[key] = None if raw is None else int.from_bytes(raw, "little")
-    name = read(0x1008, 0)
-    out["name"] = None if name is None else name.decode("latin-1").rstrip("\0")
-    count = read(0x1A00, 0)
-    mapping = [read(0x1A00, k) for k in range(1, count[0] + 1)] if count else []
-    out["tpdo1_mapping"] = [f"0x{int.from_bytes(m, 'little'):08X}" for m in mapping if m is not None]
+            out[name] = read_mapping(backend, axis, comm, timeout_s)
+        except SdoAbort as e:
+            out[name] = {"error": str(e)}
     return out
 
 
@@ -144,10 +184,19 @@ def _report(cycles, choice, machine, card, fresh_cycles, rtt, operational) -> di
             "fresh_cycles": fresh_cycles[i], "count": card.counts[i], "position_mm": card.position_mm[i],
             "status": [s.name for s in StatusWord if s.value and fb.status & s.value],
             "boot_count": node.boot_count, "emcy_count": node.emcy_count,
+            "drive_state": _drive_state(card.backend, i),
             "counters": None if counters is None else dict(zip(
                 ("malformed", "missed_commands", "watchdog_trips", "consecutive_misses", "state"), counters)),
         })
     return report
+
+
+def _drive_state(backend, axis: int) -> str | None:
+    """The CiA 402 power state the drive's statusword says (None for a card node)."""
+    states = getattr(backend, "drive_states", None)
+    if states is None:
+        return None
+    return states[axis].name if states[axis] is not None else "UNKNOWN"
 
 
 def _print(report: dict) -> None:
@@ -161,14 +210,24 @@ def _print(report: dict) -> None:
         print(f"node {n['node_id']} (axis {n['axis']}): {n['state']}, feedback {n['fresh_cycles']}/{cycles} "
               f"cycles, count {n['count']} ({n['position_mm']:.4f} mm), status {'|'.join(n['status']) or 'none'}"
               + (f", malformed {c['malformed']}, missed {c['missed_commands']}, trips {c['watchdog_trips']}"
-                 if c else ", no counters received")
+                 if c else ("" if n["drive_state"] else ", no counters received"))
+              + (f", drive {n['drive_state']}" if n["drive_state"] else "")
               + ("" if n["answered"] else "  <-- DID NOT ANSWER"))
         ident = n.get("identity", {})
         if ident.get("sdo") == "ok":
             def hx(v):
                 return "-" if v is None else f"0x{v:08X}"
-            print(f"  identity: device type {hx(ident['device_type'])}, vendor {hx(ident['vendor_id'])}, product "
-                  f"{hx(ident['product_code'])}, revision {hx(ident['revision'])}, serial {ident['serial']}; "
-                  f"{ident['name'] or 'no name'}; TPDO1 maps {', '.join(ident['tpdo1_mapping']) or 'nothing'}")
+            print(f"  identity: device type {hx(ident['device_type'])} ({ident['profile'] or 'unknown profile'}), "
+                  f"vendor {hx(ident['vendor_id'])}, product {hx(ident['product_code'])}, revision "
+                  f"{hx(ident['revision'])}, serial {ident['serial']}; {ident['name'] or 'no name'}; SYNC "
+                  f"{'with' if ident['sync_counter_overflow'] else 'without'} counter")
+            for name, m in ident.get("mapping", {}).items():
+                if m is None or "error" in m:
+                    print(f"  {name.upper()}: {'absent' if m is None else m['error']}")
+                else:
+                    print(f"  {name.upper()}: COB-ID 0x{m['cob_id']:03X}{'' if m['valid'] else ' (not valid)'}, "
+                          f"type {m['transmission']}, maps {', '.join(m['objects']) or 'nothing'}")
+            if ident.get("not_set"):
+                print(f"  not set (optional, the drive lacks them): {', '.join(ident['not_set'])}")
         elif ident:
             print("  identity: no SDO answer (a node without an SDO server)")
