@@ -128,7 +128,18 @@ class Cia402Node(CanopenDevice):
         self.consecutive_misses = 0
         self.held = False
         self.fresh = False
+        self._compile()
         self.on_routes_changed()
+
+    def _compile(self) -> None:
+        """The valid PDOs by what the cycle does with them, and each TPDO's getters: the per-SYNC
+        path then walks short lists and calls no lookups (redone after every configuration change)."""
+        zero = (lambda: 0)
+        for ch in self.pdos.transmit:
+            ch.getters = tuple(self._getters.get(i, zero) for i in ch.objects)
+        self._rx_valid = [ch for ch in self.pdos.receive if ch.valid]
+        self._tx_sync = [ch for ch in self.pdos.transmit if ch.valid and ch.transmission <= SYNC_TYPES_MAX]
+        self._tx_event = [ch for ch in self.pdos.transmit if ch.valid and ch.transmission > SYNC_TYPES_MAX]
 
     def receive_routes(self) -> dict[int, Callable[[bytes, float], None]]:
         """The valid RPDOs' identifiers with their handlers (they change with the configuration)."""
@@ -250,25 +261,20 @@ class Cia402Node(CanopenDevice):
                 else:
                     self.note_malformed(now_s, EmcyCode.PROTOCOL)
 
-    def _send_pdo(self, ch: PdoChannel) -> bytes:
-        getters = self._getters
-        data = ch.layout.pack(*[getters[i]() for i in ch.objects])
-        self._send(ch.cob_id, data)
-        ch.last_data = data
-        return data
+    @staticmethod
+    def _frame(ch: PdoChannel) -> bytes:
+        return ch.layout.pack(*[g() for g in ch.getters])
 
     def _send_events(self, now_s: float, timers: bool = False) -> None:
         """Event-driven TPDOs (254/255): on a change of what they carry, or when their event timer ran out."""
-        if self.state is not NmtState.OPERATIONAL:
+        if not self._tx_event or self.state is not NmtState.OPERATIONAL:
             return
-        getters = self._getters
-        for ch in self.pdos.transmit:
-            if ch.valid and ch.transmission > SYNC_TYPES_MAX:
-                data = ch.layout.pack(*[getters[i]() for i in ch.objects])
-                due = timers and ch.event_timer_ms and now_s - ch.last_event_s >= ch.event_timer_ms * 1e-3
-                if data != ch.last_data or due:
-                    self._send(ch.cob_id, data)
-                    ch.last_data, ch.last_event_s = data, now_s
+        for ch in self._tx_event:
+            data = self._frame(ch)
+            due = timers and ch.event_timer_ms and now_s - ch.last_event_s >= ch.event_timer_ms * 1e-3
+            if data != ch.last_data or due:
+                self._send(ch.cob_id, data)
+                ch.last_data, ch.last_event_s = data, now_s
 
     def poll(self, now_s: float) -> None:
         self.now_s = now_s
@@ -284,34 +290,33 @@ class Cia402Node(CanopenDevice):
             self.note_malformed(now_s)
             return
         self.syncs += 1
-        if self.state is NmtState.OPERATIONAL:
+        operational = self.state is NmtState.OPERATIONAL
+        if operational:
             self._check_deadlines()
-            for ch in self.pdos.receive:
+            for ch in self._rx_valid:
                 if ch.pending is not None:
                     self._apply(ch, ch.pending, now_s)
                     ch.pending = None
         self._cycle(counter)
-        if self.state is NmtState.OPERATIONAL:
-            for ch in self.pdos.transmit:
-                if not ch.valid:
-                    continue
+        if operational:
+            for ch in self._tx_sync:
                 t = ch.transmission
-                if t == 0:
-                    getters = self._getters
-                    if ch.layout.pack(*[getters[i]() for i in ch.objects]) != ch.last_data:
-                        self._send_pdo(ch)
-                elif t <= SYNC_TYPES_MAX:
+                if t:
                     ch.syncs += 1
-                    if ch.syncs >= t:
-                        ch.syncs = 0
-                        self._send_pdo(ch)
+                    if ch.syncs < t:
+                        continue
+                    ch.syncs = 0
+                data = self._frame(ch)
+                if t or data != ch.last_data:            # type 0: at the SYNC after a change
+                    self._send(ch.cob_id, data)
+                    ch.last_data = data
             self._send_events(now_s)
 
     def _check_deadlines(self) -> None:
         self.held = False
         worst = 0
-        for ch in self.pdos.receive:
-            if ch.valid and ch.seen and ch.event_timer_ms:
+        for ch in self._rx_valid:
+            if ch.seen and ch.event_timer_ms:
                 ch.missed = 0 if ch.fresh else ch.missed + 1
                 limit = max(1, math.ceil(ch.event_timer_ms * 1e-3 / self.period_s - 1e-9))
                 if ch.missed:
@@ -379,6 +384,7 @@ class Cia402Node(CanopenDevice):
                 self.pdos.write(index, subindex, value, self.state is NmtState.PRE_OPERATIONAL)
             except PdoRefused as e:
                 return e.code
+            self._compile()
             self.on_routes_changed()
             return None
         if index == 0x6040:

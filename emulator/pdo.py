@@ -82,6 +82,7 @@ class PdoChannel:
     fresh: bool = False                 # RPDO: received since the last SYNC
     pending: bytes | None = None        # synchronous RPDO: the data to apply at the next SYNC
     syncs: int = 0                      # TPDO types 1-240: SYNCs since it was last sent
+    getters: tuple = ()                 # TPDO: the node's value getter per mapped object (the node sets it)
 
     @property
     def valid(self) -> bool:

@@ -82,8 +82,7 @@ class Emulator:
             self.sdo.append(SdoResponder(node, od, self._send))
         self._route()
         now = self.clock()
-        for node in self.nodes:
-            node.poll(now)                          # the heartbeat grid starts now
+        self.poll_timers(now)                       # the heartbeat grid starts now
         self.last_sync_s = now                      # when the last SYNC (or free-running cycle) happened
         self.sync_timeouts = 0
 
@@ -98,11 +97,15 @@ class Emulator:
             routes[sdo.request_id] = sdo.on_request
         self.routes = routes
 
-    @property
-    def next_heartbeat_s(self) -> float:
-        """When the next heartbeat of any node is due (inf when none produces one)."""
-        due = [n.next_heartbeat_s for n in self.nodes if n.heartbeat_period_s > 0 and n.next_heartbeat_s is not None]
-        return min(due) if due else math.inf
+    def _next_heartbeat(self) -> float:
+        """When the next heartbeat of any node is due (inf when none produces one); kept in
+        ``next_heartbeat_s`` by every timer poll, so the receive loop reads an attribute."""
+        due = math.inf
+        for n in self.nodes:
+            t = n.next_heartbeat_s
+            if t is not None and n.heartbeat_period_s > 0 and t < due:
+                due = t
+        return due
 
     # -- the two seams ----------------------------------------------------------------------------
     def _send(self, can_id: int, data: bytes) -> None:
@@ -168,6 +171,7 @@ class Emulator:
         now = self.clock() if now_s is None else now_s
         for node in self.nodes:
             node.poll(now)
+        self.next_heartbeat_s = self._next_heartbeat()
 
     def run(self, should_stop: Callable[[], bool], anticipate_s: float = 0.0, command_window_s: float = 0.0,
             idle_poll_s: float = 0.0) -> None:
