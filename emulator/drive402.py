@@ -44,7 +44,7 @@ from machine.model import AxisSpec, EmulatorSettings
 
 from .device import CanopenDevice, Send
 from .node import REST_VELOCITY_MM_S, WatchdogState
-from .pdo import SYNC_TYPES_MAX, PdoChannel, PdoRefused, PdoTable
+from .pdo import SYNC_TYPES_MAX, PdoChannel, PdoRuntime, PdoTable
 from .plant import AxisPlant
 
 CSV = int(cia402.Mode.CYCLIC_SYNCHRONOUS_VELOCITY)
@@ -103,6 +103,7 @@ class Cia402Node(CanopenDevice):
                          0x6041: lambda: self.statusword, 0x6060: lambda: self.mode, 0x6061: lambda: self.mode,
                          0x6064: lambda: self.plant.count, 0x606C: lambda: self.velocity_actual_inc_s,
                          0x60FF: lambda: self.target_inc_s}
+        self.pdo = PdoRuntime(dictionary, send, self._getters)
         self.boot()
 
     # -- life cycle -------------------------------------------------------------------------------
@@ -123,23 +124,16 @@ class Cia402Node(CanopenDevice):
         self.ramp_left = 0
 
     def _reset_drive_communication(self) -> None:
-        self.pdos = PdoTable(self.dictionary)
+        self.pdo.reset()
         self.watchdog = WatchdogState.DISARMED
         self.consecutive_misses = 0
         self.held = False
         self.fresh = False
-        self._compile()
         self.on_routes_changed()
 
-    def _compile(self) -> None:
-        """The valid PDOs by what the cycle does with them, and each TPDO's getters: the per-SYNC
-        path then walks short lists and calls no lookups (redone after every configuration change)."""
-        zero = (lambda: 0)
-        for ch in self.pdos.transmit:
-            ch.getters = tuple(self._getters.get(i, zero) for i in ch.objects)
-        self._rx_valid = [ch for ch in self.pdos.receive if ch.valid]
-        self._tx_sync = [ch for ch in self.pdos.transmit if ch.valid and ch.transmission <= SYNC_TYPES_MAX]
-        self._tx_event = [ch for ch in self.pdos.transmit if ch.valid and ch.transmission > SYNC_TYPES_MAX]
+    @property
+    def pdos(self) -> PdoTable:
+        return self.pdo.table
 
     def receive_routes(self) -> dict[int, Callable[[bytes, float], None]]:
         """The valid RPDOs' identifiers with their handlers (they change with the configuration)."""
@@ -261,20 +255,9 @@ class Cia402Node(CanopenDevice):
                 else:
                     self.note_malformed(now_s, EmcyCode.PROTOCOL)
 
-    @staticmethod
-    def _frame(ch: PdoChannel) -> bytes:
-        return ch.layout.pack(*[g() for g in ch.getters])
-
     def _send_events(self, now_s: float, timers: bool = False) -> None:
-        """Event-driven TPDOs (254/255): on a change of what they carry, or when their event timer ran out."""
-        if not self._tx_event or self.state is not NmtState.OPERATIONAL:
-            return
-        for ch in self._tx_event:
-            data = self._frame(ch)
-            due = timers and ch.event_timer_ms and now_s - ch.last_event_s >= ch.event_timer_ms * 1e-3
-            if data != ch.last_data or due:
-                self._send(ch.cob_id, data)
-                ch.last_data, ch.last_event_s = data, now_s
+        if self.pdo.event_tx and self.state is NmtState.OPERATIONAL:
+            self.pdo.send_events(now_s, timers)
 
     def poll(self, now_s: float) -> None:
         self.now_s = now_s
@@ -293,29 +276,19 @@ class Cia402Node(CanopenDevice):
         operational = self.state is NmtState.OPERATIONAL
         if operational:
             self._check_deadlines()
-            for ch in self._rx_valid:
+            for ch in self.pdo.receive:
                 if ch.pending is not None:
                     self._apply(ch, ch.pending, now_s)
                     ch.pending = None
         self._cycle(counter)
         if operational:
-            for ch in self._tx_sync:
-                t = ch.transmission
-                if t:
-                    ch.syncs += 1
-                    if ch.syncs < t:
-                        continue
-                    ch.syncs = 0
-                data = self._frame(ch)
-                if t or data != ch.last_data:            # type 0: at the SYNC after a change
-                    self._send(ch.cob_id, data)
-                    ch.last_data = data
+            self.pdo.send_sync()
             self._send_events(now_s)
 
     def _check_deadlines(self) -> None:
         self.held = False
         worst = 0
-        for ch in self._rx_valid:
+        for ch in self.pdo.receive:
             if ch.seen and ch.event_timer_ms:
                 ch.missed = 0 if ch.fresh else ch.missed + 1
                 limit = max(1, math.ceil(ch.event_timer_ms * 1e-3 / self.period_s - 1e-9))
@@ -380,13 +353,10 @@ class Cia402Node(CanopenDevice):
 
     def _drive_write(self, index: int, subindex: int, value: int) -> int | None:
         if self.pdos.handles(index):
-            try:
-                self.pdos.write(index, subindex, value, self.state is NmtState.PRE_OPERATIONAL)
-            except PdoRefused as e:
-                return e.code
-            self._compile()
-            self.on_routes_changed()
-            return None
+            abort = self.pdo.write(index, subindex, value, self.state is NmtState.PRE_OPERATIONAL)
+            if abort is None:
+                self.on_routes_changed()
+            return abort
         if index == 0x6040:
             self._set_controlword(value)
         elif index == 0x60FF:

@@ -35,9 +35,11 @@ from driver.protocol.ids import (
 from machine.model import AxisSpec, EmulatorSettings
 
 from .device import CanopenDevice, Send
+from .pdo import PdoRuntime
 from .plant import AxisPlant
 
 ABORT_LOCAL_CONTROL = 0x08000021         # SDO write refused: the object is written by the RPDO only
+ABORT_READ_ONLY = 0x06010002
 
 
 REST_VELOCITY_MM_S = 1e-4      # a tripped axis free-runs until it is this slow: it coasts to rest in real time
@@ -57,7 +59,10 @@ class ServoNode(CanopenDevice):
 
     profile = "card"
 
-    def __init__(self, spec: AxisSpec, settings: EmulatorSettings, period_s: float, send: Send, seed: int):
+    def __init__(self, spec: AxisSpec, settings: EmulatorSettings, period_s: float, send: Send, seed: int,
+                 dictionary=None, on_routes_changed: Callable[[], None] | None = None):
+        """``dictionary``: the node's object dictionary (``driver.protocol.dictionary``); with it the
+        PDOs are configurable by SDO (``emulator/pdo.py``), without it they are the fixed layout."""
         super().__init__(spec.node_id, settings.heartbeat_period_s, settings.heartbeat_period_s, send)
         self.spec = spec
         self.settings = settings
@@ -68,11 +73,28 @@ class ServoNode(CanopenDevice):
         self.counters_id = ids.cob_id(ids.TPDO3_BASE, self.node_id)
         self.command_id = ids.cob_id(ids.RPDO1_BASE, self.node_id)
         self.ramp_cycles = max(1, round(settings.watchdog_ramp_s / period_s))
+        self.on_routes_changed = on_routes_changed or (lambda: None)
+        plant = self.plant
+        getters = {0x2000: lambda: self.code, 0x2001: lambda: self.control, 0x2002: lambda: self.last_sync,
+                   0x2010: lambda: plant.count, 0x2011: lambda: self.last_status, 0x2012: lambda: self.last_sync,
+                   0x2013: lambda: self.consecutive_misses, 0x2014: lambda: plant.measured_mm,
+                   0x2020: lambda: self.malformed & 0xFFFF, 0x2021: lambda: self.missed_total & 0xFFFF,
+                   0x2022: lambda: self.trips & 0xFFFF, 0x2023: lambda: int(self.state)}
+        self.pdo = PdoRuntime(dictionary, send, getters) if dictionary is not None else None
         self.boot()
 
+    @property
+    def remapped(self) -> bool:
+        """The PDOs differ from the card layout: frames go through the configured mapping."""
+        return self.pdo is not None and not self.pdo.is_default
+
     def receive_routes(self) -> dict[int, Callable[[bytes, float], None]]:
-        """The PDO identifiers this node receives, with their handlers (fixed in this profile)."""
-        return {self.command_id: self.on_command}
+        """The PDO identifiers this node receives, with their handlers: the command RPDO of the card
+        layout, or every valid RPDO of a configured mapping."""
+        if not self.remapped:
+            return {self.command_id: self.on_command}
+        return {ch.cob_id: (lambda data, now_s, ch=ch: self.on_mapped_command(ch, data, now_s))
+                for ch in self.pdo.receive}
 
     # -- life cycle ----------------------------------------------------------------------------
     def _reset_drive(self) -> None:
@@ -83,6 +105,9 @@ class ServoNode(CanopenDevice):
         self.commands = 0
 
     def _reset_drive_communication(self) -> None:
+        if self.pdo is not None:
+            self.pdo.reset()               # CiA 301: communication parameters back to their defaults
+            self.on_routes_changed()
         self.code = 0                      # held D/A code
         self.control = 0
         self.enabled = False
@@ -119,8 +144,13 @@ class ServoNode(CanopenDevice):
         if self.watchdog is WatchdogState.ARMED:
             self._trip()
 
+    def poll(self, now_s: float) -> None:
+        super().poll(now_s)
+        if self.remapped and self.state is NmtState.OPERATIONAL:
+            self.pdo.send_events(now_s, timers=True)
+
     def _on_heartbeat_sent(self) -> None:
-        if self.state is NmtState.OPERATIONAL:
+        if self.state is NmtState.OPERATIONAL and not self.remapped:
             self._send(self.counters_id, protocol.encode_counters(
                 self.malformed, self.missed_total, self.trips, self.consecutive_misses, int(self.state)))
 
@@ -130,7 +160,25 @@ class ServoNode(CanopenDevice):
         if v is None:
             self.note_malformed(now_s)
             return
-        code, control, cycle = v
+        self._command(*v, now_s)
+
+    def on_mapped_command(self, ch, data: bytes, now_s: float) -> None:
+        """A command RPDO of a configured mapping: the D/A code, control word and cycle it maps (what
+        it leaves out stays as it was; without a cycle the command counts for the cycle now ending)."""
+        if len(data) != ch.layout.size:
+            self.note_malformed(now_s)
+            return
+        code, control, cycle = self.code, self.control, self.last_sync
+        for index, value in zip(ch.objects, ch.layout.unpack(data)):
+            if index == 0x2000:
+                code = value
+            elif index == 0x2001:
+                control = value
+            elif index == 0x2002:
+                cycle = value
+        self._command(code, control, cycle, now_s)
+
+    def _command(self, code: int, control: int, cycle: int, now_s: float) -> None:
         if control & ~ids.CONTROL_WORD_KNOWN:
             self.note_malformed(now_s, EmcyCode.PROTOCOL)
             return
@@ -216,6 +264,9 @@ class ServoNode(CanopenDevice):
                 status |= SW_MALFORMED_SEEN
                 self.malformed_since_feedback = False
             self.last_status = status
+            if self.remapped:
+                self.pdo.send_sync()
+                return
             self._send(self.feedback_id, protocol.encode_feedback(plant.count, status, counter,
                                                                   self.consecutive_misses))
             if not plant.quantize:
@@ -239,6 +290,8 @@ class ServoNode(CanopenDevice):
 
     # -- SDO: the live values of the manufacturer objects ------------------------------------------
     def _drive_read(self, index: int, subindex: int):
+        if self.pdo is not None and self.pdo.table.handles(index):
+            return self.pdo.table.read(index, subindex)
         plant = self.plant
         if index == 0x2011:
             return self.last_status
@@ -249,6 +302,13 @@ class ServoNode(CanopenDevice):
         return live.get(index)
 
     def _drive_write(self, index: int, subindex: int, value: int) -> int | None:
+        if 0x1400 <= index <= 0x1BFF:
+            if self.pdo is None:
+                return ABORT_READ_ONLY                # built without its dictionary: the fixed layout
+            abort = self.pdo.write(index, subindex, value, self.state is NmtState.PRE_OPERATIONAL)
+            if abort is None:
+                self.on_routes_changed()
+            return abort
         if 0x2000 <= index <= 0x2002:
             return ABORT_LOCAL_CONTROL            # the command objects are the RPDO's
         return None

@@ -225,3 +225,73 @@ class PdoTable:
             ch.event_timer_ms = value
         elif subindex != 4:
             raise PdoRefused(ABORT_NO_SUBINDEX, f"0x{ch.comm_index:04X} has no sub-index {subindex}")
+
+
+class PdoRuntime:
+    """What a node does with its configurable PDOs in the cycle: the valid ones sorted by what the
+    cycle does with them, each TPDO's value getters (``getters``: object index -> callable), and
+    sending. Recompiled after every configuration change (``compile``); ``reset`` goes back to the
+    dictionary's defaults (NMT reset communication). ``is_default``: the configuration is the
+    dictionary's own, so a profile may keep a precompiled fast path for it."""
+
+    def __init__(self, dictionary: od.ObjectDictionary, send, getters: dict):
+        self.dictionary = dictionary
+        self._send = send
+        self.getters = getters
+        self._defaults = self._signature(PdoTable(dictionary))
+        self.reset()
+
+    @staticmethod
+    def _signature(table: PdoTable) -> tuple:
+        return tuple((c.cob_raw, c.transmission, c.event_timer_ms, c.count, tuple(c.entries))
+                     for c in table.channels.values())
+
+    def reset(self) -> None:
+        self.table = PdoTable(self.dictionary)
+        self.compile()
+
+    def compile(self) -> None:
+        zero = (lambda: 0)
+        t = self.table
+        for ch in t.transmit:
+            ch.getters = tuple(self.getters.get(i, zero) for i in ch.objects)
+        self.receive = [ch for ch in t.receive if ch.valid]
+        self.sync_tx = [ch for ch in t.transmit if ch.valid and ch.transmission <= SYNC_TYPES_MAX]
+        self.event_tx = [ch for ch in t.transmit if ch.valid and ch.transmission > SYNC_TYPES_MAX]
+        self.is_default = self._signature(t) == self._defaults
+
+    def write(self, index: int, subindex: int, value: int, pre_operational: bool) -> int | None:
+        """An SDO write of a PDO record: None when applied (and recompiled), else the abort code."""
+        try:
+            self.table.write(index, subindex, value, pre_operational)
+        except PdoRefused as e:
+            return e.code
+        self.compile()
+        return None
+
+    @staticmethod
+    def frame(ch: PdoChannel) -> bytes:
+        return ch.layout.pack(*[g() for g in ch.getters])
+
+    def send_sync(self) -> None:
+        """At a SYNC: TPDOs of type n every n-th SYNC, type 0 when what they carry changed."""
+        for ch in self.sync_tx:
+            t = ch.transmission
+            if t:
+                ch.syncs += 1
+                if ch.syncs < t:
+                    continue
+                ch.syncs = 0
+            data = self.frame(ch)
+            if t or data != ch.last_data:
+                self._send(ch.cob_id, data)
+                ch.last_data = data
+
+    def send_events(self, now_s: float, timers: bool = False) -> None:
+        """Event-driven TPDOs (254/255): on a change of what they carry, or when their event timer ran out."""
+        for ch in self.event_tx:
+            data = self.frame(ch)
+            due = timers and ch.event_timer_ms and now_s - ch.last_event_s >= ch.event_timer_ms * 1e-3
+            if data != ch.last_data or due:
+                self._send(ch.cob_id, data)
+                ch.last_data, ch.last_event_s = data, now_s

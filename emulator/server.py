@@ -77,7 +77,8 @@ class Emulator:
                 node = Cia402Node(spec, machine.emulator, machine.period_s, self._send, seed, od,
                                   on_routes_changed=self._route)
             else:
-                node = ServoNode(spec, machine.emulator, machine.period_s, self._send, seed=seed)
+                node = ServoNode(spec, machine.emulator, machine.period_s, self._send, seed=seed, dictionary=od,
+                                 on_routes_changed=self._route)
             self.nodes.append(node)
             self.sdo.append(SdoResponder(node, od, self._send))
         self._route()

@@ -196,6 +196,16 @@ def make_backend(bus, machine: Machine, **kw) -> CanBackend:
     return CanBackend(bus, node_ids, **kw)
 
 
+def prepare_backend(backend: CanBackend, machine: Machine, deadline_s: float) -> None:
+    """Identify and configure the nodes by SDO before the scheduler starts (``prepare``)."""
+    if isinstance(backend, Cia402Backend):
+        backend.prepare(deadline_s, watchdog_ms(machine))
+    else:
+        from driver.protocol.dictionary import dictionary
+        backend.prepare(deadline_s, watchdog_ms(machine),
+                        defaults=[dictionary(machine, a.name, "card", a.node_id) for a in machine.axes])
+
+
 def describe_identity(info: dict) -> str:
     """One line on a configured node: identity, and the optional settings it does not have."""
     text = (f"node {info['node_id']}: device type 0x{info['device_type']:08X}, vendor 0x{info['vendor_id'] or 0:08X}, "
@@ -240,9 +250,14 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
         if not spec.attach:
             emulator = EmulatorProcess(choice, machine_file, _emulator_process_args(spec))
             emulator.wait_ready(card, EMULATOR_START_TIMEOUT_S)
-        backend.prepare(backend.clock() + EMULATOR_START_TIMEOUT_S, watchdog_ms(machine))
+        prepare_backend(backend, machine, backend.clock() + EMULATOR_START_TIMEOUT_S)
         for info in getattr(backend, "identities", []):
             recorder.event(LogLevel.INFO, "canopen.configured", describe_identity(info))
+        for axis, pdos in enumerate(getattr(backend, "restored", [])):
+            if pdos:
+                recorder.event(LogLevel.WARNING, "canopen.restored",
+                               f"node {backend.node_ids[axis]}: remapped by another master, card layout written "
+                               f"again: {', '.join(pdos)}")
         in_effect = rt.apply(spec.realtime) if spec.mode is Mode.REALTIME else {}
         config = SchedulerConfig(mode=spec.mode, lockstep_expect_losses=bool(spec.inject))
         sched = Scheduler(card, controller, spec.trajectory, config, sink=recorder)

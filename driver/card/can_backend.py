@@ -229,10 +229,13 @@ class CanBackend(CardBackend):
         return fresh
 
     # -- before the run --------------------------------------------------------------------------
-    def prepare(self, deadline_s: float, deadline_ms: int) -> None:
+    def prepare(self, deadline_s: float, deadline_ms: int, defaults: list | None = None) -> None:
         """Check, by SDO, that no node is something other than a card node (a CiA 402 drive needs
-        ``Cia402Backend``: the machine file's ``profile``). A node without an SDO server passes."""
-        from driver.card.configuration import profile_of
+        ``Cia402Backend``: the machine file's ``profile``), and put back the card layout of
+        ``defaults`` (each node's object dictionary) where another master remapped a PDO; the
+        rewritten PDOs are in ``restored``. A node without an SDO server passes as it is."""
+        from driver.card.configuration import profile_of, restore_card_layout
+        self.restored: list[list[str]] = [[] for _ in self.node_ids]
         for axis, node_id in enumerate(self.node_ids):
             data = self.sdo_upload(axis, 0x1000, 0, timeout_s=0.2)
             if data is None:
@@ -241,6 +244,8 @@ class CanBackend(CardBackend):
             if profile_of(device_type, None) == "cia402":
                 raise MotionCardError(f"node {node_id} is a CiA 402 drive (device type 0x{device_type:08X}), the "
                                       f"machine file says profile \"card\": set profile = \"cia402\" for its axis")
+            if defaults is not None:
+                self.restored[axis] = restore_card_layout(self, axis, defaults[axis])
 
     # -- SDO (identification, configuration; never in the cycle) ----------------------------------
     def sdo_upload(self, axis: int, index: int, subindex: int, timeout_s: float = 0.5) -> bytes | None:

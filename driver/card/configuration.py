@@ -147,3 +147,29 @@ def _disable(backend, axis: int, comm: int, timeout_s: float) -> str | None:
     if cob is None or cob & NOT_VALID:
         return None
     return _write(backend, axis, comm, 1, "<I", cob | NOT_VALID, timeout_s, optional=True)
+
+
+def restore_card_layout(backend, axis: int, defaults, timeout_s: float = 0.5) -> list[str]:
+    """Put a card node's PDOs back to the card layout of ``defaults`` (its object dictionary) where
+    another master remapped them (the driver's codec speaks only that layout); return what it
+    rewrote. A PDO already as the dictionary says is left alone."""
+    rewritten = []
+    for comm in sorted(i for i in defaults if 0x1400 <= i <= 0x15FF or 0x1800 <= i <= 0x19FF):
+        rec, mapping = defaults[comm], defaults[comm + 0x200]
+        want = {"cob": rec[1].default, "type": rec[2].default, "count": mapping[0].default,
+                "entries": [mapping[k].default for k in range(1, mapping[0].default + 1)]}
+        have = {"cob": _u32(backend.sdo_upload(axis, comm, 1, timeout_s)),
+                "type": (backend.sdo_upload(axis, comm, 2, timeout_s) or b"\0")[0],
+                "count": (backend.sdo_upload(axis, comm + 0x200, 0, timeout_s) or b"\0")[0]}
+        have["entries"] = [_u32(backend.sdo_upload(axis, comm + 0x200, k, timeout_s)) for k in range(1, have["count"] + 1)]
+        if have == want:
+            continue
+        _write(backend, axis, comm, 1, "<I", want["cob"] | NOT_VALID, timeout_s)
+        _write(backend, axis, comm + 0x200, 0, "<B", 0, timeout_s)
+        for k, entry in enumerate(want["entries"], start=1):
+            _write(backend, axis, comm + 0x200, k, "<I", entry, timeout_s)
+        _write(backend, axis, comm + 0x200, 0, "<B", want["count"], timeout_s)
+        _write(backend, axis, comm, 2, "<B", want["type"], timeout_s)
+        _write(backend, axis, comm, 1, "<I", want["cob"], timeout_s)
+        rewritten.append(f"0x{comm:04X}")
+    return rewritten

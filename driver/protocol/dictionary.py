@@ -1,11 +1,12 @@
 """The object dictionary of a node, CiA 301, as ``canopen.objectdictionary`` objects; its EDS file.
 
 The ``card`` profile describes the node exactly as it behaves (``emulator/node.py``, the frame
-layouts of ``codec.py``): the communication objects of CiA 301 and the PDOs with their fixed
+layouts of ``codec.py``): the communication objects of CiA 301 and the PDOs with their default
 mapping onto manufacturer objects (0x2000-0x2023), plus the axis's parameters read-only (0x2100-).
-Nothing is described that the node does not do: the PDO communication and mapping objects are
-``const`` (today's mapping is fixed), TPDO2 (the exact position) carries COB-ID bit 31 (not valid)
-when the machine quantizes its encoders (then the node never sends it), and the counters TPDO3 is
+Nothing is described that the node does not do: the PDO records are configurable by SDO in
+PRE-OPERATIONAL (``emulator/pdo.py``; the defaults are the card layout, which the DBC, the logs and
+the driver's codec use), TPDO2 (the exact position) carries COB-ID bit 31 (not valid) when the
+machine quantizes its encoders (then the node never sends it), and the counters TPDO3 is
 event-driven at the heartbeat period (transmission type 254, event timer = 0x1017).
 
 Device type 0x00000000 (0x1000 low word 0: no standard device profile; the card profile is
@@ -55,6 +56,7 @@ POSITION_OBJECT = (0x2014, "Position mm", dt.REAL64)
 COUNTER_OBJECTS = ((0x2020, "Malformed frames", dt.UNSIGNED16), (0x2021, "Missed commands", dt.UNSIGNED16),
                    (0x2022, "Watchdog trips", dt.UNSIGNED16), (0x2013, "Consecutive misses", dt.UNSIGNED8),
                    (0x2023, "NMT state", dt.UNSIGNED8))
+CARD_PDO_SLOTS = 8                     # mapping entries per card PDO (the default layouts use 1-5)
 DUMMY_UNSIGNED8 = 0x0005               # CiA 301 dummy mapping of a data type entry (the reserved byte)
 
 
@@ -173,13 +175,14 @@ def card_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = None
     d.device_information.nr_of_RXPDO = 1
     d.device_information.nr_of_TXPDO = 3
     heartbeat_ms = int(round(machine.emulator.heartbeat_period_s * 1e3))
+    rw = {"access": "rw", "slots": CARD_PDO_SLOTS}
     _pdo(d, 0x1400, "RPDO1 (command)", ids.RPDO1_BASE, PDO_TRANSMISSION_SYNC, COMMAND_OBJECTS, node_id,
-         dummy_tail=True)
-    _pdo(d, 0x1800, "TPDO1 (feedback)", ids.TPDO1_BASE, PDO_TRANSMISSION_SYNC, FEEDBACK_OBJECTS, node_id)
+         dummy_tail=True, **rw)
+    _pdo(d, 0x1800, "TPDO1 (feedback)", ids.TPDO1_BASE, PDO_TRANSMISSION_SYNC, FEEDBACK_OBJECTS, node_id, **rw)
     _pdo(d, 0x1801, "TPDO2 (exact position)", ids.TPDO2_BASE, PDO_TRANSMISSION_SYNC, (POSITION_OBJECT,), node_id,
-         valid=not machine.emulator.encoder_quantization)
+         valid=not machine.emulator.encoder_quantization, **rw)
     _pdo(d, 0x1802, "TPDO3 (counters)", ids.TPDO3_BASE, PDO_TRANSMISSION_EVENT, COUNTER_OBJECTS, node_id,
-         event_timer_ms=heartbeat_ms)
+         event_timer_ms=heartbeat_ms, **rw)
     seen = set()
     for index, name, data_type in COMMAND_OBJECTS:
         d.add_object(_var(name, index, data_type=data_type, access="rww", default=0, mappable=True))

@@ -137,3 +137,18 @@ def test_a_card_node_is_refused_by_the_drive_backend_and_a_drive_by_the_card_bac
     with pytest.raises(MotionCardError, match=r'node 1 is a CiA 402 drive .* set profile = "cia402"'):
         r.backend.prepare(r.clock() + 1.0, 5)
     assert read_identity(DriveRig(cards, CanBackend).backend, 0)["profile"] == "card"
+
+
+def test_the_card_backend_puts_back_a_card_layout_that_another_master_remapped():
+    from driver.protocol.dictionary import dictionary
+    cards = ideal(load_machine(), encoder_quantization=True)
+    r = DriveRig(cards, CanBackend)
+    b = r.backend
+    for index, sub, data in ((0x1800, 1, 0x80000181), (0x1A00, 0, 0), (0x1A00, 1, 0x20100020), (0x1A00, 0, 1),
+                             (0x1800, 1, 0x181)):                        # another master: count only
+        assert b.sdo_download(0, index, sub, struct.pack("<B" if index == 0x1A00 and sub == 0 else "<I", data))
+    assert r.bus.emulator.nodes[0].remapped
+    b.prepare(r.clock() + 1.0, 5, defaults=[dictionary(cards, a.name, "card", a.node_id) for a in cards.axes])
+    assert b.restored == [["0x1800"], []] and not r.bus.emulator.nodes[0].remapped
+    assert r.card.bring_up(1.0)
+    assert r.cycle().name == "FRESH"                                      # the codec's frames again

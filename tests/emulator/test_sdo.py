@@ -23,8 +23,9 @@ SDO_TX = ids.SDO_TX_BASE + 1
 @pytest.fixture
 def rig():
     sent = Sent()
-    node = ServoNode(M.axes[0], M.emulator, M.period_s, sent, seed=1)
-    return node, SdoResponder(node, dictionary(M, "x", node_id=1), sent), sent
+    od = dictionary(M, "x", node_id=1)
+    node = ServoNode(M.axes[0], M.emulator, M.period_s, sent, seed=1, dictionary=od)
+    return node, SdoResponder(node, od, sent), sent
 
 
 def request(sdo, data: bytes):
@@ -119,3 +120,36 @@ def test_fuzzed_sdo_frames_never_crash_a_node_or_move_its_axis(rig):
     assert node.code == 0 and node.plant.position_mm == 0.0 and not node.enabled
     assert sdo.library_errors == 0
     assert upload(sdo, sent, 0x1018, 2)[4:] == bytes([0x01, 0x00, 0x43, 0x4D])   # still answers correctly
+
+
+def download(sdo, sent, index, sub, value, fmt="<I"):
+    size = struct.calcsize(fmt)
+    request(sdo, struct.pack("<BHB", 0x23 | ((4 - size) << 2), index, sub) + struct.pack(fmt, value).ljust(4, b"\0"))
+    answer = responses(sent)[-1]
+    return None if answer[0] == 0x60 else struct.unpack("<I", answer[4:])[0]
+
+
+def test_the_card_pdos_are_remapped_by_sdo_in_pre_operational_and_reset_by_nmt(rig):
+    node, sdo, sent = rig
+    start(node)
+    assert download(sdo, sent, 0x1800, 1, 0x80000181) == 0x08000022               # OPERATIONAL: refused
+    node.on_nmt(protocol.encode_nmt(NmtCommand.ENTER_PRE_OPERATIONAL, 1), 0.0)
+    for index, sub, value, fmt in ((0x1800, 1, 0x80000181, "<I"), (0x1A00, 0, 0, "<B"), (0x1A00, 1, 0x20100020, "<I"),
+                                   (0x1A00, 2, 0x20120008, "<I"), (0x1A00, 0, 2, "<B"), (0x1800, 1, 0x181, "<I"),
+                                   (0x1400, 1, 0x80000201, "<I"), (0x1600, 0, 0, "<B"), (0x1600, 1, 0x20000020, "<I"),
+                                   (0x1600, 2, 0x20010010, "<I"), (0x1600, 0, 2, "<B"), (0x1400, 1, 0x201, "<I")):
+        assert download(sdo, sent, index, sub, value, fmt) is None, (hex(index), sub)
+    assert download(sdo, sent, 0x1600, 1, 0x20100020) == 0x06010000                # mapping in use
+    assert node.remapped and upload(sdo, sent, 0x1A00, 0)[4] == 2
+    start(node)
+    route = node.receive_routes()[0x201]
+    sent.clear()
+    for k in range(1, 4):
+        node.on_sync(protocol.encode_sync(k), 0.0)
+        route(struct.pack("<iH", 3000, int(ControlWord.ENABLE)), 0.0)             # code, control: no cycle
+    feedback = [d for c, d in sent if c == 0x181]
+    assert len(feedback) == 3 and all(len(f) == 5 for f in feedback)               # count i32 + echo u8
+    assert [struct.unpack("<iB", f)[1] for f in feedback] == [1, 2, 3]
+    assert node.enabled and node.code == 3000 and node.watchdog.name == "ARMED"
+    node.on_nmt(protocol.encode_nmt(NmtCommand.RESET_COMMUNICATION, 1), 0.0)
+    assert not node.remapped and list(node.receive_routes()) == [0x201]             # the card layout again
