@@ -151,8 +151,9 @@ def _disable(backend, axis: int, comm: int, timeout_s: float) -> str | None:
 
 def restore_card_layout(backend, axis: int, defaults, timeout_s: float = 0.5) -> list[str]:
     """Put a card node's PDOs back to the card layout of ``defaults`` (its object dictionary) where
-    another master remapped them (the driver's codec speaks only that layout); return what it
-    rewrote. A PDO already as the dictionary says is left alone."""
+    another master remapped them (the driver's codec speaks only that layout): identifier,
+    transmission type and mapping; whether each PDO is on stays the node's. Return what it
+    rewrote; a PDO already as the dictionary says is left alone."""
     rewritten = []
     for comm in sorted(i for i in defaults if 0x1400 <= i <= 0x15FF or 0x1800 <= i <= 0x19FF):
         rec, mapping = defaults[comm], defaults[comm + 0x200]
@@ -162,6 +163,13 @@ def restore_card_layout(backend, axis: int, defaults, timeout_s: float = 0.5) ->
                 "type": (backend.sdo_upload(axis, comm, 2, timeout_s) or b"\0")[0],
                 "count": (backend.sdo_upload(axis, comm + 0x200, 0, timeout_s) or b"\0")[0]}
         have["entries"] = [_u32(backend.sdo_upload(axis, comm + 0x200, k, timeout_s)) for k in range(1, have["count"] + 1)]
+        if have["cob"] is None:
+            continue                              # no such PDO on this node
+        # the layout, not whether the PDO is on: a node sends its exact position (TPDO2) or not by
+        # its own machine (an emulator started with --no-quantization), which the driver follows
+        valid = not have["cob"] & NOT_VALID
+        have["cob"] &= ~NOT_VALID
+        want["cob"] &= ~NOT_VALID
         if have == want:
             continue
         _write(backend, axis, comm, 1, "<I", want["cob"] | NOT_VALID, timeout_s)
@@ -170,6 +178,7 @@ def restore_card_layout(backend, axis: int, defaults, timeout_s: float = 0.5) ->
             _write(backend, axis, comm + 0x200, k, "<I", entry, timeout_s)
         _write(backend, axis, comm + 0x200, 0, "<B", want["count"], timeout_s)
         _write(backend, axis, comm, 2, "<B", want["type"], timeout_s)
-        _write(backend, axis, comm, 1, "<I", want["cob"], timeout_s)
+        if valid:
+            _write(backend, axis, comm, 1, "<I", want["cob"], timeout_s)
         rewritten.append(f"0x{comm:04X}")
     return rewritten
