@@ -57,6 +57,10 @@ class CanopenDevice:
     def _reset_application(self) -> None:
         self.error_history: list[int] = []    # 0x1003: EMCY codes, newest first
         self.malformed = 0
+        self.missed_total = 0                 # missed commands, watchdog trips, SYNCs and commands seen
+        self.trips = 0
+        self.syncs = 0
+        self.commands = 0
         self._reset_drive()
         self._reset_communication()
 

@@ -109,10 +109,6 @@ class Cia402Node(CanopenDevice):
     # -- life cycle -------------------------------------------------------------------------------
     def _reset_drive(self) -> None:
         self.plant.reset()
-        self.missed_total = 0
-        self.trips = 0
-        self.syncs = 0
-        self.commands = 0
         self.error_code = 0
         self.drive_state = DriveState.SWITCH_ON_DISABLED     # NOT READY passes at once (transition 1)
         self.controlword = 0

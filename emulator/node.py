@@ -99,10 +99,6 @@ class ServoNode(CanopenDevice):
     # -- life cycle ----------------------------------------------------------------------------
     def _reset_drive(self) -> None:
         self.plant.reset()
-        self.missed_total = 0
-        self.trips = 0
-        self.syncs = 0
-        self.commands = 0
 
     def _reset_drive_communication(self) -> None:
         if self.pdo is not None:

@@ -108,8 +108,12 @@ class CanBackend(CardBackend):
             complete[i] = False
         self._pending = len(complete)
         t = self.clock()
-        self._send(ids.SYNC_ID, protocol.encode_sync(cycle))
+        self._send(ids.SYNC_ID, self._sync_payload(cycle))
         return t
+
+    def _sync_payload(self, cycle: int) -> bytes:
+        """The SYNC's data: the counter (card nodes echo it)."""
+        return protocol.encode_sync(cycle)
 
     def _output(self, axis: int, code: int, control: int, cycle: int) -> None:
         self._send(self.command_ids[axis], protocol.encode_command(code, control, cycle))

@@ -118,17 +118,8 @@ class Cia402Backend(CanBackend):
         self.sync_counter = all(i["sync_counter_overflow"] for i in self.identities)
 
     # -- the cycle -------------------------------------------------------------------------------
-    def _latch(self, cycle: int) -> float:
-        if self.sync_counter:
-            return super()._latch(cycle)
-        self._cycle = cycle
-        complete = self._complete
-        for i in range(len(complete)):
-            complete[i] = False
-        self._pending = len(complete)
-        t = self.clock()
-        self._send(ids.SYNC_ID, b"")                  # 0x1019 = 0 (or absent): SYNC without a counter
-        return t
+    def _sync_payload(self, cycle: int) -> bytes:
+        return super()._sync_payload(cycle) if self.sync_counter else b""   # 0x1019 = 0 or absent: no counter
 
     def _output(self, axis: int, code: int, control: int, cycle: int) -> None:
         word = controlword_for(self.drive_states[axis], control)

@@ -49,6 +49,13 @@ def download_request(index: int, subindex: int, data: bytes) -> bytes:
 def download_answer(frame: bytes, index: int, subindex: int) -> bool | None:
     """True when ``frame`` confirms the download of ``index:subindex``; None for another frame.
     Raises ``SdoAbort`` for an abort of this object."""
+    command = _answer_command(frame, index, subindex)
+    return True if command == 0x60 else None
+
+
+def _answer_command(frame: bytes, index: int, subindex: int) -> int | None:
+    """The command byte of a server answer about ``index:subindex`` (None for another frame);
+    raises ``SdoAbort`` for an abort of this object."""
     if len(frame) != 8:
         return None
     command, idx, sub = MULTIPLEXER.unpack_from(frame)
@@ -56,7 +63,7 @@ def download_answer(frame: bytes, index: int, subindex: int) -> bool | None:
         return None
     if command == 0x80:
         raise SdoAbort(idx, sub, ABORT.unpack(frame)[3])
-    return True if command == 0x60 else None
+    return command
 
 
 def segment_request(toggle: int) -> bytes:
@@ -72,14 +79,8 @@ class InitiateAnswer:
 def initiate_answer(frame: bytes, index: int, subindex: int) -> InitiateAnswer | None:
     """The server's answer to ``upload_request(index, subindex)``; None for a frame that is not one.
     Raises ``SdoAbort`` for an abort of this object."""
-    if len(frame) != 8:
-        return None
-    command, idx, sub = MULTIPLEXER.unpack_from(frame)
-    if (idx, sub) != (index, subindex):
-        return None
-    if command == 0x80:
-        raise SdoAbort(idx, sub, ABORT.unpack(frame)[3])
-    if command & 0xE0 != 0x40:
+    command = _answer_command(frame, index, subindex)
+    if command is None or command & 0xE0 != 0x40:
         return None
     if command & 0x02:                                     # expedited
         size = 4 - ((command >> 2) & 3) if command & 0x01 else 4
