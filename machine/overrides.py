@@ -43,3 +43,12 @@ def _set(data: dict, path: str, value: Any, source: str) -> None:
             raise MachineError(f"{source}: {'.'.join(keys[:i + 1])} is a value, not a table: cannot set {path}")
         table = nxt
     table[keys[-1]] = copy.deepcopy(value)
+
+
+def effective_text(machine: Machine) -> str:
+    """The machine file's text with the machine's overrides written in (comments kept): what a log
+    records and an emulator process loads, so that both describe this very machine."""
+    if not machine.overrides:
+        return machine.text
+    from machine.toml_edit import edited_text
+    return edited_text(machine.text, dict(machine.overrides), machine.source)

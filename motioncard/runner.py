@@ -30,6 +30,7 @@ from driver.motion.trajectory import Trajectory
 from driver.recording.recorder import Recorder, metadata_strings, software_versions
 from machine.errors import MotionCardError
 from machine.model import Machine, load_machine
+from machine.overrides import effective_text
 from motioncard.emulator_process import EmulatorProcess
 
 # how long a run waits for its own emulator's nodes; MOTIONCARD_EMULATOR_START_TIMEOUT_S for slow
@@ -119,11 +120,9 @@ def emulator_machine_file(machine: Machine, scratch_dir: Path | None = None) -> 
         raise MotionCardError(f"machine {machine.name!r} has no file ({machine.source}) for the emulator process "
                               "to load; write it to a TOML file first")
     if machine.overrides and scratch_dir is not None:
-        from machine.toml_edit import edited_text
         effective = Path(scratch_dir) / f"{path.stem}-effective.toml"
         effective.parent.mkdir(parents=True, exist_ok=True)
-        effective.write_text(edited_text(path.read_text(encoding="utf-8"), dict(machine.overrides), str(path)),
-                             encoding="utf-8")
+        effective.write_text(effective_text(machine), encoding="utf-8")
         if replace(load_machine(effective), source=machine.source, overrides=machine.overrides) == machine:
             return str(effective)
     if load_machine(path) != machine:
@@ -160,7 +159,7 @@ def _refuse_busy_nodes(card: MotionCard, choice: BusChoice) -> None:
 def run_metadata(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice: BusChoice,
                  run_info: dict[str, Any] | None) -> dict[str, dict[str, str]]:
     """The MCAP metadata of a run: machine, design, software and run records."""
-    return {"machine": {"name": machine.name, "source": machine.source, "toml": machine.text},
+    return {"machine": {"name": machine.name, "source": machine.source, "toml": effective_text(machine)},
             "design": {"json": json.dumps(design_doc)},
             "software": software_versions(),
             "run": metadata_strings({"case": spec.case.value, "mode": spec.mode.value,

@@ -69,6 +69,8 @@ def test_table1_lockstep_orderings_and_json(env, tmp_path):
         assert drives[key]["contour_rms_mm"] == pytest.approx(card["contour_rms_mm"], rel=0.05), key
     frames = {f["id"]: f["dlc"] for f in read_log(tmp_path / "t1-cia402" / "C-5000.mcap").decoded("/can")}
     assert frames[0x201] == 6 and frames[0x181] == 6 and 0x381 not in frames      # CiA 402 PDOs, no counters
+    proc = motioncard(env, "replay", str(tmp_path / "t1-cia402" / "C-5000.mcap"), "--check")   # the log says cia402
+    assert proc.returncode == 0 and "replay check passed" in proc.stdout + proc.stderr, proc.stdout + proc.stderr
 
 
 def test_invariant_holds_through_the_whole_stack(env, tmp_path):
