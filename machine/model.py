@@ -166,6 +166,8 @@ class Machine:
     design: DesignSettings
     bitrate_bps: int
     emulator: EmulatorSettings
+    master_node_id: int = 0             # the driver's own node id for its heartbeat (0: it sends none)
+    master_heartbeat_s: float = 0.1     # the driver's heartbeat period
     source: str = field(default="<memory>", compare=False)
     text: str = field(default="", compare=False, repr=False)   # the TOML text it was read from
     # fields changed after reading ``text`` (machine.overrides.with_overrides), as (dotted path, value)
@@ -246,6 +248,8 @@ def machine_from_data(data: dict, source: str, text: str) -> Machine:
     design = _design_settings(top.table("design", {}), period_s)
     bus = top.table("bus", {})
     bitrate = bus.integer("bitrate_bps", 1_000_000, low=10_000, high=8_000_000)
+    master_node_id = bus.integer("master_node_id", 0, low=0, high=127)
+    master_heartbeat_s = bus.number("master_heartbeat_ms", 100.0, low=10.0, high=10_000.0, unit="ms") * 1e-3
     bus.finish()
     emulator = _emulator_settings(top.table("emulator", {}), period_s)
     axes_table = top.table("axes")
@@ -254,8 +258,13 @@ def machine_from_data(data: dict, source: str, text: str) -> Machine:
     axes = tuple(_axis(axes_table, axis_name, i, period_s) for i, axis_name in enumerate(axes_table.keys()))
     axes_table.finish()
     top.finish()
+    if master_node_id and master_node_id <= len(axes):
+        raise bus.fail("master_node_id", master_node_id,
+                       f"is the node id of axis {axes[master_node_id - 1].name} (axes are nodes 1-{len(axes)}); "
+                       f"use {len(axes) + 1}-127, or 0 for no heartbeat")
     return Machine(name=name, period_s=period_s, axes=axes, design=design, bitrate_bps=bitrate,
-                   emulator=emulator, source=source, text=text)
+                   emulator=emulator, master_node_id=master_node_id, master_heartbeat_s=master_heartbeat_s,
+                   source=source, text=text)
 
 
 def _emulator_settings(t: Table, period_s: float) -> EmulatorSettings:

@@ -184,15 +184,20 @@ def _emulator_process_args(spec: RunSpec) -> list[str]:
 
 def make_backend(bus, machine: Machine, **kw) -> CanBackend:
     """The backend the machine file's profiles call for: ``Cia402Backend`` when every axis is on a
-    CiA 402 drive, ``CanBackend`` when every axis is a card node (``prepare`` checks the devices)."""
+    CiA 402 drive, ``CanBackend`` when every axis is a card node (``prepare`` checks the devices);
+    with ``[bus] master_node_id`` it sends the driver's heartbeat and the nodes are set to watch it."""
     profiles = {a.profile for a in machine.axes}
     if len(profiles) > 1:
         raise MotionCardError("axes on different profiles (" + ", ".join(f"{a.name}: {a.profile}" for a in machine.axes)
                               + "): one run drives one kind of node; put every axis on the same profile")
     node_ids = [a.node_id for a in machine.axes]
     if profiles == {"cia402"}:
-        return Cia402Backend(bus, node_ids, period_s=machine.period_s, **kw)
-    return CanBackend(bus, node_ids, **kw)
+        backend = Cia402Backend(bus, node_ids, period_s=machine.period_s, **kw)
+    else:
+        backend = CanBackend(bus, node_ids, **kw)
+    if machine.master_node_id:
+        backend.produce_heartbeat(machine.master_node_id, machine.master_heartbeat_s)
+    return backend
 
 
 def prepare_backend(backend: CanBackend, machine: Machine, deadline_s: float) -> None:

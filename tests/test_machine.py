@@ -129,3 +129,15 @@ def test_overrides_are_validated_by_the_file_validator_and_name_their_source():
         with_overrides(m, {"axes.z.dac.bits": 12})
     with pytest.raises(MachineError, match="name is a value, not a table"):
         with_overrides(m, {"name.x": 1})
+
+
+def test_the_master_node_id_must_not_be_an_axis_node(tmp_path):
+    import re
+    from machine.errors import MachineError
+    from machine.model import default_machine_path, parse_machine
+    text = default_machine_path().read_text()
+    bad = re.sub(r"(?m)^\[bus\]$", "[bus]\nmaster_node_id = 2", text)
+    with pytest.raises(MachineError, match=r"bus.master_node_id = 2: is the node id of axis y .* use 3-127"):
+        parse_machine(bad, source="m.toml")
+    good = parse_machine(re.sub(r"(?m)^\[bus\]$", "[bus]\nmaster_node_id = 127\nmaster_heartbeat_ms = 50", text))
+    assert good.master_node_id == 127 and good.master_heartbeat_s == pytest.approx(0.05)

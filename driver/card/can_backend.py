@@ -20,6 +20,8 @@ from machine.errors import MotionCardError
 
 DEFAULT_LOST_AFTER_CYCLES = 3
 DEFAULT_HEARTBEAT_TIMEOUT_S = 0.35
+HEARTBEAT_OPERATIONAL = bytes([int(NmtState.OPERATIONAL)])
+CONSUMER_TIME_FACTOR = 3                # a node watching the driver's heartbeat allows 3 periods
 
 
 class CanBackend(CardBackend):
@@ -69,6 +71,9 @@ class CanBackend(CardBackend):
         self._pending = 0
         self._complete = [False] * len(node_ids)
         self._cycle = 0
+        self.master_node_id = 0               # produce_heartbeat(): the driver's own heartbeat
+        self._heartbeat_period_s = 0.0
+        self._next_heartbeat_s = float("inf")
 
     # -- frames out ------------------------------------------------------------------------------
     def _send(self, can_id: int, data: bytes) -> None:
@@ -86,6 +91,21 @@ class CanBackend(CardBackend):
         if self.tap is not None:
             self.tap(msg, True)
 
+    def produce_heartbeat(self, node_id: int, period_s: float) -> None:
+        """Send the driver's own heartbeat (0x700 + ``node_id``, state OPERATIONAL) every ``period_s``,
+        checked once per cycle and while servicing: what a drive's heartbeat consumer (0x1016)
+        watches to notice a dead master."""
+        self.master_node_id = node_id
+        self._heartbeat_period_s = period_s
+        self._next_heartbeat_s = self.clock()
+
+    def _beat(self, now: float) -> None:
+        if now >= self._next_heartbeat_s:
+            self._send(ids.HEARTBEAT_BASE + self.master_node_id, HEARTBEAT_OPERATIONAL)
+            self._next_heartbeat_s += self._heartbeat_period_s
+            if self._next_heartbeat_s <= now:
+                self._next_heartbeat_s = now + self._heartbeat_period_s
+
     def nmt(self, command: NmtCommand, node_id: int = ids.NMT_ALL_NODES) -> None:
         """Send an NMT command to ``node_id`` (0: every node)."""
         self._send(ids.NMT_ID, protocol.encode_nmt(command, node_id))
@@ -94,7 +114,17 @@ class CanBackend(CardBackend):
         self.nmt(NmtCommand.START)
 
     def _stop(self) -> None:
-        self.nmt(NmtCommand.ENTER_PRE_OPERATIONAL)
+        self.nmt(NmtCommand.ENTER_PRE_OPERATIONAL)   # at once: the nodes' SYNC timeout runs from the last SYNC
+        self.unwatch_master()
+
+    def unwatch_master(self) -> None:
+        """At a clean stop (nodes in PRE-OPERATIONAL), the nodes stop watching the driver's heartbeat
+        (0x1016:1 = 0): only a driver that dies, not one that ends its run, leaves them without it."""
+        if not self.master_node_id:
+            return
+        from driver.card.configuration import write_optional
+        for axis in range(len(self.node_ids)):
+            write_optional(self, axis, 0x1016, 1, "<I", 0, timeout_s=0.2)
 
     def _reset(self) -> None:
         for node in self.nodes:
@@ -229,7 +259,9 @@ class CanBackend(CardBackend):
                         and clock() - self._last_heard[i] >= self.lost_after_s):
                     node.lost = True
                     self.emit(node.node_id, "lost", f"nothing received for {node.missing_cycles} cycles")
-        self._check_heartbeats(clock())
+        now = clock()
+        self._check_heartbeats(now)
+        self._beat(now)
         return fresh
 
     # -- before the run --------------------------------------------------------------------------
@@ -250,6 +282,17 @@ class CanBackend(CardBackend):
                                       f"machine file says profile \"card\": set profile = \"cia402\" for its axis")
             if defaults is not None:
                 self.restored[axis] = restore_card_layout(self, axis, defaults[axis])
+            self.watch_master(axis)
+
+    def watch_master(self, axis: int) -> str | None:
+        """With a heartbeat of its own (``produce_heartbeat``), make ``axis``'s node watch it: 0x1016:1
+        = (driver's node id << 16) | 3 periods in ms. A node without 0x1016 is noted (returned), not
+        an error."""
+        from driver.card.configuration import write_optional
+        if not self.master_node_id:
+            return None
+        consumer_ms = int(round(CONSUMER_TIME_FACTOR * self._heartbeat_period_s * 1e3))
+        return write_optional(self, axis, 0x1016, 1, "<I", (self.master_node_id << 16) | min(consumer_ms, 0xFFFF))
 
     # -- SDO (identification, configuration; never in the cycle) ----------------------------------
     def sdo_upload(self, axis: int, index: int, subindex: int, timeout_s: float = 0.5) -> bytes | None:
@@ -326,4 +369,6 @@ class CanBackend(CardBackend):
             self.dispatch(msg)
             if left <= 0:
                 continue                              # drain what is already queued
-        self._check_heartbeats(self.clock())
+        now = self.clock()
+        self._check_heartbeats(now)
+        self._beat(now)

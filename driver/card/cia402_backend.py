@@ -141,6 +141,7 @@ class Cia402Backend(CanBackend):
     def _stop(self) -> None:
         self.safe_stop()
         self.nmt(NmtCommand.ENTER_PRE_OPERATIONAL)
+        self.unwatch_master()
 
     def safe_stop(self, timeout_s: float = STOP_TIMEOUT_S) -> bool:
         """Quick stop every moving drive, SYNC by SYNC, until none is moving; then disable voltage.

@@ -137,7 +137,8 @@ def configure_cia402_drive(backend, axis: int, period_s: float, deadline_ms: int
         _write(backend, axis, 0x60C2, 2, "<b", -3, timeout_s, optional=True),
     ) if s]
     _write(backend, axis, 0x6060, 0, "<b", CSV, timeout_s)
-    info["skipped"] = skipped
+    watched = backend.watch_master(axis)
+    info["skipped"] = skipped + ([watched] if watched else [])
     return info
 
 
@@ -182,3 +183,8 @@ def restore_card_layout(backend, axis: int, defaults, timeout_s: float = 0.5) ->
             _write(backend, axis, comm, 1, "<I", want["cob"], timeout_s)
         rewritten.append(f"0x{comm:04X}")
     return rewritten
+
+
+def write_optional(backend, axis: int, index: int, sub: int, fmt: str, value: int, timeout_s: float = 0.5) -> str | None:
+    """Write an object the node may lack: None when written (or already so), else why not."""
+    return _write(backend, axis, index, sub, fmt, value, timeout_s, optional=True)

@@ -152,3 +152,29 @@ def test_the_card_backend_puts_back_a_card_layout_that_another_master_remapped()
     assert b.restored == [["0x1800"], []] and not r.bus.emulator.nodes[0].remapped
     assert r.card.bring_up(1.0)
     assert r.cycle().name == "FRESH"                                      # the codec's frames again
+
+
+@pytest.mark.parametrize("profile", ["card", "cia402"])
+def test_with_a_master_heartbeat_a_dead_driver_faults_the_nodes_and_a_clean_stop_does_not(profile):
+    machine = with_overrides(DRIVES if profile == "cia402" else ideal(load_machine(), encoder_quantization=True),
+                             {"bus.master_node_id": 100})
+    machine = ideal(machine, encoder_quantization=True)
+    for dies in (True, False):
+        r = DriveRig(machine, Cia402Backend if profile == "cia402" else CanBackend)
+        r.backend.produce_heartbeat(machine.master_node_id, machine.master_heartbeat_s)
+        r.up()
+        for _ in range(300):                                   # 0.3 s of cycles: heartbeats go out
+            r.cycle((0.1, 0.1))
+        node = r.bus.emulator.nodes[0]
+        assert node.consumers[100].last_s is not None           # it watches the driver's heartbeat
+        if not dies:
+            r.card.stop()
+        emulator = r.bus.emulator
+        for _ in range(100):                                    # then 0.5 s of silence from the driver
+            r.clock.advance(0.005)
+            emulator.check_sync_timeout(r.clock())
+            emulator.poll_timers(r.clock())
+        lost = 0x8130 in node.error_history
+        assert lost is dies, (profile, dies, node.error_history)
+        if profile == "cia402":
+            assert (node.drive_state is DriveState.FAULT) is dies, (node.drive_state, node.error_history)
