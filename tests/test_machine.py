@@ -133,6 +133,7 @@ def test_overrides_are_validated_by_the_file_validator_and_name_their_source():
 
 def test_the_master_node_id_must_not_be_an_axis_node(tmp_path):
     import re
+
     from machine.errors import MachineError
     from machine.model import default_machine_path, parse_machine
     text = default_machine_path().read_text()
