@@ -14,7 +14,10 @@ range: 0x06090030). A node answers SDO in PRE-OPERATIONAL and OPERATIONAL, not w
 closed here: an unknown command specifier as the first request made its abort fail (no index yet:
 ``struct.error`` out of ``on_request``, which would have ended the emulator); the responder sets
 the multiplexer from the request first, and any exception the library still raises is counted
-(``library_errors``) and reported as a malformed frame, never raised.
+(``library_errors``) and reported as a malformed frame, never raised. A second one: its NMT slave
+takes every write of 0x1017 to start a heartbeat thread on a ``Network``; without one the write
+failed with abort 0x08000000 (general error), so that callback is removed and the node produces
+its heartbeat itself (``emulator/device.py``). The PDO records are the node's (``emulator/pdo.py``).
 """
 
 from __future__ import annotations
