@@ -189,9 +189,31 @@ def default_machine_path() -> Path:
     return Path(str(resources.files("machine") / "data" / DEFAULT_MACHINE))
 
 
+def packaged_machines() -> dict[str, Path]:
+    """The machine files shipped in the package (``machine/data/*.toml``), by name (file stem)."""
+    data = Path(str(resources.files("machine") / "data"))
+    return {p.stem: p for p in sorted(data.glob("*.toml"))}
+
+
+def machine_path(name_or_path: str | Path | None) -> Path:
+    """A machine file's path: ``None`` is the packaged DYNA 1007, a bare name that is no file is a
+    packaged machine (``dyna1007``), anything else a path."""
+    if name_or_path is None:
+        return default_machine_path()
+    path = Path(name_or_path)
+    if not path.exists() and path.suffix == "" and len(path.parts) == 1:
+        packaged = packaged_machines()
+        if path.name in packaged:
+            return packaged[path.name]
+        raise MachineError(f"machine {str(name_or_path)!r}: no such file, and no packaged machine of that name "
+                           f"(packaged: {', '.join(packaged)})")
+    return path
+
+
 def load_machine(path: str | Path | None = None) -> Machine:
-    """Read and validate a machine file; ``None`` means the packaged DYNA 1007."""
-    path = Path(path) if path is not None else default_machine_path()
+    """Read and validate a machine file, or a packaged machine by name; ``None`` means the packaged
+    DYNA 1007."""
+    path = machine_path(path)
     return parse_machine(read_text(path, "machine file", MachineError), source=str(path))
 
 

@@ -142,3 +142,15 @@ def test_the_master_node_id_must_not_be_an_axis_node(tmp_path):
         parse_machine(bad, source="m.toml")
     good = parse_machine(re.sub(r"(?m)^\[bus\]$", "[bus]\nmaster_node_id = 127\nmaster_heartbeat_ms = 50", text))
     assert good.master_node_id == 127 and good.master_heartbeat_s == pytest.approx(0.05)
+
+
+def test_a_packaged_machine_is_loaded_by_its_name(tmp_path, monkeypatch):
+    from machine.errors import MachineError
+    from machine.model import packaged_machines
+    assert "dyna1007" in packaged_machines()
+    assert load_machine("dyna1007") == load_machine()
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(MachineError, match=r"machine 'dyna1008': no such file, and no packaged machine .*dyna1007"):
+        load_machine("dyna1008")
+    (tmp_path / "dyna1007").write_text(default_machine_path().read_text())    # a file of that name wins
+    assert load_machine("dyna1007").source == "dyna1007"

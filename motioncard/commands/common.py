@@ -10,9 +10,9 @@ from machine.errors import MotionCardError
 
 
 def add_machine_arg(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--machine", metavar="FILE", default=None,
-                        help="machine description (TOML); default: the packaged DYNA 1007 "
-                             "(machine/data/dyna1007.toml)")
+    parser.add_argument("--machine", metavar="FILE|NAME", default=None,
+                        help="machine description (TOML file), or the name of a packaged machine "
+                             "(machine/data/<name>.toml: dyna1007); default: the packaged DYNA 1007")
 
 
 def add_profile_arg(parser: argparse.ArgumentParser) -> None:
