@@ -33,7 +33,19 @@ class Case(Enum):
         try:
             return cls(text.upper())
         except ValueError:
-            raise MotionCardError(f"case {text!r}: must be one of A, B, C") from None
+            raise MotionCardError(f"case {text!r}: must be one of {', '.join(c.value for c in cls)}") from None
+
+    @classmethod
+    def parse_list(cls, text: str) -> list["Case"]:
+        """A comma-separated list of cases ("A,C"), or "all" for every case, in the order given."""
+        if text.strip().lower() == "all":
+            return list(cls)
+        cases = [cls.parse(part.strip()) for part in text.split(",") if part.strip()]
+        if not cases:
+            raise MotionCardError(f"cases {text!r}: name at least one of {', '.join(c.value for c in cls)}, or all")
+        if len(set(cases)) != len(cases):
+            raise MotionCardError(f"cases {text!r}: a case is named twice")
+        return cases
 
 
 class AxisController:

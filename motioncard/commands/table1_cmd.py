@@ -10,11 +10,12 @@ import time
 from .common import load_machine_arg
 from .run_common import DEFAULT_LOG_DIR, add_run_args, explicit_channel, load_design, realtime_settings, stamp
 
-HELP = "reproduce the paper's Table I: circular tests at 5000 and 600 mm/min for cases A, B and C"
+HELP = "reproduce the paper's Table I: circular tests at 5000 and 600 mm/min for cases A, B and C (--cases)"
 
 EPILOG = """\
-Runs six circular tests (each with its own emulator process, so every run starts from rest at the
-origin), writes one MCAP file per run under logs/<time>-table1/, and prints the RMS contour and
+Runs a circular test per feed and case (six for the paper's A, B, C; --cases picks them), each with
+its own emulator process, so every run starts from rest at the origin; writes one MCAP file per
+run under logs/<time>-table1/, and prints the RMS contour and
 tracking errors next to the paper's Table I (Yeh & Sun 2013). The paper does not give the circle
 radius; --radius sets it (default 30 mm).
 
@@ -26,10 +27,10 @@ says which runs were repeated.
 examples:
   motioncard table1
   motioncard table1 --mode lockstep --json
+  motioncard table1 --mode lockstep --cases C --profile cia402
 """
 
 FEEDS = (5000.0, 600.0)
-CASES = ("A", "B", "C")
 
 
 def add_parser(sub) -> None:
@@ -37,6 +38,8 @@ def add_parser(sub) -> None:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--log-dir", metavar="DIR", help="where the six MCAP files go (default logs/<time>-table1)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument("--cases", default="A,B,C", metavar="LIST",
+                   help="the cases to run, comma-separated (default A,B,C; all: every case)")
     p.add_argument("--stall-retries", type=int, default=4, metavar="N",
                    help="run a case again when a host stall tripped the nodes' SYNC timeout, up to N times (default 4)")
     add_run_args(p)
@@ -54,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
 
     if not 0 <= args.stall_retries <= 10:
         raise MotionCardError(f"--stall-retries {args.stall_retries}: must be in [0, 10]")
+    from driver.control.controller import Case
+    cases = [c.value for c in Case.parse_list(args.cases)]
     machine = load_machine_arg(args)
     mode = Mode.parse(args.mode)
     doc = load_design(machine, args.design)
@@ -64,11 +69,11 @@ def run(args: argparse.Namespace) -> int:
     realtime, emulator_cpu = realtime_settings(args)
     results, outcomes = [], []
     t_start = time.monotonic()
-    total = len(FEEDS) * len(CASES)
+    total = len(FEEDS) * len(cases)
     with StopFlag() as stop:
         for feed in FEEDS:
             traj = circle_test(machine, args.radius, feed, args.direction, turns=args.turns)
-            for case_name in CASES:
+            for case_name in cases:
                 label = f"[{len(outcomes) + 1}/{total}] case {case_name} {feed:g} mm/min"
                 if not args.json:
                     print(f"{label}: {traj.duration_s:.1f} s of trajectory ...", file=sys.stderr, flush=True)
@@ -123,12 +128,13 @@ def _result_row(case_name: str, feed: float, outcome, attempt: int) -> dict:
 def _print_table(results, radius, mode, elapsed, log_dir) -> None:
     print(f"Table I, circular tests, radius {radius:g} mm, {mode} mode ({elapsed:.0f} s); RMS errors in mm, "
           "this run / paper")
-    print(f"{'feed':>13} {'metric':<9} " + " ".join(f"{'case ' + c:>19}" for c in CASES))
+    cases = list(dict.fromkeys(r["case"] for r in results))
+    print(f"{'feed':>13} {'metric':<9} " + " ".join(f"{'case ' + c:>19}" for c in cases))
     for feed in FEEDS:
         rows = {r["case"]: r for r in results if r["feed_mm_min"] == feed}
         for metric in ("contour", "tracking"):
             cells = []
-            for c in CASES:
+            for c in cases:
                 r = rows.get(c)
                 cells.append(f"{'-':>19}" if r is None else
                              f"{r[metric + '_rms_mm']:9.4f} / {r['paper_' + metric + '_rms_mm']:7.4f}")
@@ -141,3 +147,5 @@ def _print_table(results, radius, mode, elapsed, log_dir) -> None:
             print(f"case {r['case']} at {r['feed_mm_min']:g} mm/min was run {r['stall_retries'] + 1} times: "
                   "host stalls tripped the nodes' SYNC timeout before (logs under stalled/)")
     print(f"logs: {log_dir}/")
+    if len(results) < len(FEEDS) * len(cases):
+        print("(not every feed was run)")

@@ -106,3 +106,11 @@ def test_controller_checks_the_design_document(doc):
     c = Controller(m, doc, Case.C)
     assert c.preview == doc["axes"]["x"]["feedforward"]["preview"]
     assert Controller(m, doc, Case.A).preview == 0
+
+
+def test_case_lists_for_table1_cases():
+    from driver.control.controller import Case
+    assert Case.parse_list("c, a") == [Case.C, Case.A] and Case.parse_list("all") == list(Case)
+    for bad, why in (("A,Q", "case 'Q': must be one of A, B, C"), ("A,a", "named twice"), (" , ", "at least one")):
+        with pytest.raises(MotionCardError, match=why):
+            Case.parse_list(bad)
