@@ -86,6 +86,8 @@ class Emulator:
         self.poll_timers(now)                       # the heartbeat grid starts now
         self.last_sync_s = now                      # when the last SYNC (or free-running cycle) happened
         self.sync_timeouts = 0
+        self._last_sync_stamp = 0.0                 # the bus's timestamp of the last SYNC (0: none)
+        self._sync_frame_gap_s: float | None = None
 
     def _route(self) -> None:
         """Which handler takes which identifier: NMT, SYNC, each node's PDOs and SDO requests (a CiA 402
@@ -133,6 +135,12 @@ class Emulator:
             for node in self.nodes:           # our identifiers, but not a frame we can act on
                 node.note_malformed(now)
             return
+        if can_id == ids.SYNC_ID:
+            stamp = msg.timestamp
+            # the bus's own stamps (SocketCAN on arrival, the local bus at sending, virtual at sending)
+            # say when SYNCs came even when this process was held up before reading them
+            self._sync_frame_gap_s = stamp - self._last_sync_stamp if stamp and self._last_sync_stamp else None
+            self._last_sync_stamp = stamp
         route(bytes(msg.data), now)
 
     def _on_nmt(self, data: bytes, now_s: float) -> None:
@@ -140,7 +148,11 @@ class Emulator:
             node.on_nmt(data, now_s)
 
     def _on_sync(self, data: bytes, now_s: float) -> None:
-        self.check_sync_timeout(now_s)            # the watchdog ran out before this SYNC came: it trips first
+        gap = self._sync_frame_gap_s
+        timeout = self.machine.emulator.sync_timeout_s
+        if gap is None or gap > timeout:
+            self.check_sync_timeout(now_s)        # the watchdog ran out before this SYNC came: it trips first
+        # else: the SYNCs came on time by their stamps; only this process was late reading them
         self.last_sync_s = now_s
         for node in self.nodes:
             node.on_sync(data, now_s)

@@ -11,8 +11,10 @@ on each of those connections. That gives SocketCAN's semantics:
   receiver may fall behind by thousands of frames before anything is lost (the sender's 1 MiB socket
   buffer; plain datagram sockets would stop at ``net.unix.max_dgram_qlen``, often 10);
 * classic frames travel as ``struct can_frame`` (16 bytes), FD frames as ``struct canfd_frame``
-  (72 bytes); a member opened without ``fd=True`` ignores FD frames, as a SocketCAN socket without
-  CAN_RAW_FD_FRAMES does;
+  (72 bytes), each followed by the sender's ``time.time()`` at sending (float64): the received
+  message's timestamp, as SocketCAN stamps a frame when it arrives (here the transit is
+  microseconds), so a receiver that was itself held up still sees when its frames came. A member
+  opened without ``fd=True`` ignores FD frames, as a SocketCAN socket without CAN_RAW_FD_FRAMES does;
 * loopback only by construction: AF_UNIX never leaves the host;
 * the channel directory is private: mode 0700, owned by the user, refused otherwise;
 * members join and leave at any time; a dead or stuck member never blocks a sender: its frames
@@ -50,6 +52,7 @@ import can
 from can.bus import BusABC, CanProtocol
 
 CAN_FRAME = struct.Struct("<IBBBB8s")        # struct can_frame
+STAMP = struct.Struct("<d")             # the sender's time.time() after each frame
 CANFD_FRAME = struct.Struct("<IBBBB64s")     # struct canfd_frame
 
 CAN_EFF_FLAG = 0x80000000
@@ -102,7 +105,12 @@ def channel_directory(channel: str, root: Path | None = None) -> Path:
     return ensure_private_dir(base / channel)
 
 
-def encode_frame(msg: can.Message) -> bytes:
+def encode_frame(msg: can.Message, sent_s: float | None = None) -> bytes:
+    """The datagram of ``msg``: its SocketCAN frame and the send time (``sent_s``, default now)."""
+    return _frame_bytes(msg) + STAMP.pack(time.time() if sent_s is None else sent_s)
+
+
+def _frame_bytes(msg: can.Message) -> bytes:
     can_id = msg.arbitration_id & CAN_EFF_MASK
     if msg.is_extended_id:
         can_id |= CAN_EFF_FLAG
@@ -119,7 +127,13 @@ def encode_frame(msg: can.Message) -> bytes:
 
 
 def decode_frame(buf: bytes, timestamp: float, channel: str) -> can.Message | None:
+    """The message in a datagram, stamped with its send time (``timestamp``, the receive time, for
+    a bare frame without one); None when it is no frame."""
     n = len(buf)
+    if n in (CAN_FRAME.size + STAMP.size, CANFD_FRAME.size + STAMP.size):
+        timestamp = STAMP.unpack_from(buf, n - STAMP.size)[0]
+        buf = buf[:n - STAMP.size]
+        n -= STAMP.size
     if n == CAN_FRAME.size:
         can_id, length, _, _, _, data = CAN_FRAME.unpack(buf)
         if length > 8:

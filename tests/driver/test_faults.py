@@ -99,3 +99,39 @@ def test_emulator_restart_is_refused_then_re_homed_and_resumed():
     x = resumed.positions_mm[:, 0]
     assert abs(x[stopped] - x[stopped - 1]) < 0.5
     assert rig.card.offset_mm[0] != 0.0 and rig.card.offset_mm[1] == 0.0
+
+
+def test_a_node_held_up_itself_does_not_take_on_time_syncs_for_a_dead_controller():
+    """The emulator process stalls (reads its frames 20 ms late) while the controller's SYNCs were
+    stamped 1 ms apart by the bus: no SYNC-timeout trip. SYNCs whose own stamps are 20 ms apart do
+    trip it, as before."""
+    import can
+
+    from driver.protocol import codec
+    from driver.protocol.ids import NmtCommand
+    from emulator.server import Emulator
+
+    class Discard(can.BusABC):
+        def __init__(self):
+            self.channel_info = "discard"
+            super().__init__(channel="discard")
+
+        def send(self, msg, timeout=None):
+            pass
+
+        def _recv_internal(self, timeout):
+            return None, False
+
+    m = load_machine()
+    for stamp_gap_s, trips in ((0.001, 0), (0.020, 1)):
+        emu = Emulator(Discard(), m, clock=lambda: 0.0)
+        emu.handle(can.Message(arbitration_id=0, data=codec.encode_nmt(NmtCommand.START, 0), is_extended_id=False), 0.0)
+        now, stamp = 0.0, 1000.0
+        for k in range(1, 30):
+            now += 0.020 if k == 15 else 0.001           # this process held up 20 ms before reading SYNC 15
+            stamp += stamp_gap_s if k == 15 else 0.001
+            emu.handle(can.Message(arbitration_id=0x080, data=bytes([k]), timestamp=stamp, is_extended_id=False), now)
+            for node in emu.nodes:
+                emu.handle(can.Message(arbitration_id=0x200 + node.node_id, data=codec.encode_command(10, 1, k),
+                                       timestamp=stamp, is_extended_id=False), now)
+        assert emu.sync_timeouts == trips and sum(n.trips for n in emu.nodes) == 2 * trips, stamp_gap_s
