@@ -90,8 +90,12 @@ def _to_bus(args, contents) -> int:
             stats = replay_to_bus(frames, bus, args.rate, args.loop, stop)
     finally:
         bus.shutdown()
-    summary = {"sent": stats.sent, "passes": stats.passes, "errors": stats.errors, "max_late_ms": stats.max_late_s * 1e3}
+    # the local bus never waits for a listener that does not read: what it could not hand over is counted
+    undelivered = getattr(bus, "stats", {}).get("dropped_full")
+    summary = {"sent": stats.sent, "passes": stats.passes, "errors": stats.errors, "max_late_ms": stats.max_late_s * 1e3,
+               "undelivered": undelivered}
     print(json.dumps(summary) if args.json else
           f"sent {stats.sent} frames in {stats.passes} pass(es), {stats.errors} send errors, "
-          f"latest frame {stats.max_late_s * 1e3:.2f} ms behind its time")
+          f"latest frame {stats.max_late_s * 1e3:.2f} ms behind its time"
+          + (f", {undelivered} deliveries dropped by listeners that did not keep up" if undelivered else ""))
     return 0 if stats.errors == 0 else 1

@@ -66,11 +66,13 @@ def test_replay_check_works_on_an_unfinished_file(env, run_log, tmp_path):
 
 
 def test_replay_to_bus_re_emits_the_controllers_frames_in_order(env, run_log):
+    # at the recorded rate: at 4x (12k frames/s) this reader, sharing 2 cores with the sender and the rest of
+    # the suite, fell behind by more than the sender's socket buffer and the bus dropped frames (CI, stop 16)
     os.environ["MOTIONCARD_LOCALBUS_DIR"] = env["MOTIONCARD_LOCALBUS_DIR"]
     rx = can.Bus(interface="local", channel="replay1")
     try:
         proc = subprocess.Popen([sys.executable, "-m", "motioncard.cli", "replay", str(run_log), "--to-bus", "-i",
-                                 "local", "-c", "replay1", "--rate", "4", "--json"], env=env, stdout=subprocess.PIPE,
+                                 "local", "-c", "replay1", "--rate", "1", "--json"], env=env, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
         got = []
         deadline = time.monotonic() + 120
@@ -84,7 +86,8 @@ def test_replay_to_bus_re_emits_the_controllers_frames_in_order(env, run_log):
     finally:
         rx.shutdown()
     expected = [m for m in read_log(run_log).decoded("/can") if m["direction"] == "tx"]
-    assert json.loads(out)["sent"] == len(expected)
+    summary = json.loads(out)
+    assert summary["sent"] == len(expected) and summary["undelivered"] == 0, summary
     assert [(m.arbitration_id, bytes(m.data).hex()) for m in got] == [(e["id"], e["data"]) for e in expected]
 
 
