@@ -77,6 +77,7 @@ def build_document(d: MachineDesign) -> dict[str, Any]:
             "feedforward": {"num": _arr(a.feedforward.num), "den": _arr(a.feedforward.den),
                             "preview": a.feedforward.preview},
             "margins_case_a": _margins(a.margins_case_a),
+            "ccc": None if a.margins_ccc is None else {"margins": _margins(a.margins_ccc)},
         }
     return {
         "format": FORMAT,
@@ -85,7 +86,9 @@ def build_document(d: MachineDesign) -> dict[str, Any]:
         "machine": {"name": d.machine.name, "source": d.machine.source, "period_s": d.dt_s},
         "settings": {"damping": s.damping, "gain_matching": s.gain_matching, "zero_radius": s.zero_radius,
                      "dob": {"lpf_order": s.dob_lpf_order, "lpf_cutoff_hz": s.dob_lpf_cutoff_hz},
-                     "feedforward": {"dpf_order": s.dpf_order, "dpf_band_hz": list(s.dpf_band_hz)}},
+                     "feedforward": {"dpf_order": s.dpf_order, "dpf_band_hz": list(s.dpf_band_hz)},
+                     "contouring": {"ccc_gain_per_s": s.ccc_gain_per_s, "ccc_integral_per_s": s.ccc_integral_per_s,
+                                    "friction_lead_ticks": s.friction_lead_ticks}},
         "velocity_gain": d.position.velocity_gain,
         "R": {"num": _arr(ff.r_coeffs), "preview": ff.r_lead, "bandwidth_3db_hz": d.bandwidth_r_hz,
               "tracking_band_1pct_hz": d.tracking_band_r_hz},

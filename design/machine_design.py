@@ -30,6 +30,9 @@ class AxisDesign:
     margins_case_a: Margins
     margins_case_b: Margins
     bandwidth_t_hz: float         # -3 dB of T_i
+    # cases CCC and CCF: the loop normal to the path, K_p + K_c (1 + K_i T / (1 - z^-1)), with the
+    # observer (driver/control/contouring.py); None when design.contouring.ccc_gain_per_s is 0
+    margins_ccc: Margins | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,6 +53,16 @@ class MachineDesign:
         return self.machine.period_s
 
 
+def ccc_margins(velocity: DiscreteTF, kp: float, q, kc: float, ki: float) -> Margins | None:
+    """The stability check of cross-coupled control: where the path's normal lies along one axis (on a
+    circle, at every quadrant point) that axis's position loop is K_p + K_c (1 + K_i T / (1 - z^-1))
+    around the observer's velocity loop; its gain and delay margins, as for case B (frozen-time: the
+    coefficients C_x, C_y turn slowly, at the path's angular rate). None without CCC."""
+    if kc <= 0.0:
+        return None
+    return margins(velocity, kp + kc, q, ki=kc * ki)
+
+
 def design_machine(machine: Machine, settings: DesignSettings | None = None) -> MachineDesign:
     s = settings or machine.design
     dt = machine.period_s
@@ -65,7 +78,8 @@ def design_machine(machine: Machine, settings: DesignSettings | None = None) -> 
             name=name, velocity=v, loop=loop_model(v), position=p, dob=dob, feedforward=f,
             margins_case_a=margins(v, p.position_gain, None),
             margins_case_b=margins(v, p.position_gain, dob.q),
-            bandwidth_t_hz=analysis.bandwidth_3db_hz(p.closed_loop)))
+            bandwidth_t_hz=analysis.bandwidth_3db_hz(p.closed_loop),
+            margins_ccc=ccc_margins(v, p.position_gain, dob.q, s.ccc_gain_per_s, s.ccc_integral_per_s)))
     r = ff.r_tf(dt)
     return MachineDesign(machine=machine, settings=s, position=pos, feedforward=ff, axes=tuple(axes),
                          bandwidth_r_hz=analysis.bandwidth_3db_hz(r),

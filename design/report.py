@@ -52,6 +52,16 @@ def summary(d: MachineDesign) -> str:
             f"  case C  feedforward F: preview {ff.preview} samples ({ff.preview * dt_ms:g} ms), "
             f"{ff.num.size} numerator taps, denominator order {ff.den.size - 1}",
         ]
+        if a.margins_ccc is not None:
+            lines.append(f"  CCC     K_c = {s.ccc_gain_per_s:g} 1/s, K_i = {s.ccc_integral_per_s:g} 1/s; normal-direction "
+                         f"loop with DOB: {_margins(a.margins_ccc)}")
+        fm = d.machine.axis(a.name).friction_model
+        if fm.present:
+            lines.append(f"  CFF     friction model Fc {fm.coulomb_mm_s:.4g}, Fs {max(fm.static_mm_s, fm.coulomb_mm_s):.4g}, "
+                         f"vs {fm.stribeck_mm_s:.4g}, v_eps {fm.smoothing_mm_s:.4g} mm/s, {s.friction_lead_ticks} ticks ahead: "
+                         "open loop (no new loop, nothing to destabilise); at most "
+                         f"{max(fm.static_mm_s, fm.coulomb_mm_s):.4g} mm/s = "
+                         f"{max(fm.static_mm_s, fm.coulomb_mm_s) / d.machine.axis(a.name).velocity_scale_mm_s_per_v:.3g} V")
     dpf = d.feedforward.dpf
     lines += ["",
               f"matched response R (all axes): DPF order N = {dpf.order}, P = {dpf.unacceptable_count} unacceptable zeros, "

@@ -48,21 +48,26 @@ def observer_velocity_loop(q: DiscreteTF, nominal: DiscreteTF, n: np.ndarray, d:
     return DiscreteTF(poly.mul(n, q.den), den, dt_s)
 
 
-def position_char_poly(velocity: DiscreteTF, kp: float) -> np.ndarray:
-    """(1 - z^-1) den + K_p T num for a velocity loop num/den (the closed position loop)."""
-    return poly.add(poly.mul(velocity.den, INTEGRATOR), kp * velocity.dt_s * velocity.num)
+def position_char_poly(velocity: DiscreteTF, kp: float, ki: float = 0.0) -> np.ndarray:
+    """(1 - z^-1) den + K_p T num for a velocity loop num/den (the closed position loop); with an integral
+    gain K_i (1/s^2, the controller K_p + K_i T / (1 - z^-1)): (1 - z^-1)^2 den + T num (K_p (1 - z^-1) + K_i T)."""
+    if ki == 0.0:
+        return poly.add(poly.mul(velocity.den, INTEGRATOR), kp * velocity.dt_s * velocity.num)
+    T = velocity.dt_s
+    controller = poly.add(kp * np.asarray(INTEGRATOR, float), np.array([ki * T]))
+    return poly.add(poly.mul(velocity.den, INTEGRATOR, INTEGRATOR), T * poly.mul(velocity.num, controller))
 
 
 def closed_loop_stable(nominal: DiscreteTF, kp: float, q: DiscreteTF | None,
-                       gain: float = 1.0, extra_delay: int = 0) -> bool:
+                       gain: float = 1.0, extra_delay: int = 0, ki: float = 0.0) -> bool:
     """Is the position loop stable for the real plant gain * z^-extra_delay * nominal?"""
     n = poly.delay(gain * nominal.num, extra_delay)
     d = nominal.den
     if q is None:
-        return _stable(position_char_poly(DiscreteTF(n, d, nominal.dt_s), kp))
+        return _stable(position_char_poly(DiscreteTF(n, d, nominal.dt_s), kp, ki))
     if not _stable(observer_char_poly(q, nominal, n, d)):
         return False
-    return _stable(position_char_poly(observer_velocity_loop(q, nominal, n, d, nominal.dt_s), kp))
+    return _stable(position_char_poly(observer_velocity_loop(q, nominal, n, d, nominal.dt_s), kp, ki))
 
 
 @dataclass(frozen=True)
@@ -83,12 +88,14 @@ def _edge(ok, inside: float, outside: float, iters: int = 60) -> float:
     return inside
 
 
-def margins(nominal: DiscreteTF, kp: float, q: DiscreteTF | None) -> Margins:
-    if not closed_loop_stable(nominal, kp, q):
+def margins(nominal: DiscreteTF, kp: float, q: DiscreteTF | None, ki: float = 0.0) -> Margins:
+    """Gain and delay margins of the position loop K_p (+ K_i T / (1 - z^-1)) around the plant (with the
+    observer Q when given)."""
+    if not closed_loop_stable(nominal, kp, q, ki=ki):
         return Margins(False, float("nan"), float("nan"), -1)
 
     def ok(g: float) -> bool:
-        return closed_loop_stable(nominal, kp, q, gain=g)
+        return closed_loop_stable(nominal, kp, q, gain=g, ki=ki)
 
     hi = 2.0
     while hi < MAX_GAIN_FACTOR and ok(hi):
@@ -99,6 +106,6 @@ def margins(nominal: DiscreteTF, kp: float, q: DiscreteTF | None) -> Margins:
         lo /= 2.0
     gain_low = 0.0 if lo <= 1e-6 else _edge(ok, 2.0 * lo, lo)
     delay = 0
-    while delay < MAX_DELAY_SAMPLES and closed_loop_stable(nominal, kp, q, extra_delay=delay + 1):
+    while delay < MAX_DELAY_SAMPLES and closed_loop_stable(nominal, kp, q, extra_delay=delay + 1, ki=ki):
         delay += 1
     return Margins(True, float(gain_low), float(gain_high), delay)

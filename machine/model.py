@@ -85,6 +85,20 @@ class PidSettings:
 
 
 @dataclass(frozen=True)
+class FrictionModel:
+    """The friction the controller compensates (cases with friction feedforward): the Stribeck curve of
+    ``emulator.plant`` as equivalent velocity command, as identified or calibrated. All zero: none."""
+    coulomb_mm_s: float = 0.0
+    static_mm_s: float = 0.0
+    stribeck_mm_s: float = 1.0
+    smoothing_mm_s: float = 1.0
+
+    @property
+    def present(self) -> bool:
+        return self.coulomb_mm_s > 0.0 or self.static_mm_s > 0.0
+
+
+@dataclass(frozen=True)
 class AxisEmulation:
     """What the emulated servo pack of an axis does beyond the nominal velocity loop."""
     coulomb_friction_mm_s: float      # friction, as equivalent velocity command at the loop input
@@ -116,6 +130,7 @@ class AxisSpec:
     limits: AxisLimits
     emulation: AxisEmulation
     pid: PidSettings = PidSettings()
+    friction_model: FrictionModel = FrictionModel()
     profile: str = "card"               # one of PROFILES: the device profile of its node (docs/architecture.md)
 
     @property
@@ -142,6 +157,10 @@ class DesignSettings:
     dob_lpf_cutoff_hz: float
     dpf_order: int
     dpf_band_hz: tuple[float, float]
+    # the cases beyond the paper ([design.contouring]): cross-coupled control and friction feedforward
+    ccc_gain_per_s: float = 0.0          # K_c: velocity command (mm/s) per mm of contour error
+    ccc_integral_per_s: float = 0.0      # K_i: the CCC's integral corner, u_c = K_c (eps + K_i int eps dt)
+    friction_lead_ticks: int = 0         # friction feedforward on the reference velocity this far ahead
 
 
 @dataclass(frozen=True)
@@ -340,6 +359,7 @@ def _design_settings(t: Table, period_s: float) -> DesignSettings:
     nyquist_hz = 0.5 / period_s
     dob = t.table("dob", {})
     ff = t.table("feedforward", {})
+    contouring = t.table("contouring", {})
     cutoff = dob.number("lpf_cutoff_hz", 500.0 / (2 * math.pi), low=0.0, high=nyquist_hz,
                         low_open=True, high_open=True, unit="Hz")
     band = ff.numbers("dpf_band_hz", (0.0, 150.0), length=2)
@@ -353,7 +373,11 @@ def _design_settings(t: Table, period_s: float) -> DesignSettings:
         dob_lpf_cutoff_hz=cutoff,
         dpf_order=ff.integer("dpf_order", 10, low=DPF_ORDERS[0], high=DPF_ORDERS[1]),
         dpf_band_hz=(band[0], band[1]),
+        ccc_gain_per_s=contouring.number("ccc_gain_per_s", 0.0, low=0.0, high=1e4, unit="1/s"),
+        ccc_integral_per_s=contouring.number("ccc_integral_per_s", 0.0, low=0.0, high=1e4, unit="1/s"),
+        friction_lead_ticks=contouring.integer("friction_lead_ticks", 0, low=0, high=50),
     )
+    contouring.finish()
     dob.finish()
     ff.finish()
     t.finish()
@@ -389,6 +413,13 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
     pid = PidSettings(**{k: pid_t.number(k, 0.0, low=0.0 if k in ("deadband_mm", "maxerror_mm", "maxoutput_mm_s") else None)
                          for k in PidSettings.__dataclass_fields__})
     pid_t.finish()
+    fm_t = t.table("friction_model", {})
+    friction_model = FrictionModel(
+        coulomb_mm_s=fm_t.number("coulomb_mm_s", 0.0, low=0.0, high=1e3, unit="mm/s"),
+        static_mm_s=fm_t.number("static_mm_s", 0.0, low=0.0, high=1e3, unit="mm/s"),
+        stribeck_mm_s=fm_t.number("stribeck_mm_s", 1.0, low=0.0, low_open=True, unit="mm/s"),
+        smoothing_mm_s=fm_t.number("smoothing_mm_s", 1.0, low=0.0, low_open=True, unit="mm/s"))
+    fm_t.finish()
     em_t = t.table("emulator", {})
     emulation = _axis_emulation(em_t, period_s)
     if emulation.mismatch_pole_factor != 1.0 and len(den) > 1:
@@ -399,7 +430,7 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
     t.finish()
     return AxisSpec(name=name, index=index, velocity_num=num, velocity_den=den,
                     velocity_scale_mm_s_per_v=scale, dac=dac, counts_per_mm=counts_per_mm, limits=limits,
-                    emulation=emulation, pid=pid, profile=profile)
+                    emulation=emulation, pid=pid, friction_model=friction_model, profile=profile)
 
 
 def _velocity_model(t: Table) -> tuple[tuple[float, ...], tuple[float, ...]]:

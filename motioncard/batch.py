@@ -30,6 +30,7 @@ import numpy as np
 from scipy import signal
 
 from design.filters import Filter
+from driver.control.contouring import contour_estimate, friction_feedforward_mm_s, path_frame, reference_velocity_mm_s
 from driver.control.controller import Case, Controller
 from driver.control.scheduler import RunStatus
 from driver.motion.trajectory import Trajectory
@@ -126,7 +127,7 @@ class BatchSimulator:
         shared: dict[Any, Controller] = {}
         self.controllers = []
         for m, doc in members:
-            key = (id(doc), tuple((a.pid, a.velocity_scale_mm_s_per_v, a.dac) for a in m.axes))
+            key = (id(doc), m.design, tuple((a.pid, a.velocity_scale_mm_s_per_v, a.dac, a.friction_model) for a in m.axes))
             if key not in shared:
                 shared[key] = Controller(m, doc, case)
             self.controllers.append(shared[key])
@@ -167,7 +168,7 @@ class BatchSimulator:
         # DacConverter's range; its LSB and code limits are the plant's (the same DacSpec): self.lsb_v, ...
         self.range_v = _lanes([a.dac.range_v for m, _ in members for a in m.axes])
         self.limits = _lanes([a.limits.following_error_mm for m, _ in members for a in m.axes])
-        if self.case is not Case.A:
+        if self.case.observer:
             self.q = _Filters([a.dob.q for a in axes])
             self.dn = _Filters([a.dob.dn for a in axes])
             self.nn = _Filters([a.dob.nn for a in axes])
@@ -235,8 +236,19 @@ class BatchSimulator:
 
         p = plant_step(0)                                   # the priming cycle: drives disabled
         shift = p.reshape(-1, A) - traj.ref_mm[0]           # (members, axes): the trajectory starts there
-        shaped_of = self._shaped_reference(shift) if self.case is Case.C else None
+        shaped_of = self._shaped_reference(shift) if self.case.feedforward else None
+        friction_ff = self._friction_feedforward() if self.case.friction_feedforward else None
+        coupling = self._coupling() if self.case.coupled else None
+        extended = friction_ff is not None or coupling is not None
+        if coupling is not None:
+            tx, ty, nx, ny, kappa, kc, ki = coupling
+            ccc_sum = np.zeros(self.n_members)
+            du = np.zeros((self.n_members, A))
         traj_ref = traj.ref_mm
+        shift_flat = shift.ravel()
+
+        def cmd_ref(k: int) -> np.ndarray:
+            return np.tile(traj_ref[k], self.n_members) + shift_flat
         p_prev = p.copy()
         error_i = np.zeros(lanes)
         prev_error = np.zeros(lanes)
@@ -248,7 +260,7 @@ class BatchSimulator:
         pgain, ctl_scale, dac_lsb = self.pgain, self.ctl_scale, self.lsb_v
         range_v = _uniform(self.range_v)
         code_lo, code_hi = _uniform(self.min_code), _uniform(self.max_code)
-        dob = self.case is not Case.A
+        dob = self.case.observer
         if dob:
             q, dn, nn, applied_per_code = self.q, self.dn, self.nn, self.applied_per_code
         for k in range(n_ticks):                             # tick 0 steps with the priming commands (off)
@@ -266,6 +278,17 @@ class BatchSimulator:
             if dob:
                 u = u - q.step(dn.step(velocity) - (nn.z[0] if nn.n else 0.0))
             volts = u / ctl_scale
+            if extended:                                    # Controller.add: CCC and friction feedforward
+                add = np.zeros(lanes) if friction_ff is None else friction_ff[k]
+                if coupling is not None:
+                    d = (p - cmd_ref(k)).reshape(-1, A)       # p - r at the reference point (not the shaped one)
+                    eps, cx, cy = contour_estimate(d[:, 0], d[:, 1], tx[k], ty[k], nx[k], ny[k], kappa[k])
+                    ccc_sum += eps * dt
+                    uc = kc * (eps + ki * ccc_sum)
+                    du[:, 0] = -cx * uc
+                    du[:, 1] = -cy * uc
+                    add = du.ravel() + add
+                volts = volts + add / ctl_scale
             limited = np.clip(volts, -range_v, range_v)     # DacConverter: clamp and count (NaN too) ...
             hit = limited != volts
             if hit.any():
@@ -273,7 +296,7 @@ class BatchSimulator:
                 limited = np.nan_to_num(limited, nan=0.0)   # ... and NaN is 0 V
             codes = np.clip(np.rint(limited / dac_lsb), code_lo, code_hi)
             if dob:
-                nn.step(codes * applied_per_code)
+                nn.step(codes * applied_per_code if friction_ff is None else codes * applied_per_code - friction_ff[k])
             on = True
         if not exact_all and np.abs(positions).max(initial=0.0) * cpm.max() > 2**31 - 1:
             raise MotionCardError("batch: an encoder count left the int32 range (use the scalar simulation)")
@@ -296,6 +319,24 @@ class BatchSimulator:
         saturated = (m > 0.0) & ((u > m) | (u < -m))
         u = np.where(saturated, np.clip(u, -m, m), u)
         return u, error_i, e, cmd, cmd_d, saturated
+
+    def _friction_feedforward(self) -> np.ndarray:
+        """(ticks, lanes): each lane's friction feedforward (``AxisController.prepare``), from its axis's
+        friction model and the design's lead; the reference velocity does not depend on the start offset."""
+        traj = self.trajectory.ref_mm
+        out = np.zeros((traj.shape[0], len(self.plants)))
+        for i, (m, _) in enumerate(self.members):
+            v = reference_velocity_mm_s(traj, self.dt, m.design.friction_lead_ticks)
+            for j, a in enumerate(m.axes):
+                out[:, i * self.n_axes + j] = friction_feedforward_mm_s(v[:, j], a.friction_model)
+        return out
+
+    def _coupling(self):
+        """The CCC's frame of the trajectory (``CrossCoupling.prepare``) and each member's gains."""
+        t, n, kappa = path_frame(self.trajectory.ref_mm, self.dt)
+        kc = _lanes([m.design.ccc_gain_per_s for m, _ in self.members])
+        ki = _lanes([m.design.ccc_integral_per_s for m, _ in self.members])
+        return t[:, 0], t[:, 1], n[:, 0], n[:, 1], kappa, kc, ki
 
     def _shaped_reference(self, shift: np.ndarray):
         """Case C: a function of the tick giving every lane's feedforward output F_i(r_{k+preview})

@@ -49,6 +49,14 @@ def member_overrides():
         "design.feedforward.dpf_order": st.sampled_from([8, 10, 14]),
         "axes.x.pid.igain": st.sampled_from([0.0, 20.0]),
         "axes.x.pid.maxoutput_mm_s": st.sampled_from([0.0, 120.0]),
+        # the cases beyond the paper: CCC gains, friction model and lead
+        "design.contouring.ccc_gain_per_s": f(5.0, 60.0),
+        "design.contouring.ccc_integral_per_s": st.sampled_from([0.0, 10.0]),
+        "design.contouring.friction_lead_ticks": st.integers(0, 4),
+        "axes.x.friction_model.coulomb_mm_s": f(0.1, 2.0),
+        "axes.x.friction_model.static_mm_s": f(0.0, 3.0),
+        "axes.y.friction_model.coulomb_mm_s": f(0.1, 2.0),
+        "axes.y.friction_model.smoothing_mm_s": f(0.5, 3.0),
     })
 
 
@@ -88,3 +96,24 @@ def test_members_must_agree_and_stiction_is_refused():
     sticky = with_overrides(BASE, {"axes.y.emulator.stiction": True, "axes.y.emulator.friction_smoothing_mm_s": 0.1})
     with pytest.raises(MotionCardError, match="axis y has stiction = true"):
         BatchSimulator([(BASE, doc), (sticky, doc)], Case.C, traj)
+
+
+@pytest.mark.parametrize("case", [c for c in Case if not c.paper])
+def test_the_cases_beyond_the_paper_equal_the_scalar_run(case):
+    """CCC and friction feedforward in the batch are the scalar controller's, member by member."""
+    over = [{"design.contouring.ccc_gain_per_s": 40.0, "design.contouring.ccc_integral_per_s": 5.0,
+             "design.contouring.friction_lead_ticks": 2, "axes.x.friction_model.coulomb_mm_s": 1.0,
+             "axes.x.friction_model.static_mm_s": 1.5, "axes.y.friction_model.coulomb_mm_s": 0.8,
+             "axes.x.emulator.static_friction_mm_s": 1.5, "axes.x.emulator.friction_smoothing_mm_s": 1.0},
+            {"design.contouring.ccc_gain_per_s": 15.0, "axes.x.friction_model.coulomb_mm_s": 0.5,
+             "axes.y.friction_model.coulomb_mm_s": 0.5, "axes.x.emulator.mismatch_gain": 1.1}]
+    machines = [with_overrides(BASE, o) for o in over]
+    docs = [build_document(design_machine(m)) for m in machines]
+    traj = circle_test(BASE, 20.0, 5000.0, turns=0.3)
+    batch = BatchSimulator(list(zip(machines, docs)), case, traj).run()
+    for i, (m, doc) in enumerate(zip(machines, docs)):
+        ref = scalar_run(m, doc, case, traj)
+        assert batch.status[i] is ref.status and batch.ticks[i] == ref.ticks
+        np.testing.assert_allclose(batch.positions_mm[i], ref.positions_mm, rtol=0, atol=1e-9)
+    plain = scalar_run(machines[0], docs[0], Case.C, traj)
+    assert np.abs(plain.positions_mm - batch.positions_mm[0]).max() > 1e-6     # the law changed the run

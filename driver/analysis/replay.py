@@ -69,13 +69,19 @@ def check(log: RunLog, design: dict[str, Any] | None = None) -> CheckResult:
     ref = traj.ref_mm.copy()
     ref += np.array([a.reference_mm[0] for a in axes]) - ref[0]      # the run's start-position offset
     ctl.reset(ref[0])                                                 # the scheduler makes ref[0] = p0
+    ctl.prepare(ref)
+    extended = ctl.extended
     dacs = [DacConverter(a.command) for a in machine.axes]
     last = ref.shape[0] - 1
     preview = ctl.preview
     for k in range(n):
         k_ahead = k + preview if k + preview < last else last
         for i, (a, rec) in enumerate(zip(ctl.axes, axes)):
-            volts = a.update(ref[k, i], ref[k_ahead, i], float(rec.position_mm[k]), bool(rec.fresh[k]))
+            a.update(ref[k, i], ref[k_ahead, i], float(rec.position_mm[k]), bool(rec.fresh[k]))
+        if extended:                                                  # as the scheduler: all axes first
+            ctl.add(k)
+        for i, (a, rec) in enumerate(zip(ctl.axes, axes)):
+            volts = a.volts
             code = dacs[i].code(volts)
             a.commit(code)
             if code != rec.dac_code[k] or volts != rec.dac_v[k]:

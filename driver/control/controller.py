@@ -2,6 +2,8 @@
 
 Case A: position controller only (PID with the designed K_p). Case B: A plus the disturbance
 observer. Case C: B plus the matched ZPETC feedforward F_i, fed with the trajectory's preview.
+Beyond the paper (driver/control/contouring.py): CCC is C plus cross-coupled control of the first two
+axes, CFF is C plus model-based friction feedforward, CCF is C plus both.
 
 Per tick and axis: ``update(r_now, r_ahead, p, fresh)`` returns the D/A voltage; after the D/A
 code is chosen, ``commit(code)`` tells the observer what was actually applied. No allocation: every
@@ -17,7 +19,10 @@ from __future__ import annotations
 from enum import Enum
 from typing import Any
 
+import numpy as np
+
 from driver.control.blocks import DisturbanceObserver, Feedforward
+from driver.control.contouring import CrossCoupling, friction_feedforward_mm_s, reference_velocity_mm_s
 from driver.control.pid import Pid, PidGains
 from machine.errors import MotionCardError
 from machine.model import AxisSpec, Machine
@@ -27,6 +32,30 @@ class Case(Enum):
     A = "A"      # position control, 0.707 damping, matched Kv
     B = "B"      # A + disturbance observer
     C = "C"      # B + matched ZPETC feedforward with the optimal DPF
+    CCC = "CCC"  # C + cross-coupled control (Koren 1980; variable gain for circles, Koren & Lo 1991)
+    CFF = "CFF"  # C + friction feedforward at the reference velocity (Armstrong-Helouvry et al. 1994)
+    CCF = "CCF"  # C + both
+
+    @property
+    def observer(self) -> bool:
+        return self is not Case.A
+
+    @property
+    def feedforward(self) -> bool:
+        return self not in (Case.A, Case.B)
+
+    @property
+    def coupled(self) -> bool:
+        return self in (Case.CCC, Case.CCF)
+
+    @property
+    def friction_feedforward(self) -> bool:
+        return self in (Case.CFF, Case.CCF)
+
+    @property
+    def paper(self) -> bool:
+        """One of the paper's cases (Table I has figures for it)."""
+        return self in (Case.A, Case.B, Case.C)
 
     @classmethod
     def parse(cls, text: str) -> "Case":
@@ -51,7 +80,7 @@ class Case(Enum):
 class AxisController:
     __slots__ = ("name", "case", "dt", "pid", "ff", "dob", "scale", "applied_per_code", "p_prev", "gap",
                  "reference", "shaped", "position", "error", "velocity", "output", "disturbance",
-                 "volts", "applied")
+                 "volts", "applied", "friction_model", "friction_ff", "friction", "coupling")
 
     def __init__(self, spec: AxisSpec, doc_axis: dict[str, Any], case: Case, dt_s: float):
         self.name = spec.name
@@ -62,10 +91,12 @@ class AxisController:
                                 ff0=p.ff0, ff1=p.ff1, ff2=p.ff2, deadband_mm=p.deadband_mm,
                                 maxerror_mm=p.maxerror_mm, maxoutput_mm_s=p.maxoutput_mm_s), dt_s)
         ff = doc_axis["feedforward"]
-        self.ff = Feedforward(ff["num"], ff["den"], ff["preview"]) if case is Case.C else None
+        self.ff = Feedforward(ff["num"], ff["den"], ff["preview"]) if case.feedforward else None
         dob = doc_axis["dob"]
         self.dob = (DisturbanceObserver(dob["q_num"], dob["q_den"], doc_axis["velocity_num"], doc_axis["velocity_den"])
-                    if case is not Case.A else None)
+                    if case.observer else None)
+        self.friction_model = spec.friction_model
+        self.friction_ff: list[float] = []        # per tick, from prepare(): the friction feedforward (mm/s)
         self.scale = spec.velocity_scale_mm_s_per_v
         self.applied_per_code = spec.command.lsb_v * spec.velocity_scale_mm_s_per_v
         self.reset(0.0)
@@ -84,6 +115,13 @@ class AxisController:
         self.gap = 0                              # ticks since it was measured
         self.reference = self.shaped = self.position = position_mm
         self.error = self.velocity = self.output = self.disturbance = self.volts = self.applied = 0.0
+        self.friction = self.coupling = 0.0       # this tick's friction feedforward and CCC correction (mm/s)
+
+    def prepare(self, ref_mm: np.ndarray, lead_ticks: int) -> None:
+        """Before a run, for the reference it will follow (ticks,): the friction feedforward of every tick."""
+        if self.case.friction_feedforward:
+            v = reference_velocity_mm_s(np.asarray(ref_mm, float)[:, None], self.dt, lead_ticks)[:, 0]
+            self.friction_ff = friction_feedforward_mm_s(v, self.friction_model).tolist()
 
     def update(self, r_now: float, r_ahead: float, p: float, fresh: bool) -> float:
         self.reference = r_now
@@ -110,11 +148,21 @@ class AxisController:
         self.volts = volts
         return volts
 
+    def add(self, k: int, coupling_mm_s: float) -> float:
+        """Cases beyond the paper, after ``update``: add the friction feedforward of tick k and the CCC's
+        correction to the command; the volts to send."""
+        f = self.friction_ff[k] if self.friction_ff else 0.0
+        self.friction, self.coupling = f, coupling_mm_s
+        self.output += coupling_mm_s
+        volts = self.volts + (coupling_mm_s + f) / self.scale
+        self.volts = volts
+        return volts
+
     def commit(self, code: int) -> None:
         applied = code * self.applied_per_code
         self.applied = applied
         if self.dob is not None:
-            self.dob.commit(applied)
+            self.dob.commit(applied - self.friction)      # the observer's nominal input leaves the feedforward out
 
 
 class Controller:
@@ -132,7 +180,46 @@ class Controller:
         self.axes = [AxisController(spec, design_doc["axes"][spec.name], case, machine.period_s)
                      for spec in machine.axes]
         self.preview = max(a.preview for a in self.axes)
+        d = machine.design
+        if case.friction_feedforward:
+            missing = [a.name for a in machine.axes if not a.friction_model.present]
+            if missing:
+                raise MotionCardError(f"case {case.value} needs a friction model: axis {missing[0]} has none "
+                                      f"([axes.{missing[0]}.friction_model] coulomb_mm_s, static_mm_s, ...)")
+        if case.coupled:
+            if len(machine.axes) < 2:
+                raise MotionCardError(f"case {case.value} couples two axes; the machine has {len(machine.axes)}")
+            if d.ccc_gain_per_s <= 0.0:
+                raise MotionCardError(f"case {case.value} needs design.contouring.ccc_gain_per_s > 0 "
+                                      f"(it is {d.ccc_gain_per_s:g})")
+        self.coupling = (CrossCoupling(d.ccc_gain_per_s, d.ccc_integral_per_s, machine.period_s)
+                         if case.coupled else None)
+        self.friction_lead = d.friction_lead_ticks
+        self.extended = case.coupled or case.friction_feedforward    # the scheduler calls add() per tick
+
+    def prepare(self, ref_mm: np.ndarray) -> None:
+        """Before a run, for the reference (ticks, axes) it will follow: what the cases beyond the paper
+        precompute (the path's frame, the friction feedforward)."""
+        ref_mm = np.asarray(ref_mm, float)
+        for i, a in enumerate(self.axes):
+            a.prepare(ref_mm[:, i], self.friction_lead)
+        if self.coupling is not None:
+            self.coupling.prepare(ref_mm)
+
+    def add(self, k: int) -> None:
+        """After every axis's ``update`` of tick k (cases beyond the paper): the CCC's correction from the
+        first two axes' positions and references, and each axis's friction feedforward."""
+        axes = self.axes
+        du_x = du_y = 0.0
+        c = self.coupling
+        if c is not None:
+            x, y = axes[0], axes[1]
+            du_x, du_y = c.correction(k, x.position, y.position, x.reference, y.reference)
+        for i, a in enumerate(axes):
+            a.add(k, du_x if i == 0 else du_y if i == 1 else 0.0)
 
     def reset(self, positions_mm) -> None:
         for a, p in zip(self.axes, positions_mm):
             a.reset(p)
+        if self.coupling is not None:
+            self.coupling.reset()

@@ -42,6 +42,8 @@ class IdentificationAxis(AxisController):
         self.pid = Pid(PidGains(pgain=2 * math.pi * loop_hz / gain, ff1=1.0 / gain), dt_s)
         self.ff = Feedforward([1.0], [1.0], 1)
         self.dob = None
+        self.friction_model = spec.friction_model
+        self.friction_ff = []
         self.scale = spec.velocity_scale_mm_s_per_v
         self.applied_per_code = spec.command.lsb_v * spec.velocity_scale_mm_s_per_v
         self.reset(0.0)
@@ -51,6 +53,7 @@ class IdentificationController:
     """Every axis of ``machine`` under ``IdentificationAxis``; the interface of ``Controller``."""
 
     case = None
+    extended = False                              # no per-tick add(): nothing beyond each axis's own loop
 
     def __init__(self, machine: Machine, loop_hz: float = DEFAULT_LOOP_HZ):
         nyquist = 0.5 / machine.period_s
@@ -59,6 +62,9 @@ class IdentificationController:
         self.loop_hz = loop_hz
         self.axes = [IdentificationAxis(spec, machine.period_s, loop_hz) for spec in machine.axes]
         self.preview = 1
+
+    def prepare(self, ref_mm) -> None:
+        """Nothing to precompute (``Controller.prepare``'s interface)."""
 
     def reset(self, positions_mm) -> None:
         for a, p in zip(self.axes, positions_mm):

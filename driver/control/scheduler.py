@@ -186,6 +186,7 @@ class Scheduler:
         self.ref = self.trajectory.ref_mm + shift
         self._ref_shift = shift.tolist()
         self.controller.reset(p0)
+        self.controller.prepare(self.ref)
         self.card.enable()
         return None
 
@@ -256,6 +257,7 @@ class Scheduler:
         n_ticks = self.ref.shape[0]
         ref, shift = self._ref_lists, self._ref_shift
         preview = ctl.preview
+        extended = ctl.extended
         last = n_ticks - 1
         T = self.period_s
         realtime = self.config.mode is Mode.REALTIME
@@ -303,13 +305,17 @@ class Scheduler:
                 r_i = ref[i]
                 s_i = shift[i]
                 r = r_i[k] + s_i
-                volts = a.update(r, r_i[k_ahead] + s_i, p, fresh[i])
+                a.update(r, r_i[k_ahead] + s_i, p, fresh[i])
                 if abs(r - p) > limits[i]:
                     tripped = i
-                code = dacs[i].code(volts)
+                pos_rec[i][k] = p
+            if extended:                              # CCC couples the axes: all updated first
+                ctl.add(k)
+            for i in axis_range:
+                a = axes[i]
+                code = dacs[i].code(a.volts)
                 a.commit(code)
                 card.write_code(i, code)
-                pos_rec[i][k] = p
             t_cmd = clock()
             fresh_all = fstatus is FRESH
             fresh_rec[k] = fresh_all

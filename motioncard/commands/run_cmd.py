@@ -30,7 +30,8 @@ examples:
 def add_parser(sub) -> None:
     p = sub.add_parser("run", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--case", default="C", help="A (position control), B (A + DOB), C (B + matched ZPETC); default C")
+    p.add_argument("--case", default="C", help="A (position control), B (A + DOB), C (B + matched ZPETC); beyond the "
+                   "paper: CCC (C + cross-coupled control), CFF (C + friction feedforward), CCF (both); default C")
     p.add_argument("--feed", type=float, default=5000.0, metavar="MM_PER_MIN", help="circle feed (default 5000)")
     p.add_argument("--gcode", metavar="FILE", help="run this G-code program instead of a circle")
     p.add_argument("--log", metavar="PATH", help="MCAP file to write")

@@ -39,7 +39,8 @@ def add_parser(sub) -> None:
     p.add_argument("--log-dir", metavar="DIR", help="where the six MCAP files go (default logs/<time>-table1)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--cases", default="A,B,C", metavar="LIST",
-                   help="the cases to run, comma-separated (default A,B,C; all: every case)")
+                   help="the cases to run, comma-separated (default A,B,C, the paper's; beyond it CCC, CFF, CCF; "
+                        "all: every case)")
     p.add_argument("--stall-retries", type=int, default=4, metavar="N",
                    help="run a case again when a host stall tripped the nodes' SYNC timeout, up to N times (default 4)")
     add_run_args(p)
@@ -117,17 +118,19 @@ def _result_row(case_name: str, feed: float, outcome, attempt: int) -> dict:
     """One row of the table: this run's figures beside the paper's."""
     from machine.paper import TABLE_I
     s = outcome.summary()
+    # a case beyond the paper has no figure of its own: it is set beside the paper's best, case C
+    paper = TABLE_I.get((feed, case_name), TABLE_I[(feed, "C")])
     return {"case": case_name, "feed_mm_min": feed, "contour_rms_mm": s["contour_rms_mm"],
             "tracking_rms_mm": s["tracking_rms_mm"], "contour_max_mm": s["contour_max_mm"],
             "tracking_max_mm": s["tracking_max_mm"], "status": s["status"], "log": s["log"],
-            "stall_retries": attempt,
-            "paper_contour_rms_mm": TABLE_I[(feed, case_name)][0],
-            "paper_tracking_rms_mm": TABLE_I[(feed, case_name)][1]}
+            "stall_retries": attempt, "paper_case": case_name if (feed, case_name) in TABLE_I else "C",
+            "paper_contour_rms_mm": paper[0], "paper_tracking_rms_mm": paper[1]}
 
 
 def _print_table(results, radius, mode, elapsed, log_dir) -> None:
     print(f"Table I, circular tests, radius {radius:g} mm, {mode} mode ({elapsed:.0f} s); RMS errors in mm, "
-          "this run / paper")
+          "this run / paper" + ("; a case beyond the paper is set beside the paper's case C (ratio in brackets)"
+                                if any(r["paper_case"] != r["case"] for r in results) else ""))
     cases = list(dict.fromkeys(r["case"] for r in results))
     print(f"{'feed':>13} {'metric':<9} " + " ".join(f"{'case ' + c:>19}" for c in cases))
     for feed in FEEDS:
@@ -136,8 +139,13 @@ def _print_table(results, radius, mode, elapsed, log_dir) -> None:
             cells = []
             for c in cases:
                 r = rows.get(c)
-                cells.append(f"{'-':>19}" if r is None else
-                             f"{r[metric + '_rms_mm']:9.4f} / {r['paper_' + metric + '_rms_mm']:7.4f}")
+                if r is None:
+                    cells.append(f"{'-':>19}")
+                elif r["paper_case"] != r["case"]:
+                    ratio = r[metric + "_rms_mm"] / r["paper_" + metric + "_rms_mm"]
+                    cells.append(f"{r[metric + '_rms_mm']:9.4f} [C x{ratio:4.2f}]")
+                else:
+                    cells.append(f"{r[metric + '_rms_mm']:9.4f} / {r['paper_' + metric + '_rms_mm']:7.4f}")
             print(f"{feed:>6g} mm/min {metric:<9} " + " ".join(cells))
     bad = [r for r in results if r["status"] != "completed"]
     for r in bad:

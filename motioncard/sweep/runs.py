@@ -47,7 +47,8 @@ def _cell(v: Any) -> Any:
 
 
 def _margins(doc: dict, case: Case) -> dict[str, Any]:
-    ms = [ax["margins_case_a"] if case is Case.A else ax["dob"]["margins"] for ax in doc["axes"].values()]
+    ms = [ax["margins_case_a"] if not case.observer else
+          ax["ccc"]["margins"] if case.coupled and ax.get("ccc") else ax["dob"]["margins"] for ax in doc["axes"].values()]
     return {"margin_stable": all(m["stable"] for m in ms), "margin_gain_low": max(m["gain_low"] for m in ms),
             "margin_gain_high": min(m["gain_high"] for m in ms),
             "margin_delay_samples": min(m["delay_samples"] for m in ms)}
@@ -93,7 +94,7 @@ def run_batch(base: Machine, runs: Sequence[Run]) -> dict[str, Any]:
             rows[run.index] = _row(run, "design_failed", str(exc))
             continue
         marg = _margins(doc, case)
-        preview = max(ax["feedforward"]["preview"] for ax in doc["axes"].values()) if case is Case.C else 0
+        preview = max(ax["feedforward"]["preview"] for ax in doc["axes"].values()) if case.feedforward else 0
         if not marg["margin_stable"]:
             rows[run.index] = _row(run, "unstable", "the designed loop is unstable", preview=preview, **marg)
             continue
