@@ -23,6 +23,7 @@ COMMANDS = {
     "bench": "bench_cmd",
     "sweep": "sweep_cmd",
     "identify": "identify_cmd",
+    "calibrate": "calibrate_cmd",
     "eds": "eds_cmd",
 }
 

@@ -17,10 +17,10 @@ import numpy as np
 TICK_FORMAT = "<qqdddddqqq"
 TICK_FIELDS = [("tick", "<i8"), ("sync", "<i8"), ("t_planned", "<f8"), ("t_sync", "<f8"), ("t_feedback", "<f8"),
                ("t_commands", "<f8"), ("handoff", "<f8"), ("fresh_axes", "<i8"), ("feedback", "<i8"), ("missed", "<i8")]
-AXIS_FORMAT = "9dqqq"
+AXIS_FORMAT = "11dqqq"
 AXIS_DTYPE = np.dtype([("ref", "<f8"), ("shaped", "<f8"), ("pos", "<f8"), ("perr", "<f8"), ("vel", "<f8"),
-                       ("u", "<f8"), ("dhat", "<f8"), ("applied", "<f8"), ("volts", "<f8"), ("code", "<i8"),
-                       ("fresh", "<i8"), ("status", "<i8")])
+                       ("u", "<f8"), ("dhat", "<f8"), ("applied", "<f8"), ("volts", "<f8"), ("friction", "<f8"),
+                       ("coupling", "<f8"), ("code", "<i8"), ("fresh", "<i8"), ("status", "<i8")])
 N_TICK_VALUES = len(TICK_FIELDS)
 N_AXIS_VALUES = len(AXIS_DTYPE.names)
 

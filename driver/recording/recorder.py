@@ -148,9 +148,11 @@ class Recorder:
             v[j + 6] = a.disturbance
             v[j + 7] = a.applied
             v[j + 8] = a.volts
-            v[j + 9] = codes[i]
-            v[j + 10] = fresh[i]
-            v[j + 11] = status[i]
+            v[j + 9] = a.friction
+            v[j + 10] = a.coupling
+            v[j + 11] = codes[i]
+            v[j + 12] = fresh[i]
+            v[j + 13] = status[i]
             j += N_AXIS_VALUES
         self.ticks.put(*v)
         if self._backend_events:

@@ -35,7 +35,8 @@ AXIS_FIELDS = {
     "reference_mm": NUM, "shaped_reference_mm": NUM, "position_mm": NUM,
     "position_error_mm": NUM, "tracking_error_mm": NUM, "velocity_mm_s": NUM,
     "controller_output_mm_s": NUM, "disturbance_estimate_mm_s": NUM,
-    "applied_command_mm_s": NUM, "dac_v": NUM, "dac_code": INT, "fresh": BOOL, "status": INT,
+    "applied_command_mm_s": NUM, "friction_feedforward_mm_s": NUM, "coupling_mm_s": NUM,
+    "dac_v": NUM, "dac_code": INT, "fresh": BOOL, "status": INT,
 }
 TIMING_FIELDS = {
     "tick": INT, "sync": INT, "planned_ns": INT, "actual_ns": INT, "lateness_us": NUM,

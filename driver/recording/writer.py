@@ -139,6 +139,7 @@ class _Writer:
                     "position_error_mm": float(r["perr"]), "tracking_error_mm": float(r["ref"] - r["pos"]),
                     "velocity_mm_s": float(r["vel"]), "controller_output_mm_s": float(r["u"]),
                     "disturbance_estimate_mm_s": float(r["dhat"]), "applied_command_mm_s": float(r["applied"]),
+                    "friction_feedforward_mm_s": float(r["friction"]), "coupling_mm_s": float(r["coupling"]),
                     "dac_v": float(r["volts"]), "dac_code": int(r["code"]), "fresh": bool(r["fresh"]),
                     "status": int(r["status"])})
             t_sync, t_fb = float(t["t_sync"]), float(t["t_feedback"])

@@ -1,0 +1,77 @@
+"""Table I of many candidate machines at once: per candidate, the RMS contour and tracking errors of the
+circular tests at both feeds for cases A, B and C, as ``motioncard table1 --mode lockstep`` measures
+them (the batch simulator follows that run to 1e-9 mm; ``tests/test_batch.py``)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from driver.analysis.metrics import path_errors
+from driver.control.controller import Case
+from driver.control.scheduler import RunStatus
+from driver.motion.trajectory import circle_test
+from machine.errors import MachineError, MotionCardError
+from machine.model import Machine
+from machine.overrides import with_overrides
+from machine.paper import TABLE_I
+from motioncard.batch import BatchSimulator
+from motioncard.sweep.runs import design_document
+
+FEEDS_MM_MIN = (5000.0, 600.0)
+CASES = ("A", "B", "C")
+METRICS = ("contour", "tracking")
+# the 12 cells, in the order of the vectors below: (feed, case, metric)
+CELLS = tuple((feed, case, metric) for feed in FEEDS_MM_MIN for case in CASES for metric in METRICS)
+PAPER_MM = np.array([TABLE_I[(feed, case)][METRICS.index(metric)] for feed, case, metric in CELLS])
+
+
+@dataclass(frozen=True)
+class Circle:
+    """The circular test of Table I: radius (the paper does not give it), direction, measured turns."""
+    radius_mm: float = 30.0
+    direction: str = "ccw"
+    turns: float = 1.0
+
+
+def cell_label(cell: tuple[float, str, str]) -> str:
+    feed, case, metric = cell
+    return f"{case} {feed:g} {metric}"
+
+
+def table_of(base: Machine, candidates: Sequence[Mapping[str, Any]], circle: Circle = Circle(),
+             cases: Sequence[str] = CASES) -> np.ndarray:
+    """(candidates, 12): each candidate's Table I in CELLS order, mm. A candidate whose values the machine
+    file refuses, or whose run trips its following-error limit, has NaN in the cells it could not give."""
+    out = np.full((len(candidates), len(CELLS)), math.nan)
+    members, where = [], []
+    for i, ov in enumerate(candidates):
+        try:
+            m = with_overrides(base, ov, source=f"candidate {i}")
+            doc = design_document(m)
+        except (MachineError, MotionCardError):
+            continue
+        members.append((m, doc))
+        where.append(i)
+    if not members:
+        return out
+    for feed in FEEDS_MM_MIN:
+        traj = circle_test(base, circle.radius_mm, feed, circle.direction, turns=circle.turns)
+        for case in cases:
+            res = BatchSimulator(members, Case(case), traj).run()
+            col = CELLS.index((feed, case, "contour"))
+            for j, i in enumerate(where):
+                if res.status[j] is not RunStatus.COMPLETED:
+                    continue
+                e = path_errors(traj, res.positions_mm[j], res.references_mm(j))
+                out[i, col] = e.contour_rms_mm
+                out[i, col + 1] = e.tracking_rms_mm
+    return out
+
+
+def ratios(cells_mm: np.ndarray) -> np.ndarray:
+    """twin / paper, cell by cell."""
+    return cells_mm / PAPER_MM

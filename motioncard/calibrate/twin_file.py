@@ -1,0 +1,99 @@
+"""The calibrated machine file: the base file's text with the fitted values written in, each with its
+bounds and the reason for them, the base's stale notes on its assumed emulator values removed, and a
+header that says how the file was made and what it reproduces.
+
+Values are written to 6 significant digits, the digits the fit evaluated (``parameters.overrides``),
+and the header's figures to 5: the fit is deterministic, so a second ``motioncard calibrate`` writes
+the same file."""
+
+from __future__ import annotations
+
+import re
+from typing import Sequence
+
+import numpy as np
+
+from machine.model import Machine, parse_machine
+from machine.toml_edit import edited_text
+from motioncard.calibrate import parameters as par
+from motioncard.calibrate.table import CELLS, PAPER_MM, cell_label
+
+_HEADER = re.compile(r"^[ \t]*\[([^\]]+)\]")
+
+
+def _without_emulator_notes(text: str) -> str:
+    """The base text without the comment-only lines inside ``[axes.<name>.emulator]`` tables: they explain
+    the base's assumed values, which the twin replaces."""
+    out, inside = [], False
+    for line in text.splitlines(keepends=True):
+        m = _HEADER.match(line)
+        if m:
+            inside = m.group(1).strip().startswith("axes.") and m.group(1).strip().endswith(".emulator")
+        elif inside and line.lstrip().startswith("#"):
+            continue
+        out.append(line)
+    return "".join(out)
+
+
+# The settings of the cases beyond the paper (CCC, CFF, CCF) on the twin: chosen by the sweep of
+# bench/contouring_sweep.py on the twin with +-10 % plant mismatch (figures in docs/architecture.md).
+CONTOURING = {"design.contouring.ccc_gain_per_s": 10.0, "design.contouring.ccc_integral_per_s": 20.0,
+              "design.contouring.friction_lead_ticks": 0}
+CONTOURING_NOTE = "(chosen by bench/contouring_sweep.py on the twin; cases CCC, CFF, CCF)"
+
+
+def friction_model(overrides: dict, axis: str) -> dict[str, float]:
+    """The friction the controller compensates in the friction-feedforward cases: the calibrated one."""
+    e = f"axes.{axis}.emulator."
+    m = f"axes.{axis}.friction_model."
+    return {m + "coulomb_mm_s": overrides[e + "coulomb_friction_mm_s"], m + "static_mm_s": overrides[e + "static_friction_mm_s"],
+            m + "stribeck_mm_s": overrides[e + "stribeck_velocity_mm_s"],
+            m + "smoothing_mm_s": overrides[e + "friction_smoothing_mm_s"]}
+
+
+def twin_text(base: Machine, x: Sequence[float], cells_mm: np.ndarray, name: str, command: str,
+              cost: float) -> str:
+    axes = [a.name for a in base.axes]
+    fitted = par.overrides(axes, x)
+    for a in axes:
+        fitted.update(friction_model(fitted, a))
+    fitted.update(CONTOURING)
+    values = {k: (par.significant(v) if isinstance(v, float) else v) for k, v in fitted.items()}
+    comments: dict[str, str] = {k: CONTOURING_NOTE for k in CONTOURING}
+    for a in axes:
+        comments[f"axes.{a}.friction_model.coulomb_mm_s"] = ("(calibrated) the friction feedforward's model: the "
+                                                             "emulator's calibrated friction")
+    for (ax, p), v in zip(par.parameters(axes), x):
+        target = par.vector_name(ax, p)
+        if p.name == "static_to_coulomb":
+            target = f"axes.{ax}.emulator.static_friction_mm_s"
+            note = f"(calibrated) {v:.4g} x Coulomb; ratio bounds [{p.lo:g}, {p.hi:g}]: {p.reason}"
+        elif p.name == "encoder_resolution":
+            for a in axes:
+                comments[f"axes.{a}.encoder.counts_per_mm"] = f"(calibrated) {p.reason}"
+            continue
+        elif p.name == "friction_slope":
+            for a in axes:
+                comments[f"axes.{a}.emulator.friction_smoothing_mm_s"] = (
+                    f"(calibrated) Fs / {v:.4g}; slope bounds [{p.lo:g}, {p.hi:g}]: {p.reason}")
+            continue
+        else:
+            note = f"(calibrated) bounds [{p.lo:g}, {p.hi:g}] {p.unit}: {p.reason}"
+        comments[target] = note
+    for a in axes:
+        comments.setdefault(f"axes.{a}.emulator.viscous_friction", "(fixed) the Stribeck curve carries the level")
+    text = _without_emulator_notes(base.text)
+    text = edited_text(text, {"name": name, **values}, base.source, comments)
+    rows = "\n".join(f"#   {cell_label(c):<20s} {v:9.5g} {p:9.4f} {v / p:6.2f}" for c, v, p in zip(CELLS, cells_mm, PAPER_MM))
+    header = (f"# {name}: the digital twin of the paper's mill, calibrated by `{command}`\n"
+              "# (motioncard/calibrate/): the emulator's unknowns (per axis friction, Stribeck velocity, command\n"
+              "# offset, plant mismatch, encoder noise; the encoder resolution and the friction's slope) fitted by\n"
+              "# differential evolution and a compass search over lockstep simulations so that Table I matches\n"
+              "# the paper's 12 figures. The identified models and the design settings are the paper's machine\n"
+              "# (dyna1007.toml); each fitted value carries its bounds and their reason. Added for the cases\n"
+              "# beyond the paper: [design.contouring] and each axis's [friction_model] (the calibrated friction).\n"
+              f"# Fit cost (motioncard/calibrate/fit.py): {cost:.4g}. Lockstep Table I, RMS errors in mm:\n"
+              f"#   {'cell':<20s} {'twin':>9s} {'paper':>9s} {'ratio':>6s}\n{rows}\n#\n")
+    text = header + text
+    parse_machine(text, f"<{name}>")                  # the file must load as it is written
+    return text

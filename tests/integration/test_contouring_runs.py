@@ -1,0 +1,53 @@
+"""The cases beyond the paper as real runs: emulator process, bus, log, replay; and table1 beside the paper."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from driver.recording.reader import read_log
+
+pytestmark = [pytest.mark.integration]
+
+
+@pytest.fixture(scope="module")
+def env(tmp_path_factory):
+    e = dict(os.environ, MOTIONCARD_LOCALBUS_DIR=str(tmp_path_factory.mktemp("lb")))
+    e.pop("CAN_INTERFACE", None)
+    return e
+
+
+def cli(env, *args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "motioncard.cli", *args], capture_output=True, text=True, env=env,
+                          timeout=timeout)
+
+
+def test_a_ccf_run_over_the_bus_logs_its_laws_and_replays_bit_for_bit(env, tmp_path):
+    log = tmp_path / "ccf.mcap"
+    p = cli(env, "run", "-i", "local", "--machine", "dyna1007-twin", "--case", "CCF", "--feed", "5000",
+            "--turns", "0.3", "--mode", "lockstep", "--log", str(log), "--json")
+    assert p.returncode == 0, p.stderr
+    rows = [m for m in read_log(log).decoded("/axis/x")]
+    friction = np.array([r["friction_feedforward_mm_s"] for r in rows])
+    coupling = np.array([r["coupling_mm_s"] for r in rows])
+    assert np.abs(friction).max() > 0.5 and (friction > 0).any() and (friction < 0).any()   # both directions
+    assert np.abs(coupling).max() > 0.0
+    check = cli(env, "replay", str(log), "--check", "--json")
+    assert check.returncode == 0 and json.loads(check.stdout)["ok"], check.stdout + check.stderr
+
+
+def test_table1_sets_a_new_case_beside_the_papers_case_c(env, tmp_path):
+    p = cli(env, "table1", "-i", "local", "--machine", "dyna1007-twin", "--cases", "C,CCF", "--mode", "lockstep",
+            "--turns", "0.3", "--log-dir", str(tmp_path), "--json")
+    assert p.returncode == 0, p.stderr
+    rows = {(r["case"], r["feed_mm_min"]): r for r in json.loads(p.stdout)["results"]}
+    for feed in (5000.0, 600.0):
+        assert rows[("CCF", feed)]["paper_case"] == "C"
+        assert rows[("CCF", feed)]["paper_contour_rms_mm"] == rows[("C", feed)]["paper_contour_rms_mm"]
+    assert rows[("CCF", 5000.0)]["contour_rms_mm"] < 0.7 * rows[("C", 5000.0)]["contour_rms_mm"]
+    text = cli(env, "table1", "-i", "local", "--machine", "dyna1007-twin", "--cases", "CCF", "--mode", "lockstep",
+               "--turns", "0.1", "--log-dir", str(tmp_path / "t"))
+    assert text.returncode == 0 and "[C x" in text.stdout, text.stdout + text.stderr
