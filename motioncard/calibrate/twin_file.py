@@ -35,9 +35,12 @@ def _without_emulator_notes(text: str) -> str:
     return "".join(out)
 
 
-# The settings of the cases beyond the paper (CCC, CFF, CCF) on the twin: chosen by the sweep of
-# bench/contouring_sweep.py on the twin with +-10 % plant mismatch (figures in docs/architecture.md).
-CONTOURING = {"design.contouring.ccc_gain_per_s": 10.0, "design.contouring.ccc_integral_per_s": 20.0,
+# The settings of the cases beyond the paper (CCC, CFF, CCF) on the twin, chosen by a sweep of case CCF
+# over K_c in {10, 20, 40} 1/s, K_i in {20, 40} 1/s and a friction lead of 0 or 1 tick, 30 plants of the
+# twin +-10 % each (the spec of bench/contouring_sweep.py): the largest gain that keeps case C's delay
+# margin (4 samples) and all but 2 % of its gain margin; the worst contour RMS fell from 2.8 um
+# (K_c 10, K_i 20) to 1.95 um. A lead of one tick was worse in every pair.
+CONTOURING = {"design.contouring.ccc_gain_per_s": 20.0, "design.contouring.ccc_integral_per_s": 40.0,
               "design.contouring.friction_lead_ticks": 0}
 CONTOURING_NOTE = "(chosen by bench/contouring_sweep.py on the twin; cases CCC, CFF, CCF)"
 
