@@ -29,6 +29,13 @@ def cli(env, *args, timeout=600, module="motioncard.cli", **kw):
                           timeout=timeout, **kw)
 
 
+def default_sigint() -> None:
+    """In a child we stop with SIGINT: its default action, whatever this runner inherited (a job a shell
+    started in the background ignores SIGINT, children inherit that, and python then installs no
+    KeyboardInterrupt: can.logger never stopped, seen when CI was started with nohup ... &)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.fixture(scope="module")
 def run_log(env, tmp_path_factory):
     log = tmp_path_factory.mktemp("runs") / "c5000.mcap"
@@ -110,7 +117,8 @@ def test_python_can_logger_and_player_use_the_mcap_plugins(env, tmp_path):
     os.environ["MOTIONCARD_LOCALBUS_DIR"] = env["MOTIONCARD_LOCALBUS_DIR"]
     out = tmp_path / "logged.mcap"
     logger = subprocess.Popen([sys.executable, "-m", "can.logger", "-i", "local", "-c", "pl1", "-f", str(out)],
-                              env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                              env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              preexec_fn=default_sigint)
     tx = can.Bus(interface="local", channel="pl1")
     try:
         time.sleep(3.0)                                     # the logger joins the bus
@@ -175,7 +183,7 @@ def test_candump_export_plays_with_canplayer(env, run_log, tmp_path):
     cap = tmp_path / "cap.log"
     with open(cap, "w") as f:
         # a big receive buffer and 2 ms gaps: the VM has one slow CPU shared with the test itself
-        dumper = subprocess.Popen(["candump", "-L", "-r", "8000000", "vcan0"], stdout=f)
+        dumper = subprocess.Popen(["candump", "-L", "-r", "8000000", "vcan0"], stdout=f, preexec_fn=default_sigint)
         time.sleep(1.0)
         subprocess.run(["canplayer", "-I", str(dump), "-t", "-g", "2", "vcan0=vcan0"], check=True, timeout=600)
         time.sleep(1.0)
