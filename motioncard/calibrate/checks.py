@@ -22,7 +22,6 @@ from driver.control.scheduler import RunStatus
 from driver.motion.trajectory import circle_test
 from machine.errors import MotionCardError
 from machine.model import Machine
-from machine.overrides import with_overrides
 from motioncard.batch import BatchSimulator
 from motioncard.calibrate.table import Circle, table_of
 from motioncard.sweep.runs import design_document
@@ -79,7 +78,3 @@ def radius_table(base: Machine, overrides: Mapping[str, Any], circle: Circle = C
     """The twin's Table I at radius x 0.7 and x 1.3, by factor."""
     return {f: table_of(base, [overrides], Circle(circle.radius_mm * f, circle.direction, circle.turns))[0]
             for f in RADIUS_FACTORS}
-
-
-def machine_of(base: Machine, overrides: Mapping[str, Any]) -> Machine:
-    return with_overrides(base, overrides, source="the calibration")

@@ -62,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
 
     from machine.errors import MotionCardError
     from machine.model import load_machine
+    from motioncard.calibrate import parameters as par
     from motioncard.calibrate.fit import FitSettings, calibrate
     from motioncard.calibrate.table import Circle, table_of
     from motioncard.calibrate.twin_file import twin_text
@@ -88,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write(f"\rcalibrate [{bar:<30s}] generation {done}/{of}, best cost {best:.4g}")
             sys.stderr.flush()
     if show:
-        n = len(base.axes) * 7 + 2
+        n = len(par.parameters([a.name for a in base.axes]))
         print(f"calibrating {base.name} ({base.source}): {settings.population * n} candidates per generation, "
               f"{settings.generations} generations, then {settings.polish} compass-search steps of up to {2 * n}",
               file=sys.stderr)
@@ -106,7 +107,6 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     out.write_text(text)
     twin = load_machine(out)
-    from motioncard.calibrate import parameters as par
     report = _report(twin, {}, result.cells_mm, circle)
     report.update({"file": str(out), "cost": result.cost, "generations": result.generations,
                    "evaluations": result.evaluations, "seconds": result.seconds, "history": result.history,
