@@ -27,6 +27,7 @@ from driver.control.controller import Case, Controller
 from driver.control.log_level import LogLevel
 from driver.control.scheduler import Mode, RunResult, RunStatus, Scheduler, SchedulerConfig
 from driver.motion.trajectory import Trajectory
+from driver.recording.live_spec import LiveSpec
 from driver.recording.recorder import Recorder, metadata_strings, software_versions
 from machine.errors import MotionCardError
 from machine.model import Machine, load_machine
@@ -53,6 +54,7 @@ class RunSpec:
     emulator_args: list[str] = field(default_factory=list)
     inject: str = ""                      # FaultBus spec (driver/bus/fault_injection.py): faults on the driver's bus
     resume_after_reboot: bool = False     # re-home and go on when a node reboots mid-run
+    live: LiveSpec | None = None          # serve the run to Foxglove viewers (driver/recording/live.py)
 
 
 @dataclass
@@ -242,8 +244,13 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
         if not spec.attach:
             _refuse_busy_nodes(card, choice)
         recorder = Recorder(spec.log_path, list(machine.axis_names), run_metadata(spec, machine, design_doc, choice, run_info),
-                            spec.trajectory, channel=f"{choice.interface}:{choice.channel}")
+                            spec.trajectory, channel=f"{choice.interface}:{choice.channel}", live=spec.live,
+                            period_s=machine.period_s, live_name=f"motioncard {spec.label or spec.case.value}")
         recorder.start()
+        if recorder.live_url:
+            import sys
+            print(f"live: {recorder.live_url} ({spec.label or spec.case.value}; Foxglove: Open connection, "
+                  "Foxglove WebSocket)", file=sys.stderr, flush=True)
         recorder.attach_backend(backend)
         if faults is not None:
             faults.on_fault = lambda kind, direction, msg: recorder.event(

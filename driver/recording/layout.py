@@ -36,9 +36,13 @@ EVENT_NAME_BYTES, EVENT_MESSAGE_BYTES = 32, 216
 # the ``feedback`` field of a tick record: FeedbackStatus by index
 FEEDBACK_NAMES = ("fresh", "partial", "timeout")
 
-# the shared control block: requests and the writer's report
-C_STOP, C_DONE, C_MESSAGES, C_LOST_TICKS, C_LOST_FRAMES, C_LOST_EVENTS, C_FLUSHES, C_ERROR = range(8)
-CONTROL_SLOTS = 8
+# the shared control block: requests and the writer's report; C_LIVE* report the live view's start
+# (C_LIVE: LIVE_PENDING until the writer has tried, then LIVE_SERVING or LIVE_FAILED; C_LIVE_PORT the
+# port it serves on; C_LIVE_ERRNO why it failed, 0 unknown; C_LIVE_SENT messages queued for viewers)
+(C_STOP, C_DONE, C_MESSAGES, C_LOST_TICKS, C_LOST_FRAMES, C_LOST_EVENTS, C_FLUSHES, C_ERROR,
+ C_LIVE, C_LIVE_PORT, C_LIVE_ERRNO, C_LIVE_SENT) = range(12)
+CONTROL_SLOTS = 12
+LIVE_PENDING, LIVE_SERVING, LIVE_FAILED = 0, 1, 2
 
 
 def tick_layout(n_axes: int) -> tuple[struct.Struct, np.dtype]:

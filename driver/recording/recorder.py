@@ -35,8 +35,12 @@ from driver.recording.layout import (
     N_AXIS_VALUES,
     N_TICK_VALUES,
 )
+from driver.recording.live_spec import LiveSpec, bind_error
 from driver.recording.ring import ShmRing
 from driver.recording.writer import writer_main
+from machine.errors import MotionCardError
+
+LIVE_START_TIMEOUT_S = 20.0        # the writer's live server binds in well under a second
 
 # FeedbackStatus -> the ``feedback`` field of a tick record (layout.FEEDBACK_NAMES by index)
 FEEDBACK_CODES = {FeedbackStatus.FRESH: 0, FeedbackStatus.PARTIAL: 1, FeedbackStatus.TIMEOUT: 2}
@@ -53,8 +57,13 @@ class Recorder:
 
     def __init__(self, path: str | Path, axis_names: list[str], metadata: dict[str, dict[str, str]],
                  trajectory=None, clock: Callable[[], float] = time.perf_counter, channel: str = "",
-                 tick_capacity: int = 1 << 16, frame_capacity: int = 1 << 19, flush_interval_s: float = 0.5):
+                 tick_capacity: int = 1 << 16, frame_capacity: int = 1 << 19, flush_interval_s: float = 0.5,
+                 live: LiveSpec | None = None, period_s: float = 1e-3, live_name: str = "motioncard"):
         self.path = Path(path)
+        self.live = live
+        self.period_s = period_s
+        self.live_name = live_name
+        self.live_port: int | None = None
         self.axis_names = list(axis_names)
         self.metadata = metadata
         self.trajectory = trajectory
@@ -79,7 +88,8 @@ class Recorder:
 
     # -- life cycle -------------------------------------------------------------------------------
     def start(self) -> None:
-        """Fork the writer process. Call before anything starts threads."""
+        """Fork the writer process (call before anything starts threads); with ``live``, wait until it
+        serves (``live_port``) or raise MotionCardError with the reason it cannot."""
         self.path.parent.mkdir(parents=True, exist_ok=True)
         with open(self.path, "wb"):
             pass                                   # fail here, in the parent, if it cannot be created
@@ -93,6 +103,30 @@ class Recorder:
             finally:
                 os._exit(code)
         self.pid = pid
+        if self.live is not None:
+            self._wait_live()
+
+    def _wait_live(self) -> None:
+        deadline = time.monotonic() + LIVE_START_TIMEOUT_S + self.live.wait_s
+        while self.control[layout.C_LIVE] == layout.LIVE_PENDING:
+            done, _ = os.waitpid(self.pid, os.WNOHANG)
+            if done or time.monotonic() > deadline:
+                self.close()
+                raise MotionCardError(bind_error(self.live, None))
+            time.sleep(0.005)
+        if self.control[layout.C_LIVE] == layout.LIVE_FAILED:
+            code = int(self.control[layout.C_LIVE_ERRNO]) or None
+            self.close()
+            raise MotionCardError(bind_error(self.live, code))
+        self.live_port = int(self.control[layout.C_LIVE_PORT])
+
+    @property
+    def live_url(self) -> str | None:
+        """``ws://host:port`` of the live view once it serves (None without one)."""
+        if self.live_port is None:
+            return None
+        host = f"[{self.live.host}]" if ":" in self.live.host else self.live.host
+        return f"ws://{host}:{self.live_port}"
 
     def attach_backend(self, backend) -> None:
         """Record every frame the backend sends and receives, and forward its events."""
@@ -119,6 +153,7 @@ class Recorder:
         return {"messages": int(self.control[layout.C_MESSAGES]), "lost_ticks": int(self.control[layout.C_LOST_TICKS]),
                 "lost_frames": int(self.control[layout.C_LOST_FRAMES]), "lost_events": int(self.control[layout.C_LOST_EVENTS]),
                 "flushes": int(self.control[layout.C_FLUSHES]), "finished": int(self.control[layout.C_DONE]),
+                **({"live_sent": int(self.control[layout.C_LIVE_SENT])} if self.live is not None else {}),
                 "writer_exit": -1 if status is None else os.waitstatus_to_exitcode(status)}
 
     # -- hand-off (the control loop) --------------------------------------------------------------

@@ -4,6 +4,10 @@ Runs in the child forked by ``Recorder.start()``. Every ``POLL_S`` it turns what
 rings into JSON messages on the channels of driver/recording/schema.py; every ``flush_interval_s`` it closes
 the current chunk and flushes the file, so a file whose writer is killed is readable up to the last
 flush. It finishes the file when asked (``C_STOP``), on SIGTERM, or when its parent dies.
+
+With ``rec.live`` (a LiveSpec) it also serves the run live (driver/recording/live.py): the server
+starts here, before the first drain, and reports its port or its failure in the control block;
+each message goes to the file first and then, decimated, the same bytes to the viewers.
 """
 
 from __future__ import annotations
@@ -42,9 +46,11 @@ def writer_main(rec, parent_pid: int) -> int:
     except OSError:
         pass
     _set_priority(WRITER_NICE)
+    live = None
     try:
+        live = _start_live(rec)
         with open(rec.path, "wb") as f:
-            w = _Writer(rec, f)
+            w = _Writer(rec, f, live)
             next_flush = time.monotonic() + rec.flush_interval_s
             while True:
                 finishing = rec.control[layout.C_STOP] or stop["term"] or os.getppid() != parent_pid
@@ -66,6 +72,28 @@ def writer_main(rec, parent_pid: int) -> int:
         import traceback
         traceback.print_exc()
         return 1
+    finally:
+        if live is not None:
+            live.stop()
+
+
+def _start_live(rec):
+    """The live server of ``rec.live`` (None without one, or when it could not bind: then the
+    control block says why, and the parent refuses the run before it starts)."""
+    if rec.live is None:
+        return None
+    from driver.recording.live import LiveServer, LiveStartError
+    server = LiveServer(rec.live, rec.axis_names, rec.period_s, rec.trajectory, name=rec.live_name)
+    try:
+        rec.control[layout.C_LIVE_PORT] = server.start()
+    except LiveStartError as exc:
+        rec.control[layout.C_LIVE_ERRNO] = exc.errno or 0
+        rec.control[layout.C_LIVE] = layout.LIVE_FAILED
+        return None
+    if rec.live.wait_s > 0:
+        server.wait_for_viewer(rec.live.wait_s)
+    rec.control[layout.C_LIVE] = layout.LIVE_SERVING
+    return server
 
 
 def _set_priority(nice: int) -> None:
@@ -83,9 +111,10 @@ def _set_priority(nice: int) -> None:
 
 
 class _Writer:
-    def __init__(self, rec, stream):
+    def __init__(self, rec, stream, live=None):
         from machine.version import __version__
         self.rec = rec
+        self.live = live
         self.mcap = Writer(stream, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
         self.mcap.start(profile="", library=f"motioncard {__version__}")
         schema_ids = {name: self.mcap.register_schema(name, "jsonschema", logschema.schema_bytes(name))
@@ -100,11 +129,16 @@ class _Writer:
         self.messages = 0
         self.offset = None                                 # reference offset of the run (first tick)
         self.axis_topics = [self.channels[logschema.axis_topic(n)] for n in rec.axis_names]
+        self.axis_names = [logschema.axis_topic(n) for n in rec.axis_names]
         self.flushes = 0
 
-    def _add(self, channel: int, log_ns: int, publish_ns: int, payload: dict) -> None:
-        self.mcap.add_message(channel, log_time=log_ns, publish_time=publish_ns, data=_dumps(payload).encode())
+    def _add(self, channel: int, log_ns: int, publish_ns: int, payload: dict, live_topic: str | None = None) -> None:
+        """One message into the file; with ``live_topic``, the same bytes to the live view too."""
+        data = _dumps(payload).encode()
+        self.mcap.add_message(channel, log_time=log_ns, publish_time=publish_ns, data=data)
         self.messages += 1
+        if live_topic is not None:
+            self.live.publish(live_topic, data, log_ns)
 
     def drain(self) -> None:
         rec = self.rec
@@ -121,16 +155,20 @@ class _Writer:
         for ev in events:
             self._event(ev)
         rec.control[layout.C_MESSAGES] = self.messages
+        if self.live is not None:
+            rec.control[layout.C_LIVE_SENT] = self.live.sent
 
     def _ticks(self, ticks: np.ndarray) -> None:
         rec = self.rec
         epoch = rec.epoch_ns
         n_axes = len(rec.axis_names)
         traj = rec.trajectory
+        live = self.live
         for t in ticks:
             k = int(t["tick"])
             rows = t["axes"]
             planned, fb_ns = epoch(float(t["t_planned"])), epoch(float(t["t_feedback"]))
+            due = live is not None and live.due(k)
             for i in range(n_axes):
                 r = rows[i]
                 self._add(self.axis_topics[i], fb_ns, planned, {
@@ -141,14 +179,15 @@ class _Writer:
                     "disturbance_estimate_mm_s": float(r["dhat"]), "applied_command_mm_s": float(r["applied"]),
                     "friction_feedforward_mm_s": float(r["friction"]), "coupling_mm_s": float(r["coupling"]),
                     "dac_v": float(r["volts"]), "dac_code": int(r["code"]), "fresh": bool(r["fresh"]),
-                    "status": int(r["status"])})
+                    "status": int(r["status"])}, self.axis_names[i] if due else None)
             t_sync, t_fb = float(t["t_sync"]), float(t["t_feedback"])
             self._add(self.channels[logschema.TIMING_TOPIC], fb_ns, planned, {
                 "tick": k, "sync": int(t["sync"]), "planned_ns": planned, "actual_ns": epoch(t_sync),
                 "lateness_us": (t_sync - float(t["t_planned"])) * 1e6, "feedback_ns": fb_ns,
                 "rtt_us": (t_fb - t_sync) * 1e6, "compute_us": (float(t["t_commands"]) - t_fb) * 1e6,
                 "handoff_us": float(t["handoff"]) * 1e6, "fresh_axes": int(t["fresh_axes"]),
-                "feedback": layout.FEEDBACK_NAMES[int(t["feedback"])], "missed_slots": int(t["missed"])})
+                "feedback": layout.FEEDBACK_NAMES[int(t["feedback"])], "missed_slots": int(t["missed"])},
+                logschema.TIMING_TOPIC if due else None)
             ref = np.array([float(r["ref"]) for r in rows])
             pos = np.array([float(r["pos"]) for r in rows])
             if traj is not None and n_axes >= 2 and k < traj.ticks:
@@ -156,11 +195,15 @@ class _Writer:
                     self.offset = ref - traj.ref_mm[k]
                 contour = float(traj.contour_error_mm((pos - self.offset)[None, :], np.array([k]))[0])
                 measured = bool(traj.measured[k])
+                if live is not None:
+                    live.position(k, pos - self.offset, measured)
             else:
                 contour, measured = float("nan"), False
             self._add(self.channels[logschema.PATH_TOPIC], fb_ns, planned, {
                 "tick": k, "contour_error_mm": contour, "tracking_error_mm": float(np.linalg.norm(ref - pos)),
-                "measured": measured})
+                "measured": measured}, logschema.PATH_TOPIC if due else None)
+            if live is not None:
+                live.tick_done(k, fb_ns)
 
     def _frame(self, fr) -> None:
         flags = int(fr["flags"])
@@ -169,14 +212,15 @@ class _Writer:
             t_ns, int(fr["id"]), extended=bool(flags & layout.F_EXTENDED), remote=bool(flags & layout.F_REMOTE),
             error=bool(flags & layout.F_ERROR), fd=bool(flags & layout.F_FD), brs=bool(flags & layout.F_BRS), esi=bool(flags & layout.F_ESI),
             dlc=int(fr["dlc"]), data=bytes(fr["data"])[:int(fr["len"])], tx=bool(flags & layout.F_TX),
-            channel=self.rec.channel))
+            channel=self.rec.channel), logschema.CAN_TOPIC if self.live is not None else None)
 
     def _event(self, ev) -> None:
         t_ns = int(ev["t_ns"])
         self._add(self.channels[logschema.EVENTS_TOPIC], t_ns, t_ns, {
             "timestamp": {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000},
             "level": int(ev["level"]), "message": bytes(ev["message"]).rstrip(b"\0").decode(errors="replace"),
-            "name": bytes(ev["name"]).rstrip(b"\0").decode(errors="replace"), "file": "", "line": 0})
+            "name": bytes(ev["name"]).rstrip(b"\0").decode(errors="replace"), "file": "", "line": 0},
+            logschema.EVENTS_TOPIC if self.live is not None else None)
 
     def flush(self) -> None:
         self.mcap.flush()

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from .common import float_pair, load_machine_arg
-from .run_common import DEFAULT_LOG_DIR, realtime_settings, run_bus, stamp
+from .run_common import DEFAULT_LOG_DIR, add_live_args, live_spec, realtime_settings, run_bus, stamp
 
 HELP = "identify the axes' velocity loops over the bus (excitation, fit, check) and write the machine file"
 
@@ -74,6 +74,7 @@ def add_parser(sub) -> None:
     p.add_argument("--stall-retries", type=int, default=4, metavar="N",
                    help="run the experiment again when a host stall tripped the nodes' SYNC timeout, up to N times "
                         "(default 4)")
+    add_live_args(p)
     add_bus_args(p)
     p.set_defaults(func=run)
 
@@ -134,6 +135,7 @@ def _experiment(args) -> Path | None:
     axes = [a.strip() for a in args.axes.split(",")] if args.axes else None
     plans = plans_for(machine, axes, args.seconds, args.band_hz, args.amplitude, args.speeds)
     log = Path(args.log) if args.log else DEFAULT_LOG_DIR / f"{stamp()}-identify.mcap"
+    live = live_spec(args, machine.period_s)
     choice = run_bus(args)
     if not args.json:
         for name, plan in plans.items():
@@ -148,7 +150,7 @@ def _experiment(args) -> Path | None:
     with StopFlag() as stop:
         outcome, _ = retry_host_stalls(
             lambda: run_identification(machine, plans, choice, mode, log, stop, attach=args.attach,
-                                       loop_hz=args.loop_hz, emulator_args=args.emulator_arg, **kw),
+                                       loop_hz=args.loop_hz, emulator_args=args.emulator_arg, live=live, **kw),
             log, args.stall_retries, stop, "identify")
     if not outcome.ok:
         r = outcome.result

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from .common import load_machine_arg
-from .run_common import DEFAULT_LOG_DIR, add_run_args, load_design, realtime_settings, run_bus, stamp
+from .run_common import DEFAULT_LOG_DIR, add_run_args, live_spec, load_design, realtime_settings, run_bus, stamp
 
 HELP = "run one control case (circular test or G-code) against the emulator over the bus, log to MCAP"
 
@@ -63,9 +63,10 @@ def run(args: argparse.Namespace) -> int:
         traj = circle_test(machine, args.radius, args.feed, args.direction, turns=args.turns)
         tag = f"{args.feed:g}"
     log = Path(args.log) if args.log else DEFAULT_LOG_DIR / f"{stamp()}-{case.value}-{tag}.mcap"
+    live = live_spec(args, machine.period_s)
     choice = run_bus(args)
     realtime, emulator_cpu = realtime_settings(args)
-    spec = RunSpec(case=case, trajectory=traj, mode=mode, log_path=log, attach=args.attach,
+    spec = RunSpec(live=live, case=case, trajectory=traj, mode=mode, log_path=log, attach=args.attach,
                    label=f"case {case.value} {traj.description}", realtime=realtime, emulator_cpu=emulator_cpu,
                    emulator_args=args.emulator_arg,
                    inject=args.inject, resume_after_reboot=args.resume_after_reboot)

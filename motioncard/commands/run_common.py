@@ -31,7 +31,36 @@ def add_run_args(p: argparse.ArgumentParser) -> None:
                    help="extra argument for the emulator process, repeatable (e.g. --emulator-arg=--ideal)")
     p.add_argument("--no-rt", action="store_true",
                    help="realtime mode without SCHED_FIFO, CPU affinity and mlockall (timer slack and gc stay)")
+    add_live_args(p)
     add_bus_args(p)
+
+
+def add_live_args(p: argparse.ArgumentParser) -> None:
+    """``--live [HOST:]PORT``, ``--live-rate``, ``--live-can``: the run served to Foxglove viewers."""
+    g = p.add_argument_group("live view (Foxglove WebSocket protocol; README: Watching a run live)")
+    g.add_argument("--live", metavar="[HOST:]PORT",
+                   help="serve the run live on ws://HOST:PORT (HOST default 127.0.0.1; any other host needs to be "
+                        "given and prints a warning; PORT 0: any free port): the log's topics, and /polar")
+    g.add_argument("--live-rate", type=float, default=100.0, metavar="HZ",
+                   help="--live: messages per second per topic (default 100; /events always at full rate)")
+    g.add_argument("--live-can", action="store_true", help="--live: also serve /can, every frame (off by default: its rate)")
+    g.add_argument("--live-wait", type=float, default=0.0, metavar="S",
+                   help="--live: before the run starts, wait up to S seconds for a viewer to subscribe (default 0)")
+
+
+def live_spec(args, period_s: float):
+    """The LiveSpec of ``--live`` (None without it), its port checked now: bad input is one line
+    before anything starts; a non-loopback host prints its warning."""
+    import sys
+
+    from driver.recording.live_spec import check_port, parse_live
+    if not getattr(args, "live", None):
+        return None
+    spec = parse_live(args.live, args.live_rate, args.live_can, period_s, args.live_wait)
+    check_port(spec)
+    if spec.warning():
+        print(spec.warning(), file=sys.stderr)
+    return spec
 
 
 def load_design(machine, path: str | None) -> dict:

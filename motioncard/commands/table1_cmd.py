@@ -8,7 +8,15 @@ import sys
 import time
 
 from .common import load_machine_arg
-from .run_common import DEFAULT_LOG_DIR, add_run_args, explicit_channel, load_design, realtime_settings, stamp
+from .run_common import (
+    DEFAULT_LOG_DIR,
+    add_run_args,
+    explicit_channel,
+    live_spec,
+    load_design,
+    realtime_settings,
+    stamp,
+)
 
 HELP = "reproduce the paper's Table I: circular tests at 5000 and 600 mm/min for cases A, B and C (--cases)"
 
@@ -64,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
     mode = Mode.parse(args.mode)
     doc = load_design(machine, args.design)
     log_dir = Path(args.log_dir) if args.log_dir else DEFAULT_LOG_DIR / f"{stamp()}-table1"
+    live = live_spec(args, machine.period_s)
     base_choice = choose_bus(args)
     if not args.json:
         print(base_choice.describe(), file=sys.stderr)
@@ -80,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
                     print(f"{label}: {traj.duration_s:.1f} s of trajectory ...", file=sys.stderr, flush=True)
                 outcome, attempt = _run_retrying_stalls(
                     args, machine, doc, mode, base_choice, traj, case_name, log_dir / f"{case_name}-{feed:g}.mcap",
-                    label, realtime, emulator_cpu, stop)
+                    label, realtime, emulator_cpu, stop, live)
                 outcomes.append(outcome)
                 results.append(_result_row(case_name, feed, outcome, attempt))
                 if stop():
@@ -99,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_retrying_stalls(args, machine, doc, mode, base_choice, traj, case_name: str, log_path, label: str,
-                         realtime, emulator_cpu, stop):
+                         realtime, emulator_cpu, stop, live=None):
     """Run one case; run it again (up to --stall-retries times) while a host stall tripped the nodes'
     SYNC timeout, keeping each stalled log under stalled/. Returns (outcome, retries made)."""
     from driver.control.controller import Case
@@ -109,7 +118,7 @@ def _run_retrying_stalls(args, machine, doc, mode, base_choice, traj, case_name:
         choice = base_choice if args.attach else private_channel(base_choice, explicit_channel(args))
         spec = RunSpec(case=Case(case_name), trajectory=traj, mode=mode, log_path=log_path,
                        attach=args.attach, label=label, realtime=realtime, emulator_cpu=emulator_cpu,
-                       emulator_args=args.emulator_arg)
+                       emulator_args=args.emulator_arg, live=live)
         return run_case(spec, machine, doc, choice, stop, {"label": label, "table1": "true"})
     return retry_host_stalls(once, log_path, args.stall_retries, stop, label)
 

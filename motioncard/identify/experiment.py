@@ -49,11 +49,12 @@ def plans_for(machine: Machine, axes: list[str] | None = None, seconds: float = 
 def run_identification(machine: Machine, plans: dict[str, ExcitationPlan], choice: BusChoice, mode: Mode,
                        log_path: Path, stop: Callable[[], bool], attach: bool = False,
                        loop_hz: float = DEFAULT_LOOP_HZ, realtime: RealtimeSettings = RealtimeSettings(),
-                       emulator_cpu: int | None = None, emulator_args: list[str] | None = None) -> RunOutcome:
+                       emulator_cpu: int | None = None, emulator_args: list[str] | None = None,
+                       live=None) -> RunOutcome:
     trajectory = identification_trajectory(machine, plans)
     controller = IdentificationController(machine, loop_hz)
     spec = RunSpec(case=Case.A, trajectory=trajectory, mode=mode, log_path=log_path, attach=attach,
                    label=trajectory.description, realtime=realtime, emulator_cpu=emulator_cpu,
-                   emulator_args=list(emulator_args or []))
+                   emulator_args=list(emulator_args or []), live=live)
     info = {"kind": "identify", "case": "identify", "label": spec.label, "loop_hz": repr(loop_hz)}
     return run_case(spec, machine, {}, choice, stop, info, controller=controller)
