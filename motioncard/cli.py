@@ -25,6 +25,7 @@ COMMANDS = {
     "identify": "identify_cmd",
     "calibrate": "calibrate_cmd",
     "eds": "eds_cmd",
+    "layout": "layout_cmd",
 }
 
 DESCRIPTION = """\

@@ -140,6 +140,11 @@ class LiveServer:
             self._points[self._n_points] = xy_mm[:2]
             self._n_points += 1
 
+    def reset_trace(self) -> None:
+        """Forget the positions so far (a replay that starts its log again)."""
+        self._n_points = 0
+        self._max_error = 0.0
+
     def tick_done(self, tick: int, log_time_ns: int) -> None:
         """After each tick: every 0.5 s of run time, the polar scene."""
         if tick % self.polar_every == 0 and self.trajectory is not None and self._n_points:

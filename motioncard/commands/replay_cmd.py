@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-HELP = "replay a recording: frames onto a bus (--to-bus) or the controller offline (--check)"
+HELP = "replay a recording: frames onto a bus (--to-bus), the controller offline (--check), or to viewers (--live)"
 
 EPILOG = """\
 --to-bus re-emits the recorded frames with their original relative timing divided by --rate, like
@@ -18,26 +18,35 @@ against the recorded feedback and verifies every recorded D/A code and voltage b
 divergence it names the first tick, the axis, the recorded and recomputed values, and exits 1.
 --design FILE checks against another design document instead of the recorded one.
 
+--live [HOST:]PORT serves the recording to Foxglove viewers as the run served it (--live on run):
+the log's topics at their recorded pace divided by --rate, decimated to --live-rate per topic,
+/events in full, /can with --live-can, and the polar contour error (/polar) rebuilt from the
+recorded positions. Bound to 127.0.0.1 unless a host is given.
+
 examples:
   motioncard replay logs/run.mcap --check
   motioncard replay logs/run.mcap --to-bus -i local -c mc0 --rate 0.5
+  motioncard replay logs/run.mcap --live 8765 --loop
 """
 
 
 def add_parser(sub) -> None:
     from driver.bus.config import add_bus_args
+
+    from .run_common import add_live_args
     p = sub.add_parser("replay", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("log", metavar="LOG", help="MCAP recording")
     what = p.add_mutually_exclusive_group(required=True)
     what.add_argument("--to-bus", action="store_true", help="re-emit the recorded frames onto the bus")
     what.add_argument("--check", action="store_true", help="re-run the controller and compare its commands")
-    p.add_argument("--rate", type=float, default=1.0, help="--to-bus: speed factor (2 = twice as fast; default 1)")
-    p.add_argument("--loop", action="store_true", help="--to-bus: start again at the end, until Ctrl-C")
+    p.add_argument("--rate", type=float, default=1.0, help="--to-bus, --live: speed factor (2 = twice as fast; default 1)")
+    p.add_argument("--loop", action="store_true", help="--to-bus, --live: start again at the end, until Ctrl-C")
     p.add_argument("--direction", choices=("tx", "rx", "both"), default="tx",
                    help="--to-bus: which recorded frames to send (default tx: what the controller sent)")
     p.add_argument("--design", metavar="FILE", help="--check: use this design document instead of the recorded one")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_live_args(p, exclusive=what)
     add_bus_args(p)
     p.set_defaults(func=run)
 
@@ -53,7 +62,25 @@ def run(args: argparse.Namespace) -> int:
         return _check(args, contents)
     if not args.rate > 0:
         raise MotionCardError(f"--rate {args.rate:g}: must be > 0")
+    if args.live:
+        return _live(args, contents)
     return _to_bus(args, contents)
+
+
+def _live(args, contents) -> int:
+    from driver.analysis.live_replay import replay_live
+    from driver.recording.runlog import RunLog
+    from motioncard.runner import StopFlag
+
+    from .run_common import live_spec
+    spec = live_spec(args, RunLog(contents).machine.period_s)
+    with StopFlag() as stop:
+        stats = replay_live(contents, spec, args.rate, args.loop, stop,
+                            on_serving=lambda url: print(f"live: {url} (replaying {args.log})", file=sys.stderr, flush=True))
+    summary = {"served": stats.served, "passes": stats.passes, "max_late_ms": stats.max_late_s * 1e3}
+    print(json.dumps(summary) if args.json else
+          f"served {stats.served} messages in {stats.passes} pass(es), latest {stats.max_late_s * 1e3:.2f} ms behind its time")
+    return 0
 
 
 def _check(args, contents) -> int:

@@ -35,10 +35,11 @@ def add_run_args(p: argparse.ArgumentParser) -> None:
     add_bus_args(p)
 
 
-def add_live_args(p: argparse.ArgumentParser) -> None:
-    """``--live [HOST:]PORT``, ``--live-rate``, ``--live-can``: the run served to Foxglove viewers."""
+def add_live_args(p: argparse.ArgumentParser, exclusive=None) -> None:
+    """``--live [HOST:]PORT``, ``--live-rate``, ``--live-can``, ``--live-wait``: the run served to
+    Foxglove viewers (``exclusive``: a mutually exclusive group that ``--live`` joins)."""
     g = p.add_argument_group("live view (Foxglove WebSocket protocol; README: Watching a run live)")
-    g.add_argument("--live", metavar="[HOST:]PORT",
+    (exclusive or g).add_argument("--live", metavar="[HOST:]PORT",
                    help="serve the run live on ws://HOST:PORT (HOST default 127.0.0.1; any other host needs to be "
                         "given and prints a warning; PORT 0: any free port): the log's topics, and /polar")
     g.add_argument("--live-rate", type=float, default=100.0, metavar="HZ",

@@ -199,3 +199,23 @@ def test_a_non_loopback_host_needs_saying_and_warns(env, tmp_path):
                        env=env, capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
     assert r.returncode == 0, r.stderr
     assert "warning: --live 0.0.0.0:" in r.stderr and "without authentication" in r.stderr
+
+
+def test_replay_live_serves_a_log_as_its_run_did(node_client, env, tmp_path):
+    log = tmp_path / "recorded.mcap"
+    r = subprocess.run(motioncard_cmd("run", "--mode", "lockstep", "--case", "C", "--turns", "0.3", "--log", str(log), "--json"),
+                       env=env, capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+    assert r.returncode == 0, r.stderr
+    port = free_port()
+    client = subprocess.Popen([*node_client, f"ws://127.0.0.1:{port}", "/axis/x,/events,/polar", "300"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    replay = subprocess.run(motioncard_cmd("replay", str(log), "--live", str(port), "--live-wait", "120", "--rate", "4",
+                                           "--json"), env=env, capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+    out, err = client.communicate(timeout=60)
+    assert replay.returncode == 0, replay.stderr
+    assert client.returncode == 0, err
+    lines = [json.loads(line) for line in out.splitlines()]
+    logged = mcap_messages(log)
+    polar, channel = check_against_log(lines, logged)
+    check_scene(decode_scenes(polar, channel)[-1], logged)
+    assert json.loads(replay.stdout)["passes"] == 1
