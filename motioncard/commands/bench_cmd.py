@@ -20,9 +20,16 @@ and for the pure simulation. The machine is shared and noisy: compare medians of
 our lateness against the bare loop's (overhead_ratio). The real-time measures in effect are listed
 (SCHED_FIFO and mlockall only where the kernel permits; --no-rt asks for none of them).
 
+--live measures the live view's cost instead (motioncard/bench_live.py): the same real-time run
+without a live view, serving with no viewer, serving a viewer that subscribes to everything and
+then reads nothing for 10 s, and the same at the full tick rate with /can; --repeats rounds, the
+order turned each round; the medians of each variant's lateness, the ratios to the run without,
+and whether every tick reached the MCAP file. --seconds is then each run's length (default 15).
+
 examples:
   motioncard bench --seconds 60 --json
   motioncard bench --axes 3 --seconds 20
+  motioncard bench --live --repeats 5
 """
 
 
@@ -30,7 +37,8 @@ def add_parser(sub) -> None:
     p = sub.add_parser("bench", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_machine_arg(p)
-    p.add_argument("--seconds", type=float, default=60.0, help="length of the bare and real-time parts (default 60)")
+    p.add_argument("--seconds", type=float, default=None,
+                   help="length of the bare and real-time parts (default 60; with --live, of each run: default 15)")
     p.add_argument("--axes", type=int, choices=(2, 3), default=2, help="axes (3 adds a z axis that holds still)")
     p.add_argument("--case", default="C", help="control case (default C)")
     p.add_argument("--lockstep-seconds", type=float, default=5.0, help="trajectory length of each lockstep part")
@@ -42,6 +50,11 @@ def add_parser(sub) -> None:
                    help="runs in the batch-simulator part (default 1000; 0: leave it out)")
     p.add_argument("--sweep-samples", type=int, default=500, metavar="N",
                    help="random samples per feed of the robustness sweep part (default 500, i.e. 1000 runs; 0: leave it out)")
+    p.add_argument("--live", action="store_true",
+                   help="measure the live view instead: off, serving, and serving a viewer that stalls (see below)")
+    p.add_argument("--repeats", type=int, default=3, metavar="N", help="--live: rounds of the three variants (default 3)")
+    p.add_argument("--stall-seconds", type=float, default=None, metavar="S",
+                   help="--live: how long the stalled viewer reads nothing (default 10; --seconds must be at least S + 1)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=run)
 
@@ -53,6 +66,9 @@ def run(args: argparse.Namespace) -> int:
     from machine.errors import MotionCardError
     from motioncard.bench import run_bench, with_axes
 
+    if args.live:
+        return _live(args)
+    args.seconds = 60.0 if args.seconds is None else args.seconds
     if not 0.5 <= args.seconds <= 3600:
         raise MotionCardError(f"--seconds {args.seconds:g}: must be in [0.5, 3600]")
     if not 0.2 <= args.lockstep_seconds <= 600:
@@ -103,3 +119,53 @@ def run(args: argparse.Namespace) -> int:
     print("  in effect: " + ", ".join(f"{k} {v}" for k, v in r["in_effect"]["controller"].items()))
     print(f"  emulator SYNC timeout {r['in_effect']['emulator_sync_timeout_ms']:g} ms; logs: {r['logs']}")
     return 0 if r["status"] == "completed" else 1
+
+
+def _live(args: argparse.Namespace) -> int:
+    from design.document import build_document
+    from design.machine_design import design_machine
+    from driver.control.controller import Case
+    from machine.errors import MotionCardError
+    from motioncard.bench import with_axes
+    from motioncard.bench_live import STALL_S, VARIANTS, live_bench
+
+    stall_s = STALL_S if args.stall_seconds is None else args.stall_seconds
+    if not 0.5 <= stall_s <= 600:
+        raise MotionCardError(f"--stall-seconds {stall_s:g}: must be in [0.5, 600]")
+    seconds = max(15.0, stall_s + 5) if args.seconds is None else args.seconds
+    if not stall_s + 1 <= seconds <= 3600:
+        raise MotionCardError(f"--seconds {seconds:g}: with --live must be in [{stall_s + 1:g}, 3600] "
+                              f"(the viewer stalls for {stall_s:g} s within the run)")
+    if not 1 <= args.repeats <= 100:
+        raise MotionCardError(f"--repeats {args.repeats}: must be in [1, 100]")
+    workdir = Path(tempfile.mkdtemp(prefix="motioncard-bench-live-"))
+    machine = with_axes(load_machine_arg(args), args.axes, workdir)
+    doc = build_document(design_machine(machine))
+
+    def progress(text: str) -> None:
+        if not args.json:
+            print(f"bench --live: {text} ...", file=sys.stderr, flush=True)
+    r = live_bench(machine, doc, seconds, Case.parse(args.case), fifo=not args.no_rt, repeats=args.repeats,
+                   progress=progress, sync_timeout_s=args.sync_timeout_ms / 1e3, workdir=workdir, stall_s=stall_s)
+    ok = all(v["log_complete"] and v["status"] == ["completed"] for v in r["variants"].values())
+    if args.json:
+        print(json.dumps(r))
+        return 0 if ok else 1
+    print(f"{r['axes']} axes, case {r['case']}, {r['repeats']} rounds of {seconds:g} s real-time runs; "
+          f"medians over the rounds, lateness in us")
+    for name in VARIANTS:
+        v = r["variants"][name]
+        lat = v["lateness_us"]
+        ratio = "" if name == "off" else "   / off: " + "  ".join(f"{k} {r['ratio_to_off'][name][k]:.2f}x" for k in ("p50", "p99"))
+        print(f"  {name:8s} p50 {lat['p50']:7.1f}  p99 {lat['p99']:7.1f}  p99.9 {lat['p999']:7.1f}  max {lat['max']:8.1f}"
+              f"  missed {v['missed_deadlines']}{ratio}")
+    for name in VARIANTS:
+        v = r["variants"][name]
+        print(f"  log, {name:8s}: {'every tick in the MCAP file' if v['log_complete'] else 'TICKS MISSING from the MCAP file'}"
+              f"; {v['live_sent']} messages queued for viewers")
+    for i, viewer in enumerate(r["viewer"]):
+        if viewer:
+            print(f"  stalled viewer {i + 1}: subscribed to {viewer['subscribed']} topics, read nothing for "
+                  f"{viewer['stalled_s']:.1f} s")
+    print(f"  logs: {r['logs']}")
+    return 0 if ok else 1

@@ -170,6 +170,27 @@ def test_bench_prints_the_figures_it_promises(env):
     assert w["runs_per_s"] > 0 and w["scaling_2_vs_1"] > 0
 
 
+def test_bench_live_measures_three_variants_and_checks_every_log(env):
+    """`motioncard bench --live`, one short round: the three variants ran, the stalled viewer was there
+    for everything and stalled, and every tick of every run is in its MCAP file. No timing asserted."""
+    proc = motioncard(env, "bench", "--live", "--repeats", "1", "--seconds", "2", "--stall-seconds", "1", "--no-rt", "--json")
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout)
+    assert set(r["variants"]) == {"off", "serving", "stalled", "stalled_full"}
+    for name, v in r["variants"].items():
+        assert v["status"] == ["completed"] and v["log_complete"], name
+        assert all(np.isfinite(x) and x >= 0 for x in v["lateness_us"].values())
+    v = r["variants"]
+    assert v["off"]["live_sent"] == 0 < v["serving"]["live_sent"] and v["stalled"]["live_sent"] < v["stalled_full"]["live_sent"]
+    assert len(r["viewer"]) == 2
+    for viewer in r["viewer"]:
+        assert viewer["subscribed"] >= 6 and viewer["stalled_s"] >= 1.0 and viewer["exit"] == 0
+    for name in ("stalled", "stalled_full"):
+        run = r["runs"][name][0]["log"]
+        assert run["axis_x_messages"] == run["ticks"] == run["timing_messages"] and run["lost_ticks"] == 0
+    assert set(r["ratio_to_off"]) == {"serving", "stalled", "stalled_full"}
+
+
 def test_table1_runs_a_case_again_after_a_sync_timeout_stall(env, tmp_path):
     """A machine whose SYNC timeout (0.5 ms) is shorter than its period: every real-time run ends in a
     SYNC-timeout trip that the scheduler attributes to a stall, so table1 runs each case again, keeps
