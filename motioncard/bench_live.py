@@ -9,8 +9,9 @@ drift of the shared host does not favour one):
   process) that subscribes to every topic and then reads nothing for ``stall_s``;
 * ``stalled_full``: the same at the full tick rate and with /can (``--live-rate 1000 --live-can``),
   ten times the messages and the raw frames: the stress case.
-Per variant: the medians over the rounds of each run's lateness percentiles and its misses; the
-ratios stalled / off and serving / off; and the log's check: every tick of every run in its MCAP
+Per variant: the medians over the rounds of each run's lateness percentiles and its misses; their
+ratios to ``off``, and the median over the rounds of each round's own ratio (a host that is busier
+in one round than the next weighs on both runs of that round); and the log's check: every tick of every run in its MCAP
 file (/axis/x and /timing one message per tick, none lost by the writer).
 """
 
@@ -123,6 +124,11 @@ def live_bench(machine: Machine, doc: dict, seconds: float, case: Case = Case.C,
     base = per_variant["off"]["lateness_us"]
     ratios = {v: {k: per_variant[v]["lateness_us"][k] / base[k] if base[k] else float("nan") for k in keys}
               for v in VARIANTS[1:]}
-    return {"variants": per_variant, "ratio_to_off": ratios, "runs": runs, "repeats": repeats, "seconds": seconds,
+
+    def paired(v: str, k: str) -> float:              # each round against the run without, in that same round
+        r = [run["lateness_us"][k] / off["lateness_us"][k] for run, off in zip(runs[v], runs["off"]) if off["lateness_us"][k]]
+        return float(np.median(r)) if r else float("nan")
+    paired_ratios = {v: {k: paired(v, k) for k in ("p99", "p999", "max")} for v in VARIANTS[1:]}
+    return {"variants": per_variant, "ratio_to_off": ratios, "paired_ratio_to_off": paired_ratios, "runs": runs, "repeats": repeats, "seconds": seconds,
             "stall_s": stall_s, "case": case.value, "axes": len(machine.axes), "logs": str(tmp),
             "viewer": [run.get("viewer") for v in STALLED for run in runs[v]]}

@@ -245,7 +245,9 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
             _refuse_busy_nodes(card, choice)
         recorder = Recorder(spec.log_path, list(machine.axis_names), run_metadata(spec, machine, design_doc, choice, run_info),
                             spec.trajectory, channel=f"{choice.interface}:{choice.channel}", live=spec.live,
-                            period_s=machine.period_s, live_name=f"motioncard {spec.label or spec.case.value}")
+                            period_s=machine.period_s, live_name=f"motioncard {spec.label or spec.case.value}",
+                            live_avoid_cpus=frozenset({spec.realtime.cpu}) if spec.mode is Mode.REALTIME
+                            and spec.realtime.cpu is not None else frozenset())
         recorder.start()
         if recorder.live_url:
             import sys

@@ -21,12 +21,14 @@ which a later fork would not carry over).
 
 from __future__ import annotations
 
+import os
 import re
 import threading
 from typing import Any
 
 import numpy as np
 
+from driver.card.realtime import all_cpus
 from driver.recording import polar_view
 from driver.recording import schema as logschema
 from driver.recording.live_spec import POLAR_PERIOD_S, LiveSpec
@@ -63,8 +65,12 @@ class LiveServer:
     then the writer calls ``due``, ``publish``, ``position`` and ``tick_done`` per tick and ``stop()``
     at the end."""
 
-    def __init__(self, spec: LiveSpec, axis_names: list[str], period_s: float, trajectory=None, name: str = "motioncard"):
+    def __init__(self, spec: LiveSpec, axis_names: list[str], period_s: float, trajectory=None, name: str = "motioncard",
+                 avoid_cpus: frozenset[int] = frozenset()):
         self.spec = spec
+        self.avoid_cpus = frozenset(avoid_cpus)
+        self._main_tid = threading.get_native_id()
+        self._demoted: set[int] = set()
         self.axis_names = list(axis_names)
         self.every = spec.every_ticks(period_s)
         self.polar_every = max(1, int(round(POLAR_PERIOD_S / period_s)))
@@ -103,7 +109,33 @@ class LiveServer:
                                               data=logschema.schema_bytes(schema_name)),
                 message_encoding="json", context=self._ctx)
         self._polar = SceneUpdateChannel(POLAR_TOPIC, context=self._ctx)
+        self.demote_threads()
         return self.port
+
+    def demote_threads(self) -> int:
+        """Put the server's own threads (every thread of this process but the writer's) under
+        SCHED_IDLE and off ``avoid_cpus`` (the controller's CPU): they run only on time nobody else
+        wants, and their wake-ups (one per queued message) never land on the control loop's CPU.
+        New threads since the last call are caught by the next (the writer calls it at each flush).
+        Returns how many threads it demoted now."""
+        try:
+            tids = [int(t) for t in os.listdir("/proc/self/task")]
+        except OSError:
+            return 0
+        cpus = all_cpus() - self.avoid_cpus
+        n = 0
+        for tid in tids:
+            if tid == self._main_tid or tid in self._demoted:
+                continue
+            self._demoted.add(tid)
+            try:
+                os.sched_setscheduler(tid, os.SCHED_IDLE, os.sched_param(0))
+                if cpus:
+                    os.sched_setaffinity(tid, cpus)
+                n += 1
+            except (OSError, AttributeError):
+                pass                                   # gone already, or not permitted: it stays as it was
+        return n
 
     def wait_for_viewer(self, timeout_s: float, settle_s: float = 0.2) -> bool:
         """Wait up to ``timeout_s`` for a first subscription, then ``settle_s`` for the viewer's other

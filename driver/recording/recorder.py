@@ -58,11 +58,13 @@ class Recorder:
     def __init__(self, path: str | Path, axis_names: list[str], metadata: dict[str, dict[str, str]],
                  trajectory=None, clock: Callable[[], float] = time.perf_counter, channel: str = "",
                  tick_capacity: int = 1 << 16, frame_capacity: int = 1 << 19, flush_interval_s: float = 0.5,
-                 live: LiveSpec | None = None, period_s: float = 1e-3, live_name: str = "motioncard"):
+                 live: LiveSpec | None = None, period_s: float = 1e-3, live_name: str = "motioncard",
+                 live_avoid_cpus: frozenset[int] = frozenset()):
         self.path = Path(path)
         self.live = live
         self.period_s = period_s
         self.live_name = live_name
+        self.live_avoid_cpus = frozenset(live_avoid_cpus)      # the live server's threads stay off these
         self.live_port: int | None = None
         self.axis_names = list(axis_names)
         self.metadata = metadata

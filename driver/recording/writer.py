@@ -62,6 +62,8 @@ def writer_main(rec, parent_pid: int) -> int:
                     break
                 if time.monotonic() >= next_flush:
                     w.flush()
+                    if live is not None:
+                        live.demote_threads()
                     next_flush = time.monotonic() + rec.flush_interval_s
                 time.sleep(POLL_S)
             w.finish()
@@ -83,7 +85,8 @@ def _start_live(rec):
     if rec.live is None:
         return None
     from driver.recording.live import LiveServer, LiveStartError
-    server = LiveServer(rec.live, rec.axis_names, rec.period_s, rec.trajectory, name=rec.live_name)
+    server = LiveServer(rec.live, rec.axis_names, rec.period_s, rec.trajectory, name=rec.live_name,
+                        avoid_cpus=rec.live_avoid_cpus)
     try:
         rec.control[layout.C_LIVE_PORT] = server.start()
     except LiveStartError as exc:

@@ -156,7 +156,9 @@ def _live(args: argparse.Namespace) -> int:
     for name in VARIANTS:
         v = r["variants"][name]
         lat = v["lateness_us"]
-        ratio = "" if name == "off" else "   / off: " + "  ".join(f"{k} {r['ratio_to_off'][name][k]:.2f}x" for k in ("p50", "p99"))
+        ratio = "" if name == "off" else ("   / off: " + "  ".join(f"{k} {r['ratio_to_off'][name][k]:.2f}x" for k in ("p99", "p999"))
+                                          + "  (paired by round: " + "  ".join(f"{k} {r['paired_ratio_to_off'][name][k]:.2f}x"
+                                                                             for k in ("p99", "p999")) + ")")
         print(f"  {name:8s} p50 {lat['p50']:7.1f}  p99 {lat['p99']:7.1f}  p99.9 {lat['p999']:7.1f}  max {lat['max']:8.1f}"
               f"  missed {v['missed_deadlines']}{ratio}")
     for name in VARIANTS:
