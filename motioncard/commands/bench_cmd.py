@@ -52,7 +52,7 @@ def add_parser(sub) -> None:
                    help="random samples per feed of the robustness sweep part (default 500, i.e. 1000 runs; 0: leave it out)")
     p.add_argument("--live", action="store_true",
                    help="measure the live view instead: off, serving, and serving a viewer that stalls (see below)")
-    p.add_argument("--repeats", type=int, default=3, metavar="N", help="--live: rounds of the three variants (default 3)")
+    p.add_argument("--repeats", type=int, default=3, metavar="N", help="--live: rounds of the four variants (default 3)")
     p.add_argument("--stall-seconds", type=float, default=None, metavar="S",
                    help="--live: how long the stalled viewer reads nothing (default 10; --seconds must be at least S + 1)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
@@ -60,11 +60,9 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from design.document import build_document
-    from design.machine_design import design_machine
     from driver.control.controller import Case
     from machine.errors import MotionCardError
-    from motioncard.bench import run_bench, with_axes
+    from motioncard.bench import run_bench
 
     if args.live:
         return _live(args)
@@ -79,13 +77,7 @@ def run(args: argparse.Namespace) -> int:
         raise MotionCardError(f"--batch-members {args.batch_members}: must be in [0, 100000]")
     if not 0 <= args.sweep_samples <= 100_000:
         raise MotionCardError(f"--sweep-samples {args.sweep_samples}: must be in [0, 100000]")
-    workdir = Path(tempfile.mkdtemp(prefix="motioncard-bench-"))
-    machine = with_axes(load_machine_arg(args), args.axes, workdir)
-    doc = build_document(design_machine(machine))
-
-    def progress(text: str) -> None:
-        if not args.json:
-            print(f"bench: {text} ...", file=sys.stderr, flush=True)
+    workdir, machine, doc, progress = _prepare(args, "bench")
     r = run_bench(machine, doc, args.seconds, Case.parse(args.case), fifo=not args.no_rt, progress=progress,
                   lockstep_s=args.lockstep_seconds, sync_timeout_s=args.sync_timeout_ms / 1e3, workdir=workdir,
                   batch_members=args.batch_members, sweep_samples=args.sweep_samples)
@@ -121,12 +113,23 @@ def run(args: argparse.Namespace) -> int:
     return 0 if r["status"] == "completed" else 1
 
 
-def _live(args: argparse.Namespace) -> int:
+def _prepare(args: argparse.Namespace, name: str):
+    """(work directory, machine with --axes, its design document, the progress printer) of a bench."""
     from design.document import build_document
     from design.machine_design import design_machine
+    from motioncard.bench import with_axes
+    workdir = Path(tempfile.mkdtemp(prefix=f"motioncard-{name.replace(' --', '-')}-"))
+    machine = with_axes(load_machine_arg(args), args.axes, workdir)
+
+    def progress(text: str) -> None:
+        if not args.json:
+            print(f"{name}: {text} ...", file=sys.stderr, flush=True)
+    return workdir, machine, build_document(design_machine(machine)), progress
+
+
+def _live(args: argparse.Namespace) -> int:
     from driver.control.controller import Case
     from machine.errors import MotionCardError
-    from motioncard.bench import with_axes
     from motioncard.bench_live import STALL_S, VARIANTS, live_bench
 
     stall_s = STALL_S if args.stall_seconds is None else args.stall_seconds
@@ -138,13 +141,9 @@ def _live(args: argparse.Namespace) -> int:
                               f"(the viewer stalls for {stall_s:g} s within the run)")
     if not 1 <= args.repeats <= 100:
         raise MotionCardError(f"--repeats {args.repeats}: must be in [1, 100]")
-    workdir = Path(tempfile.mkdtemp(prefix="motioncard-bench-live-"))
-    machine = with_axes(load_machine_arg(args), args.axes, workdir)
-    doc = build_document(design_machine(machine))
-
-    def progress(text: str) -> None:
-        if not args.json:
-            print(f"bench --live: {text} ...", file=sys.stderr, flush=True)
+    if not 1 <= args.sync_timeout_ms <= 3_600_000:
+        raise MotionCardError(f"--sync-timeout-ms {args.sync_timeout_ms:g}: must be in [1, 3600000]")
+    workdir, machine, doc, progress = _prepare(args, "bench --live")
     r = live_bench(machine, doc, seconds, Case.parse(args.case), fifo=not args.no_rt, repeats=args.repeats,
                    progress=progress, sync_timeout_s=args.sync_timeout_ms / 1e3, workdir=workdir, stall_s=stall_s)
     ok = all(v["log_complete"] and v["status"] == ["completed"] for v in r["variants"].values())
