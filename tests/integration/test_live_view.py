@@ -153,28 +153,54 @@ def comparable(logged):
     return {topic: [d for _, d in msgs] for topic, msgs in logged.items() if topic in ("/axis/x", "/axis/y", "/path")}
 
 
-def test_a_viewer_that_stalls_changes_nothing_in_the_log(env, tmp_path):
-    base = subprocess.run(motioncard_cmd("run", "--mode", "lockstep", "--case", "C", "--turns", "0.5",
-                                         "--log", str(tmp_path / "base.mcap"), "--json"),
-                          env=env, capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
-    assert base.returncode == 0, base.stderr
+def _lockstep_run(env, log: Path, *extra) -> dict:
+    r = subprocess.run(motioncard_cmd("run", "--mode", "lockstep", "--case", "C", "--turns", "0.5", "--log", str(log),
+                                      "--json", *extra), env=env, capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def _viewer(port: int, stall_s: float) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "motioncard.stalled_viewer", f"ws://127.0.0.1:{port}",
+                             "--stall-s", f"{stall_s:g}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+LIVE_FULL = ("--live-wait", "120", "--live-rate", "1000", "--live-can")
+
+
+def test_a_viewer_that_stalls_or_vanishes_changes_nothing_in_the_log(env, tmp_path):
+    _lockstep_run(env, tmp_path / "base.mcap")
+    base = mcap_messages(tmp_path / "base.mcap")
+
+    # a viewer that subscribes to everything at the full tick rate and then reads nothing for the whole
+    # run: still stalled when it has finished (`bench --live` stalls one 10 s in a real-time run)
     port = free_port()
-    viewer = subprocess.Popen([sys.executable, "-m", "motioncard.stalled_viewer", f"ws://127.0.0.1:{port}",
-                               "--stall-s", "10"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    live = subprocess.run(motioncard_cmd("run", "--mode", "lockstep", "--case", "C", "--turns", "0.5",
-                                         "--live", str(port), "--live-wait", "120", "--live-rate", "1000", "--live-can",
-                                         "--log", str(tmp_path / "live.mcap"), "--json"),
-                          env=env, capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
-    out, err = viewer.communicate(timeout=120)
-    assert live.returncode == 0, live.stderr
-    assert viewer.returncode == 0, err
-    said = [json.loads(line) for line in out.splitlines()]
-    assert set(said[0]["subscribed"]) >= {"/axis/x", "/can", "/polar", "/timing"}   # it was there, for everything
-    assert said[1]["stalled_s"] >= 10
-    a, b = mcap_messages(tmp_path / "base.mcap"), mcap_messages(tmp_path / "live.mcap")
-    assert {t: len(m) for t, m in a.items() if t != "/can"} == {t: len(m) for t, m in b.items() if t != "/can"}
-    assert comparable(a) == comparable(b)
-    assert json.loads(live.stdout)["log_lost_ticks"] == 0 and json.loads(live.stdout)["log_lost_frames"] == 0
+    viewer = _viewer(port, 600)
+    stalled = _lockstep_run(env, tmp_path / "stalled.mcap", "--live", str(port), *LIVE_FULL)
+    assert viewer.poll() is None, viewer.communicate()
+    subscribed = json.loads(viewer.stdout.readline())["subscribed"]
+    assert set(subscribed) >= {"/axis/x", "/can", "/polar", "/timing"}              # it was there, for everything
+    viewer.kill()
+    viewer.communicate(timeout=60)
+
+    # a viewer killed (no close handshake) as soon as it has subscribed, while the run goes on
+    port = free_port()
+    viewer = _viewer(port, 600)
+    run = subprocess.Popen(motioncard_cmd("run", "--mode", "lockstep", "--case", "C", "--turns", "0.5", "--live", str(port),
+                                          *LIVE_FULL, "--log", str(tmp_path / "vanished.mcap"), "--json"),
+                           env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert "subscribed" in viewer.stdout.readline()
+    viewer.kill()
+    viewer.communicate(timeout=60)
+    out, err = run.communicate(timeout=RUN_TIMEOUT_S)
+    assert run.returncode == 0, err
+    vanished = json.loads(out)
+
+    for name, summary in (("stalled", stalled), ("vanished", vanished)):
+        logged = mcap_messages(tmp_path / f"{name}.mcap")
+        assert {t: len(m) for t, m in base.items() if t != "/can"} == {t: len(m) for t, m in logged.items() if t != "/can"}
+        assert comparable(base) == comparable(logged), name
+        assert summary["log_lost_ticks"] == 0 and summary["log_lost_frames"] == 0
 
 
 def test_a_port_in_use_is_one_clear_line_before_the_run_starts(env, tmp_path):

@@ -170,10 +170,10 @@ def test_bench_prints_the_figures_it_promises(env):
     assert w["runs_per_s"] > 0 and w["scaling_2_vs_1"] > 0
 
 
-def test_bench_live_measures_three_variants_and_checks_every_log(env):
+def test_bench_live_measures_four_variants_and_checks_every_log(env):
     """`motioncard bench --live`, one short round: the three variants ran, the stalled viewer was there
     for everything and stalled, and every tick of every run is in its MCAP file. No timing asserted."""
-    proc = motioncard(env, "bench", "--live", "--repeats", "1", "--seconds", "2", "--stall-seconds", "1", "--no-rt", "--json")
+    proc = motioncard(env, "bench", "--live", "--repeats", "1", "--seconds", "1.5", "--stall-seconds", "0.5", "--no-rt", "--json")
     assert proc.returncode == 0, proc.stderr
     r = json.loads(proc.stdout)
     assert set(r["variants"]) == {"off", "serving", "stalled", "stalled_full"}
@@ -184,7 +184,7 @@ def test_bench_live_measures_three_variants_and_checks_every_log(env):
     assert v["off"]["live_sent"] == 0 < v["serving"]["live_sent"] and v["stalled"]["live_sent"] < v["stalled_full"]["live_sent"]
     assert len(r["viewer"]) == 2
     for viewer in r["viewer"]:
-        assert viewer["subscribed"] >= 6 and viewer["stalled_s"] >= 1.0 and viewer["exit"] == 0
+        assert viewer["subscribed"] >= 6 and viewer["stalled_s"] >= 0.5 and viewer["exit"] == 0
     for name in ("stalled", "stalled_full"):
         run = r["runs"][name][0]["log"]
         assert run["axis_x_messages"] == run["ticks"] == run["timing_messages"] and run["lost_ticks"] == 0
