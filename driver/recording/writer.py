@@ -132,7 +132,7 @@ class _Writer:
         self.messages = 0
         self.offset = None                                 # reference offset of the run (first tick)
         self.axis_topics = [self.channels[logschema.axis_topic(n)] for n in rec.axis_names]
-        self.axis_names = [logschema.axis_topic(n) for n in rec.axis_names]
+        self.axis_topic_names = [logschema.axis_topic(n) for n in rec.axis_names]   # for the live view
         self.flushes = 0
 
     def _add(self, channel: int, log_ns: int, publish_ns: int, payload: dict, live_topic: str | None = None) -> None:
@@ -182,7 +182,7 @@ class _Writer:
                     "disturbance_estimate_mm_s": float(r["dhat"]), "applied_command_mm_s": float(r["applied"]),
                     "friction_feedforward_mm_s": float(r["friction"]), "coupling_mm_s": float(r["coupling"]),
                     "dac_v": float(r["volts"]), "dac_code": int(r["code"]), "fresh": bool(r["fresh"]),
-                    "status": int(r["status"])}, self.axis_names[i] if due else None)
+                    "status": int(r["status"])}, self.axis_topic_names[i] if due else None)
             t_sync, t_fb = float(t["t_sync"]), float(t["t_feedback"])
             self._add(self.channels[logschema.TIMING_TOPIC], fb_ns, planned, {
                 "tick": k, "sync": int(t["sync"]), "planned_ns": planned, "actual_ns": epoch(t_sync),
