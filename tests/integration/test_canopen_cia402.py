@@ -23,7 +23,7 @@ pytestmark = [pytest.mark.integration]
 
 EDS = str(Path(protocol.__file__).parent / "data" / "cia402.eds")
 M = load_machine()
-SLOW = 5.0                       # vcan-vm is a slow qemu guest: every wait of the library, widened
+SLOW = 30.0                      # vcan-vm is a slow qemu guest: every wait of the library, widened (5 s timed out once in CI)
 
 
 @pytest.fixture
