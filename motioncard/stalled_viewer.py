@@ -52,9 +52,7 @@ def run_viewer(url: str, topics: set[str] | None, connect_s: float, stall_s: flo
                 time.sleep(stall_s)
                 closed = ws.protocol.state.name in ("CLOSING", "CLOSED")
                 return {"subscribed": subscribed, "stalled_s": time.monotonic() - t0, "closed_by_server": closed}
-        except (OSError, TimeoutError) as exc:
-            last = exc
-        except Exception as exc:                          # the handshake refused, or the server went away
+        except Exception as exc:          # refused until the server binds, the handshake refused, or the server gone
             last = exc
         time.sleep(0.1)
     raise ConnectionError(f"{url}: no live server answered within {connect_s:g} s ({last})")

@@ -55,9 +55,7 @@ def replay_live(contents: LogContents, spec: LiveSpec, rate: float = 1.0, loop: 
     own = server is None
     if own:
         server = LiveServer(spec, names, log.machine.period_s, traj, name=f"motioncard replay {log.label}")
-        port = server.start()
-        host = f"[{spec.host}]" if ":" in spec.host else spec.host
-        on_serving(f"ws://{host}:{port}")
+        on_serving(spec.url(server.start()))
         if spec.wait_s > 0:
             server.wait_for_viewer(spec.wait_s)
     stats = LiveReplayStats()

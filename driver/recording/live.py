@@ -46,14 +46,12 @@ class LiveStartError(Exception):
 
 
 class _Subscriptions:
-    """foxglove-sdk's server listener: counts subscriptions (called on the server's threads)."""
+    """foxglove-sdk's server listener: notes the first subscription (called on the server's threads)."""
 
     def __init__(self) -> None:
-        self.count = 0
         self.first = threading.Event()
 
     def on_subscribe(self, client, channel) -> None:
-        self.count += 1
         self.first.set()
 
     def on_unsubscribe(self, client, channel) -> None:
@@ -80,7 +78,6 @@ class LiveServer:
         self.server = None
         self.channels: dict[str, Any] = {}
         self.sent = 0
-        self.scenes = 0
         n = trajectory.ticks if trajectory is not None else 0
         self._points = np.empty((n, 2))          # measured positions so far (the run's own offset removed)
         self._n_points = 0
@@ -181,7 +178,6 @@ class LiveServer:
         """After each tick: every 0.5 s of run time, the polar scene."""
         if tick % self.polar_every == 0 and self.trajectory is not None and self._n_points:
             self._polar.log(self.scene(log_time_ns), log_time=log_time_ns)
-            self.scenes += 1
 
     # -- the polar scene -----------------------------------------------------------------------------
     def scene(self, time_ns: int):

@@ -43,7 +43,15 @@ class LiveSpec:
 
     @property
     def address(self) -> str:
-        return f"[{self.host}]:{self.port}" if ":" in self.host else f"{self.host}:{self.port}"
+        return self.host_port(self.port)
+
+    def host_port(self, port: int) -> str:
+        """``host:port`` (an IPv6 host in brackets) for ``port`` (the one served on when the spec's is 0)."""
+        return f"[{self.host}]:{port}" if ":" in self.host else f"{self.host}:{port}"
+
+    def url(self, port: int) -> str:
+        """The ``ws://`` URL a viewer connects to when the server listens on ``port``."""
+        return f"ws://{self.host_port(port)}"
 
     def every_ticks(self, period_s: float) -> int:
         """Serve one tick in this many (the decimation factor at the tick period ``period_s``)."""

@@ -125,10 +125,7 @@ class Recorder:
     @property
     def live_url(self) -> str | None:
         """``ws://host:port`` of the live view once it serves (None without one)."""
-        if self.live_port is None:
-            return None
-        host = f"[{self.live.host}]" if ":" in self.live.host else self.live.host
-        return f"ws://{host}:{self.live_port}"
+        return None if self.live_port is None else self.live.url(self.live_port)
 
     def attach_backend(self, backend) -> None:
         """Record every frame the backend sends and receives, and forward its events."""

@@ -45,6 +45,12 @@ def test_rate_and_wait_bounds_and_decimation():
         parse_live("1", wait_s=-1.0)
 
 
+def test_addresses_and_urls_bracket_ipv6_hosts():
+    assert LiveSpec("127.0.0.1", 8765).address == "127.0.0.1:8765"
+    assert LiveSpec("::1", 0).url(40123) == "ws://[::1]:40123"
+    assert LiveSpec("localhost").url(1) == "ws://localhost:1"
+
+
 def test_only_loopback_is_quiet():
     assert LiveSpec("127.0.0.1").warning() is None and LiveSpec("::1").warning() is None
     assert LiveSpec("localhost").warning() is None
