@@ -20,6 +20,11 @@ and ``axes.<name>`` with:
 * ``dob`` {q_num, q_den, lpf_num, lpf_den, lpf_order, lpf_cutoff_hz, margins}
 * ``feedforward`` {num, den, preview}
 * ``margins_case_a``: {gain_low, gain_high, delay_samples}
+* ``ccc``: {margins} of the CCC's normal-direction loop, or null without CCC
+
+``tuned`` (case CCFT; null when the machine file has no ``[design.tuned]``): the same machine designed
+with the tuned observer low-pass and pre-filter: ``settings`` {dob, feedforward}, ``R``, ``dpf`` and
+``axes.<name>`` {dob, feedforward, ccc} as above.
 """
 
 from __future__ import annotations
@@ -54,9 +59,44 @@ def _margins(m: Margins) -> dict[str, Any]:
             "delay_samples": m.delay_samples}
 
 
+def _filters(a) -> dict[str, Any]:
+    """An axis's observer and feedforward, with the margins the observer gives (cases B, C, CCC)."""
+    return {
+        "dob": {"q_num": _arr(a.dob.q.num), "q_den": _arr(a.dob.q.den),
+                "lpf_num": _arr(a.dob.lpf.num), "lpf_den": _arr(a.dob.lpf.den),
+                "lpf_order": a.dob.lpf_order, "lpf_cutoff_hz": a.dob.lpf_cutoff_hz,
+                "margins": _margins(a.margins_case_b)},
+        "feedforward": {"num": _arr(a.feedforward.num), "den": _arr(a.feedforward.den),
+                        "preview": a.feedforward.preview},
+        "ccc": None if a.margins_ccc is None else {"margins": _margins(a.margins_ccc)},
+    }
+
+
+def _shaping(d: MachineDesign) -> dict[str, Any]:
+    """The matched response R and the pre-filter of a design."""
+    ff = d.feedforward
+    return {"R": {"num": _arr(ff.r_coeffs), "preview": ff.r_lead, "bandwidth_3db_hz": d.bandwidth_r_hz,
+                  "tracking_band_1pct_hz": d.tracking_band_r_hz},
+            "dpf": {"num": _arr(ff.dpf.coeffs), "preview": ff.dpf.lead, "alpha": _arr(ff.dpf.alpha),
+                    "gamma": _arr(ff.dpf.gamma)}}
+
+
+def _filter_settings(s) -> dict[str, Any]:
+    return {"dob": {"lpf_order": s.dob_lpf_order, "lpf_cutoff_hz": s.dob_lpf_cutoff_hz},
+            "feedforward": {"dpf_order": s.dpf_order, "dpf_band_hz": list(s.dpf_band_hz)}}
+
+
+def _tuned(d: MachineDesign) -> dict[str, Any] | None:
+    """Case CCFT's own observer and feedforward ([design.tuned]), or None."""
+    t = d.tuned
+    if t is None:
+        return None
+    return {"settings": _filter_settings(t.settings), **_shaping(t),
+            "axes": {a.name: _filters(a) for a in t.axes}}
+
+
 def build_document(d: MachineDesign) -> dict[str, Any]:
     s = d.settings
-    ff = d.feedforward
     axes = {}
     for a in d.axes:
         axes[a.name] = {
@@ -70,14 +110,8 @@ def build_document(d: MachineDesign) -> dict[str, Any]:
             "bandwidth_3db_hz": a.bandwidth_t_hz,
             "zeros": {"acceptable": _zeros(a.feedforward.split.acceptable_zeros),
                       "unacceptable": _zeros(a.feedforward.split.unacceptable_zeros)},
-            "dob": {"q_num": _arr(a.dob.q.num), "q_den": _arr(a.dob.q.den),
-                    "lpf_num": _arr(a.dob.lpf.num), "lpf_den": _arr(a.dob.lpf.den),
-                    "lpf_order": a.dob.lpf_order, "lpf_cutoff_hz": a.dob.lpf_cutoff_hz,
-                    "margins": _margins(a.margins_case_b)},
-            "feedforward": {"num": _arr(a.feedforward.num), "den": _arr(a.feedforward.den),
-                            "preview": a.feedforward.preview},
+            **_filters(a),
             "margins_case_a": _margins(a.margins_case_a),
-            "ccc": None if a.margins_ccc is None else {"margins": _margins(a.margins_ccc)},
         }
     return {
         "format": FORMAT,
@@ -85,16 +119,13 @@ def build_document(d: MachineDesign) -> dict[str, Any]:
         "software": f"motioncard {__version__}",
         "machine": {"name": d.machine.name, "source": d.machine.source, "period_s": d.dt_s},
         "settings": {"damping": s.damping, "gain_matching": s.gain_matching, "zero_radius": s.zero_radius,
-                     "dob": {"lpf_order": s.dob_lpf_order, "lpf_cutoff_hz": s.dob_lpf_cutoff_hz},
-                     "feedforward": {"dpf_order": s.dpf_order, "dpf_band_hz": list(s.dpf_band_hz)},
+                     **_filter_settings(s),
                      "contouring": {"ccc_gain_per_s": s.ccc_gain_per_s, "ccc_integral_per_s": s.ccc_integral_per_s,
                                     "friction_lead_ticks": s.friction_lead_ticks}},
         "velocity_gain": d.position.velocity_gain,
-        "R": {"num": _arr(ff.r_coeffs), "preview": ff.r_lead, "bandwidth_3db_hz": d.bandwidth_r_hz,
-              "tracking_band_1pct_hz": d.tracking_band_r_hz},
-        "dpf": {"num": _arr(ff.dpf.coeffs), "preview": ff.dpf.lead, "alpha": _arr(ff.dpf.alpha),
-                "gamma": _arr(ff.dpf.gamma)},
+        **_shaping(d),
         "axes": axes,
+        "tuned": _tuned(d),
     }
 
 
@@ -133,16 +164,25 @@ def validate_document(doc: Any) -> dict[str, Any]:
         kp = _need(ax, "position_gain", w)
         if not isinstance(kp, (int, float)) or not math.isfinite(kp) or kp <= 0:
             raise DesignError(f"design document: {w}position_gain = {kp!r}: must be a positive number (1/s)")
-        dob = _need(ax, "dob", w)
-        _coeffs(dob, "q_num", w + "dob.")
-        _coeffs(dob, "q_den", w + "dob.")
-        ff = _need(ax, "feedforward", w)
-        _coeffs(ff, "num", w + "feedforward.")
-        _coeffs(ff, "den", w + "feedforward.")
-        pv = _need(ff, "preview", w + "feedforward.")
-        if not isinstance(pv, int) or isinstance(pv, bool) or pv < 0:
-            raise DesignError(f"design document: {w}feedforward.preview = {pv!r}: must be an integer >= 0")
+        _validate_filters(ax, w)
+    tuned = doc.get("tuned")
+    if tuned is not None:
+        t_axes = _need(tuned, "axes", "tuned.")
+        for name in axes:
+            _validate_filters(_need(t_axes, name, "tuned.axes."), f"tuned.axes.{name}.")
     return doc
+
+
+def _validate_filters(ax: dict, w: str) -> None:
+    dob = _need(ax, "dob", w)
+    _coeffs(dob, "q_num", w + "dob.")
+    _coeffs(dob, "q_den", w + "dob.")
+    ff = _need(ax, "feedforward", w)
+    _coeffs(ff, "num", w + "feedforward.")
+    _coeffs(ff, "den", w + "feedforward.")
+    pv = _need(ff, "preview", w + "feedforward.")
+    if not isinstance(pv, int) or isinstance(pv, bool) or pv < 0:
+        raise DesignError(f"design document: {w}feedforward.preview = {pv!r}: must be an integer >= 0")
 
 
 def load_document(path: str | Path) -> dict[str, Any]:

@@ -6,7 +6,7 @@ use; every number they show comes from the ``MachineDesign`` it returns.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from machine.model import DesignSettings, Machine
 
@@ -44,6 +44,9 @@ class MachineDesign:
     axes: tuple[AxisDesign, ...]
     bandwidth_r_hz: float         # -3 dB of R
     tracking_band_r_hz: float     # |1 - R| < 1 %
+    # case CCFT: the same machine designed with [design.tuned]'s observer low-pass and pre-filter (its
+    # DOB, feedforward, margins and R); None when the machine file has no [design.tuned]
+    tuned: "MachineDesign | None" = None
 
     def axis(self, name: str) -> AxisDesign:
         return next(a for a in self.axes if a.name == name)
@@ -61,6 +64,15 @@ def ccc_margins(velocity: DiscreteTF, kp: float, q, kc: float, ki: float) -> Mar
     if kc <= 0.0:
         return None
     return margins(velocity, kp + kc, q, ki=kc * ki)
+
+
+def tuned_settings(s: DesignSettings) -> DesignSettings | None:
+    """The design settings of case CCFT: ``s`` with [design.tuned]'s DOB low-pass and DPF (None without)."""
+    t = s.tuned
+    if t is None:
+        return None
+    return replace(s, dob_lpf_order=t.dob_lpf_order, dob_lpf_cutoff_hz=t.dob_lpf_cutoff_hz, dpf_order=t.dpf_order,
+                   dpf_band_hz=t.dpf_band_hz, tuned=None)
 
 
 def design_machine(machine: Machine, settings: DesignSettings | None = None) -> MachineDesign:
@@ -81,6 +93,8 @@ def design_machine(machine: Machine, settings: DesignSettings | None = None) -> 
             bandwidth_t_hz=analysis.bandwidth_3db_hz(p.closed_loop),
             margins_ccc=ccc_margins(v, p.position_gain, dob.q, s.ccc_gain_per_s, s.ccc_integral_per_s)))
     r = ff.r_tf(dt)
+    ts = tuned_settings(s)
     return MachineDesign(machine=machine, settings=s, position=pos, feedforward=ff, axes=tuple(axes),
                          bandwidth_r_hz=analysis.bandwidth_3db_hz(r),
-                         tracking_band_r_hz=analysis.tracking_band_hz(r, 0.01))
+                         tracking_band_r_hz=analysis.tracking_band_hz(r, 0.01),
+                         tuned=design_machine(machine, ts) if ts is not None else None)

@@ -55,6 +55,12 @@ def summary(d: MachineDesign) -> str:
         if a.margins_ccc is not None:
             lines.append(f"  CCC     K_c = {s.ccc_gain_per_s:g} 1/s, K_i = {s.ccc_integral_per_s:g} 1/s; normal-direction "
                          f"loop with DOB: {_margins(a.margins_ccc)}")
+        if d.tuned is not None:
+            t = d.tuned.axis(a.name)
+            lines += [f"  CCFT    tuned DOB: LPF order {t.dob.lpf_order}, cutoff {t.dob.lpf_cutoff_hz:.4g} Hz; margins with it: "
+                      f"{_margins(t.margins_case_b)}",
+                      f"          with the CCC: {_margins(t.margins_ccc) if t.margins_ccc is not None else 'no CCC'}; "
+                      f"feedforward F preview {t.feedforward.preview} samples"]
         fm = d.machine.axis(a.name).friction_model
         if fm.present:
             lines.append(f"  CFF     friction model Fc {fm.coulomb_mm_s:.4g}, Fs {max(fm.static_mm_s, fm.coulomb_mm_s):.4g}, "
@@ -68,4 +74,9 @@ def summary(d: MachineDesign) -> str:
               f"band {s.dpf_band_hz[0]:g}-{s.dpf_band_hz[1]:g} Hz",
               f"  -3 dB bandwidth {d.bandwidth_r_hz:.1f} Hz, |1 - R| < 1 % up to {d.tracking_band_r_hz:.1f} Hz, "
               f"R(1) = {float(np.sum(d.feedforward.r_coeffs)):.12f}"]
+    if d.tuned is not None:
+        t = d.tuned
+        lines += [f"CCFT's matched response: DPF order N = {t.feedforward.dpf.order}, band {t.settings.dpf_band_hz[0]:g}-"
+                  f"{t.settings.dpf_band_hz[1]:g} Hz; -3 dB bandwidth {t.bandwidth_r_hz:.1f} Hz, |1 - R| < 1 % up to "
+                  f"{t.tracking_band_r_hz:.1f} Hz, R(1) = {float(np.sum(t.feedforward.r_coeffs)):.12f}"]
     return "\n".join(lines)

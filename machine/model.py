@@ -161,6 +161,18 @@ class DesignSettings:
     ccc_gain_per_s: float = 0.0          # K_c: velocity command (mm/s) per mm of contour error
     ccc_integral_per_s: float = 0.0      # K_i: the CCC's integral corner, u_c = K_c (eps + K_i int eps dt)
     friction_lead_ticks: int = 0         # friction feedforward on the reference velocity this far ahead
+    # case CCFT ([design.tuned]): its own DOB low-pass and DPF, found by a sweep; None: the file has none
+    tuned: "TunedSettings | None" = None
+
+
+@dataclass(frozen=True)
+class TunedSettings:
+    """``[design.tuned]``: the observer's low-pass and the pre-filter of case CCFT (CCF with them), each
+    defaulting to the paper's setting in ``[design.dob]`` / ``[design.feedforward]``."""
+    dob_lpf_order: int
+    dob_lpf_cutoff_hz: float
+    dpf_order: int
+    dpf_band_hz: tuple[float, float]
 
 
 @dataclass(frozen=True)
@@ -355,28 +367,42 @@ def _axis_emulation(t: Table, period_s: float) -> AxisEmulation:
     return em
 
 
+def _filter_settings(dob: Table, ff: Table, nyquist_hz: float, defaults: "DesignSettings | None") -> tuple:
+    """(DOB low-pass order, its cutoff in Hz, DPF order N, DPF band in Hz) from a DOB table and a
+    feedforward table (which may be one table), each field defaulting to ``defaults`` (else the paper's)."""
+    cutoff = dob.number("lpf_cutoff_hz", defaults.dob_lpf_cutoff_hz if defaults else 500.0 / (2 * math.pi),
+                        low=0.0, high=nyquist_hz, low_open=True, high_open=True, unit="Hz")
+    band = ff.numbers("dpf_band_hz", list(defaults.dpf_band_hz) if defaults else [0.0, 150.0], length=2)
+    if not (0.0 <= band[0] < band[1] <= nyquist_hz):
+        raise ff.fail("dpf_band_hz", list(band), f"must satisfy 0 <= low < high <= {nyquist_hz:g} Hz (Nyquist)")
+    order = dob.integer("lpf_order", defaults.dob_lpf_order if defaults else 5,
+                        low=DOB_LPF_ORDERS[0], high=DOB_LPF_ORDERS[1])
+    n = ff.integer("dpf_order", defaults.dpf_order if defaults else 10, low=DPF_ORDERS[0], high=DPF_ORDERS[1])
+    return order, cutoff, n, (band[0], band[1])
+
+
 def _design_settings(t: Table, period_s: float) -> DesignSettings:
     nyquist_hz = 0.5 / period_s
     dob = t.table("dob", {})
     ff = t.table("feedforward", {})
     contouring = t.table("contouring", {})
-    cutoff = dob.number("lpf_cutoff_hz", 500.0 / (2 * math.pi), low=0.0, high=nyquist_hz,
-                        low_open=True, high_open=True, unit="Hz")
-    band = ff.numbers("dpf_band_hz", (0.0, 150.0), length=2)
-    if not (0.0 <= band[0] < band[1] <= nyquist_hz):
-        raise ff.fail("dpf_band_hz", list(band), f"must satisfy 0 <= low < high <= {nyquist_hz:g} Hz (Nyquist)")
+    order, cutoff, n, band = _filter_settings(dob, ff, nyquist_hz, None)
     settings = DesignSettings(
         damping=t.number("damping", 0.707, low=0.0, high=1.0, low_open=True, high_open=True),
         gain_matching=t.string("gain_matching", "balanced", choices=GAIN_MATCHING),
         zero_radius=t.number("zero_radius", 0.9, low=0.0, high=1.0, low_open=True),
-        dob_lpf_order=dob.integer("lpf_order", 5, low=DOB_LPF_ORDERS[0], high=DOB_LPF_ORDERS[1]),
+        dob_lpf_order=order,
         dob_lpf_cutoff_hz=cutoff,
-        dpf_order=ff.integer("dpf_order", 10, low=DPF_ORDERS[0], high=DPF_ORDERS[1]),
-        dpf_band_hz=(band[0], band[1]),
+        dpf_order=n,
+        dpf_band_hz=band,
         ccc_gain_per_s=contouring.number("ccc_gain_per_s", 0.0, low=0.0, high=1e4, unit="1/s"),
         ccc_integral_per_s=contouring.number("ccc_integral_per_s", 0.0, low=0.0, high=1e4, unit="1/s"),
         friction_lead_ticks=contouring.integer("friction_lead_ticks", 0, low=0, high=50),
     )
+    if "tuned" in t.keys():
+        tuned = t.table("tuned")
+        settings = replace(settings, tuned=TunedSettings(*_filter_settings(tuned, tuned, nyquist_hz, settings)))
+        tuned.finish()
     contouring.finish()
     dob.finish()
     ff.finish()

@@ -57,6 +57,10 @@ def member_overrides():
         "axes.x.friction_model.static_mm_s": f(0.0, 3.0),
         "axes.y.friction_model.coulomb_mm_s": f(0.1, 2.0),
         "axes.y.friction_model.smoothing_mm_s": f(0.5, 3.0),
+        # case CCFT's own observer low-pass and pre-filter
+        "design.tuned.lpf_order": st.sampled_from([1, 2, 5]),
+        "design.tuned.lpf_cutoff_hz": st.sampled_from([40.0, 79.577]),
+        "design.tuned.dpf_band_hz": st.sampled_from([[0.0, 150.0], [0.0, 250.0]]),
     })
 
 
@@ -100,13 +104,16 @@ def test_members_must_agree_and_stiction_is_refused():
 
 @pytest.mark.parametrize("case", [c for c in Case if not c.paper])
 def test_the_cases_beyond_the_paper_equal_the_scalar_run(case):
-    """CCC and friction feedforward in the batch are the scalar controller's, member by member."""
+    """CCC, friction feedforward and the tuned filters in the batch are the scalar controller's, member by
+    member."""
     over = [{"design.contouring.ccc_gain_per_s": 40.0, "design.contouring.ccc_integral_per_s": 5.0,
              "design.contouring.friction_lead_ticks": 2, "axes.x.friction_model.coulomb_mm_s": 1.0,
              "axes.x.friction_model.static_mm_s": 1.5, "axes.y.friction_model.coulomb_mm_s": 0.8,
-             "axes.x.emulator.static_friction_mm_s": 1.5, "axes.x.emulator.friction_smoothing_mm_s": 1.0},
+             "axes.x.emulator.static_friction_mm_s": 1.5, "axes.x.emulator.friction_smoothing_mm_s": 1.0,
+             "design.tuned.lpf_order": 2, "design.tuned.lpf_cutoff_hz": 60.0},
             {"design.contouring.ccc_gain_per_s": 15.0, "axes.x.friction_model.coulomb_mm_s": 0.5,
-             "axes.y.friction_model.coulomb_mm_s": 0.5, "axes.x.emulator.mismatch_gain": 1.1}]
+             "axes.y.friction_model.coulomb_mm_s": 0.5, "axes.x.emulator.mismatch_gain": 1.1,
+             "design.tuned.lpf_cutoff_hz": 120.0, "design.tuned.dpf_band_hz": [0.0, 250.0]}]
     machines = [with_overrides(BASE, o) for o in over]
     docs = [build_document(design_machine(m)) for m in machines]
     traj = circle_test(BASE, 20.0, 5000.0, turns=0.3)

@@ -35,6 +35,7 @@ class Case(Enum):
     CCC = "CCC"  # C + cross-coupled control (Koren 1980; variable gain for circles, Koren & Lo 1991)
     CFF = "CFF"  # C + friction feedforward at the reference velocity (Armstrong-Helouvry et al. 1994)
     CCF = "CCF"  # C + both
+    CCFT = "CCFT"  # CCF with its own DOB low-pass and DPF ([design.tuned], chosen by a robustness sweep)
 
     @property
     def observer(self) -> bool:
@@ -46,11 +47,16 @@ class Case(Enum):
 
     @property
     def coupled(self) -> bool:
-        return self in (Case.CCC, Case.CCF)
+        return self in (Case.CCC, Case.CCF, Case.CCFT)
 
     @property
     def friction_feedforward(self) -> bool:
-        return self in (Case.CFF, Case.CCF)
+        return self in (Case.CFF, Case.CCF, Case.CCFT)
+
+    @property
+    def tuned(self) -> bool:
+        """The observer and feedforward come from the design's ``tuned`` part ([design.tuned])."""
+        return self is Case.CCFT
 
     @property
     def paper(self) -> bool:
@@ -165,6 +171,19 @@ class AxisController:
             self.dob.commit(applied - self.friction)      # the observer's nominal input leaves the feedforward out
 
 
+def axis_document(design_doc: dict[str, Any], name: str, case: Case) -> dict[str, Any]:
+    """Axis ``name``'s part of the design document as ``case`` uses it: for case CCFT the observer and
+    feedforward (and the CCC's margins) of the document's ``tuned`` design, the rest as for every case."""
+    doc_axis = design_doc["axes"][name]
+    if not case.tuned:
+        return doc_axis
+    tuned = design_doc.get("tuned")
+    if tuned is None:
+        raise MotionCardError(f"case {case.value} needs a tuned design: the machine file has no [design.tuned] "
+                              "(lpf_order, lpf_cutoff_hz, dpf_order, dpf_band_hz; see bench/tuning_sweep.py)")
+    return {**doc_axis, **tuned["axes"][name]}
+
+
 class Controller:
     """Every axis of a machine, for one case."""
 
@@ -177,7 +196,7 @@ class Controller:
         if abs(doc_dt - machine.period_s) > 1e-12:
             raise MotionCardError(f"design document period {doc_dt} s differs from the machine's {machine.period_s} s")
         self.case = case
-        self.axes = [AxisController(spec, design_doc["axes"][spec.name], case, machine.period_s)
+        self.axes = [AxisController(spec, axis_document(design_doc, spec.name, case), case, machine.period_s)
                      for spec in machine.axes]
         self.preview = max(a.preview for a in self.axes)
         d = machine.design

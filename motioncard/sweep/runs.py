@@ -18,7 +18,7 @@ from design.document import build_document
 from design.machine_design import design_machine
 from driver.analysis import circletest
 from driver.analysis.metrics import path_errors
-from driver.control.controller import Case
+from driver.control.controller import Case, axis_document
 from driver.motion.trajectory import circle_test
 from machine.errors import MachineError, MotionCardError
 from machine.model import Machine
@@ -46,9 +46,12 @@ def _cell(v: Any) -> Any:
     return ",".join(f"{x:g}" for x in v) if isinstance(v, (list, tuple)) else v
 
 
-def _margins(doc: dict, case: Case) -> dict[str, Any]:
+def case_margins(doc: dict, case: Case) -> dict[str, Any]:
+    """The loop margins ``case`` runs with, the worst over the axes (case A's, the observer's, or the CCC's
+    with the observer; case CCFT's with its own observer)."""
+    axes = [axis_document(doc, name, case) for name in doc["axes"]]
     ms = [ax["margins_case_a"] if not case.observer else
-          ax["ccc"]["margins"] if case.coupled and ax.get("ccc") else ax["dob"]["margins"] for ax in doc["axes"].values()]
+          ax["ccc"]["margins"] if case.coupled and ax.get("ccc") else ax["dob"]["margins"] for ax in axes]
     return {"margin_stable": all(m["stable"] for m in ms), "margin_gain_low": max(m["gain_low"] for m in ms),
             "margin_gain_high": min(m["gain_high"] for m in ms),
             "margin_delay_samples": min(m["delay_samples"] for m in ms)}
@@ -93,7 +96,7 @@ def run_batch(base: Machine, runs: Sequence[Run]) -> dict[str, Any]:
         except MotionCardError as exc:
             rows[run.index] = _row(run, "design_failed", str(exc))
             continue
-        marg = _margins(doc, case)
+        marg = case_margins(doc, case)
         preview = max(ax["feedforward"]["preview"] for ax in doc["axes"].values()) if case.feedforward else 0
         if not marg["margin_stable"]:
             rows[run.index] = _row(run, "unstable", "the designed loop is unstable", preview=preview, **marg)
