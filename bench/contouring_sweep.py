@@ -1,6 +1,6 @@
 """Robustness of the cases beyond the paper on the twin: the contour error over +-10 % plant mismatch.
 
-Writes a sweep spec for the packaged twin (``--machine dyna1007-twin``): cases C, CCC, CFF, CCF at both
+Writes a sweep spec for the packaged twin (``--machine dyna1007-twin``): cases C, CCC, CFF, CCF, CCFT at both
 feeds of Table I, each with the same N seeded random samples of the plant around the twin's calibrated
 values (velocity-loop gain x [0.9, 1.1] and pole radii x [0.99, 1.01] per axis, Coulomb and static
 friction x [0.9, 1.1] per axis, which the friction feedforward's model does not follow), runs it with
@@ -24,14 +24,12 @@ from pathlib import Path
 from machine.model import load_machine
 from machine.paper import TABLE_I
 
-CASES = ("C", "CCC", "CFF", "CCF")
+CASES = ("C", "CCC", "CFF", "CCF", "CCFT")
 
 
-def spec_text(n: int, seed: int) -> str:
-    twin = load_machine("dyna1007-twin")
-    lines = ["# written by bench/contouring_sweep.py: the twin's plant +-10 %, the controller unchanged",
-             "[run]", "radius = 30", "turns = 1", "", "[grid]", f"case = {list(CASES)!r}".replace("'", '"'),
-             "feed = [5000, 600]", "", "[random]", f"n = {n}", f"seed = {seed}"]
+def plant_lines(twin) -> list[str]:
+    """The [random] distributions of the plants: the twin's calibrated values +-10 % (pole radii +-1 %)."""
+    lines = []
     for a in twin.axes:
         e = a.emulation
         p = f"axes.{a.name}.emulator."
@@ -42,7 +40,15 @@ def spec_text(n: int, seed: int) -> str:
                   f'{1.1 * e.coulomb_friction_mm_s:.6g}] }}',
                   f'"{p}static_friction_mm_s" = {{ uniform = [{0.9 * e.static_friction_mm_s:.6g}, '
                   f'{1.1 * e.static_friction_mm_s:.6g}] }}']
-    return "\n".join(lines) + "\n"
+    return lines
+
+
+def spec_text(n: int, seed: int) -> str:
+    twin = load_machine("dyna1007-twin")
+    lines = ["# written by bench/contouring_sweep.py: the twin's plant +-10 %, the controller unchanged",
+             "[run]", "radius = 30", "turns = 1", "", "[grid]", f"case = {list(CASES)!r}".replace("'", '"'),
+             "feed = [5000, 600]", "", "[random]", f"n = {n}", f"seed = {seed}"]
+    return "\n".join(lines + plant_lines(twin)) + "\n"
 
 
 def main() -> int:

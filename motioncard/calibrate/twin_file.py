@@ -43,6 +43,15 @@ def _without_emulator_notes(text: str) -> str:
 CONTOURING = {"design.contouring.ccc_gain_per_s": 20.0, "design.contouring.ccc_integral_per_s": 40.0,
               "design.contouring.friction_lead_ticks": 0}
 CONTOURING_NOTE = "(chosen by bench/contouring_sweep.py on the twin; cases CCC, CFF, CCF)"
+# Case CCFT's observer low-pass and pre-filter, chosen by bench/tuning_sweep.py on the twin: DOB cutoff
+# {20 .. 120} Hz x order {1, 2, 3, 5} x DPF band {0-100, 0-150, 0-250} Hz, 30 plants of the twin +-10 % each at
+# both feeds; the best geometric mean of worst / target over the feeds among the settings that keep case C's
+# delay and upper gain margins. Worst contour RMS 1.62 / 1.47 um (5000 / 600 mm/min) against 1.85 / 1.58
+# with the paper's low-pass (order 5, 79.6 Hz); delay margin 5 samples and upper gain margin 3.99 against
+# case C's 4 and 1.85. The next settings are within 0.3 % of it: the band hardly matters.
+TUNED = {"design.tuned.lpf_order": 1, "design.tuned.lpf_cutoff_hz": 40.0, "design.tuned.dpf_order": 10,
+         "design.tuned.dpf_band_hz": [0.0, 150.0]}
+TUNED_NOTE = "(chosen by bench/tuning_sweep.py on the twin; case CCFT)"
 
 
 def friction_model(overrides: dict, axis: str) -> dict[str, float]:
@@ -61,8 +70,10 @@ def twin_text(base: Machine, x: Sequence[float], cells_mm: np.ndarray, name: str
     for a in axes:
         fitted.update(friction_model(fitted, a))
     fitted.update(CONTOURING)
+    fitted.update(TUNED)
     values = {k: (par.significant(v) if isinstance(v, float) else v) for k, v in fitted.items()}
     comments: dict[str, str] = {k: CONTOURING_NOTE for k in CONTOURING}
+    comments.update({k: TUNED_NOTE for k in TUNED})
     for a in axes:
         comments[f"axes.{a}.friction_model.coulomb_mm_s"] = ("(calibrated) the friction feedforward's model: the "
                                                              "emulator's calibrated friction")
@@ -94,7 +105,8 @@ def twin_text(base: Machine, x: Sequence[float], cells_mm: np.ndarray, name: str
               "# differential evolution and a compass search over lockstep simulations so that Table I matches\n"
               "# the paper's 12 figures. The identified models and the design settings are the paper's machine\n"
               "# (dyna1007.toml); each fitted value carries its bounds and their reason. Added for the cases\n"
-              "# beyond the paper: [design.contouring] and each axis's [friction_model] (the calibrated friction).\n"
+              "# beyond the paper: [design.contouring], [design.tuned] and each axis's [friction_model] (the\n"
+              "# calibrated friction).\n"
               f"# Fit cost (motioncard/calibrate/fit.py): {cost:.4g}. Lockstep Table I, RMS errors in mm:\n"
               f"#   {'cell':<20s} {'twin':>9s} {'paper':>9s} {'ratio':>6s}\n{rows}\n#\n")
     text = header + text

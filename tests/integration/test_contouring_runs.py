@@ -25,9 +25,10 @@ def cli(env, *args, timeout=600):
                           timeout=timeout)
 
 
-def test_a_ccf_run_over_the_bus_logs_its_laws_and_replays_bit_for_bit(env, tmp_path):
-    log = tmp_path / "ccf.mcap"
-    p = cli(env, "run", "-i", "local", "--machine", "dyna1007-twin", "--case", "CCF", "--feed", "5000",
+def test_a_ccft_run_over_the_bus_logs_its_laws_and_replays_bit_for_bit(env, tmp_path):
+    """CCFT: the laws of CCF (friction feedforward, CCC) with the tuned observer and pre-filter."""
+    log = tmp_path / "ccft.mcap"
+    p = cli(env, "run", "-i", "local", "--machine", "dyna1007-twin", "--case", "CCFT", "--feed", "5000",
             "--turns", "0.3", "--mode", "lockstep", "--log", str(log), "--json")
     assert p.returncode == 0, p.stderr
     rows = [m for m in read_log(log).decoded("/axis/x")]
@@ -40,14 +41,17 @@ def test_a_ccf_run_over_the_bus_logs_its_laws_and_replays_bit_for_bit(env, tmp_p
 
 
 def test_table1_sets_a_new_case_beside_the_papers_case_c(env, tmp_path):
-    p = cli(env, "table1", "-i", "local", "--machine", "dyna1007-twin", "--cases", "C,CCF", "--mode", "lockstep",
+    p = cli(env, "table1", "-i", "local", "--machine", "dyna1007-twin", "--cases", "C,CCF,CCFT", "--mode", "lockstep",
             "--turns", "0.3", "--log-dir", str(tmp_path), "--json")
     assert p.returncode == 0, p.stderr
     rows = {(r["case"], r["feed_mm_min"]): r for r in json.loads(p.stdout)["results"]}
     for feed in (5000.0, 600.0):
-        assert rows[("CCF", feed)]["paper_case"] == "C"
-        assert rows[("CCF", feed)]["paper_contour_rms_mm"] == rows[("C", feed)]["paper_contour_rms_mm"]
-    assert rows[("CCF", 5000.0)]["contour_rms_mm"] < 0.7 * rows[("C", 5000.0)]["contour_rms_mm"]
+        for case in ("CCF", "CCFT"):
+            assert rows[(case, feed)]["paper_case"] == "C"
+            assert rows[(case, feed)]["paper_contour_rms_mm"] == rows[("C", feed)]["paper_contour_rms_mm"]
+        assert rows[("CCFT", feed)]["contour_rms_mm"] != rows[("CCF", feed)]["contour_rms_mm"]   # its own filters
+    for case in ("CCF", "CCFT"):
+        assert rows[(case, 5000.0)]["contour_rms_mm"] < 0.7 * rows[("C", 5000.0)]["contour_rms_mm"]
     text = cli(env, "table1", "-i", "local", "--machine", "dyna1007-twin", "--cases", "CCF", "--mode", "lockstep",
                "--turns", "0.1", "--log-dir", str(tmp_path / "t"))
     assert text.returncode == 0 and "[C x" in text.stdout, text.stdout + text.stderr
