@@ -47,8 +47,8 @@ def add_parser(sub) -> None:
     p.add_argument("--log-dir", metavar="DIR", help="where the six MCAP files go (default logs/<time>-table1)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--cases", default="A,B,C", metavar="LIST",
-                   help="the cases to run, comma-separated (default A,B,C, the paper's; beyond it CCC, CFF, CCF; "
-                        "all: every case)")
+                   help="the cases to run, comma-separated (default A,B,C, the paper's; beyond it CCC, CFF, CCF, "
+                        "CCFT, which need their settings in the machine file; all: every case the machine can run)")
     p.add_argument("--stall-retries", type=int, default=4, metavar="N",
                    help="run a case again when a host stall tripped the nodes' SYNC timeout, up to N times (default 4)")
     add_run_args(p)
@@ -67,10 +67,12 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.stall_retries <= 10:
         raise MotionCardError(f"--stall-retries {args.stall_retries}: must be in [0, 10]")
     from driver.control.controller import Case
-    cases = [c.value for c in Case.parse_list(args.cases)]
+    every = args.cases.strip().lower() == "all"
+    cases = Case.parse_list(args.cases)
     machine = load_machine_arg(args)
     mode = Mode.parse(args.mode)
     doc = load_design(machine, args.design)
+    cases = [c.value for c in _runnable(machine, doc, cases, every)]
     log_dir = Path(args.log_dir) if args.log_dir else DEFAULT_LOG_DIR / f"{stamp()}-table1"
     live = live_spec(args, machine.period_s)
     base_choice = choose_bus(args)
@@ -105,6 +107,25 @@ def run(args: argparse.Namespace) -> int:
     if stop():
         return 130
     return 0 if all(o.ok for o in outcomes) and len(outcomes) == total else 1
+
+
+def _runnable(machine, doc, cases, every: bool):
+    """The cases to run, checked before the first run: a named case the machine cannot run (a case beyond
+    the paper without its settings) is an error now, not after the runs before it; ``all`` leaves such
+    cases out and says which and why."""
+    from driver.control.controller import Controller
+    from machine.errors import MotionCardError
+    out = []
+    for case in cases:
+        try:
+            Controller(machine, doc, case)
+        except MotionCardError as exc:
+            if not every:
+                raise
+            print(f"table1: --cases all: leaving out case {case.value}: {exc}", file=sys.stderr)
+            continue
+        out.append(case)
+    return out
 
 
 def _run_retrying_stalls(args, machine, doc, mode, base_choice, traj, case_name: str, log_path, label: str,

@@ -55,3 +55,18 @@ def test_table1_sets_a_new_case_beside_the_papers_case_c(env, tmp_path):
     text = cli(env, "table1", "-i", "local", "--machine", "dyna1007-twin", "--cases", "CCF", "--mode", "lockstep",
                "--turns", "0.1", "--log-dir", str(tmp_path / "t"))
     assert text.returncode == 0 and "[C x" in text.stdout, text.stdout + text.stderr
+
+
+def test_table1_checks_its_cases_before_the_first_run(env, tmp_path):
+    """A named case the machine cannot run is one error line before any run; --cases all leaves it out."""
+    p = cli(env, "table1", "-i", "local", "--cases", "A,CCF", "--mode", "lockstep", "--turns", "0.02",
+            "--log-dir", str(tmp_path / "named"))
+    assert p.returncode != 0
+    assert p.stderr.strip().splitlines()[-1].startswith("motioncard: error: case CCF needs a friction model: axis x")
+    assert "case A" not in p.stderr and not (tmp_path / "named").exists()
+    p = cli(env, "table1", "-i", "local", "--cases", "all", "--mode", "lockstep", "--turns", "0.02",
+            "--log-dir", str(tmp_path / "all"), "--json")
+    assert p.returncode == 0, p.stderr
+    assert sorted({r["case"] for r in json.loads(p.stdout)["results"]}) == ["A", "B", "C"]
+    for case in ("CCC", "CFF", "CCF", "CCFT"):
+        assert f"--cases all: leaving out case {case}:" in p.stderr
