@@ -35,7 +35,7 @@ class Case(Enum):
     CCC = "CCC"  # C + cross-coupled control (Koren 1980; variable gain for circles, Koren & Lo 1991)
     CFF = "CFF"  # C + friction feedforward at the reference velocity (Armstrong-Helouvry et al. 1994)
     CCF = "CCF"  # C + both
-    CCFT = "CCFT"  # CCF with its own DOB low-pass and DPF ([design.tuned], chosen by a robustness sweep)
+    CCFT = "CCFT"  # CCF with the paper's DOB (eq. 19) and DPF (eqs. 5-13) at [design.tuned]'s settings
 
     @property
     def observer(self) -> bool:
@@ -55,7 +55,9 @@ class Case(Enum):
 
     @property
     def tuned(self) -> bool:
-        """The observer and feedforward come from the design's ``tuned`` part ([design.tuned])."""
+        """The observer and feedforward come from the design's ``tuned`` part: the same laws as case C's
+        (the DOB's low-pass of eq. 19, the DPF of eqs. 5-13) designed with ``[design.tuned]``'s order,
+        cutoff and band, which ``bench/tuning_sweep.py`` chooses for the worst case over a plant spread."""
         return self is Case.CCFT
 
     @property
