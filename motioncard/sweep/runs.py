@@ -97,7 +97,8 @@ def run_batch(base: Machine, runs: Sequence[Run]) -> dict[str, Any]:
             rows[run.index] = _row(run, "design_failed", str(exc))
             continue
         marg = case_margins(doc, case)
-        preview = max(ax["feedforward"]["preview"] for ax in doc["axes"].values()) if case.feedforward else 0
+        preview = (max(axis_document(doc, name, case)["feedforward"]["preview"] for name in doc["axes"])
+                   if case.feedforward else 0)
         if not marg["margin_stable"]:
             rows[run.index] = _row(run, "unstable", "the designed loop is unstable", preview=preview, **marg)
             continue

@@ -106,8 +106,9 @@ def test_ccft_with_the_papers_filters_is_ccf_and_with_tuned_ones_is_not():
     assert np.abs(c - a).max() > 1e-6
 
 
-def test_a_sweep_reports_the_margins_ccft_runs_with():
-    from motioncard.sweep.runs import case_margins
+def test_a_sweep_reports_the_margins_and_preview_ccft_runs_with():
+    from motioncard.sweep.runs import case_margins, run_batch
+    from motioncard.sweep.spec import parse_spec
     m = with_overrides(BASE, {**LAWS, **TUNED})
     d = design_machine(m)
     doc = build_document(d)
@@ -115,3 +116,7 @@ def test_a_sweep_reports_the_margins_ccft_runs_with():
     assert ccft["margin_gain_high"] == min(a.margins_ccc.gain_high for a in d.tuned.axes)
     assert ccf["margin_gain_high"] == min(a.margins_ccc.gain_high for a in d.axes)
     assert ccft["margin_gain_high"] != ccf["margin_gain_high"]
+    # a tuned pre-filter of another order has another preview (N + 1 samples), and the row says so
+    spec = parse_spec('[run]\ncase = "CCFT"\nturns = 0.05\nradius = 10\n[grid]\n"design.tuned.dpf_order" = [6]', m)
+    row = run_batch(m, spec.runs())["rows"][0]
+    assert row["status"] == "completed" and row["preview"] == 7 != doc["axes"]["x"]["feedforward"]["preview"]
