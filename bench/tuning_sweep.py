@@ -8,8 +8,8 @@ not follow them). It runs it with ``motioncard sweep`` on an embedded Dask Local
 settings by their robust figure: the geometric mean, over the two feeds, of the worst contour RMS over
 the plants divided by the issue's target for it (0.75 x the paper's case C: 0.0031 mm at 5000 mm/min,
 0.0012 mm at 600); a figure below 1 meets both targets on average, and each feed's ratio is printed. (A
-minimax over the feeds would let the 600 mm/min noise floor, which every setting misses by about the
-same 20 %, choose a setting that is 50 % worse at 5000 mm/min for 2 % at 600.) A setting whose loop
+minimax over the feeds would let the 600 mm/min noise floor, which every setting misses by 20 % or
+more, choose a setting twice as bad at 5000 mm/min for 2 % at 600.) A setting whose loop
 has a smaller delay margin or upper gain margin than case C's (``motioncard design``) is ranked but not
 chosen. It prints the ranking and the chosen ``[design.tuned]`` block.
 
@@ -105,7 +105,8 @@ def main() -> int:
                           f" ({max(by_feed[f]) / target[f]:.2f})" for f in FEEDS)
         print("  " + "  ".join(f"{v:>13s}" for v in setting) + f"   {cells}  {score:6.3f}  {delay[setting]:5d}"
               f"  {gain_high[setting]:9.3f}")
-    unranked = [s for s in set(contour) | set(failed) if s not in {r[1] for r in ranked}]
+    ranked_settings = {st for _, st in ranked}
+    unranked = [s for s in set(contour) | set(failed) if s not in ranked_settings]
     if unranked:
         print(f"  {len(unranked)} settings had failed runs and are not ranked")
     keep = [(s, st) for s, st in ranked if delay[st] >= ref["margin_delay_samples"]

@@ -29,7 +29,7 @@ import sys
 
 import numpy as np
 
-from design.position import closed_loop, gain_for_damping
+from design.position import closed_loop
 from design.timing import velocity_model
 from driver.analysis.metrics import path_errors
 from driver.control.controller import Case
@@ -65,10 +65,12 @@ def probes(twin) -> list[tuple[str, dict]]:
         field = par.vector_name(ax, p)
         for end, v in (("lo", p.lo), ("hi", p.hi)):
             over = {field: v}
-            if field.endswith("coulomb_friction_mm_s"):
-                e = field.rsplit(".", 1)[0]
-                fs = v * twin.axis(ax).emulation.static_friction_mm_s / max(twin.axis(ax).emulation.coulomb_friction_mm_s, 1e-9)
-                over = {field: v, e + ".static_friction_mm_s": fs, e + ".friction_smoothing_mm_s": max(fs / 3.5, 0.05)}
+            if field.endswith("coulomb_friction_mm_s"):     # the friction's shape kept: Fs/Fc and Fs/v_eps
+                e, em = field.rsplit(".", 1)[0], twin.axis(ax).emulation
+                fs = v * em.static_friction_mm_s / max(em.coulomb_friction_mm_s, 1e-9)
+                slope = em.static_friction_mm_s / em.friction_smoothing_mm_s
+                over = {field: v, e + ".static_friction_mm_s": fs,
+                        e + ".friction_smoothing_mm_s": max(fs / slope, 0.05)}
             out.append((f"{field.replace('axes.', '').replace('.emulator', '')} {end}", over))
     for cpm in (par.RESOLUTIONS_COUNTS_PER_MM[0], par.RESOLUTIONS_COUNTS_PER_MM[-1]):
         out.append((f"encoder {cpm:g} counts/mm", {f"axes.{a}.encoder.counts_per_mm": cpm for a in axes}))
@@ -91,9 +93,9 @@ def main() -> int:
     b_paper, c_paper = TABLE_I[(5000.0, "B")][0], TABLE_I[(5000.0, "C")][0]
     need = 1e3 * math.sqrt(b_paper ** 2 - c_paper ** 2)
     print(f"1. case B at 5000 mm/min: the paper's cells need sqrt(B^2 - C^2) = {need:.1f} um")
-    vs = [velocity_model(a.velocity_num, a.velocity_den, twin.period_s) for a in twin.axes]
-    exact = sorted(gain_for_damping(v, twin.design.damping) * v.dc_gain() for v in vs)
     doc = design_document(twin)
+    # each axis's Kv for exact damping: its exact-damping K_p times V(1) = Kv / K_p of the design
+    exact = sorted(ax["exact_gain"] * ax["velocity_gain"] / ax["position_gain"] for ax in doc["axes"].values())
     used = doc["velocity_gain"]
     print(f"   nominal gap of case A's loops for a common Kv (exact damping gives Kv {exact[0]:.1f} and {exact[1]:.1f} 1/s;"
           f" the design uses {used:.2f}):")
