@@ -9,11 +9,14 @@ Given the product B_u of all unacceptable zero polynomials (unit DC gain), the f
 On the unit circle R(theta) = gamma^T A(theta) alpha with A[i, k] = 4 cos(i theta) cos(k theta)
 (eq. 11). alpha minimises (1/2 pi) int_{theta_1}^{theta_2} (1 - R)^2 d theta subject to
 R(1) = beta^T alpha = 1 (eq. 10); the Lagrange solution is eq. (8) with the Gram matrices A_1 (12)
-and A_2 (13). Both integrals are sums of int cos(m theta) d theta, evaluated here exactly.
+and A_2 (13). ``gram_matrices`` evaluates both exactly (sums of int cos(m theta) d theta), but
+``optimal_alpha`` finds the same minimiser without solving with A_1, which is too badly conditioned
+for double precision at the paper's settings (its docstring says why and how).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,20 +77,110 @@ def gram_matrices(gamma: np.ndarray, n_free: int, th1: float, th2: float) -> tup
 
 
 def optimal_alpha(gamma: np.ndarray, n_free: int, th1: float, th2: float) -> np.ndarray:
-    """Eq. (8): alpha = A_1^-1 {A_2^T gamma + (1 - beta^T A_1^-1 A_2^T gamma)/(beta^T A_1^-1 beta) beta}."""
-    beta = np.full(n_free, 2.0)                                                   # eq. (10)
-    a1, a2 = gram_matrices(gamma, n_free, th1, th2)
-    rhs = a2.T @ gamma
-    try:
-        x = np.linalg.solve(a1, rhs)
-        y = np.linalg.solve(a1, beta)
-    except np.linalg.LinAlgError:
-        raise DesignError(f"DPF Gram matrix A_1 is singular for {n_free - 1 + gamma.size - 1} taps "
-                          f"over [{th1:.4g}, {th2:.4g}] rad: widen the band or lower the DPF order") from None
-    alpha = x + (1.0 - beta @ x) / (beta @ y) * y
-    # A_1 is badly conditioned for wide bands and high orders; remove the rounding left in the
-    # constraint so that R(1) = 1 holds to machine precision (a shift along beta, O(eps) in size).
+    """Eq. (8)'s minimiser alpha, computed without forming the Gram matrix A_1.
+
+    Eq. (8) is the Lagrange solution of min (1/2 pi) int_{th1}^{th2} (1 - R)^2 s.t. beta^T alpha = 1
+    (eq. 10). Solved as written, through A_1 (eq. 12), it is hopeless for the paper's band: A_1 is
+    the Gram matrix of the functions G(theta) cos(k theta) on a short arc, where they are almost
+    dependent (cond A_1 = 3.3e14 for N = 10, P = 4, 0-150 Hz; its smallest singular value is at the
+    level of A_1's own rounding), and each BLAS kernel returned a different alpha, 2-3 % from the
+    optimum and from each other, with equal cost to 1e-15.
+
+    Here the same integral is taken by Gauss-Legendre quadrature (exact to rounding for this trig
+    polynomial) and minimised as a least-squares problem, not through its normal equations, in a
+    basis that is well conditioned on the band: DPF_M(theta) = sum_j c_j T_j(u), Chebyshev
+    polynomials of u, the affine map of x = cos theta from [cos th2, cos th1] onto [-1, 1]
+    (cos k theta = T_k(x), so this spans the same space as eq. 6). The constraint DPF_M(0) = 1 is
+    eliminated by a Householder reflection, and c is mapped back to eq. (6)'s alpha exactly in
+    form (a Chebyshev series in x). The least-squares matrix has condition 4.6 for the case above;
+    alpha agrees with eq. (8) solved in 60-digit arithmetic to 2e-10 (tests/design/test_dpf.py),
+    which is what the rounding of the data (cos at the nodes) allows: the map from values on the
+    band to coefficients has condition sqrt(cond A_1).
+    """
+    gamma = np.asarray(gamma, dtype=float)
+    p = gamma.size - 1
+    order = n_free - 1 + p
+    x_lo, x_hi = math.cos(th2), math.cos(th1)
+    nodes, weights = _quadrature(order, th1, th2)
+    g = 2.0 * np.cos(np.outer(nodes, np.arange(p + 1))) @ gamma           # B_u B_u(z^-1) / B_u(1)^2
+    root_w = np.sqrt(weights)
+    a = _band_chebyshev(nodes, n_free, x_lo, x_hi) * (g * root_w)[:, None]   # R = a c on the nodes
+    r0 = _band_chebyshev(np.array([0.0]), n_free, x_lo, x_hi)[0]            # DPF_M(theta = 0) = r0 c
+    # c = H [y0, y]: H r0 = -s |r0| e_1, so r0 c = 1 fixes y0 and y is free
+    norm = float(np.linalg.norm(r0))
+    sign = 1.0 if r0[0] >= 0.0 else -1.0
+    v = r0.copy()
+    v[0] += sign * norm
+    v /= np.linalg.norm(v)
+    ah = a - 2.0 * np.outer(a @ v, v)                                      # a H
+    y0 = -sign / norm
+    y = np.zeros(0)
+    if n_free > 1:
+        y, _, rank, _ = np.linalg.lstsq(ah[:, 1:], root_w - ah[:, 0] * y0, rcond=None)
+        if rank < n_free - 1:
+            raise DesignError(f"DPF least squares is rank deficient ({rank} of {n_free - 1}) for "
+                              f"{order} taps over [{th1:.4g}, {th2:.4g}] rad: widen the band or lower "
+                              f"the DPF order") from None
+    hy = np.concatenate([[y0], y])
+    c = hy - 2.0 * v * (v @ hy)                                             # H [y0, y]
+    alpha = 0.5 * _chebyshev_in_cos(c, x_lo, x_hi)                          # DPF_M = sum 2 alpha_k T_k(x)
+    # remove the rounding left in the constraint so that R(1) = 1 holds to machine precision
+    # (a shift along beta, O(eps) in size)
+    beta = np.full(n_free, 2.0)                                                    # eq. (10)
     return alpha + (1.0 - beta @ alpha) / (beta @ beta) * beta
+
+
+def _quadrature(order: int, th1: float, th2: float) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes and weights / (2 pi) on [th1, th2], exact to rounding for (1 - R)^2.
+
+    (1 - R)^2 is a cosine polynomial of degree 2 N; on a half-width h the rule's error falls like
+    (e N h / n)^(2 n), so n = e N h + N + 20 nodes leave it below 1e-20 up to the Nyquist band.
+    """
+    half = 0.5 * (th2 - th1)
+    n = int(math.ceil(math.e * order * half)) + order + 20
+    x, w = np.polynomial.legendre.leggauss(n)
+    return th1 + half * (x + 1.0), w * half / (2.0 * np.pi)
+
+
+def _band_chebyshev(theta: np.ndarray, n: int, x_lo: float, x_hi: float) -> np.ndarray:
+    """T_j(u), j < n, at u = (2 cos theta - x_lo - x_hi) / (x_hi - x_lo): columns per j."""
+    u = (2.0 * np.cos(theta) - (x_lo + x_hi)) / (x_hi - x_lo)
+    t = np.empty((theta.size, n))
+    t[:, 0] = 1.0
+    if n > 1:
+        t[:, 1] = u
+    for j in range(2, n):
+        t[:, j] = 2.0 * u * t[:, j - 1] - t[:, j - 2]
+    return t
+
+
+def _chebyshev_in_cos(c: np.ndarray, x_lo: float, x_hi: float) -> np.ndarray:
+    """sum_j c_j T_j(s x + o) as a Chebyshev series in x (coefficients of T_k(x) = cos k theta)."""
+    n = c.size
+    s = 2.0 / (x_hi - x_lo)
+    o = -(x_lo + x_hi) / (x_hi - x_lo)
+    prev = np.zeros(n)
+    prev[0] = 1.0                                                            # T_0(u) = 1
+    out = c[0] * prev
+    if n == 1:
+        return out
+    cur = s * _times_x(prev)
+    cur[0] += o                                                              # T_1(u) = s x + o
+    out = out + c[1] * cur
+    for j in range(2, n):                                                    # T_j = 2 u T_{j-1} - T_{j-2}
+        prev, cur = cur, 2.0 * s * _times_x(cur) + 2.0 * o * cur - prev
+        out = out + c[j] * cur
+    return out
+
+
+def _times_x(p: np.ndarray) -> np.ndarray:
+    """x times a Chebyshev series (x T_0 = T_1, x T_k = (T_{k+1} + T_{k-1}) / 2), same length."""
+    out = np.zeros(p.size)
+    out[1:] += 0.5 * p[:-1]
+    if p.size > 1:
+        out[1] += 0.5 * p[0]
+    out[:-1] += 0.5 * p[1:]
+    return out
 
 
 def design_dpf(bu: np.ndarray, order: int, band_hz: tuple[float, float], dt_s: float) -> OptimalDpf:
