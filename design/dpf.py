@@ -84,7 +84,8 @@ def optimal_alpha(gamma: np.ndarray, n_free: int, th1: float, th2: float) -> np.
     the Gram matrix of the functions G(theta) cos(k theta) on a short arc, where they are almost
     dependent (cond A_1 = 3.3e14 for N = 10, P = 4, 0-150 Hz; its smallest singular value is at the
     level of A_1's own rounding), and each BLAS kernel returned a different alpha, 2-3 % from the
-    optimum and from each other, with equal cost to 1e-15.
+    optimum and from each other. Their costs, evaluated in 60 digits, were 4.7 to 8.4 times the
+    optimum of 5.8e-18: a difference the quadratic form cannot resolve in double precision.
 
     Here the same integral is taken by Gauss-Legendre quadrature (exact to rounding for this trig
     polynomial) and minimised as a least-squares problem, not through its normal equations, in a
@@ -92,11 +93,54 @@ def optimal_alpha(gamma: np.ndarray, n_free: int, th1: float, th2: float) -> np.
     polynomials of u, the affine map of x = cos theta from [cos th2, cos th1] onto [-1, 1]
     (cos k theta = T_k(x), so this spans the same space as eq. 6). The constraint DPF_M(0) = 1 is
     eliminated by a Householder reflection, and c is mapped back to eq. (6)'s alpha exactly in
-    form (a Chebyshev series in x). The least-squares matrix has condition 4.6 for the case above;
-    alpha agrees with eq. (8) solved in 60-digit arithmetic to 2e-10 (tests/design/test_dpf.py),
-    which is what the rounding of the data (cos at the nodes) allows: the map from values on the
-    band to coefficients has condition sqrt(cond A_1).
+    form (a Chebyshev series in x). The least-squares matrix has condition 4.6 for the case above
+    (``conditioning``). alpha agrees with eq. (8) solved in 60-digit arithmetic to 2.5e-10 of its
+    largest coefficient, and its cost is the optimum's to 2.4e-9 (tests/design/test_dpf.py). That
+    is what the rounding of the data (cos at the nodes) allows: the map from R on the band to the
+    coefficients has condition sqrt(cond A_1). The BLAS kernels now agree to 4e-10 in alpha.
     """
+    reduced = _reduced_problem(gamma, n_free, th1, th2)
+    y = np.zeros(0)
+    if n_free > 1:
+        y, _, rank, _ = np.linalg.lstsq(reduced.matrix, reduced.rhs, rcond=None)
+        if rank < n_free - 1:
+            raise DesignError(f"DPF least squares is rank deficient ({rank} of {n_free - 1}) for "
+                              f"{reduced.order} taps over [{th1:.4g}, {th2:.4g}] rad: widen the band or "
+                              f"lower the DPF order")
+    hy = np.concatenate([[reduced.y0], y])
+    v = reduced.reflector
+    c = hy - 2.0 * v * (v @ hy)                                             # H [y0, y]
+    alpha = 0.5 * _chebyshev_in_cos(c, reduced.x_lo, reduced.x_hi)          # DPF_M = sum 2 alpha_k T_k(x)
+    # remove the rounding left in the constraint so that R(1) = 1 holds to machine precision
+    # (a shift along beta, O(eps) in size)
+    beta = np.full(n_free, 2.0)                                                    # eq. (10)
+    return alpha + (1.0 - beta @ alpha) / (beta @ beta) * beta
+
+
+def conditioning(gamma: np.ndarray, n_free: int, th1: float, th2: float) -> tuple[float, float]:
+    """(cond A_1, cond of the least squares ``optimal_alpha`` solves), 2-norm condition numbers.
+
+    The first is what eq. (8) as written inverts; the second what the solve here depends on.
+    """
+    a1, _ = gram_matrices(np.asarray(gamma, dtype=float), n_free, th1, th2)
+    reduced = _reduced_problem(gamma, n_free, th1, th2)
+    ls = float(np.linalg.cond(reduced.matrix)) if n_free > 1 else 1.0
+    return float(np.linalg.cond(a1)), ls
+
+
+@dataclass(frozen=True, eq=False)
+class _Reduced:
+    """min |matrix y - rhs| over y; then c = H [y0, y] with H = I - 2 v v^T meets DPF_M(0) = 1."""
+    matrix: np.ndarray
+    rhs: np.ndarray
+    reflector: np.ndarray       # v
+    y0: float
+    x_lo: float                 # cos th2
+    x_hi: float                 # cos th1
+    order: int                  # N
+
+
+def _reduced_problem(gamma: np.ndarray, n_free: int, th1: float, th2: float) -> _Reduced:
     gamma = np.asarray(gamma, dtype=float)
     p = gamma.size - 1
     order = n_free - 1 + p
@@ -106,7 +150,7 @@ def optimal_alpha(gamma: np.ndarray, n_free: int, th1: float, th2: float) -> np.
     root_w = np.sqrt(weights)
     a = _band_chebyshev(nodes, n_free, x_lo, x_hi) * (g * root_w)[:, None]   # R = a c on the nodes
     r0 = _band_chebyshev(np.array([0.0]), n_free, x_lo, x_hi)[0]            # DPF_M(theta = 0) = r0 c
-    # c = H [y0, y]: H r0 = -s |r0| e_1, so r0 c = 1 fixes y0 and y is free
+    # H r0 = -s |r0| e_1, so r0 c = 1 fixes y0 = -s / |r0| and y is free
     norm = float(np.linalg.norm(r0))
     sign = 1.0 if r0[0] >= 0.0 else -1.0
     v = r0.copy()
@@ -114,20 +158,8 @@ def optimal_alpha(gamma: np.ndarray, n_free: int, th1: float, th2: float) -> np.
     v /= np.linalg.norm(v)
     ah = a - 2.0 * np.outer(a @ v, v)                                      # a H
     y0 = -sign / norm
-    y = np.zeros(0)
-    if n_free > 1:
-        y, _, rank, _ = np.linalg.lstsq(ah[:, 1:], root_w - ah[:, 0] * y0, rcond=None)
-        if rank < n_free - 1:
-            raise DesignError(f"DPF least squares is rank deficient ({rank} of {n_free - 1}) for "
-                              f"{order} taps over [{th1:.4g}, {th2:.4g}] rad: widen the band or lower "
-                              f"the DPF order") from None
-    hy = np.concatenate([[y0], y])
-    c = hy - 2.0 * v * (v @ hy)                                             # H [y0, y]
-    alpha = 0.5 * _chebyshev_in_cos(c, x_lo, x_hi)                          # DPF_M = sum 2 alpha_k T_k(x)
-    # remove the rounding left in the constraint so that R(1) = 1 holds to machine precision
-    # (a shift along beta, O(eps) in size)
-    beta = np.full(n_free, 2.0)                                                    # eq. (10)
-    return alpha + (1.0 - beta @ alpha) / (beta @ beta) * beta
+    return _Reduced(matrix=ah[:, 1:], rhs=root_w - ah[:, 0] * y0, reflector=v, y0=y0,
+                    x_lo=x_lo, x_hi=x_hi, order=order)
 
 
 def _quadrature(order: int, th1: float, th2: float) -> tuple[np.ndarray, np.ndarray]:

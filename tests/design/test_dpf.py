@@ -5,9 +5,10 @@ import pytest
 from numpy.testing import assert_allclose
 
 from design import poly
-from design.dpf import design_dpf, gamma_of, gram_matrices, optimal_alpha, r_on_circle
+from design.dpf import _quadrature, conditioning, design_dpf, gamma_of, gram_matrices, optimal_alpha, r_on_circle
 from machine.errors import DesignError
 from tests import paper
+from tests.design.dpf_reference import reference_dpf
 
 
 def _bu():
@@ -108,3 +109,72 @@ def test_order_below_unacceptable_count_is_refused():
         design_dpf(_bu(), 3, (0.0, 100.0), 1e-3)
     with pytest.raises(DesignError, match="band"):
         design_dpf(_bu(), 10, (100.0, 50.0), 1e-3)
+
+
+# --- the solve against eq. (8) in 60 digits: a property of the result, whatever the BLAS kernel ---
+
+REFERENCE_CASES = [(6, (0.0, 100.0)), (8, (0.0, 150.0)), (10, (0.0, 150.0)), (10, (20.0, 200.0)),
+                   (12, (0.0, 250.0)), (20, (0.0, 450.0)), (16, (0.0, 500.0))]
+
+
+@pytest.mark.parametrize("order,band_hz", REFERENCE_CASES)
+def test_alpha_is_eq8_solved_in_60_digits_and_its_cost_is_the_optimum(order, band_hz):
+    """eq. (8) through A_1 in double precision missed this by 2-3 % (cond A_1 3.3e14 at N = 10,
+    0-150 Hz), a different alpha for each OpenBLAS kernel, at 4.7-8.4 times the optimum's cost;
+    measured now: <= 2.5e-10 of the largest coefficient, cost within 2.4e-9 of the optimum."""
+    gamma = gamma_of(_bu())
+    th1, th2 = (2 * np.pi * f * 1e-3 for f in band_hz)
+    n_free = order - 4 + 1
+    alpha = optimal_alpha(gamma, n_free, th1, th2)
+    ref = reference_dpf(gamma, n_free, th1, th2)
+    assert np.max(np.abs(alpha - ref.alpha)) <= 1e-8 * np.max(np.abs(ref.alpha))
+    assert ref.cost(alpha) - ref.optimum <= 1e-6 * ref.optimum + 1e-30
+
+
+def test_a_perturbed_alpha_fails_the_reference_check():
+    """The check above can fail: alpha moved along A_1's weakest direction by 1e-3 of its size costs
+    nearly nothing in double precision but is refused by both assertions."""
+    gamma = gamma_of(_bu())
+    th2 = 2 * np.pi * 0.15
+    alpha = optimal_alpha(gamma, 7, 0.0, th2)
+    a1, _ = gram_matrices(gamma, 7, 0.0, th2)
+    weakest = np.linalg.eigh(a1)[1][:, 0]
+    weakest -= weakest.mean()                                    # keep beta^T alpha = 1
+    moved = alpha + 1e-3 * np.max(np.abs(alpha)) * weakest / np.max(np.abs(weakest))
+    ref = reference_dpf(gamma, 7, 0.0, th2)
+    assert np.max(np.abs(moved - ref.alpha)) > 1e-8 * np.max(np.abs(ref.alpha))
+    assert ref.cost(moved) - ref.optimum > 1e-6 * ref.optimum
+
+
+def test_the_solve_is_conditioned_like_the_problem_not_like_a1():
+    gamma = gamma_of(_bu())
+    cond_a1, cond_ls = conditioning(gamma, 7, 0.0, 2 * np.pi * 0.15)        # the paper's settings
+    assert cond_a1 > 1e13 and cond_ls < 10                                   # 3.3e14 and 4.6
+    for order, band_hz in REFERENCE_CASES:
+        th1, th2 = (2 * np.pi * f * 1e-3 for f in band_hz)
+        assert conditioning(gamma, order - 3, th1, th2)[1] < 1e3
+
+
+def test_the_quadrature_integrates_every_cosine_of_the_cost_exactly():
+    """(1 - R)^2 holds cosines up to 2 N; the rule must integrate them to rounding, up to Nyquist."""
+    for order, (th1, th2) in ((10, (0.0, 0.15 * 2 * np.pi)), (30, (0.0, np.pi)), (30, (0.3, 2.9))):
+        nodes, weights = _quadrature(order, th1, th2)
+        m = np.arange(2 * order + 1)
+        by_rule = np.cos(np.outer(m, nodes)) @ weights * 2 * np.pi
+        exact = np.array([th2 - th1] + [(np.sin(k * th2) - np.sin(k * th1)) / k for k in m[1:]])
+        assert_allclose(by_rule, exact, rtol=0, atol=1e-13)        # rounding: ~100 nodes x eps x pi
+    # and it can fail: a third of the nodes leaves the highest cosine of the full band unintegrated
+    x, w = np.polynomial.legendre.leggauss(_quadrature(30, 0.0, np.pi)[0].size // 3)
+    half = np.cos(60 * (x + 1) * np.pi / 2) @ w * np.pi / 2
+    assert abs(half - np.sin(60 * np.pi) / 60) > 1e-6
+
+
+def test_the_packaged_machines_dpf_is_its_own_eq8_optimum():
+    """The guard for every CPU: the DPF the design hands to case C is eq. (8)'s optimum of its own
+    unacceptable zeros, to 1e-8 (a last-bit change in gamma moves alpha by ~1e-10)."""
+    from design.machine_design import design_machine
+    from machine.model import load_machine
+    for name in ("dyna1007", "dyna1007-twin"):
+        dpf = design_machine(load_machine(name)).feedforward.dpf
+        ref = reference_dpf(dpf.gamma, dpf.alpha.size, *dpf.band_rad)
+        assert np.max(np.abs(dpf.alpha - ref.alpha)) <= 1e-8 * np.max(np.abs(ref.alpha)), name
