@@ -75,6 +75,12 @@ def test_a_calibration_is_deterministic_and_its_file_loads():
 
 
 def test_the_packaged_twin_reproduces_what_its_header_says():
+    """The header's 12 figures, as written (5 digits), are what this machine recomputes.
+
+    Exact, not within a tolerance: the cells are the same to the last bit under every OpenBLAS
+    kernel tried and move by at most 2e-13 when the design's BLAS/LAPACK results or numpy's
+    transcendental functions are moved by +-2 ulp (bench/cpu_spread.py), far inside the 5th digit.
+    (Before the DPF was solved without A_1, the kernels moved case C's cells by up to 0.3 %.)"""
     assert "dyna1007-twin" in packaged_machines() and "dyna1007" in packaged_machines()
     twin = load_machine("dyna1007-twin")
     text = packaged_machines()["dyna1007-twin"].read_text()
@@ -82,11 +88,11 @@ def test_the_packaged_twin_reproduces_what_its_header_says():
     for line in text.splitlines():
         m = re.match(r"^#\s+([ABC]) (\d+) (contour|tracking)\s+([\d.]+)\s+([\d.]+)", line)
         if m:
-            header[(float(m.group(2)), m.group(1), m.group(3))] = float(m.group(4))
+            header[(float(m.group(2)), m.group(1), m.group(3))] = m.group(4)
     assert len(header) == 12
     cells = table_of(twin, [{}])[0]
     for cell, v in zip(CELLS, cells):
-        assert v == pytest.approx(header[cell], rel=2e-4), cell        # 4 significant digits (5 written)
+        assert f"{v:.5g}" == header[cell], cell                           # as twin_file.py writes them
     within = sum(abs(v / p - 1) <= 0.25 for v, p in zip(cells, PAPER_MM))
     assert within >= 10                                                  # the figure of the closing note
 

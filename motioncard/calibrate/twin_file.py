@@ -3,8 +3,9 @@ bounds and the reason for them, the base's stale notes on its assumed emulator v
 header that says how the file was made and what it reproduces.
 
 Values are written to 6 significant digits, the digits the fit evaluated (``parameters.overrides``),
-and the header's figures to 5: the fit is deterministic, so a second ``motioncard calibrate`` writes
-the same file."""
+and the header's figures to 5: the fit is deterministic and its figures do not depend on the CPU, so
+a second ``motioncard calibrate``, on this machine or another, writes the same file (byte for byte
+from fresh clones under the OpenBLAS kernels Haswell and Prescott)."""
 
 from __future__ import annotations
 
@@ -38,19 +39,21 @@ def _without_emulator_notes(text: str) -> str:
 # The settings of the cases beyond the paper (CCC, CFF, CCF) on the twin, chosen by a sweep of case CCF
 # over K_c in {10, 20, 40} 1/s, K_i in {20, 40} 1/s and a friction lead of 0 or 1 tick, 30 plants of the
 # twin +-10 % each (the spec of bench/contouring_sweep.py): the largest gain that keeps case C's delay
-# margin (4 samples) and all but 2 % of its gain margin; the worst contour RMS fell from 2.8 um
-# (K_c 10, K_i 20) to 1.95 um. A lead of one tick was worse in every pair.
+# margin (4 samples) and all but 2.2 % of its upper gain margin (the margins are the design's, not the
+# twin's). On the twin as calibrated now, the worst contour RMS at 5000 mm/min falls from 2.58 um (K_c 10,
+# K_i 20) to 1.87 um; a lead of one tick is worse at 5000 mm/min in every pair (at 600, within 0.3 %).
 CONTOURING = {"design.contouring.ccc_gain_per_s": 20.0, "design.contouring.ccc_integral_per_s": 40.0,
               "design.contouring.friction_lead_ticks": 0}
 CONTOURING_NOTE = "(chosen by bench/contouring_sweep.py on the twin; cases CCC, CFF, CCF)"
 # Case CCFT's observer low-pass and pre-filter, chosen by bench/tuning_sweep.py on the twin: DOB cutoff
 # {20 .. 120} Hz x order {1, 2, 3, 5} x DPF band {0-100, 0-150, 0-250} Hz, 30 plants of the twin +-10 % each at
 # both feeds; the best geometric mean of worst / target over the feeds among the settings that keep case C's
-# delay and upper gain margins. Worst contour RMS 1.62 / 1.47 um (5000 / 600 mm/min) against 1.85 / 1.58
-# with the paper's low-pass (order 5, 79.6 Hz); delay margin 5 samples and upper gain margin 3.99 against
-# case C's 4 and 1.85. The next settings are within 0.3 % of it: the band hardly matters.
-TUNED = {"design.tuned.lpf_order": 1, "design.tuned.lpf_cutoff_hz": 40.0, "design.tuned.dpf_order": 10,
-         "design.tuned.dpf_band_hz": [0.0, 150.0]}
+# delay and upper gain margins. Worst contour RMS 1.61 / 1.48 um (5000 / 600 mm/min) against 1.87 / 1.53
+# with the paper's low-pass (order 5, 79.6 Hz); delay margin 4 samples (case C's) and upper gain margin
+# 3.58 against case C's 1.85. A flat top: first-order low-passes from 40 to 79.6 Hz with any band are
+# within 1 % of it (the choice before the twin's recalibration, 40 Hz and 0-150 Hz, is 0.9 % behind).
+TUNED = {"design.tuned.lpf_order": 1, "design.tuned.lpf_cutoff_hz": 50.0, "design.tuned.dpf_order": 10,
+         "design.tuned.dpf_band_hz": [0.0, 100.0]}
 TUNED_NOTE = "(chosen by bench/tuning_sweep.py on the twin; case CCFT)"
 
 
@@ -107,7 +110,9 @@ def twin_text(base: Machine, x: Sequence[float], cells_mm: np.ndarray, name: str
               "# (dyna1007.toml); each fitted value carries its bounds and their reason. Added for the cases\n"
               "# beyond the paper: [design.contouring], [design.tuned] and each axis's [friction_model] (the\n"
               "# calibrated friction).\n"
-              f"# Fit cost (motioncard/calibrate/fit.py): {cost:.4g}. Lockstep Table I, RMS errors in mm:\n"
+              f"# Fit cost (motioncard/calibrate/fit.py): {cost:.4g}. Lockstep Table I, RMS errors in mm, as any\n"
+              "# CPU recomputes them (bench/cpu_spread.py: last-bit changes in BLAS/LAPACK results or in numpy's\n"
+              "# sin, cos, exp, ... move no cell by more than 2e-13):\n"
               f"#   {'cell':<20s} {'twin':>9s} {'paper':>9s} {'ratio':>6s}\n{rows}\n#\n")
     text = header + text
     parse_machine(text, f"<{name}>")                  # the file must load as it is written
