@@ -187,7 +187,11 @@ def _band_chebyshev(theta: np.ndarray, n: int, x_lo: float, x_hi: float) -> np.n
 
 
 def _chebyshev_in_cos(c: np.ndarray, x_lo: float, x_hi: float) -> np.ndarray:
-    """sum_j c_j T_j(s x + o) as a Chebyshev series in x (coefficients of T_k(x) = cos k theta)."""
+    """sum_j c_j T_j(s x + o) as a Chebyshev series in x (coefficients of T_k(x) = cos k theta).
+
+    numpy's ``Chebyshev(c, domain=[x_lo, x_hi]).convert()`` is the same map, but loses more on a
+    narrow band: 7e-8 of the twin's tuned 0-100 Hz alpha against 1.3e-8 by this recurrence, where
+    the data's own rounding allows 2.7e-8 (tests/design/test_dpf.py)."""
     n = c.size
     s = 2.0 / (x_hi - x_lo)
     o = -(x_lo + x_hi) / (x_hi - x_lo)

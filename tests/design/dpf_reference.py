@@ -27,10 +27,14 @@ class ReferenceDpf:
     def cost(self, alpha) -> float:
         """(1/2 pi) int (1 - R)^2 for any alpha, evaluated at 60 digits (eq. 10's objective)."""
         with mp.workdps(DIGITS):
-            a = [mp.mpf(float(v)) for v in alpha]
-            n = len(a)
-            quad = mp.fsum(a[k] * self._a1[k, m] * a[m] for k in range(n) for m in range(n))
-            return float(self._c0 - 2 * mp.fsum(a[k] * self._b[k] for k in range(n)) + quad)
+            return float(_cost(self._a1, self._b, self._c0, [mp.mpf(float(v)) for v in alpha]))
+
+
+def _cost(a1, b, c0, a):
+    """c0 - 2 a^T A_2^T gamma + a^T A_1 a, in the working precision."""
+    n = len(a)
+    return c0 - 2 * mp.fsum(a[k] * b[k] for k in range(n)) + mp.fsum(a[k] * a1[k, m] * a[m]
+                                                                      for k in range(n) for m in range(n))
 
 
 def reference_dpf(gamma, n_free: int, th1: float, th2: float) -> ReferenceDpf:
@@ -57,7 +61,5 @@ def reference_dpf(gamma, n_free: int, th1: float, th2: float) -> ReferenceDpf:
         by = mp.fsum(beta[k] * y[k] for k in range(n_free))
         alpha = x + (1 - bx) / by * y                                             # eq. (8)
         c0 = (t2 - t1) / (2 * mp.pi)
-        optimum = (c0 - 2 * mp.fsum(alpha[k] * b[k] for k in range(n_free))
-                   + mp.fsum(alpha[k] * a1[k, m] * alpha[m] for k in range(n_free) for m in range(n_free)))
-        return ReferenceDpf(alpha=np.array([float(v) for v in alpha]), optimum=float(optimum),
+        return ReferenceDpf(alpha=np.array([float(v) for v in alpha]), optimum=float(_cost(a1, b, c0, alpha)),
                             _a1=a1, _b=b, _c0=c0)

@@ -172,9 +172,33 @@ def test_the_quadrature_integrates_every_cosine_of_the_cost_exactly():
 def test_the_packaged_machines_dpf_is_its_own_eq8_optimum():
     """The guard for every CPU: the DPF the design hands to case C is eq. (8)'s optimum of its own
     unacceptable zeros, to 1e-8 (a last-bit change in gamma moves alpha by ~1e-10)."""
+    for name, dpf in _packaged_dpfs().items():
+        if "tuned" not in name:
+            ref = reference_dpf(dpf.gamma, dpf.alpha.size, *dpf.band_rad)
+            assert np.max(np.abs(dpf.alpha - ref.alpha)) <= 1e-8 * np.max(np.abs(ref.alpha)), name
+
+
+def test_the_twins_tuned_dpf_is_its_eq8_optimum_to_what_its_conditioning_allows():
+    """Case CCFT's DPF (0-100 Hz) is worse conditioned (cond A_1 1.5e16): from data rounded to double
+    no solve can place alpha closer than about sqrt(cond A_1) eps of its size (one ulp of gamma
+    moves the exact optimum by 5.4e-9 of it). Measured: 1.3e-8, 0.48 of that bound; numpy's
+    Chebyshev.convert in place of _chebyshev_in_cos gave 7e-8 and fails it."""
+    dpf = _packaged_dpfs()["dyna1007-twin tuned"]
+    cond_a1, _ = conditioning(dpf.gamma, dpf.alpha.size, *dpf.band_rad)
+    ref = reference_dpf(dpf.gamma, dpf.alpha.size, *dpf.band_rad)
+    bound = np.sqrt(cond_a1) * np.finfo(float).eps * np.max(np.abs(ref.alpha))
+    assert np.max(np.abs(dpf.alpha - ref.alpha)) <= bound
+
+
+def _packaged_dpfs() -> dict:
+    """name -> OptimalDpf of the packaged machines: each design's, and a tuned design's (case CCFT)."""
     from design.machine_design import design_machine
     from machine.model import load_machine
+    dpfs = {}
     for name in ("dyna1007", "dyna1007-twin"):
-        dpf = design_machine(load_machine(name)).feedforward.dpf
-        ref = reference_dpf(dpf.gamma, dpf.alpha.size, *dpf.band_rad)
-        assert np.max(np.abs(dpf.alpha - ref.alpha)) <= 1e-8 * np.max(np.abs(ref.alpha)), name
+        md = design_machine(load_machine(name))
+        dpfs[name] = md.feedforward.dpf
+        if md.tuned is not None:
+            dpfs[f"{name} tuned"] = md.tuned.feedforward.dpf
+    assert set(dpfs) == {"dyna1007", "dyna1007-twin", "dyna1007-twin tuned"}
+    return dpfs
