@@ -1,5 +1,9 @@
-"""One emulated servo pack in the ``cia402`` profile: a CiA 402 servo drive in cyclic synchronous
-velocity mode (CSV, 9) over the same plant, friction, watchdog and fault behaviour as the card.
+"""One emulated servo pack in the ``cia402`` profile: a CiA 402 servo drive over the same plant,
+friction, watchdog and fault behaviour as the card, in the modes profile position (1), profile
+velocity (3), homing (6), interpolated position (7), cyclic synchronous position (8) and cyclic
+synchronous velocity (9); the motion of 1-8 is ``emulator/drive_motion.py``. Torque modes (4, 10)
+are refused (SDO abort 0x06090030): the emulated servo pack is a velocity loop, there is no torque
+loop to command.
 
 * Power state machine (0x6040 -> 0x6041): shutdown, switch on, enable operation (from READY TO
   SWITCH ON it passes SWITCHED ON on the way), disable operation, disable voltage, quick stop (ramp
@@ -8,7 +12,16 @@ velocity mode (CSV, 9) over the same plant, friction, watchdog and fault behavio
   0x6007 = 1) ramps to zero in FAULT REACTION ACTIVE, then FAULT; 0x603F holds its EMCY code.
 * In OPERATION ENABLED and mode 9 the drive follows 0x60FF (increments per second, clipped to
   0x6080 with statusword bit 11), divided by ``counts_per_mm`` into the plant's mm/s; halt (bit 8)
-  or another mode commands zero. Elsewhere the amplifier is off.
+  commands zero. In modes 1-8 the drive's trajectory and position loop give the velocity demand
+  (clipped the same way). Elsewhere the amplifier is off.
+* The machine around the drive (``emulator/axis_io.py``): 0x60FD has the limit and home switches.
+  A limit switch reached in OPERATION ENABLED stops the axis as a quick stop does (0x605A), sends
+  EMCY 0x8612 (reference limit) and sets bit 11; while it is active, commands further into it are
+  held at zero (bit 11), commands out of it are followed. Homing on a limit switch (methods 1, 2,
+  17, 18) searches it instead. A following error beyond 0x6065 for 0x6066 faults (EMCY 0x8611).
+* Quick stop (controlword, limit switch) per 0x605A: 0 amplifier off at once, 1 / 5 the profile
+  deceleration 0x6084, 2 / 6 the quick stop ramp (``watchdog_ramp_s``, the default), then SWITCH ON
+  DISABLED (1, 2) or QUICK STOP ACTIVE at rest (5, 6; enable operation resumes, transition 16).
 * PDOs (``emulator/pdo.py``): a synchronous RPDO (type 0-240) is applied at the next SYNC, an
   event one (254/255) at once; TPDOs of type n go out every n-th SYNC, type 0 at the SYNC after a
   change, 254/255 on change and on their event timer. PDOs act only in OPERATIONAL. An RPDO of the
@@ -38,18 +51,49 @@ from driver.protocol.cia402 import (
     AbortConnectionOption,
     DriveState,
 )
+from driver.protocol.codec import INT32_MAX, INT32_MIN, wrap_int32
 from driver.protocol.dictionary import drive_max_velocity_inc_s
 from driver.protocol.ids import EmcyCode, ErrorRegister, NmtState
 from machine.model import AxisSpec, EmulatorSettings
 
+from . import homing
+from .axis_io import NEGATIVE_LIMIT, POSITIVE_LIMIT, AxisInputs
 from .device import CanopenDevice, Send
+from .drive_motion import HM, POSITION_MODES, DriveMotion
 from .node import REST_VELOCITY_MM_S, WatchdogState
 from .pdo import SYNC_TYPES_MAX, PdoChannel, PdoRuntime, PdoTable
 from .plant import AxisPlant
 
 CSV = int(cia402.Mode.CYCLIC_SYNCHRONOUS_VELOCITY)
-MODES = (int(cia402.Mode.NO_MODE), CSV)
+MODES = (int(cia402.Mode.NO_MODE),) + tuple(int(m) for m in cia402.DRIVE_MODES)
+MOTION_MODES = tuple(m for m in MODES if m not in (0, CSV))
 ABORT_VALUE_RANGE = 0x06090030
+ABORT_VALUE_TOO_HIGH = 0x06090031
+ABORT_VALUE_TOO_LOW = 0x06090032
+LIMITS = NEGATIVE_LIMIT | POSITIVE_LIMIT
+EMCY_FOLLOWING_ERROR = 0x8611
+EMCY_REFERENCE_LIMIT = 0x8612            # a limit switch reached
+QUICK_STOP_OPTIONS = tuple(int(o) for o in cia402.QuickStopOption)
+STAY_OPTIONS = (int(cia402.QuickStopOption.SLOW_DOWN_RAMP_STAY), int(cia402.QuickStopOption.QUICK_STOP_RAMP_STAY))
+SLOW_DOWN_OPTIONS = (int(cia402.QuickStopOption.SLOW_DOWN_RAMP), int(cia402.QuickStopOption.SLOW_DOWN_RAMP_STAY))
+
+# the drive's parameters: (index, sub) -> the DriveMotion attribute, and whether the value is a time
+# in ms (kept in SYNC periods there)
+PARAMETERS = {
+    (0x607A, 0): ("target_position", False), (0x6081, 0): ("profile_velocity", False),
+    (0x607F, 0): ("max_profile_velocity", False), (0x6083, 0): ("profile_acceleration", False),
+    (0x6084, 0): ("profile_deceleration", False), (0x607D, 1): ("software_min", False),
+    (0x607D, 2): ("software_max", False), (0x6065, 0): ("following_window", False),
+    (0x6066, 0): ("following_cycles", True), (0x6067, 0): ("position_window", False),
+    (0x6068, 0): ("position_cycles", True), (0x606D, 0): ("velocity_window", False),
+    (0x606E, 0): ("velocity_cycles", True), (0x606F, 0): ("velocity_threshold", False),
+    (0x6070, 0): ("threshold_cycles", True), (0x6098, 0): ("homing_method", False),
+    (0x6099, 1): ("homing_switch_speed", False), (0x6099, 2): ("homing_zero_speed", False),
+    (0x609A, 0): ("homing_acceleration", False), (0x607C, 0): ("home_offset", False),
+    (0x60B1, 0): ("velocity_offset", False), (0x60C1, 1): ("ip_record", False),
+    (0x2110, 0): ("kp", False), (0x2111, 0): ("ff", False),
+}
+OTHER_PARAMETERS = ((0x605A, 0), (0x605D, 0), (0x6086, 0), (0x60C0, 0), (0x60C2, 1), (0x60C2, 2))
 VOLTAGE_STATES = (DriveState.READY_TO_SWITCH_ON, DriveState.SWITCHED_ON, DriveState.OPERATION_ENABLED,
                   DriveState.QUICK_STOP_ACTIVE, DriveState.FAULT_REACTION_ACTIVE)
 RAMP_STATES = (DriveState.QUICK_STOP_ACTIVE, DriveState.FAULT_REACTION_ACTIVE)
@@ -99,12 +143,36 @@ class Cia402Node(CanopenDevice):
         self.ramp_cycles = max(1, round(settings.watchdog_ramp_s / period_s))
         self.on_routes_changed = on_routes_changed or (lambda: None)
         self.now_s = 0.0                  # the time of the last frame or poll (SDO writes carry none)
+        self.inputs = AxisInputs(spec.emulation.switches, spec.counts_per_mm)
+        gain = spec.emulation.drive.position_gain_per_s
+        if gain is None:                  # case A's rule for the axis's own loop (machine.model.DriveLoop)
+            gain = position_gain_for(spec, period_s)
+        self.default_gain = gain
+        self.motion = DriveMotion(period_s, self.inputs, gain, spec.emulation.drive.velocity_feedforward)
+        self.defaults = {key: _default(dictionary, *key) for key in (*PARAMETERS, *OTHER_PARAMETERS)}
+        self.defaults[(0x2110, 0)] = gain
+        motion = self.motion
         self._getters = {0x603F: lambda: self.error_code, 0x6040: lambda: self.controlword,
                          0x6041: lambda: self.statusword, 0x6060: lambda: self.mode, 0x6061: lambda: self.mode,
-                         0x6064: lambda: self.plant.count, 0x606C: lambda: self.velocity_actual_inc_s,
-                         0x60FF: lambda: self.target_inc_s}
+                         0x6064: self._position_actual, 0x606C: lambda: self.velocity_actual_inc_s,
+                         0x60FF: lambda: self.target_inc_s, 0x6062: self._position_demand,
+                         0x6063: lambda: self.plant.count, 0x606B: lambda: int(round(self.velocity_demand_inc_s)),
+                         0x60F4: lambda: motion.following_error(self.plant.count) if self.mode in POSITION_MODES else 0,
+                         0x60FD: lambda: self.inputs.inputs, 0x607A: lambda: motion.target_position,
+                         0x6081: lambda: motion.profile_velocity, 0x6083: lambda: motion.profile_acceleration,
+                         0x6084: lambda: motion.profile_deceleration, 0x60B1: lambda: motion.velocity_offset,
+                         0x60C1: lambda: motion.ip_record}
         self.pdo = PdoRuntime(dictionary, send, self._getters)
         self.boot()
+
+    def _position_actual(self) -> int:
+        v = self.plant.count + self.motion.home_shift
+        return v if INT32_MIN <= v <= INT32_MAX else wrap_int32(v)
+
+    def _position_demand(self) -> int:
+        v = int(round(self.motion.p_demand)) + self.motion.home_shift if self.mode in POSITION_MODES else \
+            self._position_actual()
+        return v if INT32_MIN <= v <= INT32_MAX else wrap_int32(v)
 
     # -- life cycle -------------------------------------------------------------------------------
     def _reset_drive(self) -> None:
@@ -118,6 +186,24 @@ class Cia402Node(CanopenDevice):
         self.limited = False
         self.ramp_from_mm_s = 0.0
         self.ramp_left = 0
+        self.ramp_total = self.ramp_cycles
+        self.velocity_demand_inc_s = 0.0
+        self.params = dict(self.defaults)
+        for key, value in self.params.items():
+            self._set_parameter(key, value)
+        self.motion.power_on()
+        self.inputs.reset(self.plant.position_mm)
+
+    def _set_parameter(self, key: tuple[int, int], value) -> None:
+        self.params[key] = value
+        spec = PARAMETERS.get(key)
+        if spec is None:
+            if key == (0x60C2, 1) or key == (0x60C2, 2):
+                seconds = self.params[(0x60C2, 1)] * 10.0 ** self.params[(0x60C2, 2)]
+                self.motion.ip_cycles = max(1, round(seconds / self.period_s))
+            return
+        attribute, is_time = spec
+        setattr(self.motion, attribute, self.motion.cycles(value) if is_time else value)
 
     def _reset_drive_communication(self) -> None:
         self.pdo.reset()
@@ -171,18 +257,36 @@ class Cia402Node(CanopenDevice):
         old = self.drive_state
         if new is old:
             return
+        option = self.params[(0x605A, 0)]
+        if new is DriveState.QUICK_STOP_ACTIVE and old is DriveState.OPERATION_ENABLED and option == 0:
+            new = DriveState.SWITCH_ON_DISABLED                      # 0x605A = 0: amplifier off at once
         if new in RAMP_STATES and old is DriveState.OPERATION_ENABLED:
             self.ramp_from_mm_s, self.ramp_left = self.plant.command_mm_s, self.ramp_cycles
+            if new is DriveState.QUICK_STOP_ACTIVE and option in SLOW_DOWN_OPTIONS:
+                speed = abs(self.ramp_from_mm_s) * self.counts_per_mm
+                self.ramp_left = max(1, math.ceil(speed / self.motion.profile_deceleration / self.period_s - 1e-9))
+            self.ramp_total = self.ramp_left
         elif new in RAMP_STATES and old not in RAMP_STATES:
             new = DriveState.SWITCH_ON_DISABLED if new is DriveState.QUICK_STOP_ACTIVE else DriveState.FAULT
         if old is DriveState.FAULT and new is DriveState.SWITCH_ON_DISABLED:
             self.watchdog, self.consecutive_misses, self.error_code = WatchdogState.DISARMED, 0, 0
+            self.motion.following_error_flag = False
             self.emergency(EmcyCode.NO_ERROR, ErrorRegister.NONE)
+        if new is DriveState.OPERATION_ENABLED:
+            self.motion.reset(self.plant.count, self.plant.velocity_mm_s * self.counts_per_mm)
         self.drive_state = new
 
     def _set_controlword(self, control: int) -> None:
         previous, self.controlword = self.controlword, control
-        self._set_state(next_state(self.drive_state, control, previous))
+        state = self.drive_state
+        if (state is DriveState.QUICK_STOP_ACTIVE and self.ramp_left == 0 and self.params[(0x605A, 0)] in STAY_OPTIONS
+                and control & 0x8F == cia402.CMD_ENABLE_OPERATION):
+            self._set_state(DriveState.OPERATION_ENABLED)            # transition 16: resume from a stop at rest
+            return
+        self._set_state(next_state(state, control, previous))
+        if self.drive_state is DriveState.OPERATION_ENABLED and self.mode in MOTION_MODES:
+            self.motion.on_controlword(self.mode, control, previous if state is DriveState.OPERATION_ENABLED else 0,
+                                       self.plant.count)
 
     def _fault(self, code: int, emcy: bool = True) -> None:
         self.trips += 1
@@ -202,9 +306,14 @@ class Cia402Node(CanopenDevice):
         word = st.bits | cia402.SW_REMOTE
         if st in VOLTAGE_STATES:
             word |= cia402.SW_VOLTAGE_ENABLED
-        if st is DriveState.OPERATION_ENABLED and self.mode == CSV and not self.controlword & CW_HALT:
+        mode = self.mode
+        if st is DriveState.OPERATION_ENABLED and mode == CSV and not self.controlword & CW_HALT:
             word |= cia402.SW_FOLLOWS_TARGET
-        if self.limited:
+        elif mode == HM or st is DriveState.OPERATION_ENABLED and mode in MOTION_MODES:
+            word |= self.motion.status_bits(mode, self.controlword)
+        if self.motion.following_error_flag and mode in POSITION_MODES:
+            word |= cia402.SW_FOLLOWING_ERROR                        # kept through the fault it caused
+        if self.limited or self.inputs.inputs & LIMITS:
             word |= cia402.SW_INTERNAL_LIMIT
         if self.held:
             word |= cia402.SW_WARNING
@@ -240,16 +349,30 @@ class Cia402Node(CanopenDevice):
 
     def _apply(self, ch: PdoChannel, data: bytes, now_s: float) -> None:
         self.commands += 1
+        control = None
         for index, value in zip(ch.objects, ch.layout.unpack(data)):
             if index == 0x6040:
-                self._set_controlword(value)
+                control = value                  # last: a set-point in the same PDO is taken with its bit 4
             elif index == 0x60FF:
-                self.target_inc_s = value
+                self.target_inc_s = self.motion.pv_target = value
             elif index == 0x6060:
                 if value in MODES:
-                    self.mode = value
+                    self._set_mode(value)
                 else:
                     self.note_malformed(now_s, EmcyCode.PROTOCOL)
+            elif index:
+                key = (index, 1 if index == 0x60C1 else 0)
+                if self._check_range(key, value) is None:
+                    self._set_parameter(key, value)
+                else:
+                    self.note_malformed(now_s, EmcyCode.PROTOCOL)
+        if control is not None:
+            self._set_controlword(control)
+
+    def _set_mode(self, mode: int) -> None:
+        if mode != self.mode:
+            self.mode = mode
+            self.motion.reset(self.plant.count, self.plant.velocity_mm_s * self.counts_per_mm)
 
     def _send_events(self, now_s: float, timers: bool = False) -> None:
         if self.pdo.event_tx and self.state is NmtState.OPERATIONAL:
@@ -318,25 +441,63 @@ class Cia402Node(CanopenDevice):
         plant = self.plant
         st = self.drive_state
         self.limited = False
-        if st is DriveState.OPERATION_ENABLED and self.state is NmtState.OPERATIONAL:
-            v = self.target_inc_s if self.mode == CSV and not self.controlword & CW_HALT else 0
+        inputs = self.inputs
+        enabled = st is DriveState.OPERATION_ENABLED and self.state is NmtState.OPERATIONAL
+        if enabled:
+            mode = self.mode
+            if mode == CSV:
+                v = self.target_inc_s if not self.controlword & CW_HALT else 0
+            elif mode in MOTION_MODES:
+                motion = self.motion
+                v = motion.step(mode, self.controlword, plant.count, plant.velocity_mm_s * self.counts_per_mm)
+                self.limited = motion.limited
+            else:
+                v = 0
             top = self.max_velocity_inc_s
             if v > top or v < -top:
                 v = top if v > 0 else -top
                 self.limited = True
+            switches = inputs.inputs & LIMITS
+            if switches and not (mode == HM and switches & homing.searched_limits(self.motion.homing_method)):
+                if v < 0 and switches & NEGATIVE_LIMIT or v > 0 and switches & POSITIVE_LIMIT:
+                    v = 0                                      # no further into an active limit switch
+                    self.limited = True
+                    if mode in POSITION_MODES:
+                        self.motion.hold(plant.count)
+            self.velocity_demand_inc_s = v
             plant.step_velocity_command(v / self.counts_per_mm)
         elif st in RAMP_STATES:
             if self.ramp_left > 0:
                 self.ramp_left -= 1
-                plant.step_velocity_command(self.ramp_from_mm_s * self.ramp_left / self.ramp_cycles)
+                plant.step_velocity_command(self.ramp_from_mm_s * self.ramp_left / self.ramp_total)
+            elif st is DriveState.QUICK_STOP_ACTIVE and self.params[(0x605A, 0)] in STAY_OPTIONS:
+                plant.step_velocity_command(0.0)               # at rest, amplifier on: resumable
             else:
                 plant.step_velocity_command(0.0, enabled=False)
-            if self.ramp_left == 0:
+            if self.ramp_left == 0 and not (st is DriveState.QUICK_STOP_ACTIVE
+                                            and self.params[(0x605A, 0)] in STAY_OPTIONS):
                 self.drive_state = (DriveState.FAULT if st is DriveState.FAULT_REACTION_ACTIVE
                                     else DriveState.SWITCH_ON_DISABLED)
         else:
             plant.step_velocity_command(0.0, enabled=False)
+        before = inputs.inputs
+        after = inputs.update(plant.position_mm)
+        if enabled:
+            self._watch_machine(before, after)
         self.last_sync = counter
+
+    def _watch_machine(self, before: int, after: int) -> None:
+        """A limit switch newly reached stops the axis (quick stop, EMCY); a following error faults."""
+        reached = after & ~before & LIMITS
+        if reached and self.mode != HM:                  # homing meets switches itself (a search or an error)
+            self.emergency(EMCY_REFERENCE_LIMIT, int(ErrorRegister.GENERIC), detail=reached)
+            self._set_state(DriveState.QUICK_STOP_ACTIVE)
+        if self.motion.following_fault:
+            self.motion.following_fault = False
+            self.error_code = EMCY_FOLLOWING_ERROR
+            self.trips += 1
+            self.emergency(EMCY_FOLLOWING_ERROR, int(ErrorRegister.GENERIC), count=self.trips)
+            self._set_state(DriveState.FAULT_REACTION_ACTIVE)
 
     # -- SDO ----------------------------------------------------------------------------------------
     def _drive_read(self, index: int, subindex: int):
@@ -344,6 +505,10 @@ class Cia402Node(CanopenDevice):
             return self.pdos.read(index, subindex)
         if index == 0x6007:
             return self.abort_option
+        key = (index, subindex)
+        if key in self.params:
+            value = self.params[key]
+            return float(self.motion.kp if key == (0x2110, 0) else value) if index in (0x2110, 0x2111) else value
         getter = self._getters.get(index)
         return None if getter is None else getter()
 
@@ -356,11 +521,16 @@ class Cia402Node(CanopenDevice):
         if index == 0x6040:
             self._set_controlword(value)
         elif index == 0x60FF:
-            self.target_inc_s = value
+            self.target_inc_s = self.motion.pv_target = value
         elif index == 0x6060:
             if value not in MODES:
-                return ABORT_VALUE_RANGE
-            self.mode = value
+                return ABORT_VALUE_RANGE                 # torque modes (4, 10), vl (2) and the unknown ones
+            self._set_mode(value)
+        elif (index, subindex) in self.params:
+            abort = self._check_range((index, subindex), value)
+            if abort is not None:
+                return abort
+            self._set_parameter((index, subindex), value)
         elif index == 0x6007:
             if value not in tuple(AbortConnectionOption):
                 return ABORT_VALUE_RANGE
@@ -369,3 +539,48 @@ class Cia402Node(CanopenDevice):
             return None
         self._send_events(self.now_s)
         return None
+
+    def _check_range(self, key: tuple[int, int], value) -> int | None:
+        """The abort code for writing ``value`` to ``key``: the dictionary's range (too low / too
+        high), values the drive does not implement (0x06090030), or None."""
+        index, sub = key
+        var = _variable(self.dictionary, index, sub)
+        if var is not None and var.min is not None and value < var.min:
+            return ABORT_VALUE_TOO_LOW
+        if var is not None and var.max is not None and value > var.max:
+            return ABORT_VALUE_TOO_HIGH
+        if index == 0x605A and value not in QUICK_STOP_OPTIONS:
+            return ABORT_VALUE_RANGE
+        if index == 0x6098 and value not in homing.METHODS:
+            return ABORT_VALUE_RANGE                     # a homing method this drive does not implement
+        if index == 0x2110 and not 0.0 < value <= 1000.0 or index == 0x2111 and not 0.0 <= value <= 2.0:
+            return ABORT_VALUE_RANGE
+        if index == 0x60C2:
+            value_, exponent = (value, self.params[(0x60C2, 2)]) if sub == 1 else (self.params[(0x60C2, 1)], value)
+            periods = value_ * 10.0 ** exponent / self.period_s
+            if periods < 1.0 - 1e-9 or abs(periods - round(periods)) > 1e-6 * periods:
+                return ABORT_VALUE_RANGE                 # not a whole number of SYNC periods
+        return None
+
+
+def position_gain_for(spec: AxisSpec, period_s: float, damping: float = 0.707) -> float:
+    """The drive's default K_p (1/s): the gain that gives the axis's own loop ``damping`` (case A's rule)."""
+    from design.position import gain_for_damping          # only for a machine file without the gain
+    from design.tf import DiscreteTF
+    return gain_for_damping(DiscreteTF(spec.velocity_num, spec.velocity_den, period_s), damping)
+
+
+def _variable(dictionary: od.ObjectDictionary, index: int, subindex: int) -> od.ODVariable | None:
+    if index not in dictionary:
+        return None
+    obj = dictionary[index]
+    if isinstance(obj, od.ODVariable):
+        return obj if subindex == 0 else None
+    return obj.subindices.get(subindex)
+
+
+def _default(dictionary: od.ObjectDictionary, index: int, subindex: int):
+    var = _variable(dictionary, index, subindex)
+    if var is None:
+        raise KeyError(f"the drive's dictionary has no 0x{index:04X}:{subindex}")
+    return var.default

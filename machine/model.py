@@ -98,6 +98,33 @@ class FrictionModel:
         return self.coulomb_mm_s > 0.0 or self.static_mm_s > 0.0
 
 
+HOME_SWITCH_SIDES = ("positive", "negative")   # the side of its edge on which a home switch is active
+
+
+@dataclass(frozen=True)
+class AxisSwitches:
+    """Limit switches, home switch and encoder index pulse of an emulated axis, in mm of the plant's
+    position (0 where the axis powers on). None: the axis has no such switch. A limit switch is
+    active at and beyond its position; the home switch on ``home_switch_side`` of its edge; an index
+    pulse (the encoder's Z channel, once per motor revolution) at ``index_offset_mm + n index_pitch_mm``."""
+    negative_limit_mm: float | None = None
+    positive_limit_mm: float | None = None
+    home_switch_mm: float | None = None
+    home_switch_side: str = "negative"
+    index_pitch_mm: float | None = None
+    index_offset_mm: float = 0.0
+
+
+@dataclass(frozen=True)
+class DriveLoop:
+    """The emulated CiA 402 drive's position loop (modes 1, 6, 7, 8): a P controller over the velocity
+    loop with velocity feedforward, velocity command = ff v_demand + K_p (p_demand - p_actual).
+    ``position_gain_per_s`` None: the gain that gives the axis's own loop the paper's 0.707 damping
+    (case A's rule, ``design.position.gain_for_damping``)."""
+    position_gain_per_s: float | None = None
+    velocity_feedforward: float = 1.0
+
+
 @dataclass(frozen=True)
 class AxisEmulation:
     """What the emulated servo pack of an axis does beyond the nominal velocity loop."""
@@ -115,6 +142,8 @@ class AxisEmulation:
     encoder_noise_mm: float           # standard deviation
     mismatch_gain: float              # real / nominal plant gain
     mismatch_pole_factor: float       # real / nominal pole radii
+    switches: AxisSwitches = AxisSwitches()   # the machine around the drive: limit and home switches, index pulse
+    drive: DriveLoop = DriveLoop()        # the CiA 402 drive's own position loop
 
 
 @dataclass(frozen=True)
@@ -355,6 +384,11 @@ def _axis_emulation(t: Table, period_s: float) -> AxisEmulation:
         encoder_noise_mm=nonneg("encoder_noise_mm", "mm"),
         mismatch_gain=t.number("mismatch_gain", 1.0, low=0.0, low_open=True),
         mismatch_pole_factor=t.number("mismatch_pole_factor", 1.0, low=0.0, low_open=True),
+        switches=_axis_switches(t),
+        drive=DriveLoop(
+            position_gain_per_s=(t.number("drive_position_gain_per_s", low=0.0, high=1000.0, low_open=True, unit="1/s")
+                                 if "drive_position_gain_per_s" in t.keys() else None),
+            velocity_feedforward=t.number("drive_velocity_feedforward", 1.0, low=0.0, high=2.0)),
     )
     slope = max(em.static_friction_mm_s, em.coulomb_friction_mm_s) / em.friction_smoothing_mm_s + em.viscous_friction
     if not em.stiction and slope > MAX_FRICTION_SLOPE:
@@ -365,6 +399,38 @@ def _axis_emulation(t: Table, period_s: float) -> AxisEmulation:
                      "or set stiction = true")
     t.finish()
     return em
+
+
+def _axis_switches(t: Table) -> AxisSwitches:
+    def optional(key: str, **kw) -> float | None:
+        return t.number(key, **kw) if key in t.keys() else None
+    pitch = optional("index_pitch_mm", low=0.0, high=1000.0, low_open=True, unit="mm")
+    switches = AxisSwitches(
+        negative_limit_mm=optional("negative_limit_mm", high=0.0, high_open=True, unit="mm"),
+        positive_limit_mm=optional("positive_limit_mm", low=0.0, low_open=True, unit="mm"),
+        home_switch_mm=optional("home_switch_mm", unit="mm"),
+        home_switch_side=t.string("home_switch_side", "negative", choices=HOME_SWITCH_SIDES),
+        index_pitch_mm=pitch,
+        index_offset_mm=t.number("index_offset_mm", 0.0, low=0.0, high=pitch if pitch else 0.0,
+                                 high_open=bool(pitch), unit="mm"),
+    )
+    return switches
+
+
+def _check_switches(t: Table, switches: AxisSwitches, travel_mm: float | None) -> None:
+    """Switches inside the travel (+-travel_mm of the power-on position) and in order: negative limit,
+    home edge, positive limit."""
+    low, high = switches.negative_limit_mm, switches.positive_limit_mm
+    for key, value in (("negative_limit_mm", low), ("positive_limit_mm", high), ("home_switch_mm", switches.home_switch_mm)):
+        if value is not None and travel_mm is not None and abs(value) > travel_mm:
+            raise t.fail(key, value, f"outside the axis's travel: must be in [{-travel_mm:g}, {travel_mm:g}] mm "
+                                     "(limits.travel_mm either side of the power-on position)")
+    home = switches.home_switch_mm
+    if home is not None:
+        lo = -math.inf if low is None else low
+        hi = math.inf if high is None else high
+        if not lo < home < hi:
+            raise t.fail("home_switch_mm", home, f"must lie between the limit switches, in ({lo:g}, {hi:g}) mm")
 
 
 def _filter_settings(dob: Table, ff: Table, nyquist_hz: float, defaults: "DesignSettings | None") -> tuple:
@@ -448,6 +514,7 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
     fm_t.finish()
     em_t = t.table("emulator", {})
     emulation = _axis_emulation(em_t, period_s)
+    _check_switches(em_t, emulation.switches, limits.travel_mm)
     if emulation.mismatch_pole_factor != 1.0 and len(den) > 1:
         worst = max(abs(p) for p in np.roots(den)) * emulation.mismatch_pole_factor
         if worst >= 1.0:

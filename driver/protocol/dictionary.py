@@ -39,8 +39,8 @@ VENDOR_ID = 0x00000000
 PRODUCT_CARD = 0x4D430001              # "MC" 0001
 REVISION_CARD = 2                      # of the card profile's dictionary: raised when it changes (2: 0x1016, rw 0x1017)
 PRODUCT_CIA402 = 0x4D430402            # "MC" 0402
-REVISION_CIA402 = 1
-DICTIONARY_DATE = "12-16-2026"         # of that revision (EDS FileInfo dates)
+REVISION_CIA402 = 2                    # 2: modes PP, PV, HM, IP, CSP, the machine's switches
+DICTIONARY_DATES = {"card": "12-16-2026", "cia402": "12-17-2026"}   # of each revision (EDS FileInfo dates)
 DEVICE_NAME = "motioncard emulated servo pack"
 PDO_TRANSMISSION_SYNC = 1               # act on / send at every SYNC
 PDO_TRANSMISSION_EVENT = 254            # manufacturer-specific event (here: the heartbeat timer)
@@ -62,8 +62,10 @@ DUMMY_UNSIGNED8 = 0x0005               # CiA 301 dummy mapping of a data type en
 
 def _var(name: str, index: int, subindex: int = 0, data_type: int = dt.UNSIGNED32, access: str = "ro",
          default: Any = None, default_raw: str | None = None, mappable: bool = False, description: str = "",
-         unit: str = "") -> od.ODVariable:
+         unit: str = "", low: int | None = None, high: int | None = None) -> od.ODVariable:
+    """One object; ``low`` / ``high`` its value range (EDS LowLimit / HighLimit; integers only)."""
     v = od.ODVariable(name, index, subindex)
+    v.min, v.max = low, high
     v.data_type, v.access_type, v.pdo_mappable = data_type, access, mappable
     if default_raw is not None:
         v.default_raw = default_raw
@@ -205,7 +207,9 @@ DRIVE_OBJECTS = (
     (0x603F, "Error code", dt.UNSIGNED16, "ro", 0, "", "the EMCY code of the last fault"),
     (0x6040, "Controlword", dt.UNSIGNED16, "rww", 0, "", "CiA 402 device control"),
     (0x6041, "Statusword", dt.UNSIGNED16, "ro", 0, "", "CiA 402 device state"),
-    (0x6060, "Modes of operation", dt.INTEGER8, "rww", 0, "", "9 cyclic synchronous velocity (the only one)"),
+    (0x6060, "Modes of operation", dt.INTEGER8, "rww", 0, "",
+     "1 PP, 3 PV, 6 homing, 7 IP, 8 CSP, 9 CSV; torque modes 4, 10 refused (0x06090030): the emulated "
+     "servo pack is a velocity loop"),
     (0x6061, "Modes of operation display", dt.INTEGER8, "ro", 0, "", ""),
     (0x6064, "Position actual value", dt.INTEGER32, "ro", 0, "inc", "encoder increments (0x2100 per mm)"),
     (0x606C, "Velocity actual value", dt.INTEGER32, "ro", 0, "inc/s", "encoder increments per second"),
@@ -251,16 +255,98 @@ def cia402_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = No
                       default=int(cia402.AbortConnectionOption.FAULT),
                       description="master lost (0x1016): 0 none, 1 fault, 2 disable voltage, 3 quick stop"))
     d.add_object(_record("Interpolation time period", 0x60C2, [
-        _var("Interpolation time period value", 0x60C2, data_type=dt.UNSIGNED8, access="const",
-             default=int(round(machine.period_s * 1e3))),
-        _var("Interpolation time index", 0x60C2, data_type=dt.INTEGER8, access="const", default=-3)]))
-    d.add_object(_var("Supported drive modes", 0x6502, access="const",
-                      default=cia402.supported_mode_bit(cia402.Mode.CYCLIC_SYNCHRONOUS_VELOCITY)))
+        _var("Interpolation time period value", 0x60C2, data_type=dt.UNSIGNED8, access="rw",
+             default=int(round(machine.period_s * 1e3)), low=1,
+             description="IP: value x 10^index s, a whole number (1-255) of SYNC periods"),
+        _var("Interpolation time index", 0x60C2, data_type=dt.INTEGER8, access="rw", default=-3, low=-6, high=0)]))
+    d.add_object(_var("Supported drive modes", 0x6502, access="const", default=cia402.supported_modes_word()))
+    _motion_objects(d, machine, axis)
     d.add_object(_var("Max motor speed", 0x6080, access="const", default=drive_max_velocity_inc_s(axis),
                       unit="inc/s", description="target velocities beyond it are clipped (statusword bit 11)"))
     d.add_object(_var("Encoder counts per mm", 0x2100, data_type=dt.REAL64, access="const",
                       default=axis.counts_per_mm, unit="counts/mm"))
     return d
+
+
+INT32_LOW, INT32_HIGH = -(1 << 31), (1 << 31) - 1
+U32_HIGH, U16_HIGH = 0xFFFFFFFF, 0xFFFF
+
+
+def _motion_objects(d: od.ObjectDictionary, machine: Machine, axis: AxisSpec) -> None:
+    """The objects of modes 1, 3, 6, 7, 8 (``emulator/drive_motion.py``), the machine's switches and
+    the drive's position loop, with their ranges; defaults from the machine file (its axis limits)."""
+    cpm = axis.counts_per_mm
+    top = drive_max_velocity_inc_s(axis)
+    vmax = min(top, round(axis.limits.max_velocity_mm_s * cpm))
+    acc = max(1, round(axis.limits.max_acceleration_mm_s2 * cpm))
+    def inc(mm: float, high: int = U32_HIGH) -> int:
+        return max(1, min(high, round(mm * cpm)))
+    for index, name, data_type, access, default, unit, description, low, high, mappable in (
+        (0x605A, "Quick stop option code", dt.INTEGER16, "rw", int(cia402.QuickStopOption.QUICK_STOP_RAMP), "",
+         "0 disable drive, 1 slow down ramp (0x6084), 2 quick stop ramp, 5 / 6 the same and stay in "
+         "QUICK STOP ACTIVE; also how a limit switch stops the axis", 0, 6, False),
+        (0x605D, "Halt option code", dt.INTEGER16, "rw", 1, "", "1 slow down ramp (the only one)", 1, 1, False),
+        (0x6062, "Position demand value", dt.INTEGER32, "ro", 0, "inc", "the trajectory's position", None, None, True),
+        (0x6063, "Position actual internal value", dt.INTEGER32, "ro", 0, "inc",
+         "the encoder count, without the home offset", None, None, True),
+        (0x6065, "Following error window", dt.UNSIGNED32, "rw", inc(axis.limits.following_error_mm), "inc",
+         "position modes: beyond it for 0x6066 the drive faults (EMCY 0x8611); 0xFFFFFFFF off", 0, U32_HIGH, False),
+        (0x6066, "Following error time out", dt.UNSIGNED16, "rw", 10, "ms", "", 0, U16_HIGH, False),
+        (0x6067, "Position window", dt.UNSIGNED32, "rw", inc(0.01), "inc", "PP target reached", 0, U32_HIGH, False),
+        (0x6068, "Position window time", dt.UNSIGNED16, "rw", 10, "ms", "", 0, U16_HIGH, False),
+        (0x606B, "Velocity demand value", dt.INTEGER32, "ro", 0, "inc/s", "what the drive commands its velocity loop",
+         None, None, True),
+        (0x606D, "Velocity window", dt.UNSIGNED16, "rw", inc(1.0, U16_HIGH), "inc/s", "PV target reached", 0,
+         U16_HIGH, False),
+        (0x606E, "Velocity window time", dt.UNSIGNED16, "rw", 10, "ms", "", 0, U16_HIGH, False),
+        (0x606F, "Velocity threshold", dt.UNSIGNED16, "rw", inc(0.5, U16_HIGH), "inc/s", "PV speed = 0 (bit 12)", 0,
+         U16_HIGH, False),
+        (0x6070, "Velocity threshold time", dt.UNSIGNED16, "rw", 10, "ms", "", 0, U16_HIGH, False),
+        (0x607A, "Target position", dt.INTEGER32, "rww", 0, "inc", "PP set-point, CSP target every SYNC",
+         None, None, True),
+        (0x607C, "Home offset", dt.INTEGER32, "rw", 0, "inc", "the home position reads this after homing",
+         None, None, False),
+        (0x607F, "Max profile velocity", dt.UNSIGNED32, "rw", vmax, "inc/s",
+         "PP / PV speeds beyond it are clipped (bit 11)", 1, top, False),
+        (0x6081, "Profile velocity", dt.UNSIGNED32, "rww", max(1, vmax // 4), "inc/s", "PP cruise speed", 1, U32_HIGH,
+         True),
+        (0x6083, "Profile acceleration", dt.UNSIGNED32, "rww", acc, "inc/s^2", "PP, PV, IP halt", 1, U32_HIGH, True),
+        (0x6084, "Profile deceleration", dt.UNSIGNED32, "rww", acc, "inc/s^2", "PP, PV, halts", 1, U32_HIGH, True),
+        (0x6086, "Motion profile type", dt.INTEGER16, "rw", int(cia402.MotionProfileType.LINEAR_RAMP), "",
+         "0 linear ramp (the only one: no S-curve)", 0, 0, False),
+        (0x6098, "Homing method", dt.INTEGER8, "rw", 0, "",
+         "1, 2, 3-6, 17, 18, 19-22, 33, 34, 35, 37 (emulator/homing.py)", -128, 127, False),
+        (0x609A, "Homing acceleration", dt.UNSIGNED32, "rw", acc, "inc/s^2", "", 1, U32_HIGH, False),
+        (0x60B1, "Velocity offset", dt.INTEGER32, "rww", 0, "inc/s", "CSP: added to the velocity feedforward",
+         None, None, True),
+        (0x60C0, "Interpolation sub mode select", dt.INTEGER16, "rw", 0, "", "0 linear interpolation (the only one)",
+         0, 0, False),
+        (0x60F4, "Following error actual value", dt.INTEGER32, "ro", 0, "inc", "position demand - actual",
+         None, None, True),
+        (0x60FD, "Digital inputs", dt.UNSIGNED32, "ro", 0, "",
+         "bit 0 negative limit switch, bit 1 positive limit switch, bit 2 home switch", None, None, True),
+    ):
+        d.add_object(_var(name, index, data_type=data_type, access=access, default=default, unit=unit,
+                          description=description, low=low, high=high, mappable=mappable))
+    d.add_object(_record("Software position limit", 0x607D, [
+        _var("Min position limit", 0x607D, data_type=dt.INTEGER32, access="rw", default=INT32_LOW, unit="inc"),
+        _var("Max position limit", 0x607D, data_type=dt.INTEGER32, access="rw", default=INT32_HIGH, unit="inc")]))
+    d.add_object(_record("Homing speeds", 0x6099, [
+        _var("Speed during search for switch", 0x6099, data_type=dt.UNSIGNED32, access="rw", default=inc(10.0, top),
+             unit="inc/s", low=1, high=top),
+        _var("Speed during search for zero", 0x6099, data_type=dt.UNSIGNED32, access="rw", default=inc(1.0, top),
+             unit="inc/s", low=1, high=top)]))
+    d.add_object(_record("Interpolation data record", 0x60C1, [
+        _var("Interpolation data record 1", 0x60C1, data_type=dt.INTEGER32, access="rww", default=0, unit="inc",
+             mappable=True, description="IP: the position at the end of the next interpolation period")]))
+    d.add_object(_var("Drive position loop gain", 0x2110, data_type=dt.REAL32, access="rw",
+                      default=axis.emulation.drive.position_gain_per_s or 0.0, unit="1/s",
+                      description="K_p of the drive's position loop, (0, 1000]; 0 in the EDS: the drive sets the "
+                                  "gain for 0.707 damping of its axis's loop (case A's rule) at boot"))
+    d.add_object(_var("Drive velocity feedforward", 0x2111, data_type=dt.REAL32, access="rw",
+                      default=axis.emulation.drive.velocity_feedforward, description="[0, 2]"))
+
+
 
 
 BUILDERS = {"card": card_dictionary, "cia402": cia402_dictionary}
@@ -282,13 +368,14 @@ def eds_text(machine: Machine, axis_name: str, profile: str | None = None, node_
     """The EDS file of ``axis_name``'s node, written by ``canopen``'s exporter (the same text for the
     same machine: the file dates are the dictionary's revision date, not the clock's)."""
     profile = machine.axis(axis_name).profile if profile is None else profile
+    od_ = dictionary(machine, axis_name, profile, node_id)          # checks the profile and the node id
     buf = io.StringIO()
     info = {"FileName": f"motioncard-{profile}.eds",
             "FileVersion": REVISION_CARD if profile == "card" else REVISION_CIA402, "FileRevision": 0,
             "EdsVersion": "4.0", "Description": f"{DEVICE_NAME}, {profile} profile, axis {axis_name} of {machine.name}",
-            "CreationDate": DICTIONARY_DATE, "CreationTime": "12:00PM", "CreatedBy": "motioncard",
-            "ModificationDate": DICTIONARY_DATE, "ModificationTime": "12:00PM", "ModifiedBy": "motioncard"}
-    export_eds(dictionary(machine, axis_name, profile, node_id), buf, info)
+            "CreationDate": DICTIONARY_DATES[profile], "CreationTime": "12:00PM", "CreatedBy": "motioncard",
+            "ModificationDate": DICTIONARY_DATES[profile], "ModificationTime": "12:00PM", "ModifiedBy": "motioncard"}
+    export_eds(od_, buf, info)
     return buf.getvalue()
 
 

@@ -23,10 +23,15 @@ def test_the_shipped_eds_files_are_what_the_code_generates():
     assert SHIPPED_DRIVE.read_text() == eds_text(M, "x", "cia402")
 
 
-def test_canopen_reads_the_drive_eds_as_a_cia402_servo_in_csv():
+def test_canopen_reads_the_drive_eds_as_a_cia402_servo_with_its_modes():
     d = import_od(str(SHIPPED_DRIVE), 3)
     assert d[0x1000].default == 0x00020192 and d[0x1018][2].default == PRODUCT_CIA402
-    assert d[0x6502].default == 1 << 8                                      # CSV only
+    # PP (bit 0), PV (2), HM (5), IP (6), CSP (7), CSV (8); no torque mode (3, 9): a velocity-loop servo pack
+    assert d[0x6502].default == 0b1_1110_0101
+    assert d[0x6098].min == -128 and d[0x6099][1].max == d[0x6080].default and d[0x607F].max == d[0x6080].default
+    assert d[0x607A].pdo_mappable and d[0x60C1][1].pdo_mappable and d[0x60F4].pdo_mappable
+    assert not d[0x6098].pdo_mappable and not d[0x607C].pdo_mappable
+    assert d[0x2110].default == pytest.approx(72.2066) and d[0x60FD].description.startswith("bit 0 negative limit")
     assert mapping_layout(d, 0x1400) == "<Hi" and mapping_layout(d, 0x1800) == "<Hi"
     assert [d[0x1600][k].default >> 16 for k in (1, 2)] == [0x6040, 0x60FF]
     assert [d[0x1A00][k].default >> 16 for k in (1, 2)] == [0x6041, 0x6064]

@@ -132,7 +132,7 @@ def test_boot_up_then_enable_in_csv_over_rpdo_and_move():
     assert d.sent.of(ids.HEARTBEAT_BASE) == [b"\x00"]
     assert d.upload(0x1000) == cia402.DEVICE_TYPE_SERVO
     assert d.upload(0x6041) == 0x0240                      # switch on disabled, remote
-    assert d.upload(0x6502) == 1 << 8
+    assert d.upload(0x6502) == 0x1E5                       # PP, PV, HM, IP, CSP, CSV (bits 0, 2, 5-8)
     d.enable()
     sw, pos = d.tpdo1()[-1]
     assert DriveState.from_statusword(sw) is OE and sw & cia402.SW_FOLLOWS_TARGET and sw & cia402.SW_VOLTAGE_ENABLED
@@ -260,7 +260,9 @@ def test_rpdo_mapping_rules_and_route_changes():
 
 def test_bad_sdo_requests_get_the_right_abort_codes():
     d = Drive()
-    assert abort_code(d.download(0x6060, 0, 8, "<b")) == 0x06090030             # CSP: not supported
+    assert abort_code(d.download(0x6060, 0, 10, "<b")) == 0x06090030            # CST: no torque loop
+    assert abort_code(d.download(0x6060, 0, 4, "<b")) == 0x06090030             # PT: no torque loop
+    assert abort_code(d.download(0x6060, 0, 2, "<b")) == 0x06090030             # vl: not offered
     assert abort_code(d.download(0x6041, 0, 0, "<H")) == 0x06010002             # read-only
     assert abort_code(d.download(0x6040, 0, 6, "<I")) == 0x06070010             # wrong size
     assert abort_code(d.download(0x5FFF, 0, 6, "<H")) == 0x06020000             # no object

@@ -1,0 +1,87 @@
+"""The machine around an emulated drive: limit switches, the home switch and the encoder's index pulse.
+
+Pure and per sample: ``AxisInputs.update(position_mm)`` is called once per plant step with the axis's
+true position (the switches and the index track see the carriage, not the encoder's noise) and
+gives the digital inputs as CiA 402's 0x60FD has them (bit 0 negative limit switch, bit 1 positive
+limit switch, bit 2 home switch) and, when an index pulse lies between the previous and the new
+position, latches it: ``latched_count`` the encoder count at the pulse (its position times counts
+per mm, rounded: what an encoder interface latches on the Z edge), ``latches`` counts them. A limit
+switch is active at and beyond its position; the home switch on ``home_switch_side`` of its edge.
+"""
+
+from __future__ import annotations
+
+import math
+
+from machine.model import AxisSwitches
+
+NEGATIVE_LIMIT = 0x1          # 0x60FD bits (CiA 402)
+POSITIVE_LIMIT = 0x2
+HOME_SWITCH = 0x4
+
+
+class AxisInputs:
+    __slots__ = ("neg", "pos", "home", "home_above", "pitch", "offset", "cpm", "inputs", "last_mm",
+                 "latched_count", "latched_mm", "latches", "index_seen")
+
+    def __init__(self, switches: AxisSwitches, counts_per_mm: float):
+        self.neg = -math.inf if switches.negative_limit_mm is None else switches.negative_limit_mm
+        self.pos = math.inf if switches.positive_limit_mm is None else switches.positive_limit_mm
+        self.home = switches.home_switch_mm
+        self.home_above = switches.home_switch_side == "positive"
+        self.pitch = switches.index_pitch_mm
+        self.offset = switches.index_offset_mm
+        self.cpm = counts_per_mm
+        self.reset()
+
+    def reset(self, position_mm: float = 0.0) -> None:
+        self.last_mm = position_mm
+        self.latched_count = 0
+        self.latched_mm = 0.0
+        self.latches = 0
+        self.index_seen = False            # an index pulse passed in the last update
+        self.inputs = self.levels(position_mm)
+
+    def levels(self, x: float) -> int:
+        """The switch bits at position ``x`` (mm)."""
+        bits = 0
+        if x <= self.neg:
+            bits |= NEGATIVE_LIMIT
+        if x >= self.pos:
+            bits |= POSITIVE_LIMIT
+        home = self.home
+        if home is not None and (x > home if self.home_above else x < home):
+            bits |= HOME_SWITCH
+        return bits
+
+    def update(self, x: float) -> int:
+        """The carriage moved from the last position to ``x`` (mm): new inputs, and the index latch."""
+        self.index_seen = False
+        pitch = self.pitch
+        if pitch is not None and x != self.last_mm:
+            lo, hi = (self.last_mm, x) if x > self.last_mm else (x, self.last_mm)
+            # pulses at offset + n pitch with lo < pulse <= hi (moving up) or lo <= pulse < hi (down)
+            if x > self.last_mm:
+                n = math.floor((hi - self.offset) / pitch)
+                pulse = self.offset + n * pitch
+                crossed = pulse > lo
+            else:
+                n = math.ceil((lo - self.offset) / pitch)
+                pulse = self.offset + n * pitch
+                crossed = pulse < hi
+            if crossed:
+                self.latched_mm = pulse
+                self.latched_count = round(pulse * self.cpm)
+                self.latches += 1
+                self.index_seen = True
+        self.last_mm = x
+        self.inputs = bits = self.levels(x)
+        return bits
+
+    def edge_between(self, a: float, b: float) -> float | None:
+        """The home switch's edge if it lies between positions ``a`` and ``b`` (mm), else None."""
+        home = self.home
+        if home is None:
+            return None
+        lo, hi = (a, b) if a <= b else (b, a)
+        return home if lo <= home <= hi else None
