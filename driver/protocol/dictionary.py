@@ -292,7 +292,9 @@ def _motion_objects(d: od.ObjectDictionary, machine: Machine, axis: AxisSpec) ->
         (0x6065, "Following error window", dt.UNSIGNED32, "rw", inc(axis.limits.following_error_mm), "inc",
          "position modes: beyond it for 0x6066 the drive faults (EMCY 0x8611); 0xFFFFFFFF off", 0, U32_HIGH, False),
         (0x6066, "Following error time out", dt.UNSIGNED16, "rw", 10, "ms", "", 0, U16_HIGH, False),
-        (0x6067, "Position window", dt.UNSIGNED32, "rw", inc(0.01), "inc", "PP target reached", 0, U32_HIGH, False),
+        (0x6067, "Position window", dt.UNSIGNED32, "rw", inc(0.05), "inc",
+         "PP target reached; 50 um: the P loop holds a servo pack's command offset as a static error "
+         "(offset / K_p, 30 um on the paper's x axis)", 0, U32_HIGH, False),
         (0x6068, "Position window time", dt.UNSIGNED16, "rw", 10, "ms", "", 0, U16_HIGH, False),
         (0x606B, "Velocity demand value", dt.INTEGER32, "ro", 0, "inc/s", "what the drive commands its velocity loop",
          None, None, True),
