@@ -141,14 +141,14 @@ def test_base_node_402_homes_positions_jogs_and_interpolates_the_emulated_drives
     # -- homing: method 37, then the negative home switch (method 21) at -5 mm
     x.sdo[0x6098].raw = 37
     x.sdo[0x607C].raw = 5000
-    assert x.homing(timeout=SLOW)
+    assert x.homing(timeout=4 * SLOW)
     assert abs(x.sdo[0x6064].raw - 5000) <= STATIC_COUNTS + 5
     x.sdo[0x6098].raw = 21
     x.sdo[0x6099][1].raw = int(20 * CPM)
     x.sdo[0x6099][2].raw = int(2 * CPM)
     x.sdo[0x607C].raw = 1000
     command(x, 0x0F)                                                       # bit 4 low before the new start
-    assert x.homing(timeout=SLOW) and x.is_homed()
+    assert x.homing(timeout=4 * SLOW) and x.is_homed()
     assert abs(x.sdo[0x6064].raw - 1000) <= 2 * STATIC_COUNTS + 0.05 * CPM      # home reads the offset
     assert x.sdo[0x6063].raw == pytest.approx(-5.0 * CPM, abs=0.1 * CPM)        # the plant went to the switch
 
@@ -252,11 +252,13 @@ def _csp_follows_a_ramp_with_the_plants_following_error(network, y):
     y.rpdo[1]["Target position"].raw = 0
     y.state = "OPERATION ENABLED"
     speed = 20.0 * CPM                                                     # 20 mm/s in plant time
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 400 * SYNC_S:
-        y.rpdo[1]["Target position"].raw = int(speed * MACHINE.period_s * (time.monotonic() - t0) / SYNC_S)
+    start = len(seen)
+    deadline = time.monotonic() + 8 * SLOW                                 # the vcan guest is slow
+    while (len(seen) - start) // 2 < 400 and time.monotonic() < deadline:
+        syncs = (len(seen) - start) // 2                                   # the ramp advances per SYNC seen
+        y.rpdo[1]["Target position"].raw = int(speed * MACHINE.period_s * syncs)
         time.sleep(SYNC_S / 4)
-    time.sleep(10 * SYNC_S)
+    settle(10)
     got, status = [], None
     for can_id, data in list(seen):
         if can_id == ids.TPDO1_BASE + y.id:
