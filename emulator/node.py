@@ -6,7 +6,9 @@ simulated time in tests. Every expected fault (malformed frame, missed command, 
 a counter and a status bit, never an exception.
 
 Per SYNC (docs/architecture.md, the timing contract): step the plant with the command received during the previous cycle, latch
-the encoder, send the feedback frame with the SYNC counter. A command is fresh for SYNC k when it
+the encoder, send the feedback frame with the SYNC counter. The machine around the axis (limit and home
+switches, the encoder's index pulse: ``emulator/axis_io.py``) is read at the same time: 0x2015-0x2017,
+in TPDO4 (every SYNC) once a master enables it by SDO; the card's default PDOs are unchanged. A command is fresh for SYNC k when it
 arrived after SYNC k-1 and names cycle k-1; otherwise the last command is held and a miss counted.
 N consecutive misses trip the watchdog: the output ramps to zero, an EMCY (0x8250) is sent, and
 the fault stays latched - commands are refused - until a control word with FAULT_RESET.
@@ -34,6 +36,7 @@ from driver.protocol.ids import (
 )
 from machine.model import AxisSpec, EmulatorSettings
 
+from .axis_io import AxisInputs
 from .device import CanopenDevice, Send
 from .pdo import PdoRuntime
 from .plant import AxisPlant
@@ -75,7 +78,9 @@ class ServoNode(CanopenDevice):
         self.ramp_cycles = max(1, round(settings.watchdog_ramp_s / period_s))
         self.on_routes_changed = on_routes_changed or (lambda: None)
         plant = self.plant
-        getters = {0x2000: lambda: self.code, 0x2001: lambda: self.control, 0x2002: lambda: self.last_sync,
+        self.inputs = inputs = AxisInputs(spec.emulation.switches, spec.counts_per_mm)
+        getters = {0x2015: lambda: inputs.inputs, 0x2016: lambda: inputs.latched_count,
+                   0x2017: lambda: inputs.latches & 0xFF, 0x2000: lambda: self.code, 0x2001: lambda: self.control, 0x2002: lambda: self.last_sync,
                    0x2010: lambda: plant.count, 0x2011: lambda: self.last_status, 0x2012: lambda: self.last_sync,
                    0x2013: lambda: self.consecutive_misses, 0x2014: lambda: plant.measured_mm,
                    0x2020: lambda: self.malformed & 0xFFFF, 0x2021: lambda: self.missed_total & 0xFFFF,
@@ -99,6 +104,7 @@ class ServoNode(CanopenDevice):
     # -- life cycle ----------------------------------------------------------------------------
     def _reset_drive(self) -> None:
         self.plant.reset()
+        self.inputs.reset(self.plant.position_mm)
 
     def _reset_drive_communication(self) -> None:
         if self.pdo is not None:
@@ -254,6 +260,7 @@ class ServoNode(CanopenDevice):
                 status |= SW_ENABLED
                 if plant.saturated:
                     status |= SW_SATURATED
+        self.inputs.update(plant.position_mm)             # the switches and the Z channel follow the carriage
         self.last_sync = counter
         if send_feedback and self.state is NmtState.OPERATIONAL:
             if self.malformed_since_feedback:
@@ -294,7 +301,8 @@ class ServoNode(CanopenDevice):
         live = {0x2000: self.code, 0x2001: self.control, 0x2002: self.last_sync, 0x2010: plant.count,
                 0x2012: self.last_sync, 0x2013: self.consecutive_misses, 0x2014: plant.measured_mm,
                 0x2020: self.malformed & 0xFFFF, 0x2021: self.missed_total & 0xFFFF, 0x2022: self.trips & 0xFFFF,
-                0x2023: int(self.state)}
+                0x2023: int(self.state), 0x2015: self.inputs.inputs, 0x2016: self.inputs.latched_count,
+                0x2017: self.inputs.latches & 0xFF}
         return live.get(index)
 
     def _drive_write(self, index: int, subindex: int, value: int) -> int | None:

@@ -32,6 +32,7 @@ COMMAND = struct.Struct("<iHBB")
 FEEDBACK = struct.Struct("<iHBB")
 POSITION = struct.Struct("<d")
 COUNTERS = struct.Struct("<HHHBB")
+INPUTS = struct.Struct("<BiBB")          # card TPDO4: inputs (bit 0 -limit, 1 +limit, 2 home), index latch, latches, SYNC echo
 EMCY = struct.Struct("<HBBHBB")
 HEARTBEAT = struct.Struct("<B")
 
@@ -48,12 +49,14 @@ class FrameKind(Enum):
     COMMAND = "command"
     POSITION = "position"
     COUNTERS = "counters"
+    INPUTS = "inputs"
     HEARTBEAT = "heartbeat"
     UNKNOWN = "unknown"
 
 
 _BASES = ((ids.TPDO1_BASE, FrameKind.FEEDBACK), (ids.RPDO1_BASE, FrameKind.COMMAND),
           (ids.TPDO2_BASE, FrameKind.POSITION), (ids.TPDO3_BASE, FrameKind.COUNTERS),
+          (ids.TPDO4_BASE, FrameKind.INPUTS),
           (ids.HEARTBEAT_BASE, FrameKind.HEARTBEAT), (ids.EMCY_BASE, FrameKind.EMCY))
 
 
@@ -145,6 +148,17 @@ def decode_position(data: bytes) -> float | None:
     return POSITION.unpack(data)[0] if len(data) == POSITION.size else None
 
 
+def encode_inputs(inputs: int, latch_count: int, latches: int, sync_counter: int) -> bytes:
+    """Card TPDO4: the switch inputs, the encoder count at the last index pulse and how many pulses
+    were latched (mod 256), with the SYNC counter of the cycle."""
+    return INPUTS.pack(inputs & 0xFF, latch_count if INT32_MIN <= latch_count <= INT32_MAX else wrap_int32(latch_count),
+                       latches & 0xFF, sync_counter)
+
+
+def decode_inputs(data: bytes) -> tuple[int, int, int, int] | None:
+    return INPUTS.unpack(data) if len(data) == INPUTS.size else None
+
+
 def decode_counters(data: bytes) -> tuple[int, int, int, int, int] | None:
     return COUNTERS.unpack(data) if len(data) == COUNTERS.size else None
 
@@ -185,6 +199,9 @@ def describe(can_id: int, data: bytes) -> dict[str, Any]:
     elif kind is FrameKind.COUNTERS and (v := decode_counters(data)) is not None:
         out.update(malformed=v[0], missed=v[1], trips=v[2], consecutive=v[3],
                    state=_enum_name(ids.NmtState, v[4]))
+    elif kind is FrameKind.INPUTS and (v := decode_inputs(data)) is not None:
+        out.update(negative_limit=bool(v[0] & 1), positive_limit=bool(v[0] & 2), home_switch=bool(v[0] & 4),
+                   index_latch=v[1], latches=v[2], sync=v[3])
     elif kind is FrameKind.EMCY and (v := decode_emcy(data)) is not None:
         out.update(code=v[0], register=v[1], detail=v[2], count=v[3], sync=v[4])
     elif kind is FrameKind.HEARTBEAT and (s := decode_heartbeat(data)) is not None:

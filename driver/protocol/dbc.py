@@ -25,6 +25,8 @@ _POSITION = [("position_mm", 0, 64, True, "mm")]
 _COUNTERS = [("malformed_frames", 0, 16, False, ""), ("missed_commands", 16, 16, False, ""),
              ("watchdog_trips", 32, 16, False, ""), ("consecutive_misses", 48, 8, False, ""),
              ("nmt_state", 56, 8, False, "")]
+_INPUTS = [("negative_limit", 0, 1, False, ""), ("positive_limit", 1, 1, False, ""), ("home_switch", 2, 1, False, ""),
+           ("index_latch", 8, 32, True, "counts"), ("index_latches", 40, 8, False, ""), ("sync_echo", 48, 8, False, "")]
 _EMCY = [("error_code", 0, 16, False, ""), ("error_register", 16, 8, False, ""), ("detail", 24, 8, False, ""),
          ("count", 32, 16, False, ""), ("sync_counter", 48, 8, False, ""), ("reserved", 56, 8, False, "")]
 _HEARTBEAT = [("nmt_state", 0, 8, False, "")]
@@ -62,6 +64,7 @@ def render() -> str:
         node = f"Node{n}"
         cmd, fb, pos = (ids.cob_id(b, n) for b in (ids.RPDO1_BASE, ids.TPDO1_BASE, ids.TPDO2_BASE))
         cnt, emcy, hb = (ids.cob_id(b, n) for b in (ids.TPDO3_BASE, ids.EMCY_BASE, ids.HEARTBEAT_BASE))
+        inputs = ids.cob_id(ids.TPDO4_BASE, n)
         messages += [
             _message(cmd, f"COMMAND_{n}", 8, "Controller", _COMMAND, [node],
                      f"RPDO1 of node {n}: D/A code, control word (bit 0 enable, bit 7 fault reset), cycle it answers"),
@@ -71,6 +74,9 @@ def render() -> str:
                      f"TPDO2 of node {n}: exact position (float64 mm), only with encoder quantization off"),
             _message(cnt, f"COUNTERS_{n}", 8, node, _COUNTERS, ["Controller"],
                      f"TPDO3 of node {n}: node counters, sent with each heartbeat while operational"),
+            _message(inputs, f"INPUTS_{n}", 7, node, _INPUTS, ["Controller"],
+                     f"TPDO4 of node {n} (enabled by SDO): limit and home switches, encoder count at the last "
+                     "index pulse, latches counted, SYNC counter echo"),
             _message(emcy, f"EMCY_{n}", 8, node, _EMCY, ["Controller"],
                      f"EMCY of node {n} (CiA 301): 0x8250 watchdog, 0x8210 PDO length, 0x8200 protocol, 0 reset"),
             _message(hb, f"HEARTBEAT_{n}", 1, node, _HEARTBEAT, ["Controller"],

@@ -37,10 +37,10 @@ from machine.version import __version__
 DEVICE_TYPE_CARD = 0x00000000
 VENDOR_ID = 0x00000000
 PRODUCT_CARD = 0x4D430001              # "MC" 0001
-REVISION_CARD = 2                      # of the card profile's dictionary: raised when it changes (2: 0x1016, rw 0x1017)
+REVISION_CARD = 3                      # of the card profile's dictionary: raised when it changes (2: 0x1016, rw 0x1017; 3: TPDO4 inputs)
 PRODUCT_CIA402 = 0x4D430402            # "MC" 0402
 REVISION_CIA402 = 2                    # 2: modes PP, PV, HM, IP, CSP, the machine's switches
-DICTIONARY_DATES = {"card": "12-16-2026", "cia402": "12-17-2026"}   # of each revision (EDS FileInfo dates)
+DICTIONARY_DATES = {"card": "12-17-2026", "cia402": "12-17-2026"}   # of each revision (EDS FileInfo dates)
 DEVICE_NAME = "motioncard emulated servo pack"
 PDO_TRANSMISSION_SYNC = 1               # act on / send at every SYNC
 PDO_TRANSMISSION_EVENT = 254            # manufacturer-specific event (here: the heartbeat timer)
@@ -56,6 +56,8 @@ POSITION_OBJECT = (0x2014, "Position mm", dt.REAL64)
 COUNTER_OBJECTS = ((0x2020, "Malformed frames", dt.UNSIGNED16), (0x2021, "Missed commands", dt.UNSIGNED16),
                    (0x2022, "Watchdog trips", dt.UNSIGNED16), (0x2013, "Consecutive misses", dt.UNSIGNED8),
                    (0x2023, "NMT state", dt.UNSIGNED8))
+INPUT_OBJECTS = ((0x2015, "Digital inputs", dt.UNSIGNED8), (0x2016, "Index latch", dt.INTEGER32),
+                 (0x2017, "Index latches", dt.UNSIGNED8), (0x2012, "SYNC counter echo", dt.UNSIGNED8))
 CARD_PDO_SLOTS = 8                     # mapping entries per card PDO (the default layouts use 1-5)
 DUMMY_UNSIGNED8 = 0x0005               # CiA 301 dummy mapping of a data type entry (the reserved byte)
 
@@ -175,7 +177,7 @@ def card_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = None
     d = od.ObjectDictionary()
     _communication_objects(d, machine, axis, node_id, DEVICE_TYPE_CARD, PRODUCT_CARD, REVISION_CARD, "card")
     d.device_information.nr_of_RXPDO = 1
-    d.device_information.nr_of_TXPDO = 3
+    d.device_information.nr_of_TXPDO = 4
     heartbeat_ms = int(round(machine.emulator.heartbeat_period_s * 1e3))
     rw = {"access": "rw", "slots": CARD_PDO_SLOTS}
     _pdo(d, 0x1400, "RPDO1 (command)", ids.RPDO1_BASE, PDO_TRANSMISSION_SYNC, COMMAND_OBJECTS, node_id,
@@ -185,13 +187,19 @@ def card_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = None
          valid=not machine.emulator.encoder_quantization, **rw)
     _pdo(d, 0x1802, "TPDO3 (counters)", ids.TPDO3_BASE, PDO_TRANSMISSION_EVENT, COUNTER_OBJECTS, node_id,
          event_timer_ms=heartbeat_ms, **rw)
+    _pdo(d, 0x1803, "TPDO4 (inputs and index latch)", ids.TPDO4_BASE, PDO_TRANSMISSION_SYNC, INPUT_OBJECTS, node_id,
+         valid=False, **rw)
     seen = set()
     for index, name, data_type in COMMAND_OBJECTS:
         d.add_object(_var(name, index, data_type=data_type, access="rww", default=0, mappable=True))
-    for index, name, data_type in FEEDBACK_OBJECTS + (POSITION_OBJECT,) + COUNTER_OBJECTS:
+    descriptions = {0x2015: "bit 0 negative limit switch, bit 1 positive limit switch, bit 2 home switch",
+                    0x2016: "the encoder count at the last index pulse (Z channel)",
+                    0x2017: "index pulses latched, modulo 256: a change is a new latch"}
+    for index, name, data_type in FEEDBACK_OBJECTS + (POSITION_OBJECT,) + COUNTER_OBJECTS + INPUT_OBJECTS:
         if index not in seen:
             seen.add(index)
-            d.add_object(_var(name, index, data_type=data_type, access="ro", default=0, mappable=True))
+            d.add_object(_var(name, index, data_type=data_type, access="ro", default=0, mappable=True,
+                              description=descriptions.get(index, "")))
     for index, name, data_type, value, unit in (
         (0x2100, "Encoder counts per mm", dt.REAL64, axis.counts_per_mm, "counts/mm"),
         (0x2101, "D/A range", dt.REAL64, axis.dac.range_v, "V"),
@@ -404,4 +412,4 @@ def mapping_layout(dictionary_: od.ObjectDictionary, comm_index: int) -> str:
 
 
 CODEC_LAYOUTS = {0x1400: codec.COMMAND.format, 0x1800: codec.FEEDBACK.format, 0x1801: codec.POSITION.format,
-                 0x1802: codec.COUNTERS.format}
+                 0x1802: codec.COUNTERS.format, 0x1803: codec.INPUTS.format}

@@ -16,6 +16,7 @@ TPDO1_BASE = 0x180         # feedback: encoder count, status, SYNC echo
 RPDO1_BASE = 0x200         # command: D/A code, control word, cycle
 TPDO2_BASE = 0x280         # high-resolution position (float64 mm), only with encoder quantization off
 TPDO3_BASE = 0x380         # node counters, sent with every heartbeat while operational
+TPDO4_BASE = 0x480         # card: limit/home inputs and the encoder's index latch (off unless enabled by SDO)
 HEARTBEAT_BASE = 0x700     # + node id
 SDO_TX_BASE = 0x580        # SDO server -> client (response), + node id
 SDO_RX_BASE = 0x600        # SDO client -> server (request), + node id

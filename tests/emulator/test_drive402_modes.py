@@ -82,7 +82,8 @@ def test_pp_moves_to_the_target_in_the_trapezoids_time_with_the_set_point_handsh
     assert n * M.period_s == pytest.approx(expected, abs=0.01)
     d.run_until(lambda: d.status() & cia402.SW_TARGET_REACHED)
     assert abs(d.position() - 10 * CPM) <= d.upload(0x6067)             # within the position window
-    assert d.node.plant.position_mm == pytest.approx(10.0, abs=0.01)
+    d.sync(300)                                                         # settled (no friction, no offset here)
+    assert d.node.plant.position_mm == pytest.approx(10.0, abs=0.001)
 
 
 def test_pp_relative_buffered_and_immediate_set_points():
