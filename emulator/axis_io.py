@@ -22,7 +22,7 @@ HOME_SWITCH = 0x4
 
 class AxisInputs:
     __slots__ = ("neg", "pos", "home", "home_above", "pitch", "offset", "cpm", "inputs", "last_mm",
-                 "latched_count", "latched_mm", "latches", "index_seen")
+                 "latched_count", "latched_mm", "latches", "index_seen", "up", "down", "on_pulse")
 
     def __init__(self, switches: AxisSwitches, counts_per_mm: float):
         self.neg = -math.inf if switches.negative_limit_mm is None else switches.negative_limit_mm
@@ -41,6 +41,22 @@ class AxisInputs:
         self.latches = 0
         self.index_seen = False            # an index pulse passed in the last update
         self.inputs = self.levels(position_mm)
+        self._bracket(position_mm)
+
+    def _bracket(self, x: float) -> None:
+        """The nearest index pulses above and below ``x`` (not at it): crossing one is a latch."""
+        pitch = self.pitch
+        if pitch is None:
+            self.up, self.down, self.on_pulse = math.inf, -math.inf, False
+            return
+        below = self.offset + math.floor((x - self.offset) / pitch) * pitch
+        if below > x:                                    # rounding at a pulse: below must be <= x < up
+            below -= pitch
+        elif below + pitch <= x:
+            below += pitch
+        self.up = below + pitch
+        self.on_pulse = below == x                       # standing on one: leaving it moves the bracket
+        self.down = below if below < x else below - pitch
 
     def levels(self, x: float) -> int:
         """The switch bits at position ``x`` (mm)."""
@@ -55,33 +71,32 @@ class AxisInputs:
         return bits
 
     def update(self, x: float) -> int:
-        """The carriage moved from the last position to ``x`` (mm): new inputs, and the index latch."""
-        self.index_seen = False
-        pitch = self.pitch
-        if pitch is not None and x != self.last_mm:
-            lo, hi = (self.last_mm, x) if x > self.last_mm else (x, self.last_mm)
-            # pulses at offset + n pitch with lo < pulse <= hi (moving up) or lo <= pulse < hi (down)
-            if x > self.last_mm:
-                n = math.floor((hi - self.offset) / pitch)
-                pulse = self.offset + n * pitch
-                crossed = pulse > lo
+        """The carriage moved from the last position to ``x`` (mm): new inputs, and the index latch.
+        Per sample two comparisons decide whether a pulse was passed (pulses in (last, x] moving up,
+        [x, last) moving down; the one nearest ``x`` is latched)."""
+        if x >= self.up or x <= self.down:
+            pitch, last = self.pitch, self.last_mm
+            if x > last:
+                pulse = self.offset + math.floor((x - self.offset) / pitch) * pitch
             else:
-                n = math.ceil((lo - self.offset) / pitch)
-                pulse = self.offset + n * pitch
-                crossed = pulse < hi
-            if crossed:
-                self.latched_mm = pulse
-                self.latched_count = round(pulse * self.cpm)
-                self.latches += 1
-                self.index_seen = True
+                pulse = self.offset + math.ceil((x - self.offset) / pitch) * pitch
+            self.latched_mm = pulse
+            self.latched_count = round(pulse * self.cpm)
+            self.latches += 1
+            self.index_seen = True
+            self._bracket(x)
+        else:
+            self.index_seen = False
+            if self.on_pulse and x != self.last_mm:
+                self._bracket(x)
         self.last_mm = x
-        self.inputs = bits = self.levels(x)
-        return bits
-
-    def edge_between(self, a: float, b: float) -> float | None:
-        """The home switch's edge if it lies between positions ``a`` and ``b`` (mm), else None."""
+        bits = 0
+        if x <= self.neg:
+            bits |= NEGATIVE_LIMIT
+        if x >= self.pos:
+            bits |= POSITIVE_LIMIT
         home = self.home
-        if home is None:
-            return None
-        lo, hi = (a, b) if a <= b else (b, a)
-        return home if lo <= home <= hi else None
+        if home is not None and (x > home if self.home_above else x < home):
+            bits |= HOME_SWITCH
+        self.inputs = bits
+        return bits

@@ -482,7 +482,7 @@ class Cia402Node(CanopenDevice):
             plant.step_velocity_command(0.0, enabled=False)
         before = inputs.inputs
         after = inputs.update(plant.position_mm)
-        if enabled:
+        if enabled and (after != before or self.motion.following_fault):
             self._watch_machine(before, after)
         self.last_sync = counter
 
