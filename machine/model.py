@@ -26,7 +26,7 @@ DEFAULT_MACHINE = "dyna1007.toml"
 GAIN_MATCHING = ("balanced", "min_damping", "none")   # what case A matches once every axis has its damping
 DOB_LPF_ORDERS = (1, 12)     # allowed orders of the DOB's Butterworth low-pass (eq. 19), inclusive
 DPF_ORDERS = (0, 60)         # allowed orders N of the optimal digital pre-filter (eqs. 5-13), inclusive
-PROFILES = ("card", "cia402")  # device profiles of a node: the card's D/A + encoder PDOs, or a CiA 402 servo drive (CSV)
+PROFILES = ("card", "cia402")  # device profiles of a node: the card's D/A + encoder PDOs, or a CiA 402 servo drive
 MAX_FRICTION_SLOPE = 4.0   # (mm/s)/(mm/s): friction feedback steeper than this destabilises typical velocity loops
 
 

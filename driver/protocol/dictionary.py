@@ -6,8 +6,10 @@ mapping onto manufacturer objects (0x2000-0x2023), plus the axis's parameters re
 Nothing is described that the node does not do: the PDO records are configurable by SDO in
 PRE-OPERATIONAL (``emulator/pdo.py``; the defaults are the card layout, which the DBC, the logs and
 the driver's codec use), TPDO2 (the exact position) carries COB-ID bit 31 (not valid) when the
-machine quantizes its encoders (then the node never sends it), and the counters TPDO3 is
-event-driven at the heartbeat period (transmission type 254, event timer = 0x1017).
+machine quantizes its encoders (then the node never sends it), the counters TPDO3 is
+event-driven at the heartbeat period (transmission type 254, event timer = 0x1017), and TPDO4 (the
+limit and home switches, the index latch: 0x2015-0x2017, every SYNC) is not valid until a master
+enables it.
 
 Device type 0x00000000 (0x1000 low word 0: no standard device profile; the card profile is
 manufacturer-specific); identity (0x1018): vendor 0 (no CiA vendor id is registered for this
@@ -240,8 +242,8 @@ def drive_max_velocity_inc_s(axis: AxisSpec) -> int:
 
 
 def cia402_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = None) -> od.ObjectDictionary:
-    """The ``cia402`` profile's object dictionary: a servo drive in cyclic synchronous velocity mode
-    with 4 RPDOs and 4 TPDOs, configurable by SDO in PRE-OPERATIONAL (``emulator/pdo.py`` has the
+    """The ``cia402`` profile's object dictionary: a servo drive in the modes of
+    ``cia402.DRIVE_MODES`` (``_motion_objects``: PP, PV, homing, IP, CSP; CSV) with 4 RPDOs and 4 TPDOs, configurable by SDO in PRE-OPERATIONAL (``emulator/pdo.py`` has the
     rules). Default mapping RPDO1 = 0x6040 + 0x60FF and TPDO1 = 0x6041 + 0x6064, both on every SYNC;
     TPDO2 (0x6041 + 0x606C) present but not valid; the RPDO1 deadline (event timer) is the
     watchdog's, ``watchdog_misses`` periods."""

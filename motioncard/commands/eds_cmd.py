@@ -15,10 +15,12 @@ The EDS describes the node as it behaves: CiA 301 communication objects (device 
 register and history, SYNC, cycle period, consumer and producer heartbeat, identity, SYNC counter
 overflow) and the PDOs with their mapping. Profile "card" (the axis's default): the fixed card
 layout (the frames of docs/architecture.md), manufacturer objects for the mapped values
-(0x2000-0x2023) and the axis's parameters (0x2100-). Profile "cia402": a CiA 402 servo drive in
-cyclic synchronous velocity mode (0x6040/0x6041, 0x6060/0x6061, 0x60FF, 0x6064, 0x606C, 0x6007,
-0x60C2, 0x6502), 4 RPDOs and 4 TPDOs configurable by SDO in PRE-OPERATIONAL; drive units are
-encoder increments and increments per second (0x2100 increments per mm). COB-IDs are relative
+(0x2000-0x2023; the switches and index latch 0x2015-0x2017 in TPDO4, off by default) and the axis's
+parameters (0x2100-). Profile "cia402": a CiA 402 servo drive in the modes profile position,
+profile velocity, homing, interpolated position, cyclic synchronous position and velocity (0x6502;
+no torque modes), every object with its range, 4 RPDOs and 4 TPDOs configurable by SDO in
+PRE-OPERATIONAL; drive units are encoder increments and increments per second (0x2100 increments
+per mm); the drive's position loop is 0x2110 / 0x2111. COB-IDs are relative
 ($NODEID+0x180) unless --node-id is given. python's canopen library reads it with
 canopen.objectdictionary.import_od(FILE, node_id).
 

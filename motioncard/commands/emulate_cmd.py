@@ -36,7 +36,7 @@ def add_parser(sub) -> None:
     add_bus_args(p)
     p.add_argument("--profile", choices=PROFILES,
                    help="device profile of every node: card (D/A code + encoder count PDOs) or cia402 "
-                        "(a CiA 402 servo drive in cyclic synchronous velocity mode; `motioncard eds --profile "
+                        "(a CiA 402 servo drive: PP, PV, homing, IP, CSP, CSV; `motioncard eds --profile "
                         "cia402` writes its EDS); default: each axis's `profile` in the machine file")
     g = p.add_argument_group("emulated effects (default: as in the machine file)")
     g.add_argument("--ideal", action="store_true",
