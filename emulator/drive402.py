@@ -93,6 +93,7 @@ PARAMETERS = {
     (0x60B1, 0): ("velocity_offset", False), (0x60C1, 1): ("ip_record", False),
     (0x2110, 0): ("kp", False), (0x2111, 0): ("ff", False),
 }
+TARGET_POSITION, IP_RECORD = (0x607A, 0), (0x60C1, 1)
 OTHER_PARAMETERS = ((0x605A, 0), (0x605D, 0), (0x6086, 0), (0x60C0, 0), (0x60C2, 1), (0x60C2, 2))
 VOLTAGE_STATES = (DriveState.READY_TO_SWITCH_ON, DriveState.SWITCHED_ON, DriveState.OPERATION_ENABLED,
                   DriveState.QUICK_STOP_ACTIVE, DriveState.FAULT_REACTION_ACTIVE)
@@ -360,6 +361,10 @@ class Cia402Node(CanopenDevice):
                     self._set_mode(value)
                 else:
                     self.note_malformed(now_s, EmcyCode.PROTOCOL)
+            elif index == 0x607A:                # the cyclic targets: full INTEGER32 range, nothing to check
+                self.motion.target_position = self.params[TARGET_POSITION] = value
+            elif index == 0x60C1:
+                self.motion.ip_record = self.params[IP_RECORD] = value
             elif index:
                 key = (index, 1 if index == 0x60C1 else 0)
                 if self._check_range(key, value) is None:

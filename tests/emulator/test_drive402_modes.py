@@ -435,6 +435,24 @@ def test_fuzzed_writes_of_the_drives_objects_never_crash_it_or_move_it():
     assert d.node.plant.position_mm == 0.0 and d.sdo.library_errors == 0
 
 
+def test_fuzzed_rpdos_of_modes_and_targets_never_crash_the_drive_or_move_it():
+    """RPDO1 remapped to modes of operation + target position + a 16-bit dummy entry: random frames
+    (of every length) give modes, targets or malformed-frame EMCYs, never motion: no controlword came."""
+    d = Modes()
+    remap_rpdo1(d, [(0x6060, 0, 8), (0x607A, 0, 32), (0x0006, 0, 16)])
+    d.nmt(NmtCommand.START)
+    rng = random.Random(4022)
+    route = d.node.receive_routes()[ids.RPDO1_BASE + 1]
+    modes = set()
+    for i in range(3000):
+        route(bytes(rng.randrange(256) for _ in range(rng.choice((7, 7, 7, 3, 8)))), d.t)
+        modes.add(d.node.mode)
+        if i % 2 == 0:
+            d.sync()
+    assert len(modes) >= 5 and d.node.malformed > 0                    # modes were taken, bad ones refused
+    assert d.node.plant.position_mm == 0.0 and d.node.drive_state is SOD
+
+
 @pytest.mark.parametrize("edit, field", [
     ({"axes.x.emulator.positive_limit_mm": 250.0}, "positive_limit_mm"),        # beyond the travel (200)
     ({"axes.x.emulator.negative_limit_mm": 5.0}, "negative_limit_mm"),          # on the wrong side of 0
