@@ -31,7 +31,8 @@ pytestmark = [pytest.mark.integration]
 
 EDS = str(Path(protocol.__file__).parent / "data" / "cia402.eds")
 SLOW = 30.0
-SYNC_S = 0.005
+PACE = {"sync_s": 0.01}          # the master's SYNC period; 50 ms in the vcan guest (fixture), where
+                                 # the emulator, the library's threads and the test share one slow vCPU
 NEAR = {"axes.x.emulator.negative_limit_mm": -8.0, "axes.x.emulator.positive_limit_mm": 8.0,
         "axes.x.emulator.home_switch_mm": -5.0}
 TEXT = edited_text(default_machine_path().read_text(), {**NEAR, "axes.x.profile": "cia402", "axes.y.profile": "cia402"})
@@ -44,6 +45,7 @@ STATIC_COUNTS = (MACHINE.axes[0].emulation.velocity_command_offset_v * MACHINE.a
 
 @pytest.fixture
 def drives(bus_config, tmp_path):
+    PACE["sync_s"] = 0.05 if bus_config["interface"] == "socketcan" else 0.01
     path = tmp_path / "near-switches.toml"
     path.write_text(TEXT)
     emulator = EmulatorProcess(bus_config, "--sync-timeout-ms", "10000", machine=str(path))
@@ -60,25 +62,29 @@ def drives(bus_config, tmp_path):
                 setattr(node, name, SLOW)
             node.nmt.wait_for_heartbeat(60)
             nodes.append(node)
+        network.subscribe(ids.TPDO1_BASE + 2, lambda can_id, data, ts: TICKS.__setitem__(0, TICKS[0] + 1))
         yield network, nodes
     finally:
         for node in network.values():
-            node.rpdo[1].stop()
+            if node.rpdo[1].period:
+                node.rpdo[1].stop()
         network.sync.stop()
         network.disconnect()
         code, err = emulator.terminate()
         assert code == 0, err
 
 
-def configure(node, target_object, tpdo2=None):
-    """RPDO1 = controlword + ``target_object`` on SYNC, sent by the master every SYNC period; no deadline."""
+def configure(node, target_object, tpdo2=None, cyclic=False):
+    """RPDO1 = controlword + ``target_object``, no deadline: sent by the master when the controlword
+    is set and applied at once (the library's ``homing()`` and state changes expect a controlword to
+    act before the next TPDO), or ``cyclic``: applied at SYNC, sent every SYNC period (CSP)."""
     node.nmt.state = "PRE-OPERATIONAL"
     node.tpdo.read()
     node.rpdo.read()
     node.rpdo[1].clear()
     node.rpdo[1].add_variable(0x6040)
     node.rpdo[1].add_variable(*target_object)
-    node.rpdo[1].trans_type = 1
+    node.rpdo[1].trans_type = 1 if cyclic else 255
     node.rpdo[1].event_timer = 0
     node.rpdo[1].enabled = True
     if tpdo2:
@@ -92,20 +98,27 @@ def configure(node, target_object, tpdo2=None):
     node.nmt.state = "OPERATIONAL"
     node.setup_402_state_machine(read_pdos=False)
     node.rpdo[1]["Controlword"].raw = 0
-    node.rpdo[1].start(SYNC_S)
+    if cyclic:
+        node.rpdo[1].start(PACE["sync_s"])
 
 
-def wait_for(predicate, what, timeout=SLOW):
-    deadline = time.monotonic() + timeout
+def wait_for(predicate, what, timeout=None):
+    """``timeout`` (s) defaults to SLOW at a 10 ms SYNC, longer in proportion at a slower one."""
+    deadline = time.monotonic() + (timeout or SLOW * PACE["sync_s"] / 0.01)
     while not predicate():
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(SYNC_S)
+        time.sleep(PACE["sync_s"])
+
+
+TICKS = [0]                                                                # node 2's TPDO1s: one per SYNC
 
 
 def settle(syncs=4):
-    """A command in the periodic RPDO has been applied and a TPDO1 after it received."""
-    time.sleep(syncs * SYNC_S)
+    """``syncs`` SYNCs have passed (counted by node 2's TPDO1s, on every SYNC, so a slow guest waits
+    longer): a command has been applied and the drive has moved on."""
+    start = TICKS[0]
+    wait_for(lambda: TICKS[0] - start >= syncs, f"{syncs} SYNCs")
 
 
 def statusword(node):
@@ -113,7 +126,7 @@ def statusword(node):
 
 
 def command(node, control):
-    node.rpdo[1]["Controlword"].raw = control
+    node.controlword = control                                             # sends RPDO1, with its target
     settle()
 
 
@@ -127,6 +140,14 @@ def set_point(node, target, control=0x1F):
     wait_for(lambda: not statusword(node) & cia402.SW_SET_POINT_ACKNOWLEDGE, "acknowledge cleared")
 
 
+def home(node):
+    """``BaseNode402.homing()``, once more if it reports "not started": it takes the answer from the
+    second TPDO after its command, and in the slow vcan guest that can still be one the drive sent
+    before the command arrived. A second call sends the same controlword (no new edge, no new start)
+    and so only succeeds if the first start did; a homing error fails both."""
+    return node.homing(timeout=4 * SLOW) or node.homing(timeout=4 * SLOW)
+
+
 def reached(node):
     wait_for(lambda: statusword(node) & cia402.SW_TARGET_REACHED, "target reached")
     return node.sdo[0x6064].raw
@@ -134,23 +155,23 @@ def reached(node):
 
 def test_base_node_402_homes_positions_jogs_and_interpolates_the_emulated_drives(drives):
     network, (x, y) = drives
-    network.sync.start(SYNC_S)
-    configure(x, (0x607A, 0))
-    configure(y, (0x607A, 0), tpdo2=(0x6062, 0x60F4))
+    configure(x, (0x607A, 0))                                              # by SDO, before any SYNC
+    configure(y, (0x607A, 0), tpdo2=(0x6062, 0x60F4), cyclic=True)
+    network.sync.start(PACE["sync_s"])
 
-    # -- homing: method 37, then the negative home switch (method 21) at -5 mm
-    x.sdo[0x6098].raw = 37
-    x.sdo[0x607C].raw = 5000
-    assert x.homing(timeout=4 * SLOW)
-    assert abs(x.sdo[0x6064].raw - 5000) <= STATIC_COUNTS + 5
+    # -- homing: the negative home switch (method 21) at -5 mm, then method 37 where the axis stands
     x.sdo[0x6098].raw = 21
     x.sdo[0x6099][1].raw = int(20 * CPM)
     x.sdo[0x6099][2].raw = int(2 * CPM)
+    x.sdo[0x607C].raw = 5000
+    assert home(x) and x.is_homed()
+    assert abs(x.sdo[0x6064].raw - 5000) <= 2 * STATIC_COUNTS + 0.05 * CPM      # home reads the offset
+    assert x.sdo[0x6063].raw == pytest.approx(-5.0 * CPM, abs=0.1 * CPM)        # the plant went to the switch
+    x.sdo[0x6098].raw = 37
     x.sdo[0x607C].raw = 1000
     command(x, 0x0F)                                                       # bit 4 low before the new start
-    assert x.homing(timeout=4 * SLOW) and x.is_homed()
-    assert abs(x.sdo[0x6064].raw - 1000) <= 2 * STATIC_COUNTS + 0.05 * CPM      # home reads the offset
-    assert x.sdo[0x6063].raw == pytest.approx(-5.0 * CPM, abs=0.1 * CPM)        # the plant went to the switch
+    assert home(x) and x.is_homed()
+    assert abs(x.sdo[0x6064].raw - 1000) <= STATIC_COUNTS + 5
 
     # -- profile position: absolute, relative, change set immediately (user units: 1000 = home)
     command(x, 0x0F)
@@ -164,13 +185,13 @@ def test_base_node_402_homes_positions_jogs_and_interpolates_the_emulated_drives
     assert abs(reached(x) - (1000 + 3 * CPM)) <= window
     x.sdo[0x6081].raw = int(5 * CPM)
     set_point(x, 1000 + 6 * CPM, 0x1F)
-    time.sleep(20 * SYNC_S)
+    settle(20)
+    x.sdo[0x6081].raw = int(50 * CPM)                                      # back at 50 mm/s
     set_point(x, 1000, 0x3F)                                               # bit 5: at once, back to home
     peak = max(x.sdo[0x6064].raw for _ in range(5))
     assert abs(reached(x) - 1000) <= window and peak < 1000 + 4 * CPM             # from +3 mm, never on to +6 mm
 
     # -- a software limit clips the target, bit 11
-    x.sdo[0x6081].raw = int(50 * CPM)
     x.sdo[0x607D][2].raw = 1000 + 4 * CPM
     set_point(x, 1000 + 6 * CPM, 0x1F)
     assert abs(reached(x) - (1000 + 4 * CPM)) <= window
@@ -184,7 +205,7 @@ def test_base_node_402_homes_positions_jogs_and_interpolates_the_emulated_drives
     wait_for(lambda: statusword(x) & cia402.SW_TARGET_REACHED, "velocity reached")
     for _ in range(5):
         assert abs(struct.unpack("<i", struct.pack("<i", x.sdo[0x606C].raw))[0] + 2 * CPM) <= x.sdo[0x606D].raw
-        time.sleep(10 * SYNC_S)
+        settle(10)
     x.sdo[0x60FF].raw = 0
     settle()
     wait_for(lambda: statusword(x) & cia402.SW_SPEED_ZERO, "speed zero")
@@ -208,7 +229,9 @@ def test_base_node_402_homes_positions_jogs_and_interpolates_the_emulated_drives
     # -- a following error beyond the window faults: EMCY 0x8611
     x.sdo[0x6065].raw = 20
     x.emcy.reset()
-    set_point(x, 1000 + 3 * CPM, 0x1F)
+    command(x, 0x0F)
+    x.rpdo[1]["Target position"].raw = int(1000 + 3 * CPM)
+    x.controlword = 0x1F                                                   # the drive faults within SYNCs
     assert x.emcy.wait(0x8611, SLOW) is not None
     wait_for(lambda: x.is_faulted(), "fault")
     assert x.sdo[0x603F].raw == 0x8611 and x.statusword & cia402.SW_FOLLOWING_ERROR
@@ -237,7 +260,7 @@ def test_base_node_402_homes_positions_jogs_and_interpolates_the_emulated_drives
     settle(100)                                                            # 100 ms of plant time: the loop settles
     assert demands == sorted(demands) and x.sdo[0x6062].raw == here + 1000
     assert abs(x.sdo[0x6064].raw - (here + 1000)) <= STATIC_COUNTS + 10
-    x.rpdo[1]["Controlword"].raw = 0x0F
+    x.controlword = 0x0F
 
     _csp_follows_a_ramp_with_the_plants_following_error(network, y)
 
@@ -257,7 +280,7 @@ def _csp_follows_a_ramp_with_the_plants_following_error(network, y):
     while (len(seen) - start) // 2 < 400 and time.monotonic() < deadline:
         syncs = (len(seen) - start) // 2                                   # the ramp advances per SYNC seen
         y.rpdo[1]["Target position"].raw = int(speed * MACHINE.period_s * syncs)
-        time.sleep(SYNC_S / 4)
+        time.sleep(PACE["sync_s"] / 4)
     settle(10)
     got, status = [], None
     for can_id, data in list(seen):
