@@ -90,13 +90,5 @@ class AxisInputs:
             if self.on_pulse and x != self.last_mm:
                 self._bracket(x)
         self.last_mm = x
-        bits = 0
-        if x <= self.neg:
-            bits |= NEGATIVE_LIMIT
-        if x >= self.pos:
-            bits |= POSITIVE_LIMIT
-        home = self.home
-        if home is not None and (x > home if self.home_above else x < home):
-            bits |= HOME_SWITCH
-        self.inputs = bits
+        self.inputs = bits = self.levels(x)
         return bits

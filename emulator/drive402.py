@@ -61,7 +61,7 @@ from .axis_io import NEGATIVE_LIMIT, POSITIVE_LIMIT, AxisInputs
 from .device import CanopenDevice, Send
 from .drive_motion import HM, POSITION_MODES, DriveMotion
 from .node import REST_VELOCITY_MM_S, WatchdogState
-from .pdo import SYNC_TYPES_MAX, PdoChannel, PdoRuntime, PdoTable
+from .pdo import SYNC_TYPES_MAX, PdoChannel, PdoRuntime, PdoTable, dictionary_variable
 from .plant import AxisPlant
 
 CSV = int(cia402.Mode.CYCLIC_SYNCHRONOUS_VELOCITY)
@@ -148,7 +148,6 @@ class Cia402Node(CanopenDevice):
         gain = spec.emulation.drive.position_gain_per_s
         if gain is None:                  # case A's rule for the axis's own loop (machine.model.DriveLoop)
             gain = position_gain_for(spec, period_s)
-        self.default_gain = gain
         self.motion = DriveMotion(period_s, self.inputs, gain, spec.emulation.drive.velocity_feedforward)
         self.defaults = {key: _default(dictionary, *key) for key in (*PARAMETERS, *OTHER_PARAMETERS)}
         self.defaults[(0x2110, 0)] = gain
@@ -549,7 +548,7 @@ class Cia402Node(CanopenDevice):
         """The abort code for writing ``value`` to ``key``: the dictionary's range (too low / too
         high), values the drive does not implement (0x06090030), or None."""
         index, sub = key
-        var = _variable(self.dictionary, index, sub)
+        var = dictionary_variable(self.dictionary, index, sub)
         if var is not None and var.min is not None and value < var.min:
             return ABORT_VALUE_TOO_LOW
         if var is not None and var.max is not None and value > var.max:
@@ -575,17 +574,8 @@ def position_gain_for(spec: AxisSpec, period_s: float, damping: float = 0.707) -
     return gain_for_damping(DiscreteTF(spec.velocity_num, spec.velocity_den, period_s), damping)
 
 
-def _variable(dictionary: od.ObjectDictionary, index: int, subindex: int) -> od.ODVariable | None:
-    if index not in dictionary:
-        return None
-    obj = dictionary[index]
-    if isinstance(obj, od.ODVariable):
-        return obj if subindex == 0 else None
-    return obj.subindices.get(subindex)
-
-
 def _default(dictionary: od.ObjectDictionary, index: int, subindex: int):
-    var = _variable(dictionary, index, subindex)
+    var = dictionary_variable(dictionary, index, subindex)
     if var is None:
         raise KeyError(f"the drive's dictionary has no 0x{index:04X}:{subindex}")
     return var.default

@@ -93,7 +93,8 @@ class PdoChannel:
         return self.cob_raw & CAN_ID_MASK
 
 
-def _variable(dictionary: od.ObjectDictionary, index: int, subindex: int) -> od.ODVariable | None:
+def dictionary_variable(dictionary: od.ObjectDictionary, index: int, subindex: int) -> od.ODVariable | None:
+    """The variable at ``index:subindex`` of ``dictionary``, or None."""
     if index not in dictionary:
         return None
     obj = dictionary[index]
@@ -135,7 +136,7 @@ class PdoTable:
                 fmt += char
                 objects.append(0)
                 continue
-            var = _variable(self.dictionary, index, subindex)
+            var = dictionary_variable(self.dictionary, index, subindex)
             if var is None:
                 raise PdoRefused(ABORT_NO_OBJECT, f"0x{index:04X}:{subindex} does not exist")
             direction = var.writable if ch.receive else var.readable

@@ -126,3 +126,21 @@ def session_factory(bus_config):
             s.close()
         else:
             s.bus.shutdown()
+
+
+def add_base_node_402s(network, eds: str, slow_s: float, node_ids=(1, 2)) -> list:
+    """python canopen's BaseNode402 for each node id on ``network``, every wait of the library widened
+    to ``slow_s`` (vcan-vm is a slow qemu guest), each waited for by its heartbeat."""
+    from canopen.profiles.p402 import BaseNode402
+    nodes = []
+    for n in node_ids:
+        node = BaseNode402(n, eds)
+        network.add_node(node)
+        node.sdo.RESPONSE_TIMEOUT = slow_s
+        for name in ("TIMEOUT_SWITCH_OP_MODE", "TIMEOUT_SWITCH_STATE_FINAL", "TIMEOUT_SWITCH_STATE_SINGLE",
+                     "TIMEOUT_CHECK_TPDO"):
+            setattr(node, name, slow_s)
+        node.nmt.wait_for_heartbeat(60)
+        nodes.append(node)
+    return nodes
+

@@ -10,14 +10,13 @@ from pathlib import Path
 
 import canopen
 import pytest
-from canopen.profiles.p402 import BaseNode402
 
 from driver import protocol
 from driver.protocol import cia402
 from driver.protocol.dictionary import PRODUCT_CIA402
 from machine.model import load_machine
 
-from .conftest import EmulatorProcess
+from .conftest import EmulatorProcess, add_base_node_402s
 
 pytestmark = [pytest.mark.integration]
 
@@ -32,16 +31,7 @@ def drives(bus_config):
     network = canopen.Network()
     network.connect(**bus_config)
     try:
-        nodes = []
-        for n in (1, 2):
-            node = BaseNode402(n, EDS)
-            network.add_node(node)
-            node.sdo.RESPONSE_TIMEOUT = SLOW
-            for name in ("TIMEOUT_SWITCH_OP_MODE", "TIMEOUT_SWITCH_STATE_FINAL", "TIMEOUT_SWITCH_STATE_SINGLE",
-                         "TIMEOUT_CHECK_TPDO"):
-                setattr(node, name, SLOW)
-            node.nmt.wait_for_heartbeat(60)
-            nodes.append(node)
+        nodes = add_base_node_402s(network, EDS, SLOW)
         yield network, nodes
     finally:
         network.sync.stop()

@@ -15,7 +15,6 @@ from pathlib import Path
 
 import canopen
 import pytest
-from canopen.profiles.p402 import BaseNode402
 
 from driver import protocol
 from driver.protocol import cia402, ids
@@ -25,7 +24,7 @@ from machine.model import default_machine_path, parse_machine
 from machine.toml_edit import edited_text
 from tests.emulator.test_node import Sent
 
-from .conftest import EmulatorProcess
+from .conftest import EmulatorProcess, add_base_node_402s
 
 pytestmark = [pytest.mark.integration]
 
@@ -52,16 +51,7 @@ def drives(bus_config, tmp_path):
     network = canopen.Network()
     network.connect(**bus_config)
     try:
-        nodes = []
-        for n in (1, 2):
-            node = BaseNode402(n, EDS)
-            network.add_node(node)
-            node.sdo.RESPONSE_TIMEOUT = SLOW
-            for name in ("TIMEOUT_SWITCH_OP_MODE", "TIMEOUT_SWITCH_STATE_FINAL", "TIMEOUT_SWITCH_STATE_SINGLE",
-                         "TIMEOUT_CHECK_TPDO"):
-                setattr(node, name, SLOW)
-            node.nmt.wait_for_heartbeat(60)
-            nodes.append(node)
+        nodes = add_base_node_402s(network, EDS, SLOW)
         network.subscribe(ids.TPDO1_BASE + 2, lambda can_id, data, ts: TICKS.__setitem__(0, TICKS[0] + 1))
         yield network, nodes
     finally:
