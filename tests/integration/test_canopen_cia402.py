@@ -40,7 +40,7 @@ def drives(bus_config):
         assert code == 0, err
 
 
-def test_a_canopen_master_configures_enables_and_moves_a_cia402_drive(drives):
+def test_a_canopen_master_configures_enables_and_moves_a_cia402_drive(drives, bus_config):
     """One emulator for all of it: in vcan-vm each emulator start costs tens of seconds."""
     network, (x, y) = drives
     for node, axis in ((x, "x"), (y, "y")):
@@ -48,7 +48,9 @@ def test_a_canopen_master_configures_enables_and_moves_a_cia402_drive(drives):
         assert node.sdo[0x1018][2].raw == PRODUCT_CIA402 and node.sdo[0x1018][4].raw == node.id
         assert node.sdo["Manufacturer device name"].raw.endswith(f"axis {axis}")
     _remapped_tpdo_has_the_new_layout_on_the_bus(network, x)
-    _base_node_402_enables_csv_and_moves(network, x)
+    # the vcan guest's one vCPU keeps up with 20 SYNCs/s, not always with 100: an SDO answer once
+    # took over 30 s behind the emulator's backlog at 10 ms
+    _base_node_402_enables_csv_and_moves(network, x, 0.05 if bus_config["interface"] == "socketcan" else 0.01)
     with pytest.raises(canopen.SdoAbortedError) as exc:                 # remap while OPERATIONAL
         x.sdo[0x1A01][0].raw = 0
     assert exc.value.code == 0x08000022
@@ -88,8 +90,8 @@ def _remapped_tpdo_has_the_new_layout_on_the_bus(network, x):
     assert all(struct.unpack("<ib", f) == (0, 0) for f in frames)      # at rest, no mode yet
 
 
-def _base_node_402_enables_csv_and_moves(network, x):
-    network.sync.start(0.01)
+def _base_node_402_enables_csv_and_moves(network, x, sync_s):
+    network.sync.start(sync_s)
     x.setup_402_state_machine(read_pdos=False)                          # the mapping the master just saved
     x.op_mode = "CYCLIC SYNCHRONOUS VELOCITY"
     assert x.sdo[0x6061].raw == int(cia402.Mode.CYCLIC_SYNCHRONOUS_VELOCITY)
@@ -99,7 +101,7 @@ def _base_node_402_enables_csv_and_moves(network, x):
     velocity = int(5.0 * M.axes[0].counts_per_mm)                      # 5 mm/s in increments per second
     x.rpdo[1]["Target velocity"].raw = velocity
     x.rpdo[1].transmit()
-    time.sleep(1.5)
+    time.sleep(150 * sync_s)                                            # 150 SYNCs: the loop settles
     moved = x.sdo[0x6064].raw - start
     actual = x.sdo[0x606C].raw
     assert moved > 0.05 * M.axes[0].counts_per_mm                      # some SYNCs' worth: > 0.05 mm
