@@ -68,6 +68,13 @@ class AxisLimits:
     max_acceleration_mm_s2: float
     following_error_mm: float
     travel_mm: float | None = None   # usable travel; identification stays within +- travel/2 of its start
+    min_mm: float = -math.inf        # soft limits in machine coordinates (mm): no reference beyond them
+    max_mm: float = math.inf
+
+    @property
+    def soft(self) -> bool:
+        """The axis has a soft limit on either side."""
+        return math.isfinite(self.min_mm) or math.isfinite(self.max_mm)
 
 
 @dataclass(frozen=True)
@@ -493,7 +500,11 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
         following_error_mm=lim_t.number("following_error_mm", low=0.0, low_open=True, unit="mm"),
         travel_mm=(lim_t.number("travel_mm", low=0.0, low_open=True, high=1e5, unit="mm")
                    if "travel_mm" in lim_t.keys() else None),
+        min_mm=lim_t.number("min_mm", -math.inf, low=-1e5, high=1e5, unit="mm") if "min_mm" in lim_t.keys() else -math.inf,
+        max_mm=lim_t.number("max_mm", math.inf, low=-1e5, high=1e5, unit="mm") if "max_mm" in lim_t.keys() else math.inf,
     )
+    if limits.min_mm >= limits.max_mm:
+        raise lim_t.fail("max_mm", limits.max_mm, f"must be greater than min_mm ({limits.min_mm:g} mm)")
     lim_t.finish()
     scale = t.number("velocity_scale_mm_s_per_v", low=0.0, low_open=True, unit="mm/s per V")
     reach = dac.range_v * scale

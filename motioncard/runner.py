@@ -25,7 +25,7 @@ from driver.card.motion_card import MotionCard
 from driver.card.realtime import RealtimeSettings
 from driver.control.controller import Case, Controller
 from driver.control.log_level import LogLevel
-from driver.control.scheduler import Mode, RunResult, RunStatus, Scheduler, SchedulerConfig
+from driver.control.scheduler import Mode, RunResult, RunStatus, Scheduler, SchedulerConfig, StopRequest
 from driver.motion.trajectory import Trajectory
 from driver.recording.live_spec import LiveSpec
 from driver.recording.recorder import Recorder, metadata_strings, software_versions
@@ -79,26 +79,42 @@ class RunOutcome:
                 "log": str(self.log_path), "status": self.result.status.value, "message": self.result.message,
                 "samples": e.samples, "stale_samples": e.stale,
                 "log_lost_ticks": self.log_stats.get("lost_ticks", 0), "log_lost_frames": self.log_stats.get("lost_frames", 0),
-                **({"injected_faults": self.fault_stats} if self.spec.inject else {})}
+                **({"injected_faults": self.fault_stats} if self.spec.inject else {}),
+                **({"stopped_by": self.result.stopped_by} if self.result.stopped_by else {})}
 
 
 class StopFlag:
-    """Set by SIGINT/SIGTERM; the scheduler polls it once per tick."""
+    """What SIGINT and SIGTERM ask of a run; the scheduler polls it once per tick (``StopRequest``).
+
+    The first signal asks for a controlled stop (the axes slow down along the path, then the drives
+    are disabled), a second one for disabling at once. SIGTERM (what a service manager or a CI script
+    sends) is always handled; SIGINT unless this process inherited it ignored (a background job of a
+    non-interactive shell: a Ctrl-C at the terminal is not meant for it)."""
 
     def __init__(self) -> None:
-        self.set = False
+        self.count = 0
+        self.signals: list[str] = []
         self._old: dict[int, Any] = {}
 
-    def __call__(self) -> bool:
-        return self.set
+    @property
+    def set(self) -> bool:
+        return self.count > 0
+
+    def __call__(self) -> StopRequest:
+        if self.count == 0:
+            return StopRequest.NONE
+        return StopRequest.CONTROLLED if self.count == 1 else StopRequest.IMMEDIATE
 
     def __enter__(self) -> "StopFlag":
         for sig in (signal.SIGINT, signal.SIGTERM):
+            if sig == signal.SIGINT and signal.getsignal(sig) == signal.SIG_IGN:
+                continue
             self._old[sig] = signal.signal(sig, self._handle)
         return self
 
     def _handle(self, signum, frame) -> None:
-        self.set = True
+        self.count += 1
+        self.signals.append(signal.Signals(signum).name)
 
     def __exit__(self, *exc) -> None:
         for sig, old in self._old.items():
@@ -311,5 +327,10 @@ def retry_host_stalls(run_once: Callable[[], RunOutcome], log_path: Path, retrie
         attempt += 1
 
 
+EXIT_CODES = {RunStatus.COMPLETED: 0, RunStatus.REFUSED: 2, RunStatus.SOFT_LIMIT: 3, RunStatus.INTERRUPTED: 130}
+
+
 def exit_code_for(status: RunStatus) -> int:
-    return {RunStatus.COMPLETED: 0, RunStatus.INTERRUPTED: 130}.get(status, 1)
+    """The command's exit status for how a run ended: 0 completed, 2 refused before anything moved (a
+    soft limit), 3 stopped at a soft limit, 130 interrupted (Ctrl-C / SIGTERM), 1 any other fault."""
+    return EXIT_CODES.get(status, 1)

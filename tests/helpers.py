@@ -79,8 +79,9 @@ class Rig:
 
 
 def at_call(n: int, action):
-    """A ``should_stop`` that never stops and calls ``action()`` on its n-th call (before tick n - 1):
-    something that happens to the rig mid-run."""
+    """A ``should_stop`` that never stops and calls ``action()`` on its n-th call (the scheduler asks
+    once before the start, then before every tick: call n >= 2 comes before tick n - 2): something
+    that happens to the rig mid-run."""
     calls = [0]
 
     def should_stop() -> bool:

@@ -51,6 +51,10 @@ BAD = [
     ("bool as number", _replace("bits = 16", "bits = true"), r"axes\.x\.dac\.bits = True: must be an integer"),
     ("velocity beyond D/A", _replace("max_velocity_mm_s = 200.0", "max_velocity_mm_s = 900.0"),
      r"exceeds what the D/A can command"),
+    ("soft limits crossed", _replace("max_mm = 100.0", "max_mm = -120.0"),
+     r"axes\.x\.limits\.max_mm = -120\.0: must be greater than min_mm \(-100 mm\)"),
+    ("soft limit not a number", _replace("min_mm = -75.0", 'min_mm = "low"'),
+     r"axes\.y\.limits\.min_mm = 'low': must be a number"),
 ]
 
 

@@ -31,7 +31,11 @@ def path_errors(trajectory: Trajectory, positions_mm: np.ndarray, ref_mm: np.nda
     the nominal path is offset alike. Ticks without fresh feedback (``fresh`` False) have no
     measured position and are left out (counted in ``stale``).
     """
-    n = positions_mm.shape[0]
+    n = min(positions_mm.shape[0], trajectory.ticks)     # a controlled stop may run past the trajectory's end
+    if n == 0:                                          # refused or never started: nothing measured
+        nan = float("nan")
+        return PathErrors(nan, nan, nan, nan, samples=0, stale=0)
+    positions_mm = positions_mm[:n]
     ref = (ref_mm if ref_mm is not None else trajectory.ref_mm)[:n]
     offset = ref[0] - trajectory.ref_mm[0]
     measured = trajectory.measured[:n]

@@ -8,17 +8,21 @@ Two modes share all code (the timing contract, docs/architecture.md):
 * ``LOCKSTEP``: the next SYNC as soon as the cycle is done; deterministic and far faster than
   real time.
 
-The loop stops at the end of the trajectory, on ``should_stop()`` (Ctrl-C / SIGTERM), on a
-following-error trip, or when a node is lost or reboots; every way out ends with zero outputs,
-disabled drives and the nodes back in PRE-OPERATIONAL.
+The loop stops at the end of the trajectory, on a following-error trip, or when a node is lost,
+reboots or faults. ``should_stop()`` (Ctrl-C / SIGTERM) and the reference reaching a soft limit
+stop it in a controlled way: the rest of the path
+is slowed down to rest within the axes' acceleration limits (``driver.motion.stopping``), the
+controller following it, and then the outputs are disabled; a second request (``StopRequest.
+IMMEDIATE``: a second Ctrl-C) disables at once. Every way out ends with zero outputs, disabled
+drives and the nodes back in PRE-OPERATIONAL.
 """
 
 from __future__ import annotations
 
 import gc
 import time
-from dataclasses import dataclass
-from enum import Enum
+from dataclasses import dataclass, field
+from enum import Enum, IntEnum
 from typing import Callable, Protocol
 
 import numpy as np
@@ -28,6 +32,8 @@ from driver.card.realtime import wait_until
 from driver.control.controller import Controller
 from driver.control.log_level import LogLevel
 from driver.control.tick_record import TickRecord
+from driver.motion.soft_limits import soft_limit_violation
+from driver.motion.stopping import StopPlan, controlled_stop
 from driver.motion.trajectory import Trajectory
 from driver.protocol.ids import NmtState
 from machine.errors import MotionCardError
@@ -35,6 +41,8 @@ from machine.errors import MotionCardError
 LOCKSTEP_RTT_FACTOR = 50.0    # lockstep with expected losses waits up to this many average round trips ...
 LOCKSTEP_MIN_WAIT_S = 0.005   # ... but at least this long
 PRIMING_TRIES = 3
+STOP_SETTLE_S = 0.1           # a controlled stop holds the final reference this long before disabling
+STOP_WINDOW_TICKS = 8192      # the reference a stop is planned on: it covers ramps up to 16 s
 
 
 class Mode(Enum):
@@ -51,11 +59,21 @@ class Mode(Enum):
             raise MotionCardError(f"mode {text!r}: must be 'realtime' or 'lockstep'") from None
 
 
+class StopRequest(IntEnum):
+    """What ``should_stop()`` asks for (False / True are NONE / CONTROLLED)."""
+
+    NONE = 0
+    CONTROLLED = 1                         # slow down along the path to rest, then disable
+    IMMEDIATE = 2                          # disable at once (a second Ctrl-C)
+
+
 class RunStatus(Enum):
     """How a run ended."""
 
     COMPLETED = "completed"
     INTERRUPTED = "interrupted"            # Ctrl-C / SIGTERM
+    SOFT_LIMIT = "soft_limit"              # the reference reached a soft limit (clamped): controlled stop
+    REFUSED = "refused"                    # the trajectory leaves the soft limits: nothing moved
     FOLLOWING_ERROR = "following_error"
     NODE_LOST = "node_lost"
     NODE_REBOOTED = "node_rebooted"
@@ -111,6 +129,8 @@ class RunResult:
     loop_s: float = 0.0                     # wall time of the loop (start and shutdown excluded)
     host_stall_s: float = 0.0               # a drive fault preceded by a SYNC gap longer than the nodes'
                                             # SYNC timeout: that gap (the controller was held up), else 0
+    stopped_by: dict = field(default_factory=dict)   # a controlled or immediate stop: reason, tick, axis,
+                                                     # input, position_mm, ramp_s, peak_accel_mm_s2
 
 
 class Scheduler:
@@ -138,6 +158,11 @@ class Scheduler:
         # longer than the nodes' SYNC timeout). The start offset is added per tick.
         self._ref_lists = [trajectory.ref_mm[:, i].tolist() for i in range(n_axes)]
         self._ref_shift = [0.0] * n_axes
+        self._source_ticks = list(range(n_ticks))   # per tick, the tick of the trajectory (its path frame)
+        axes_spec = card.machine.axes
+        self.soft_min = [a.limits.min_mm for a in axes_spec]
+        self.soft_max = [a.limits.max_mm for a in axes_spec]
+        self.stopped_by: dict = {}                    # what a controlled or immediate stop was, for the result
         self.limits = [a.limits.following_error_mm for a in card.machine.axes]
         # per-tick records, as preallocated Python lists (cheap to fill in the loop; arrays in the result)
         self._pos_rec = [[0.0] * n_ticks for _ in range(n_axes)]
@@ -177,11 +202,14 @@ class Scheduler:
                 return None
         return f"no feedback from node(s) {[n for n, f in zip(card.backend.node_ids, card.fresh) if not f]}"
 
-    def _start(self) -> str | None:
+    def _start(self) -> tuple[RunStatus, str] | None:
         problem = self._bring_up()
         if problem:
-            return problem
+            return RunStatus.START_FAILED, problem
         p0 = np.array(self.card.position_mm)
+        outside = soft_limit_violation(self.trajectory, p0, self.card.machine.axes)
+        if outside:                                   # checked before any command moves an axis
+            return RunStatus.REFUSED, outside
         shift = p0 - self.trajectory.ref_mm[0]        # the trajectory starts where the axes are
         self.ref = self.trajectory.ref_mm + shift
         self._ref_shift = shift.tolist()
@@ -226,11 +254,16 @@ class Scheduler:
         disabled drives and the nodes in PRE-OPERATIONAL; expected faults are a ``RunStatus``, not raised."""
         if self.config.disable_gc:
             gc.collect()                              # now, not once the nodes hold a command
+        if should_stop():                             # a signal while the run was being set up
+            self._emit(LogLevel.WARNING, "start", "stopped by signal before the start: nothing moved")
+            self.card.stop()
+            return self._result(RunStatus.INTERRUPTED, "stopped by signal before the start: nothing moved", 0)
         problem = self._start()
         if problem:
-            self._emit(LogLevel.ERROR, "start", problem)
+            status, message = problem
+            self._emit(LogLevel.ERROR, "soft_limit" if status is RunStatus.REFUSED else "start", message)
             self.card.stop()
-            return self._result(RunStatus.START_FAILED, problem, 0)
+            return self._result(status, message, 0)
         return self._run_loop(should_stop, 0)
 
     def _run_loop(self, should_stop: Callable[[], bool], k0: int) -> RunResult:
@@ -254,8 +287,8 @@ class Scheduler:
         backend = card.backend
         axes = ctl.axes
         n_axes = len(axes)
-        n_ticks = self.ref.shape[0]
-        ref, shift = self._ref_lists, self._ref_shift
+        ref, shift, source = self._ref_lists, self._ref_shift, self._source_ticks
+        n_ticks = len(ref[0]) if ref else self.ref.shape[0]
         preview = ctl.preview
         extended = ctl.extended
         last = n_ticks - 1
@@ -266,6 +299,7 @@ class Scheduler:
         expect_losses = self.config.lockstep_expect_losses
         clock, sleep, spin_s = self.clock, self.sleep, self.config.spin_s
         positions, fresh, limits, dacs = card.position_mm, card.fresh, self.limits, card.dacs
+        low, high = self.soft_min, self.soft_max
         pos_rec, fresh_rec, late_rec = self._pos_rec, self._fresh_rec, self._late_rec
         compute_rec, rtt_rec, handoff_rec, delay_rec = self._compute_rec, self._rtt_rec, self._handoff_rec, self._delay_rec
         sink, record = self.sink, self.record
@@ -274,9 +308,22 @@ class Scheduler:
         self.t0 = clock() + (2 * T if realtime else 0.0)
         rtt_avg = lockstep_timeout / LOCKSTEP_RTT_FACTOR         # until measured: the full timeout
         slot = 0
-        for k in range(k0, n_ticks):
-            if should_stop():
-                return RunStatus.INTERRUPTED, "stopped by signal", k
+        stopping: tuple[RunStatus, str] | None = None            # a controlled stop under way: how it ends
+        begin: tuple[RunStatus, str, dict] | None = None         # ... asked for during this tick
+        k = k0
+        while k < n_ticks:
+            request = should_stop()
+            if request:
+                if request >= StopRequest.IMMEDIATE:
+                    return self._disable_now(k, "stopped by a second signal: disabled at once")
+                if stopping is None:
+                    begin = (RunStatus.INTERRUPTED, "stopped by signal", {"reason": "signal"})
+            if begin is not None:
+                stopping = self._begin_stop(k, *begin)
+                begin = None
+                ref, source = self._ref_lists, self._source_ticks
+                n_ticks = len(ref[0])
+                last = n_ticks - 1
             if realtime:
                 planned = self.t0 + slot * T
                 actual = wait_until(planned, clock, sleep, spin_s)
@@ -305,12 +352,17 @@ class Scheduler:
                 r_i = ref[i]
                 s_i = shift[i]
                 r = r_i[k] + s_i
-                a.update(r, r_i[k_ahead] + s_i, p, fresh[i])
+                r_ahead = r_i[k_ahead] + s_i
+                if r_ahead < low[i] or r_ahead > high[i]:   # the newest reference: r had it preview ticks ago
+                    r, r_ahead = self._guard(i, r, r_ahead)              # clamp; a controlled stop follows
+                    if stopping is None and begin is None:
+                        begin = self._soft_limit_stop(i, k, r_ahead)
+                a.update(r, r_ahead, p, fresh[i])
                 if abs(r - p) > limits[i]:
                     tripped = i
                 pos_rec[i][k] = p
             if extended:                              # CCC couples the axes: all updated first
-                ctl.add(k)
+                ctl.add(source[k])
             for i in axis_range:
                 a = axes[i]
                 code = dacs[i].code(a.volts)
@@ -343,7 +395,69 @@ class Scheduler:
                     return stop
             if tripped >= 0:
                 return self._trip(tripped, k)
+            k += 1
+        if stopping is not None:
+            return stopping[0], stopping[1], k
         return RunStatus.COMPLETED, f"{n_ticks} ticks", n_ticks
+
+    def _begin_stop(self, k: int, status: RunStatus, message: str, detail: dict) -> tuple[RunStatus, str]:
+        """A controlled stop asked for at tick ``k``: from the first tick whose reference the feedforward
+        has not yet seen (k + preview + 1), the rest of the reference is replaced by ``controlled_stop``'s,
+        clamped to the soft limits; the records grow to hold it. Returns (status, message) for the end.
+        It runs inside a tick: it works on a window of the reference and edits the lists in place (a
+        copy of a long run's reference would make this tick late)."""
+        T = self.period_s
+        n = len(self._ref_lists[0])
+        k_s = min(k + self.controller.preview + 1, n - 1)
+        first = max(k_s - 1, 0)
+        window = self.ref[first:k_s + STOP_WINDOW_TICKS]        # the shifted reference (ndarray)
+        accel = [a.limits.max_acceleration_mm_s2 for a in self.card.machine.axes]
+        plan: StopPlan = controlled_stop(window, k_s - first, T, accel, hold_ticks=int(round(STOP_SETTLE_S / T)))
+        # from tick k on, nothing beyond a soft limit: the ticks up to k_s too (their reference is still
+        # the original's, and the feedforward saw tick k's newest one clamped)
+        tail = np.clip(np.vstack([self.ref[k:k_s], plan.ref_mm]), self.soft_min, self.soft_max) - np.array(self._ref_shift)
+        for i, lst in enumerate(self._ref_lists):
+            del lst[k:]
+            lst.extend(tail[:, i].tolist())
+        sources = self._source_ticks
+        del sources[k_s:]
+        sources.extend(first + j for j in plan.source_ticks)
+        grow = len(self._ref_lists[0]) - len(self._fresh_rec)
+        if grow > 0:
+            for rec in self._pos_rec:
+                rec.extend([0.0] * grow)
+            for rec, fill in ((self._fresh_rec, False), (self._late_rec, 0.0), (self._compute_rec, 0.0),
+                              (self._rtt_rec, float("nan")), (self._handoff_rec, 0.0), (self._delay_rec, 0.0)):
+                rec.extend([fill] * grow)
+        end_s = (len(sources) - k) * T
+        self.stopped_by = dict(detail, status=status.value, tick=k, ramp_s=plan.ramp_s,
+                               peak_accel_mm_s2=[float(a) for a in plan.peak_accel_mm_s2])
+        text = (f"{message}: controlled stop from tick {k}, ramp {plan.ramp_s * 1e3:.0f} ms from tick {k_s} "
+                f"(peak acceleration {', '.join(f'{a:.0f}' for a in plan.peak_accel_mm_s2)} mm/s^2), "
+                f"disabled {end_s:.3f} s after the request")
+        self._emit(LogLevel.WARNING, "stop", text)
+        return status, text
+
+    def _guard(self, axis: int, r: float, r_ahead: float) -> tuple[float, float]:
+        """The last line of defence: a reference beyond axis ``axis``'s soft limits is clamped to them."""
+        lo, hi = self.soft_min[axis], self.soft_max[axis]
+        return min(max(r, lo), hi), min(max(r_ahead, lo), hi)
+
+    def _soft_limit_stop(self, axis: int, k: int, r: float) -> tuple[RunStatus, str, dict]:
+        name = self.card.axis_names[axis]
+        side = "min_mm" if r <= self.soft_min[axis] else "max_mm"
+        limit = self.soft_min[axis] if side == "min_mm" else self.soft_max[axis]
+        message = f"soft limit: axis {name}'s reference reached limits.{side} = {limit:g} mm at tick {k} (clamped)"
+        self._emit(LogLevel.ERROR, "soft_limit", message)
+        return RunStatus.SOFT_LIMIT, message, {"reason": "soft_limit", "axis": name, "input": side,
+                                               "position_mm": float(self.card.position_mm[axis])}
+
+    def _disable_now(self, k: int, message: str) -> tuple[RunStatus, str, int]:
+        """Outputs to zero and disabled at once (a second stop request)."""
+        self._outputs_off()
+        self.stopped_by = {"reason": "signal", "status": RunStatus.INTERRUPTED.value, "tick": k, "immediate": True}
+        self._emit(LogLevel.ERROR, "stop", message)
+        return RunStatus.INTERRUPTED, message, k
 
     def _lossy_wait_s(self, rtt_avg_s: float) -> float:
         """Lockstep with expected losses: wait many times the usual round trip (a lost frame costs
@@ -372,14 +486,19 @@ class Scheduler:
         backend.alarm = False                         # found again, acknowledged
         return None
 
+    def _outputs_off(self) -> None:
+        """Zero D/A codes, disabled, in the commands of this tick."""
+        card = self.card
+        card.disable()
+        for i in range(len(card.axis_names)):
+            card.write_code(i, 0)
+
     def _trip(self, axis: int, k: int) -> tuple[RunStatus, str, int]:
         """Following error on ``axis`` at tick ``k``: outputs to zero and disabled at once."""
         card = self.card
         message = (f"following error on axis {card.axis_names[axis]}: {abs(self.ref[k, axis] - card.position_mm[axis]):.4f} mm "
                    f"> limit {self.limits[axis]:g} mm at tick {k}")
-        card.disable()
-        for i in range(len(card.axis_names)):
-            card.write_code(i, 0)
+        self._outputs_off()
         self._emit(LogLevel.ERROR, "following_error", message)
         return RunStatus.FOLLOWING_ERROR, message, k + 1
 
@@ -408,4 +527,5 @@ class Scheduler:
                          fresh=np.array(self._fresh_rec[:k], dtype=bool), lateness_s=np.array(self._late_rec[:k]),
                          compute_s=np.array(self._compute_rec[:k]), rtt_s=np.array(self._rtt_rec[:k]),
                          handoff_s=np.array(self._handoff_rec[:k]), command_delay_s=np.array(self._delay_rec[:k]),
-                         missed_slots=self.missed_slots, loop_s=self.loop_s, host_stall_s=self.host_stall_s)
+                         missed_slots=self.missed_slots, loop_s=self.loop_s, host_stall_s=self.host_stall_s,
+                         stopped_by=dict(self.stopped_by))

@@ -31,11 +31,16 @@ def _strip(line: str) -> str:
 def parse_gcode(text: str, machine: Machine, source: str = "<gcode>") -> list[tuple[Segment, float]]:
     """The moves of a G-code program: (segment, path speed in mm/s), rapids at the slower axis limit.
     Every error names ``source`` and the line."""
+    return [(seg, feed) for seg, feed, _ in parse_gcode_lines(text, machine, source)]
+
+
+def parse_gcode_lines(text: str, machine: Machine, source: str = "<gcode>") -> list[tuple[Segment, float, int]]:
+    """``parse_gcode``'s moves with the line number (1-based) each comes from."""
     rapid = min(a.limits.max_velocity_mm_s for a in machine.axes[:2])
     pos = (0.0, 0.0)
     feed_mm_s = None
     motion = None
-    moves: list[tuple[Segment, float]] = []
+    moves: list[tuple[Segment, float, int]] = []
     for lineno, raw in enumerate(text.splitlines(), 1):
         line = _strip(raw)
         if not line:
@@ -55,16 +60,16 @@ def parse_gcode(text: str, machine: Machine, source: str = "<gcode>") -> list[tu
         if motion is None:
             raise MotionCardError(f"{where}: a move without G0/G1/G2/G3")
         if motion == 0:
-            moves.append((Line(pos, target), rapid))
+            moves.append((Line(pos, target), rapid, lineno))
         else:
             if feed_mm_s is None:
                 raise MotionCardError(f"{where}: G{motion} before any feed F")
             seg = Line(pos, target) if motion == 1 else _arc(pos, target, words, motion == 3, source, lineno)
-            moves.append((seg, feed_mm_s))
+            moves.append((seg, feed_mm_s, lineno))
         pos = target
     if not moves:
         raise MotionCardError(f"{source}: no moves")
-    return [(s, f) for s, f in moves if s.length > 0]
+    return [m for m in moves if m[0].length > 0]
 
 
 def _words(line: str, raw: str, where: str) -> tuple[dict[str, float], list[float], list[float]]:
@@ -144,7 +149,8 @@ def gcode_trajectory(machine: Machine, path: str | Path) -> Trajectory:
 
 
 def gcode_text_trajectory(machine: Machine, text: str, source: str = "<gcode>") -> Trajectory:
-    moves = parse_gcode(text, machine, source)
-    traj = path_trajectory(machine, moves, f"G-code {Path(source).name}, {len(moves)} moves")
+    moves = parse_gcode_lines(text, machine, source)
+    traj = path_trajectory(machine, [(seg, feed) for seg, feed, _ in moves], f"G-code {Path(source).name}, {len(moves)} moves")
     traj.params.update(kind="gcode", source=source, text=text)       # enough to rebuild it (replay check)
+    traj.lines.extend(line for _, _, line in moves)
     return traj

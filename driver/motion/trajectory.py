@@ -32,6 +32,7 @@ class Trajectory:
     circle: Circle | None = None       # set for circular tests
     description: str = ""
     params: dict = field(default_factory=dict)
+    lines: list[int] = field(default_factory=list)   # per segment, the source line it comes from (G-code)
 
     @property
     def ticks(self) -> int:

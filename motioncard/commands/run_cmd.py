@@ -16,8 +16,17 @@ EPILOG = """\
 Starts `motioncard emulate` as a separate process on the bus (default: vcan0 if present, else a
 private channel of the local bus), runs the trajectory through the 1 ms scheduler, prints contour
 and tracking error (RMS and max, mm) over the measured part, and writes every signal, the timing and
-every raw CAN frame to an MCAP file (default logs/<time>-<case>-<feed>.mcap). Exit status: 0 when
-the run completed, 1 on a following-error trip or a lost/rebooted node, 130 when interrupted.
+every raw CAN frame to an MCAP file (default logs/<time>-<case>-<feed>.mcap).
+
+Soft limits ([axes.<n>.limits] min_mm / max_mm, machine coordinates): the whole trajectory, started
+where the axes stand, is checked once the nodes have reported their positions and before any command
+moves an axis; one outside is refused (exit 2). During the run the reference is clamped at them as a
+last line of defence, and the run ends in a controlled stop (exit 3). Ctrl-C or SIGTERM: a controlled
+stop (the axes slow down along the path within their acceleration limits, then the drives are
+disabled; exit 130); a second Ctrl-C disables at once.
+
+Exit status: 0 completed, 1 a following-error trip or a lost, rebooted or faulted node, 2 refused
+(bad input, a trajectory beyond a soft limit), 3 stopped at a soft limit, 130 stopped by a signal.
 
 examples:
   motioncard run --case C --feed 5000
@@ -46,11 +55,17 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from motioncard.runner import StopFlag
+    with StopFlag() as stop:                  # from the start: a SIGTERM while it designs is handled too
+        return _run(args, stop)
+
+
+def _run(args: argparse.Namespace, stop) -> int:
     from driver.control.controller import Case
-    from driver.control.scheduler import Mode
+    from driver.control.scheduler import Mode, RunStatus
     from driver.motion.gcode import gcode_trajectory
     from driver.motion.trajectory import circle_test
-    from motioncard.runner import RunSpec, StopFlag, exit_code_for, run_case
+    from motioncard.runner import RunSpec, exit_code_for, run_case
 
     machine = load_machine_arg(args)
     case = Case.parse(args.case)
@@ -70,11 +85,12 @@ def run(args: argparse.Namespace) -> int:
                    label=f"case {case.value} {traj.description}", realtime=realtime, emulator_cpu=emulator_cpu,
                    emulator_args=args.emulator_arg,
                    inject=args.inject, resume_after_reboot=args.resume_after_reboot)
-    with StopFlag() as stop:
-        outcome = run_case(spec, machine, doc, choice, stop, {"label": spec.label})
+    outcome = run_case(spec, machine, doc, choice, stop, {"label": spec.label})
     s = outcome.summary()
     if args.json:
         print(json.dumps(s))
+    elif outcome.result.status is RunStatus.REFUSED:          # one line: what would leave the travel
+        print(f"motioncard: error: {outcome.result.message} (log: {outcome.log_path})", file=sys.stderr)
     else:
         print(f"case {case.value}, {traj.description}, {mode.value}: {outcome.result.status.value}"
               + ("" if outcome.ok else f" ({outcome.result.message})"))

@@ -2,10 +2,13 @@
 
 import dataclasses
 
+import numpy as np
 import pytest
 
-from driver.control.scheduler import Mode, RunStatus, SchedulerConfig
-from driver.protocol.ids import NmtState
+from driver.control import scheduler as scheduler_module
+from driver.control.scheduler import Mode, RunStatus, SchedulerConfig, StopRequest
+from driver.protocol import codec
+from driver.protocol.ids import CW_ENABLE, NmtState
 from machine.model import load_machine
 from machine.paper import TABLE_I
 from tests.helpers import Rig, TickSpy, WallClock, at_call, ideal, run_scheduler
@@ -83,7 +86,7 @@ def test_lost_node_ends_the_run():
         rig.bus.connected = False                 # the emulator goes silent mid-run
     _, _, result, _ = run_scheduler(rig=rig, should_stop=at_call(200, silence))
     assert result.status is RunStatus.NODE_LOST
-    assert result.ticks == 200 + 2                 # detected within three cycles
+    assert result.ticks == 198 + 3                 # silent from tick 198 on: detected within three cycles
 
 
 def test_rebooted_node_refuses_to_continue():
@@ -93,16 +96,93 @@ def test_rebooted_node_refuses_to_continue():
     assert result.status is RunStatus.NODE_REBOOTED and "re-home" in result.message
 
 
-def test_stop_request_ends_with_zero_outputs():
-    rig = Rig()
+def _stop_after(n, second_at=None):
+    """A ``should_stop`` asking for a controlled stop before tick ``n`` (and for an immediate one
+    before tick ``second_at``: a second Ctrl-C). The scheduler asks once before the start, then
+    before every tick."""
     calls = {"n": 0}
 
     def stop():
         calls["n"] += 1
-        return calls["n"] > 300
-    _, _, result, _ = run_scheduler(rig=rig, should_stop=stop)
-    assert result.status is RunStatus.INTERRUPTED and result.ticks == 300
+        tick = calls["n"] - 2
+        if second_at is not None and tick >= second_at:
+            return StopRequest.IMMEDIATE
+        return tick >= n
+    return stop
+
+
+def test_a_stop_request_slows_the_axes_down_along_the_circle_within_their_limits():
+    """Ctrl-C at full feed on the circle, judged by the emulator's true plant state: the axes leave the
+    circle by no more than the run's own contour error, decelerate within (about) the limits, come to
+    rest, and end with zero outputs and disabled drives."""
+    rig = Rig(ideal())
+    truth = []
+    spy = TickSpy(lambda r: truth.append([n.plant.position_mm for n in rig.emulator.nodes]))
+    _, sched, result, _ = run_scheduler(rig=rig, should_stop=_stop_after(1200), sink=spy)
+    assert result.status is RunStatus.INTERRUPTED and "controlled stop from tick 1200" in result.message
+    stop = result.stopped_by
+    assert stop["reason"] == "signal" and stop["tick"] == 1200 and stop["ramp_s"] > 0
+    p = np.array(truth)
+    circle = sched.trajectory.circle
+    off = sched.ref[0] - sched.trajectory.ref_mm[0]
+    after = p[1200:] - off
+    assert np.max(np.abs(circle.signed_error(after))) < 0.01          # stays on the circle (ideal plant: < 10 um)
+    T = rig.machine.period_s
+    v = np.diff(p, axis=0) / T
+    a = np.diff(v, axis=0) / T
+    limits = np.array([ax.limits.max_acceleration_mm_s2 for ax in rig.machine.axes])
+    assert np.all(np.abs(a[1200:]).max(axis=0) <= 1.1 * limits)       # the plant follows the planned deceleration
+    assert np.all(np.abs(v[-20:]) < 0.05)                              # at rest before it is disabled
+    speed = np.linalg.norm(v[1199])
+    travelled = np.sum(np.linalg.norm(np.diff(p[1200:], axis=0), axis=1))
+    # what the plan gives: the preview's ticks at speed, then v t_s / 2; the loop's lag adds a little
+    planned = speed * ((sched.controller.preview + 1) * T + stop["ramp_s"] / 2)
+    assert planned * 0.9 < travelled < planned * 1.1 + 0.05
     assert all(n.code == 0 and not n.enabled for n in rig.emulator.nodes)
+
+
+def test_a_circle_beyond_a_soft_limit_is_refused_before_anything_moves():
+    m = load_machine()
+    m = dataclasses.replace(m, axes=(dataclasses.replace(m.axes[0], limits=dataclasses.replace(
+        m.axes[0].limits, min_mm=-40.0)),) + m.axes[1:])
+    rig = Rig(m)
+    commands = []
+    rig.backend.tap = lambda msg, out: commands.append(codec.decode_command(bytes(msg.data))) if (
+        out and msg.arbitration_id in rig.backend.command_ids) else None
+    _, _, result, errors = run_scheduler(rig=rig)
+    assert result.status is RunStatus.REFUSED and result.ticks == 0 and errors.samples == 0
+    assert result.message.startswith("axis x: the circle (") and "spans -48.073 .. 11.927 mm" in result.message
+    assert "beyond limits.min_mm = -40 mm (the axis stands at 0.000 mm); nothing moved" in result.message
+    assert commands and all(code == 0 and not control & CW_ENABLE for code, control, _ in commands)
+    assert all(n.plant.position_mm == 0.0 and not n.enabled for n in rig.emulator.nodes)
+
+
+def test_a_second_request_disables_at_once():
+    rig = Rig()
+    _, _, result, _ = run_scheduler(rig=rig, should_stop=_stop_after(300, second_at=320))
+    assert result.status is RunStatus.INTERRUPTED and result.ticks == 320
+    assert result.stopped_by["immediate"] and "disabled at once" in result.message
+    assert all(n.code == 0 and not n.enabled for n in rig.emulator.nodes)
+
+
+def test_the_reference_is_clamped_at_a_soft_limit_and_the_run_stops_in_a_controlled_way(monkeypatch):
+    """The last line of defence: a run whose circle crosses a soft limit (its check before the start
+    switched off, as if it had a bug) never commands beyond it; it stops with status soft_limit."""
+    monkeypatch.setattr(scheduler_module, "soft_limit_violation", lambda *a: None)
+    m = ideal()
+    m = dataclasses.replace(m, axes=(dataclasses.replace(m.axes[0], limits=dataclasses.replace(
+        m.axes[0].limits, min_mm=-40.0)),) + m.axes[1:])
+    rig = Rig(m)
+    truth = []
+    spy = TickSpy(lambda r: truth.append(rig.emulator.nodes[0].plant.position_mm))
+    _, sched, result, _ = run_scheduler(rig=rig, sink=spy)            # circle r 30 from x = 0: x reaches -48.07
+    assert result.status is RunStatus.SOFT_LIMIT and result.stopped_by["axis"] == "x"
+    assert result.stopped_by["input"] == "min_mm" and "limits.min_mm = -40" in result.message
+    assert min(sched._ref_lists[0]) >= -40.0
+    # the clamp stops x without a ramp (a velocity step): the plant overshoots it by 65 um, not more
+    assert min(truth) >= -40.0 - 0.1
+    v = np.diff(truth[-30:]) / m.period_s
+    assert np.all(np.abs(v) < 0.05)
 
 
 def test_realtime_mode_measures_lateness_and_skips_slots_without_bursting():

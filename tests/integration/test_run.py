@@ -44,6 +44,25 @@ def test_lockstep_runs_are_deterministic_and_print_json(env, tmp_path):
         assert [m.data for m in logs[0].topic(topic)] == [m.data for m in logs[1].topic(topic)]
 
 
+def test_a_program_one_block_beyond_a_soft_limit_is_refused_before_anything_moves(env, tmp_path):
+    from machine.model import packaged_machines
+    text = packaged_machines()["dyna1007"].read_text()
+    machine_file = tmp_path / "limited.toml"
+    machine_file.write_text(text.replace("[axes.x.limits]\n", "[axes.x.limits]\nmin_mm = -50.0\nmax_mm = 50.0\n", 1))
+    program = tmp_path / "part.ngc"
+    program.write_text("G21 G90\nG1 X10 Y5 F600\nG1 X45\nG1 X55 (one block too far)\nG1 X0 Y0\nM2\n")
+    log = tmp_path / "refused.mcap"
+    proc = motioncard(env, "run", "-i", "local", "--machine", str(machine_file), "--gcode", str(program),
+                      "--mode", "lockstep", "--log", str(log))
+    assert proc.returncode == 2, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.startswith("motioncard: error:")]
+    assert len(lines) == 1 and f"axis x: {program}:4 (move 3) reaches 55.000 mm, beyond limits.max_mm = 50 mm" in lines[0]
+    c = read_log(log)
+    commands = [bytes.fromhex(m["data"]) for m in c.decoded("/can") if m["direction"] == "tx" and m["id"] in (0x201, 0x202)]
+    assert commands and all(int.from_bytes(d[:4], "little", signed=True) == 0 and d[4] & 1 == 0 for d in commands)
+    assert any(e["name"] == "soft_limit" for e in c.decoded("/events"))
+
+
 def test_table1_lockstep_orderings_and_json(env, tmp_path):
     proc = motioncard(env, "table1", "--mode", "lockstep", "--json", "--turns", "0.5", "--log-dir", str(tmp_path / "t1"))
     assert proc.returncode == 0, proc.stderr
@@ -110,7 +129,37 @@ def _wait_for_ticks(log, seconds, proc):
     raise AssertionError("the run did not get going")
 
 
-def test_sigint_mid_run_zeroes_outputs_and_finishes_the_file(env, tmp_path):
+def _assert_controlled_stop(log, machine):
+    """The log of a run ended by a signal: the stop event, the reference slowing down to rest within
+    the axes' acceleration limits (second differences of the logged reference), the measured axes at
+    rest before the outputs went to zero and disabled, the nodes back in PRE-OPERATIONAL."""
+    c = read_log(log)
+    assert c.recovery.complete
+    events = c.decoded("/events")
+    stop = [e for e in events if e["name"] == "stop"]
+    assert len(stop) == 1 and stop[0]["message"].startswith("stopped by signal: controlled stop from tick")
+    k = int(stop[0]["message"].split("from tick ")[1].split(",")[0])
+    T = machine.period_s
+    for axis in machine.axes:
+        rows = c.decoded(f"/axis/{axis.name}")
+        ref = np.array([m["reference_mm"] for m in rows])
+        pos = np.array([m["position_mm"] for m in rows])
+        accel = np.abs(np.diff(ref[k - 2:], 2)) / T ** 2
+        assert accel.max() <= axis.limits.max_acceleration_mm_s2 * (1 + 1e-6)
+        assert np.all(np.diff(ref[-50:]) == 0.0)                     # the reference at rest, held
+        assert np.abs(pos[-1] - pos[-20]) < 0.01                       # the axis at rest (last 20 ms)
+    tx = [m for m in c.decoded("/can") if m["direction"] == "tx" and m["id"] in (0x201, 0x202)]
+    last = {m["id"]: m for m in tx}
+    for m in last.values():
+        code = int.from_bytes(bytes.fromhex(m["data"])[:4], "little", signed=True)
+        control = int.from_bytes(bytes.fromhex(m["data"])[4:6], "little")
+        assert code == 0 and control == 0                 # zero output, drive disabled
+    assert any(e["message"].startswith("interrupted") for e in events)
+    nmt = [m for m in c.decoded("/can") if m["id"] == 0 and m["direction"] == "tx"]
+    assert nmt[-1]["data"] == "8000"                      # nodes sent back to PRE-OPERATIONAL
+
+
+def test_sigint_mid_run_stops_in_a_controlled_way_and_finishes_the_file(env, tmp_path):
     log = tmp_path / "int.mcap"
     # under test is the SIGINT path: a host stall must not trip the nodes' watchdog before the signal
     proc = _start_run(env, log, "--mode", "realtime", "--no-rt", "--emulator-arg=--sync-timeout-ms=1000")
@@ -118,17 +167,27 @@ def test_sigint_mid_run_zeroes_outputs_and_finishes_the_file(env, tmp_path):
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
-    c = read_log(log)
-    assert c.recovery.complete
-    tx = [m for m in c.decoded("/can") if m["direction"] == "tx" and m["id"] in (0x201, 0x202)]
-    last = {m["id"]: m for m in tx}
-    for m in last.values():
-        code = int.from_bytes(bytes.fromhex(m["data"])[:4], "little", signed=True)
-        control = int.from_bytes(bytes.fromhex(m["data"])[4:6], "little")
-        assert code == 0 and control == 0                 # zero output, drive disabled
-    assert any(e["message"].startswith("interrupted") for e in c.decoded("/events"))
-    nmt = [m for m in c.decoded("/can") if m["id"] == 0 and m["direction"] == "tx"]
-    assert nmt[-1]["data"] == "8000"                      # nodes sent back to PRE-OPERATIONAL
+    _assert_controlled_stop(log, load_machine())
+
+
+def test_sigterm_stops_a_background_run_whose_sigint_is_ignored(env, tmp_path):
+    """A run started as a background job of a non-interactive shell inherits SIGINT ignored; SIGTERM
+    (what a service manager or a CI script sends) still gives the controlled stop and a result."""
+    log = tmp_path / "term.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "motioncard.cli", "run", "-i", "local", "--case", "B", "--feed",
+                             "600", "--log", str(log), "--mode", "lockstep", "--turns", "20", "--json"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    _wait_for_ticks(log, 1.0, proc)
+    proc.send_signal(signal.SIGINT)                       # ignored, as the shell arranged
+    time.sleep(0.5)
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    result = json.loads(out)
+    assert result["status"] == "interrupted" and result["stopped_by"]["reason"] == "signal"
+    _assert_controlled_stop(log, load_machine())
 
 
 def test_sigkill_leaves_all_but_the_last_second_readable(env, tmp_path):
