@@ -7,22 +7,30 @@ limit switch, bit 2 home switch) and, when an index pulse lies between the previ
 position, latches it: ``latched_count`` the encoder count at the pulse (its position times counts
 per mm, rounded: what an encoder interface latches on the Z edge), ``latches`` counts them. A limit
 switch is active at and beyond its position; the home switch on ``home_switch_side`` of its edge.
+
+``estop`` is the machine's emergency-stop input, the same for every axis (``Emulator.set_estop``:
+``motioncard emulate`` presses it on SIGUSR1 and releases it on SIGUSR2). The profiles report it in
+their own bits: the card in 0x2015 bit 3 and its status word, a CiA 402 drive in 0x60FD bit 16
+(manufacturer-specific), which also stops itself on it (quick stop, EMCY 0x9000 external error).
 """
 
 from __future__ import annotations
 
 import math
 
+from driver.protocol.cia402 import DI_ESTOP as DRIVE_ESTOP        # 0x60FD bit 16 (manufacturer-specific)
+from driver.protocol.cia402 import DI_HOME_SWITCH as HOME_SWITCH    # 0x60FD bits (CiA 402)
+from driver.protocol.cia402 import DI_NEGATIVE_LIMIT as NEGATIVE_LIMIT
+from driver.protocol.cia402 import DI_POSITIVE_LIMIT as POSITIVE_LIMIT
+from driver.protocol.ids import INPUT_STATUS_SHIFT, SW_ESTOP
 from machine.model import AxisSwitches
 
-NEGATIVE_LIMIT = 0x1          # 0x60FD bits (CiA 402)
-POSITIVE_LIMIT = 0x2
-HOME_SWITCH = 0x4
+CARD_ESTOP = SW_ESTOP >> INPUT_STATUS_SHIFT                         # the card's 0x2015 bit 3
 
 
 class AxisInputs:
     __slots__ = ("neg", "pos", "home", "home_above", "pitch", "offset", "cpm", "inputs", "last_mm",
-                 "latched_count", "latched_mm", "latches", "index_seen", "up", "down", "on_pulse")
+                 "latched_count", "latched_mm", "latches", "index_seen", "up", "down", "on_pulse", "estop")
 
     def __init__(self, switches: AxisSwitches, counts_per_mm: float):
         self.neg = -math.inf if switches.negative_limit_mm is None else switches.negative_limit_mm
@@ -32,6 +40,7 @@ class AxisInputs:
         self.pitch = switches.index_pitch_mm
         self.offset = switches.index_offset_mm
         self.cpm = counts_per_mm
+        self.estop = False                 # the machine's E-stop input (not reset by a node reset)
         self.reset()
 
     def reset(self, position_mm: float = 0.0) -> None:

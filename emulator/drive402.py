@@ -48,6 +48,9 @@ from driver.protocol.cia402 import (
     CW_HALT,
     CW_QUICK_STOP,
     CW_SWITCH_ON,
+    EMCY_EXTERNAL,
+    EMCY_FOLLOWING_ERROR,
+    EMCY_REFERENCE_LIMIT,
     AbortConnectionOption,
     DriveState,
 )
@@ -57,7 +60,7 @@ from driver.protocol.ids import EmcyCode, ErrorRegister, NmtState
 from machine.model import AxisSpec, EmulatorSettings
 
 from . import homing
-from .axis_io import NEGATIVE_LIMIT, POSITIVE_LIMIT, AxisInputs
+from .axis_io import DRIVE_ESTOP, NEGATIVE_LIMIT, POSITIVE_LIMIT, AxisInputs
 from .device import CanopenDevice, Send
 from .drive_motion import HM, POSITION_MODES, DriveMotion
 from .node import REST_VELOCITY_MM_S, WatchdogState
@@ -71,8 +74,6 @@ ABORT_VALUE_RANGE = 0x06090030
 ABORT_VALUE_TOO_HIGH = 0x06090031
 ABORT_VALUE_TOO_LOW = 0x06090032
 LIMITS = NEGATIVE_LIMIT | POSITIVE_LIMIT
-EMCY_FOLLOWING_ERROR = 0x8611
-EMCY_REFERENCE_LIMIT = 0x8612            # a limit switch reached
 QUICK_STOP_OPTIONS = tuple(int(o) for o in cia402.QuickStopOption)
 STAY_OPTIONS = (int(cia402.QuickStopOption.SLOW_DOWN_RAMP_STAY), int(cia402.QuickStopOption.QUICK_STOP_RAMP_STAY))
 SLOW_DOWN_OPTIONS = (int(cia402.QuickStopOption.SLOW_DOWN_RAMP), int(cia402.QuickStopOption.SLOW_DOWN_RAMP_STAY))
@@ -158,7 +159,7 @@ class Cia402Node(CanopenDevice):
                          0x60FF: lambda: self.target_inc_s, 0x6062: self._position_demand,
                          0x6063: lambda: self.plant.count, 0x606B: lambda: int(round(self.velocity_demand_inc_s)),
                          0x60F4: lambda: motion.following_error(self.plant.count) if self.mode in POSITION_MODES else 0,
-                         0x60FD: lambda: self.inputs.inputs, 0x607A: lambda: motion.target_position,
+                         0x60FD: lambda: self.inputs.inputs | (DRIVE_ESTOP if self.inputs.estop else 0), 0x607A: lambda: motion.target_position,
                          0x6081: lambda: motion.profile_velocity, 0x6083: lambda: motion.profile_acceleration,
                          0x6084: lambda: motion.profile_deceleration, 0x60B1: lambda: motion.velocity_offset,
                          0x60C1: lambda: motion.ip_record}
@@ -184,6 +185,7 @@ class Cia402Node(CanopenDevice):
         self.target_inc_s = 0
         self.abort_option = int(AbortConnectionOption.FAULT)
         self.limited = False
+        self.estop_seen = False            # the E-stop input as the last SYNC saw it
         self.ramp_from_mm_s = 0.0
         self.ramp_left = 0
         self.ramp_total = self.ramp_cycles
@@ -279,6 +281,8 @@ class Cia402Node(CanopenDevice):
     def _set_controlword(self, control: int) -> None:
         previous, self.controlword = self.controlword, control
         state = self.drive_state
+        if self.inputs.estop and control & CW_SWITCH_ON and not control & CW_FAULT_RESET:
+            control &= ~(CW_SWITCH_ON | CW_ENABLE_OPERATION)         # E-stop pressed: no switching on
         if (state is DriveState.QUICK_STOP_ACTIVE and self.ramp_left == 0 and self.params[(0x605A, 0)] in STAY_OPTIONS
                 and control & 0x8F == cia402.CMD_ENABLE_OPERATION):
             self._set_state(DriveState.OPERATION_ENABLED)            # transition 16: resume from a stop at rest
@@ -443,9 +447,11 @@ class Cia402Node(CanopenDevice):
 
     def _cycle(self, counter: int) -> None:
         plant = self.plant
+        inputs = self.inputs
+        if inputs.estop is not self.estop_seen:
+            self._on_estop(inputs.estop)
         st = self.drive_state
         self.limited = False
-        inputs = self.inputs
         enabled = st is DriveState.OPERATION_ENABLED and self.state is NmtState.OPERATIONAL
         if enabled:
             mode = self.mode
@@ -489,6 +495,20 @@ class Cia402Node(CanopenDevice):
         if enabled and (after != before or self.motion.following_fault):
             self._watch_machine(before, after)
         self.last_sync = counter
+
+    def _on_estop(self, pressed: bool) -> None:
+        """The machine's E-stop input changed: pressed, a moving drive stops itself as a quick stop does
+        (0x605A) and every drive reports EMCY 0x9000 (external error); released, EMCY 0x0000. While it
+        is pressed the drive does not switch on (it stays READY TO SWITCH ON or below)."""
+        self.estop_seen = pressed
+        if pressed:
+            self.emergency(EMCY_EXTERNAL, int(ErrorRegister.GENERIC), detail=1)
+            if self.drive_state is DriveState.OPERATION_ENABLED:
+                self._set_state(DriveState.QUICK_STOP_ACTIVE)
+            elif self.drive_state in (DriveState.SWITCHED_ON, DriveState.READY_TO_SWITCH_ON):
+                self._set_state(DriveState.SWITCH_ON_DISABLED)
+        else:
+            self.emergency(EmcyCode.NO_ERROR, ErrorRegister.NONE)
 
     def _watch_machine(self, before: int, after: int) -> None:
         """A limit switch newly reached stops the axis (quick stop, EMCY); a following error faults."""

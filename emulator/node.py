@@ -24,6 +24,7 @@ from driver.protocol import ids
 from driver.protocol.ids import (
     CW_ENABLE,
     CW_FAULT_RESET,
+    INPUT_STATUS_SHIFT,
     SW_COMMAND_HELD,
     SW_ENABLED,
     SW_FAULT,
@@ -36,7 +37,7 @@ from driver.protocol.ids import (
 )
 from machine.model import AxisSpec, EmulatorSettings
 
-from .axis_io import AxisInputs
+from .axis_io import CARD_ESTOP, AxisInputs
 from .device import CanopenDevice, Send
 from .pdo import PdoRuntime
 from .plant import AxisPlant
@@ -79,7 +80,7 @@ class ServoNode(CanopenDevice):
         self.on_routes_changed = on_routes_changed or (lambda: None)
         plant = self.plant
         self.inputs = inputs = AxisInputs(spec.emulation.switches, spec.counts_per_mm)
-        getters = {0x2015: lambda: inputs.inputs, 0x2016: lambda: inputs.latched_count,
+        getters = {0x2015: lambda: inputs.inputs | (CARD_ESTOP if inputs.estop else 0), 0x2016: lambda: inputs.latched_count,
                    0x2017: lambda: inputs.latches & 0xFF, 0x2000: lambda: self.code, 0x2001: lambda: self.control, 0x2002: lambda: self.last_sync,
                    0x2010: lambda: plant.count, 0x2011: lambda: self.last_status, 0x2012: lambda: self.last_sync,
                    0x2013: lambda: self.consecutive_misses, 0x2014: lambda: plant.measured_mm,
@@ -260,7 +261,9 @@ class ServoNode(CanopenDevice):
                 status |= SW_ENABLED
                 if plant.saturated:
                     status |= SW_SATURATED
-        self.inputs.update(plant.position_mm)             # the switches and the Z channel follow the carriage
+        inputs = self.inputs
+        inputs.update(plant.position_mm)                  # the switches and the Z channel follow the carriage
+        status |= (inputs.inputs | (CARD_ESTOP if inputs.estop else 0)) << INPUT_STATUS_SHIFT
         self.last_sync = counter
         if send_feedback and self.state is NmtState.OPERATIONAL:
             if self.malformed_since_feedback:
@@ -301,7 +304,7 @@ class ServoNode(CanopenDevice):
         live = {0x2000: self.code, 0x2001: self.control, 0x2002: self.last_sync, 0x2010: plant.count,
                 0x2012: self.last_sync, 0x2013: self.consecutive_misses, 0x2014: plant.measured_mm,
                 0x2020: self.malformed & 0xFFFF, 0x2021: self.missed_total & 0xFFFF, 0x2022: self.trips & 0xFFFF,
-                0x2023: int(self.state), 0x2015: self.inputs.inputs, 0x2016: self.inputs.latched_count,
+                0x2023: int(self.state), 0x2015: self.inputs.inputs | (CARD_ESTOP if self.inputs.estop else 0), 0x2016: self.inputs.latched_count,
                 0x2017: self.inputs.latches & 0xFF}
         return live.get(index)
 

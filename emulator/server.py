@@ -89,6 +89,12 @@ class Emulator:
         self._last_sync_stamp = 0.0                 # the bus's timestamp of the last SYNC (0: none)
         self._sync_frame_gap_s: float | None = None
 
+    def set_estop(self, pressed: bool) -> None:
+        """Press (True) or release the machine's E-stop input: every node sees it at its next SYNC
+        (``emulator/axis_io.py``: the card reports it, a CiA 402 drive also stops itself)."""
+        for node in self.nodes:
+            node.inputs.estop = bool(pressed)
+
     def _route(self) -> None:
         """Which handler takes which identifier: NMT, SYNC, each node's PDOs and SDO requests (a CiA 402
         node's RPDOs follow its configuration: it calls this after every change)."""

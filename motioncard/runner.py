@@ -327,10 +327,12 @@ def retry_host_stalls(run_once: Callable[[], RunOutcome], log_path: Path, retrie
         attempt += 1
 
 
-EXIT_CODES = {RunStatus.COMPLETED: 0, RunStatus.REFUSED: 2, RunStatus.SOFT_LIMIT: 3, RunStatus.INTERRUPTED: 130}
+EXIT_CODES = {RunStatus.COMPLETED: 0, RunStatus.REFUSED: 2, RunStatus.SOFT_LIMIT: 3, RunStatus.LIMIT: 4,
+              RunStatus.ESTOP: 5, RunStatus.INTERRUPTED: 130}
 
 
 def exit_code_for(status: RunStatus) -> int:
     """The command's exit status for how a run ended: 0 completed, 2 refused before anything moved (a
-    soft limit), 3 stopped at a soft limit, 130 interrupted (Ctrl-C / SIGTERM), 1 any other fault."""
+    soft limit, an active limit switch or E-stop), 3 stopped at a soft limit, 4 by a limit switch, 5 by
+    the E-stop, 130 interrupted (Ctrl-C / SIGTERM), 1 any other fault."""
     return EXIT_CODES.get(status, 1)

@@ -74,6 +74,19 @@ class NodeInfo:
         self.faulted = False           # an emergency (EMCY) that no error reset has cleared
 
 
+# inputs that stop a run ("limit": a drive reported a limit switch without saying which)
+STOP_INPUT_NAMES = ("negative_limit", "positive_limit", "limit", "estop")
+
+
+@dataclass(frozen=True)
+class InputTrip:
+    """A stop input that a node reported active (a limit switch, the E-stop): the run stops on it."""
+    axis: int
+    name: str                          # one of STOP_INPUT_NAMES
+    count: int                         # the axis's encoder count when it was reported
+    time_s: float
+
+
 @dataclass(frozen=True)
 class Event:
     """Something that happened on the card that a log should carry (fault, loss, boot-up, ...)."""
@@ -94,13 +107,28 @@ class CardBackend(ABC):
         self.nodes = [NodeInfo(n) for n in node_ids]
         self.events: deque[Event] = deque(maxlen=EVENT_QUEUE_LENGTH)
         self.alarm = False             # a node was lost or booted unexpectedly: look at ``nodes``
+        self.tripped: list[InputTrip] = []   # stop inputs reported since the scheduler last took them
+        self.active_inputs: list[set[str]] = [set() for _ in node_ids]   # per axis, the stop inputs active now
 
     def emit(self, node_id: int, kind: str, detail: str) -> None:
-        """Queue an event for the log (kinds: boot_up, emcy, emcy_reset, lost, found, state, fault); a
-        loss, boot-up, EMCY or fault also raises ``alarm``, which the scheduler checks once per tick."""
+        """Queue an event for the log (kinds: boot_up, emcy, emcy_reset, lost, found, state, fault,
+        limit, estop); a loss, boot-up, EMCY, fault or stop input also raises ``alarm``, which the
+        scheduler checks once per tick."""
         self.events.append(Event(self.clock(), node_id, kind, detail))
-        if kind in ("lost", "boot_up", "emcy", "fault"):
+        if kind in ("lost", "boot_up", "emcy", "fault", "limit", "estop"):
             self.alarm = True
+
+    def input_changed(self, axis: int, active: set[str] | frozenset[str]) -> None:
+        """The stop inputs of ``axis`` are now ``active`` (names of STOP_INPUT_NAMES): each newly active
+        one is a trip (``tripped``, an event, the alarm). Called by a backend only when they change."""
+        before = self.active_inputs[axis]
+        self.active_inputs[axis] = set(active)
+        count = self.feedback[axis].count
+        for name in STOP_INPUT_NAMES:
+            if name in active and name not in before:
+                self.tripped.append(InputTrip(axis, name, count, self.clock()))
+                self.emit(self.node_ids[axis], "estop" if name == "estop" else "limit",
+                          f"{name.replace('_', ' ')} active at encoder count {count}")
 
     # -- the template methods MotionCard calls -----------------------------------------------------
     def start(self) -> None:

@@ -12,6 +12,7 @@ from typing import Callable
 import can
 
 from driver.card.backend import CardBackend
+from driver.protocol import cia402
 from driver.protocol import codec as protocol
 from driver.protocol import ids, sdo
 from driver.protocol.codec import FrameKind
@@ -22,6 +23,10 @@ DEFAULT_LOST_AFTER_CYCLES = 3
 DEFAULT_HEARTBEAT_TIMEOUT_S = 0.35
 HEARTBEAT_OPERATIONAL = bytes([int(NmtState.OPERATIONAL)])
 CONSUMER_TIME_FACTOR = 3                # a node watching the driver's heartbeat allows 3 periods
+NOT_FAULTS = (ids.EmcyCode.NO_ERROR, ids.EmcyCode.PDO_LENGTH, ids.EmcyCode.PROTOCOL)
+STOP_EMCY = (cia402.EMCY_REFERENCE_LIMIT, cia402.EMCY_EXTERNAL)
+STOP_INPUT_BITS = ((ids.SW_NEGATIVE_LIMIT, "negative_limit"), (ids.SW_POSITIVE_LIMIT, "positive_limit"),
+                   (ids.SW_ESTOP, "estop"))
 
 
 class CanBackend(CardBackend):
@@ -69,6 +74,7 @@ class CanBackend(CardBackend):
             FrameKind.COUNTERS: (protocol.decode_counters, self._on_counters),
         }
         self._pending = 0
+        self._stop_inputs = [0] * len(node_ids)   # the status word's stop-input bits, as last seen
         self._complete = [False] * len(node_ids)
         self._cycle = 0
         self.master_node_id = 0               # produce_heartbeat(): the driver's own heartbeat
@@ -173,6 +179,10 @@ class CanBackend(CardBackend):
         fb = self.feedback[i]
         fb.count, fb.status, fb.echo, fb.misses = v
         fb.stamp_s = self.clock()
+        stop_inputs = fb.status & ids.SW_STOP_INPUTS
+        if stop_inputs != self._stop_inputs[i]:       # a limit switch or the E-stop changed
+            self._stop_inputs[i] = stop_inputs
+            self.input_changed(i, {name for bit, name in STOP_INPUT_BITS if stop_inputs & bit})
         if fb.status & ids.SW_FAULT and not self.nodes[i].faulted:
             self.nodes[i].faulted = True              # its EMCY may have been lost: the status says it too
             self.emit(self.nodes[i].node_id, "fault", f"status word 0x{fb.status:04X}: drive fault")
@@ -192,10 +202,20 @@ class CanBackend(CardBackend):
         node = self.nodes[i]
         node.last_emcy = v
         node.emcy_count += 1
-        # bad frames are reported (0x8210, 0x8200) but the drive runs on; anything else is a drive fault
-        node.faulted = v[0] not in (ids.EmcyCode.NO_ERROR, ids.EmcyCode.PDO_LENGTH, ids.EmcyCode.PROTOCOL)
+        # bad frames are reported (0x8210, 0x8200) but the drive runs on, and a stop input is an input
+        # (the backend of the profile reports it: ``_on_stop_emcy``); anything else is a drive fault
+        if v[0] in NOT_FAULTS:
+            node.faulted = False
+        elif v[0] in STOP_EMCY:
+            self._on_stop_emcy(i, v)
+        else:
+            node.faulted = True
         kind_name = "emcy_reset" if v[0] == ids.EmcyCode.NO_ERROR else "emcy"
         self.emit(node.node_id, kind_name, f"code 0x{v[0]:04X} register 0x{v[1]:02X} detail {v[2]} count {v[3]}")
+
+    def _on_stop_emcy(self, i: int, v: tuple[int, int, int, int, int]) -> None:
+        """A CiA 402 drive's EMCY for a stop input (limit switch, E-stop): not a fault; the Cia402Backend
+        turns it into the input."""
 
     def _on_counters(self, i: int, v: tuple[int, int, int, int, int]) -> None:
         self.nodes[i].counters = v

@@ -35,7 +35,7 @@ import can
 
 from driver.card.can_backend import CanBackend
 from driver.card.configuration import configure_cia402_drive
-from driver.protocol import ids
+from driver.protocol import cia402, ids, sdo
 from driver.protocol.cia402 import (
     CMD_DISABLE_VOLTAGE,
     CMD_ENABLE_OPERATION,
@@ -53,6 +53,8 @@ from driver.protocol.ids import CW_ENABLE, CW_FAULT_RESET, NmtCommand
 DRIVE_COMMAND = struct.Struct("<Hi")      # RPDO1: controlword, target velocity (inc/s)
 DRIVE_FEEDBACK = struct.Struct("<Hi")     # TPDO1: statusword, position actual (inc)
 STOP_TIMEOUT_S = 2.0
+DIGITAL_INPUTS = ((cia402.DI_NEGATIVE_LIMIT, "negative_limit"), (cia402.DI_POSITIVE_LIMIT, "positive_limit"),
+                  (cia402.DI_ESTOP, "estop"))                   # 0x60FD bits that stop a run
 MOVING = (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE, DriveState.FAULT_REACTION_ACTIVE)
 FAULTS = (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE)
 ENABLE_STEP = {DriveState.SWITCH_ON_DISABLED: CMD_SHUTDOWN, DriveState.READY_TO_SWITCH_ON: CMD_SWITCH_ON,
@@ -115,7 +117,39 @@ class Cia402Backend(CanBackend):
         self.nmt(NmtCommand.ENTER_PRE_OPERATIONAL)
         self.identities = [configure_cia402_drive(self, axis, self.period_s, deadline_ms, deadline_s)
                            for axis in range(len(self.node_ids))]
+        for axis in range(len(self.node_ids)):
+            self.read_inputs(axis)                     # a switch or E-stop already active refuses the start
         self.sync_counter = all(i["sync_counter_overflow"] for i in self.identities)
+
+    def read_inputs(self, axis: int) -> set[str] | None:
+        """The stop inputs active now on ``axis``'s drive, from 0x60FD by SDO (None: the drive has no
+        0x60FD); recorded as the axis's active inputs."""
+        try:
+            data = self.sdo_upload(axis, 0x60FD, 0, timeout_s=0.2)
+        except sdo.SdoAbort:
+            return None
+        if data is None:
+            return None
+        bits = int.from_bytes(data[:4].ljust(4, b"\0"), "little")
+        active = {name for bit, name in DIGITAL_INPUTS if bits & bit}
+        self.input_changed(axis, active)
+        return active
+
+    def _on_stop_emcy(self, i: int, v: tuple[int, int, int, int, int]) -> None:
+        """EMCY 0x8612 (a limit switch reached; its detail byte has the 0x60FD bits of the switch) or
+        0x9000 (the E-stop): the drive has stopped itself; the run stops the other axes."""
+        code, _, detail = v[0], v[1], v[2]
+        active = set(self.active_inputs[i])
+        if code == cia402.EMCY_EXTERNAL:
+            active.add("estop")
+        else:                                          # which switch: the detail byte, if the drive gives it
+            active |= {name for bit, name in DIGITAL_INPUTS[:2] if detail & bit} or {"limit"}
+        self.input_changed(i, active)
+
+    def _on_emcy(self, i: int, v: tuple[int, int, int, int, int]) -> None:
+        super()._on_emcy(i, v)
+        if v[0] == ids.EmcyCode.NO_ERROR and "estop" in self.active_inputs[i]:
+            self.input_changed(i, self.active_inputs[i] - {"estop"})       # released (or a fault reset)
 
     # -- the cycle -------------------------------------------------------------------------------
     def _sync_payload(self, cycle: int) -> bytes:

@@ -9,8 +9,8 @@ Two modes share all code (the timing contract, docs/architecture.md):
   real time.
 
 The loop stops at the end of the trajectory, on a following-error trip, or when a node is lost,
-reboots or faults. ``should_stop()`` (Ctrl-C / SIGTERM) and the reference reaching a soft limit
-stop it in a controlled way: the rest of the path
+reboots or faults. ``should_stop()`` (Ctrl-C / SIGTERM), a limit switch or the E-stop input a node
+reports (``CardBackend.tripped``) and the reference reaching a soft limit stop it in a controlled way: the rest of the path
 is slowed down to rest within the axes' acceleration limits (``driver.motion.stopping``), the
 controller following it, and then the outputs are disabled; a second request (``StopRequest.
 IMMEDIATE``: a second Ctrl-C) disables at once. Every way out ends with zero outputs, disabled
@@ -73,6 +73,8 @@ class RunStatus(Enum):
     COMPLETED = "completed"
     INTERRUPTED = "interrupted"            # Ctrl-C / SIGTERM
     SOFT_LIMIT = "soft_limit"              # the reference reached a soft limit (clamped): controlled stop
+    LIMIT = "limit"                        # a node reported a limit switch: controlled stop
+    ESTOP = "estop"                        # a node reported the E-stop input: controlled stop
     REFUSED = "refused"                    # the trajectory leaves the soft limits: nothing moved
     FOLLOWING_ERROR = "following_error"
     NODE_LOST = "node_lost"
@@ -207,6 +209,9 @@ class Scheduler:
         if problem:
             return RunStatus.START_FAILED, problem
         p0 = np.array(self.card.position_mm)
+        active = self._active_stop_inputs()
+        if active:                                    # nothing moves onto a tripped switch or with the E-stop pressed
+            return RunStatus.REFUSED, active
         outside = soft_limit_violation(self.trajectory, p0, self.card.machine.axes)
         if outside:                                   # checked before any command moves an axis
             return RunStatus.REFUSED, outside
@@ -217,6 +222,21 @@ class Scheduler:
         self.controller.prepare(self.ref)
         self.card.enable()
         return None
+
+    def _active_stop_inputs(self) -> str:
+        """What stop inputs are active before the start (a sentence with what to do), or ''."""
+        backend = self.card.backend
+        backend.tripped = []
+        parts = []
+        for i, names in enumerate(backend.active_inputs):
+            for name in sorted(names):
+                if name == "estop":
+                    parts.append(f"the E-stop is pressed (node {backend.node_ids[i]}): release it")
+                else:
+                    away = {"negative_limit": "positive", "positive_limit": "negative"}.get(name, "other")
+                    parts.append(f"axis {self.card.axis_names[i]} is on its {name.replace('_', ' ')} switch "
+                                 f"at {self.card.position_mm[i]:.3f} mm: jog it off in the {away} direction")
+        return "; ".join(dict.fromkeys(parts)) + ("; nothing moved" if parts else "")
 
     def resume(self, should_stop: Callable[[], bool] = lambda: False) -> RunResult:
         """After NODE_REBOOTED: start the nodes again, re-home every rebooted axis at the position it
@@ -389,10 +409,14 @@ class Scheduler:
                 h = clock() - t_h
                 handoff_rec[k] = h
                 record.handoff_s = h
-            if backend.alarm:                         # set by the backend on a loss, a fault or an unexpected boot-up
+            if backend.alarm:                         # set by the backend on a loss, a fault, a stop input or a boot-up
                 stop = self._alarm(k)
                 if stop is not None:
                     return stop
+                if backend.tripped:
+                    trip = self._input_stop(k)
+                    if stopping is None and begin is None:
+                        begin = trip
             if tripped >= 0:
                 return self._trip(tripped, k)
             k += 1
@@ -437,6 +461,23 @@ class Scheduler:
                 f"disabled {end_s:.3f} s after the request")
         self._emit(LogLevel.WARNING, "stop", text)
         return status, text
+
+    def _input_stop(self, k: int) -> tuple[RunStatus, str, dict]:
+        """The stop inputs the backend reported (``tripped``, taken): each is an event; the first gives
+        how the run ends (``limit`` or ``estop``) and the detail for the result."""
+        card = self.card
+        trips, card.backend.tripped = card.backend.tripped, []
+        stops = []
+        for trip in trips:
+            name = card.axis_names[trip.axis]
+            position = float(card.position_mm[trip.axis])
+            what = "E-stop" if trip.name == "estop" else trip.name.replace("_", " ") + " switch"
+            message = f"{what} on axis {name} at {position:.3f} mm (tick {k})"
+            self._emit(LogLevel.ERROR, trip.name if trip.name == "estop" else "limit", message)
+            stops.append((RunStatus.ESTOP if trip.name == "estop" else RunStatus.LIMIT, message,
+                          {"reason": "estop" if trip.name == "estop" else "limit", "axis": name, "input": trip.name,
+                           "position_mm": position}))
+        return stops[0]
 
     def _guard(self, axis: int, r: float, r_ahead: float) -> tuple[float, float]:
         """The last line of defence: a reference beyond axis ``axis``'s soft limits is clamped to them."""

@@ -141,6 +141,15 @@ SW_FOLLOWING_ERROR = 0x2000       # PP, IP, CSP: following error beyond 0x6065 f
 SW_HOMING_ERROR = 0x2000          # HM
 
 
+EMCY_FOLLOWING_ERROR = 0x8611     # position loop: following error beyond 0x6065 (a fault)
+EMCY_REFERENCE_LIMIT = 0x8612     # a limit switch reached: the drive stopped itself (quick stop), no fault
+EMCY_EXTERNAL = 0x9000            # external error: here the machine's E-stop input (quick stop, no fault)
+DI_NEGATIVE_LIMIT = 0x1           # 0x60FD digital inputs
+DI_POSITIVE_LIMIT = 0x2
+DI_HOME_SWITCH = 0x4
+DI_ESTOP = 0x10000                # bit 16, manufacturer-specific: the emulated drives' E-stop input
+
+
 class AbortConnectionOption(IntEnum):
     """0x6007: what the drive does when its master is lost (heartbeat consumer timeout)."""
     NO_ACTION = 0

@@ -79,6 +79,10 @@ class StatusWord(IntFlag):
     SATURATED = 0x0008           # the D/A code was outside the converter's range and was clipped
     RAMPING = 0x0010             # output ramping to zero after a watchdog trip
     MALFORMED_SEEN = 0x0020      # a malformed frame arrived since the previous feedback frame
+    NEGATIVE_LIMIT = 0x0100      # the machine's inputs at the latch (0x2015 << 8): negative limit switch,
+    POSITIVE_LIMIT = 0x0200      # positive limit switch,
+    HOME_SWITCH = 0x0400         # home switch,
+    ESTOP = 0x0800               # E-stop pressed
 
 
 SW_ENABLED = int(StatusWord.ENABLED)
@@ -87,6 +91,11 @@ SW_COMMAND_HELD = int(StatusWord.COMMAND_HELD)
 SW_SATURATED = int(StatusWord.SATURATED)
 SW_RAMPING = int(StatusWord.RAMPING)
 SW_MALFORMED_SEEN = int(StatusWord.MALFORMED_SEEN)
+SW_NEGATIVE_LIMIT = int(StatusWord.NEGATIVE_LIMIT)
+SW_POSITIVE_LIMIT = int(StatusWord.POSITIVE_LIMIT)
+SW_ESTOP = int(StatusWord.ESTOP)
+SW_STOP_INPUTS = SW_NEGATIVE_LIMIT | SW_POSITIVE_LIMIT | SW_ESTOP     # inputs that stop a run
+INPUT_STATUS_SHIFT = 8           # status word bits 8-11 = 0x2015 bits 0-3
 
 
 class EmcyCode(IntEnum):

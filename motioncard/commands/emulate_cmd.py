@@ -20,11 +20,18 @@ contract of design/timing.py. Card frames are documented in driver/protocol/code
 DBC file driver/protocol/data/motioncard.dbc; a cia402 node maps CiA 402 objects (default RPDO1
 0x6040 + 0x60FF, TPDO1 0x6041 + 0x6064) and can be remapped by SDO in PRE-OPERATIONAL.
 
+The machine around each axis is emulated too: the limit switches, home switch and encoder index
+of [axes.<n>.emulator] (card: status word bits 8-10 and 0x2015; cia402: 0x60FD, and the drive
+stops itself at a limit switch, EMCY 0x8612), and one E-stop input for the whole machine:
+SIGUSR1 presses it, SIGUSR2 releases it (card: status word bit 11, 0x2015 bit 3; cia402: 0x60FD
+bit 16, the drive quick-stops, sends EMCY 0x9000 and will not switch on while it is pressed).
+
 examples:
   motioncard emulate                       # default bus: vcan0 if present, else the local bus
   motioncard emulate -i local -c mc0 --ideal
   motioncard emulate -i local -c mc0 --profile cia402
   motioncard emulate -i socketcan -c vcan0 --seed 7
+  kill -USR1 <pid of motioncard emulate>   # press the E-stop (kill -USR2: release it)
 """
 
 
@@ -119,6 +126,14 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
     emu = Emulator(bus, machine)
+
+    def _estop(signum, frame):
+        pressed = signum == signal.SIGUSR1
+        emu.set_estop(pressed)
+        if not args.quiet:
+            print(f"E-stop {'pressed' if pressed else 'released'} ({signal.Signals(signum).name})", file=sys.stderr, flush=True)
+    signal.signal(signal.SIGUSR1, _estop)
+    signal.signal(signal.SIGUSR2, _estop)
     if not args.quiet:
         print(choice.describe(), file=sys.stderr)
         print(f"emulating {machine.name}: " + ", ".join(f"axis {n.spec.name} = node {n.node_id} ({n.profile})" for n in emu.nodes)

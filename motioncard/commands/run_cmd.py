@@ -25,8 +25,12 @@ last line of defence, and the run ends in a controlled stop (exit 3). Ctrl-C or 
 stop (the axes slow down along the path within their acceleration limits, then the drives are
 disabled; exit 130); a second Ctrl-C disables at once.
 
+A limit switch or the E-stop that a node reports stops every axis the same controlled way; a run
+does not start while the E-stop is pressed or an axis stands on a limit switch.
+
 Exit status: 0 completed, 1 a following-error trip or a lost, rebooted or faulted node, 2 refused
-(bad input, a trajectory beyond a soft limit), 3 stopped at a soft limit, 130 stopped by a signal.
+(bad input, a trajectory beyond a soft limit, the E-stop pressed, an axis on a limit switch), 3
+stopped at a soft limit, 4 by a limit switch, 5 by the E-stop, 130 stopped by a signal.
 
 examples:
   motioncard run --case C --feed 5000

@@ -1,0 +1,96 @@
+"""Bringing up a machine, end to end over a bus with the emulator as a real process: the E-stop
+pressed on `motioncard emulate` (SIGUSR1) and a limit switch inside the circle stop a `motioncard run`
+in a controlled way (exit 5 / exit 4, the event and the stop in an intact log); a pressed E-stop
+refuses the next run (exit 2); released (SIGUSR2), the machine runs again."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from driver.recording.reader import read_log
+from machine.model import packaged_machines
+from tests.integration.conftest import START_TIMEOUT_S, EmulatorProcess
+
+pytestmark = [pytest.mark.integration]
+
+
+def _motioncard(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "motioncard.cli", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def _bus_args(bus_config):
+    return ["-i", bus_config["interface"], "-c", bus_config["channel"]]
+
+
+def _wait_for_ticks(log, ticks, proc, timeout_s):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        if log.exists() and log.stat().st_size > 0:
+            try:
+                if len(read_log(log, {"/timing"}).topic("/timing")) >= ticks:
+                    return
+            except Exception:
+                pass
+        time.sleep(0.2)
+    raise AssertionError("the run did not get going")
+
+
+def _events(log):
+    c = read_log(log)
+    assert c.recovery.complete
+    return c.decoded("/events")
+
+
+def test_the_e_stop_on_the_emulator_stops_a_run_and_refuses_the_next_until_released(bus_config, tmp_path):
+    emulator = EmulatorProcess(bus_config, "--idle-poll-us", "300", "--sync-timeout-ms", "100000")
+    try:
+        log = tmp_path / "estop.mcap"
+        run = subprocess.Popen([sys.executable, "-m", "motioncard.cli", "run", "--attach", *_bus_args(bus_config),
+                                "--mode", "lockstep", "--case", "B", "--feed", "600", "--turns", "5", "--json",
+                                "--log", str(log)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        _wait_for_ticks(log, 300, run, START_TIMEOUT_S + 60)
+        emulator.proc.send_signal(signal.SIGUSR1)
+        out, err = run.communicate(timeout=START_TIMEOUT_S + 300)
+        assert run.returncode == 5, err
+        result = json.loads(out)
+        assert result["status"] == "estop" and result["stopped_by"]["input"] == "estop"
+        names = [e["name"] for e in _events(log)]
+        assert "estop" in names and "stop" in names
+
+        again = _motioncard("run", "--attach", *_bus_args(bus_config), "--mode", "lockstep", "--turns", "0.1",
+                            "--log", str(tmp_path / "refused.mcap"))
+        assert again.returncode == 2 and "the E-stop is pressed" in again.stderr, again.stderr
+
+        emulator.proc.send_signal(signal.SIGUSR2)
+        time.sleep(0.5)
+        third = _motioncard("run", "--attach", *_bus_args(bus_config), "--mode", "lockstep", "--turns", "0.1",
+                            "--radius", "5", "--json", "--log", str(tmp_path / "third.mcap"))
+        assert third.returncode == 0, third.stderr
+    finally:
+        code, err = emulator.terminate()
+    assert "E-stop pressed (SIGUSR1)" in err and "E-stop released (SIGUSR2)" in err
+
+
+def test_a_limit_switch_inside_the_circle_stops_a_cia402_run(bus_config, tmp_path):
+    text = packaged_machines()["dyna1007"].read_text()
+    text = text.replace("negative_limit_mm = -105", "negative_limit_mm = -20", 1).replace(
+        "home_switch_mm = -95", "home_switch_mm = -15", 1)
+    machine = tmp_path / "switched.toml"
+    machine.write_text(text)
+    log = tmp_path / "limit.mcap"
+    proc = _motioncard("run", *_bus_args(bus_config), "--machine", str(machine), "--profile", "cia402",
+                       "--mode", "lockstep", "--case", "A", "--feed", "600", "--json", "--log", str(log),
+                       timeout=START_TIMEOUT_S + 600)
+    assert proc.returncode == 4, proc.stderr
+    result = json.loads(proc.stdout)
+    assert result["status"] == "limit" and result["stopped_by"]["axis"] == "x"
+    assert result["stopped_by"]["input"] == "negative_limit" and result["stopped_by"]["position_mm"] <= -20.0
+    events = _events(log)
+    assert any(e["name"] == "limit" and "negative limit switch on axis x" in e["message"] for e in events)
+    assert any(e["name"].endswith("emcy") and "0x8612" in e["message"] for e in events)
