@@ -138,13 +138,15 @@ class Cia402Backend(CanBackend):
     def _on_stop_emcy(self, i: int, v: tuple[int, int, int, int, int]) -> None:
         """EMCY 0x8612 (a limit switch reached; its detail byte has the 0x60FD bits of the switch) or
         0x9000 (the E-stop): the drive has stopped itself; the run stops the other axes."""
-        code, _, detail = v[0], v[1], v[2]
-        active = set(self.active_inputs[i])
+        code, detail = v[0], v[2]
         if code == cia402.EMCY_EXTERNAL:
-            active.add("estop")
+            names = {"estop"}
         else:                                          # which switch: the detail byte, if the drive gives it
-            active |= {name for bit, name in DIGITAL_INPUTS[:2] if detail & bit} or {"limit"}
-        self.input_changed(i, active)
+            names = {name for bit, name in DIGITAL_INPUTS[:2] if detail & bit} or {"limit"}
+        # the drive sends it on the rising edge only, so each EMCY is a new trip, whatever was seen before
+        # (without 0x60FD in a PDO the driver does not see a switch released)
+        self.input_changed(i, self.active_inputs[i] - names)
+        self.input_changed(i, self.active_inputs[i] | names)
 
     def _on_emcy(self, i: int, v: tuple[int, int, int, int, int]) -> None:
         super()._on_emcy(i, v)

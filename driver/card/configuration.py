@@ -188,3 +188,21 @@ def restore_card_layout(backend, axis: int, defaults, timeout_s: float = 0.5) ->
 def write_optional(backend, axis: int, index: int, sub: int, fmt: str, value: int, timeout_s: float = 0.5) -> str | None:
     """Write an object the node may lack: None when written (or already so), else why not."""
     return _write(backend, axis, index, sub, fmt, value, timeout_s, optional=True)
+
+
+POSITION_OBJECTS = {"card": 0x2010, "cia402": 0x6064}     # encoder count / position actual value (INTEGER32)
+
+
+def read_position_counts(backend, axis: int, profile: str, timeout_s: float = 0.5) -> int:
+    """The position ``axis``'s node reports now, in counts, by SDO (card 0x2010, CiA 402 0x6064): what
+    a move in machine coordinates is planned from. Raises ``MotionCardError`` naming the node when it
+    does not answer."""
+    index = POSITION_OBJECTS[profile]
+    try:
+        data = backend.sdo_upload(axis, index, 0, timeout_s)
+    except SdoAbort as e:
+        raise MotionCardError(f"node {backend.node_ids[axis]}: reading its position 0x{index:04X}: {e}") from None
+    if data is None:
+        raise MotionCardError(f"node {backend.node_ids[axis]} does not answer SDO (its position 0x{index:04X}): "
+                              "is it on the bus?")
+    return int.from_bytes(data[:4].ljust(4, b"\0"), "little", signed=True)

@@ -43,6 +43,7 @@ LOCKSTEP_MIN_WAIT_S = 0.005   # ... but at least this long
 PRIMING_TRIES = 3
 STOP_SETTLE_S = 0.1           # a controlled stop holds the final reference this long before disabling
 STOP_WINDOW_TICKS = 8192      # the reference a stop is planned on: it covers ramps up to 16 s
+ABSOLUTE_START_TOLERANCE_MM = 0.01   # an absolute trajectory (a jog --to) starts where it was planned from
 
 
 class Mode(Enum):
@@ -212,6 +213,13 @@ class Scheduler:
         active = self._active_stop_inputs()
         if active:                                    # nothing moves onto a tripped switch or with the E-stop pressed
             return RunStatus.REFUSED, active
+        if self.trajectory.params.get("absolute"):     # planned in machine coordinates from where the axes stood
+            off = p0 - self.trajectory.ref_mm[0]
+            worst = int(np.argmax(np.abs(off)))
+            if abs(off[worst]) > ABSOLUTE_START_TOLERANCE_MM:
+                return RunStatus.REFUSED, (f"axis {self.card.axis_names[worst]} stands at {p0[worst]:.4f} mm, the move "
+                                           f"was planned from {self.trajectory.ref_mm[0, worst]:.4f} mm (it moved "
+                                           "since): plan it again; nothing moved")
         outside = soft_limit_violation(self.trajectory, p0, self.card.machine.axes)
         if outside:                                   # checked before any command moves an axis
             return RunStatus.REFUSED, outside
@@ -224,12 +232,19 @@ class Scheduler:
         return None
 
     def _active_stop_inputs(self) -> str:
-        """What stop inputs are active before the start (a sentence with what to do), or ''."""
+        """What stop inputs are active before the start (a sentence with what to do), or ''. A move of
+        an axis that only leaves its active limit switch (a jog off it) is allowed."""
         backend = self.card.backend
         backend.tripped = []
+        ref = self.trajectory.ref_mm
         parts = []
         for i, names in enumerate(backend.active_inputs):
+            d = ref[:, i] - ref[0, i]
+            leaves = {"negative_limit": d.min() >= 0.0 and d.max() > 0.0,
+                      "positive_limit": d.max() <= 0.0 and d.min() < 0.0}
             for name in sorted(names):
+                if leaves.get(name):
+                    continue                          # this move takes the axis off the switch
                 if name == "estop":
                     parts.append(f"the E-stop is pressed (node {backend.node_ids[i]}): release it")
                 else:

@@ -12,7 +12,9 @@ DEFAULT_RADIUS_MM = 30.0
 DEFAULT_LOG_DIR = Path("logs")
 
 
-def add_run_args(p: argparse.ArgumentParser) -> None:
+def add_run_args(p: argparse.ArgumentParser, circle: bool = True) -> None:
+    """The arguments of a run: machine, profile, design, mode, (the circle's,) attach, emulator, real
+    time, live view and bus."""
     from driver.bus.config import add_bus_args
     add_machine_arg(p)
     add_profile_arg(p)
@@ -21,10 +23,11 @@ def add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime",
                    help="realtime: SYNC on an absolute 1 ms grid; lockstep: next SYNC as soon as a cycle is "
                         "done (deterministic, faster than real time). Default realtime")
-    p.add_argument("--radius", type=float, default=DEFAULT_RADIUS_MM, metavar="MM",
-                   help=f"circle radius in mm (the paper does not give it; default {DEFAULT_RADIUS_MM:g})")
-    p.add_argument("--direction", choices=("ccw", "cw"), default="ccw", help="circle direction (default ccw)")
-    p.add_argument("--turns", type=float, default=1.0, help="measured turns of the circle (default 1)")
+    if circle:
+        p.add_argument("--radius", type=float, default=DEFAULT_RADIUS_MM, metavar="MM",
+                       help=f"circle radius in mm (the paper does not give it; default {DEFAULT_RADIUS_MM:g})")
+        p.add_argument("--direction", choices=("ccw", "cw"), default="ccw", help="circle direction (default ccw)")
+        p.add_argument("--turns", type=float, default=1.0, help="measured turns of the circle (default 1)")
     p.add_argument("--attach", action="store_true",
                    help="use the emulator (or the real nodes) already running on the given bus instead of starting one")
     p.add_argument("--emulator-arg", action="append", default=[], metavar="ARG",

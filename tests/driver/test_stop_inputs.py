@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from driver.control.scheduler import RunStatus
+from driver.motion.jog import jog_trajectory
 from machine.model import load_machine
 from machine.overrides import with_overrides
 from tests.driver.test_cia402_backend import DriveRig
@@ -20,12 +21,13 @@ def _rig(profile: str, **extra):
     if profile == "card":
         return Rig(m)
     rig = DriveRig(m)
-    rig.prepare()
     rig.emulator = rig.bus.emulator
     return rig
 
 
 def _run(rig, **kw):
+    if isinstance(rig, DriveRig):
+        rig.prepare()                                          # as every run does: configure, read 0x60FD
     truth = []
     spy = TickSpy(lambda r: truth.append([n.plant.position_mm for n in rig.emulator.nodes]))
     _, sched, result, _ = run_scheduler(rig=rig, sink=spy, **kw)
@@ -71,8 +73,9 @@ def test_the_e_stop_stops_every_axis_and_a_pressed_e_stop_refuses_the_next_start
     assert third.status is RunStatus.COMPLETED, third.message
 
 
-def test_an_axis_left_on_a_limit_switch_refuses_the_start_and_says_which_way_to_jog():
-    rig = _rig("card")
+@pytest.mark.parametrize("profile", ["card", "cia402"])
+def test_an_axis_left_on_a_limit_switch_is_jogged_off_it_only_away_from_it(profile):
+    rig = _rig(profile)
     _, result, _ = _run(rig)
     assert result.status is RunStatus.LIMIT
     x = rig.emulator.nodes[0].plant.position_mm
@@ -80,3 +83,13 @@ def test_an_axis_left_on_a_limit_switch_refuses_the_start_and_says_which_way_to_
     _, again, _ = _run(rig)
     assert again.status is RunStatus.REFUSED
     assert "axis x is on its negative limit switch" in again.message and "positive direction" in again.message
+    here = [n.plant.position_mm for n in rig.emulator.nodes]
+    _, into, _ = _run(rig, trajectory=jog_trajectory(rig.machine, "x", here, by_mm=-1.0))
+    assert into.status is RunStatus.REFUSED and rig.emulator.nodes[0].plant.position_mm == pytest.approx(x, abs=1e-6)
+    by = -20.0 - x + 2.0                                        # to 2 mm inside the travel
+    _, off, p = _run(rig, trajectory=jog_trajectory(rig.machine, "x", here, by_mm=by))
+    assert off.status is RunStatus.COMPLETED, off.message
+    assert p[-1, 0] == pytest.approx(-18.0, abs=0.01)           # off the switch
+    here = [n.plant.position_mm for n in rig.emulator.nodes]
+    _, other, _ = _run(rig, trajectory=jog_trajectory(rig.machine, "y", here, by_mm=3.0))   # and it runs again
+    assert other.status is RunStatus.COMPLETED, other.message

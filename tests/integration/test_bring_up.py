@@ -94,3 +94,22 @@ def test_a_limit_switch_inside_the_circle_stops_a_cia402_run(bus_config, tmp_pat
     events = _events(log)
     assert any(e["name"] == "limit" and "negative limit switch on axis x" in e["message"] for e in events)
     assert any(e["name"].endswith("emcy") and "0x8612" in e["message"] for e in events)
+
+
+def test_jog_by_and_to_move_an_emulated_machine_that_stays_and_respect_the_soft_limits(tmp_path):
+    bus = {"interface": "local", "channel": "jog" + tmp_path.name[-6:]}
+    emulator = EmulatorProcess(bus, "--idle-poll-us", "300", "--sync-timeout-ms", "100000")
+    try:
+        common = ["--attach", *_bus_args(bus), "--mode", "lockstep", "--json"]
+        by = _motioncard("jog", "x", "--by", "12.5", *common, "--log", str(tmp_path / "by.mcap"))
+        assert by.returncode == 0, by.stderr
+        assert json.loads(by.stdout)["positions_mm"]["x"] == pytest.approx(12.5, abs=0.01)
+        to = _motioncard("jog", "x", "--to", "-4", "--feed", "3000", *common, "--log", str(tmp_path / "to.mcap"))
+        assert to.returncode == 0, to.stderr
+        assert json.loads(to.stdout)["positions_mm"]["x"] == pytest.approx(-4.0, abs=0.01)   # absolute: from 12.5
+        far = _motioncard("jog", "y", "--by", "80", *common[:-1], "--log", str(tmp_path / "far.mcap"))
+        assert far.returncode == 2 and "beyond limits.max_mm = 75 mm" in far.stderr, far.stderr
+        c = read_log(tmp_path / "to.mcap")
+        assert c.recovery.complete and json.loads(c.metadata["run"]["params"])["kind"] == "jog"
+    finally:
+        emulator.terminate()
