@@ -305,25 +305,34 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
                       fault_stats={k: v for k, v in faults.stats.items() if v} if faults is not None else {})
 
 
+NEAR_STALL_RETRIES = 1     # a trip after a SYNC gap just under the timeout is run again once, not more
+
+
 def retry_host_stalls(run_once: Callable[[], RunOutcome], log_path: Path, retries: int, stop: Callable[[], bool],
                       label: str) -> tuple[RunOutcome, int]:
-    """``run_once()``, and again (up to ``retries`` times) while a host stall tripped the nodes' SYNC
-    timeout (a NODE_FAULT with ``host_stall_s``): this shared host may hold a process up for tens of ms
-    whatever its priority. Each stalled log is kept under ``stalled/`` beside ``log_path``. Returns
-    (the last outcome, retries made)."""
+    """``run_once()``, and again while a host stall tripped the nodes' watchdog (a NODE_FAULT with
+    ``host_stall_s``): this shared host may hold a process up for tens of ms whatever its priority. A
+    gap past the SYNC timeout ("sync_gap") is retried up to ``retries`` times, one just under it
+    ("near_sync_gap") once; a trip that was not a stall never. Each stalled log is kept under
+    ``stalled/`` beside ``log_path``. Returns (the last outcome, retries made)."""
     import sys
-    attempt = 0
+    attempt = near = 0
     while True:
         outcome = run_once()
         r = outcome.result
         if r.status is not RunStatus.NODE_FAULT or not r.host_stall_s or attempt >= retries or stop():
             return outcome, attempt
+        if r.stall_kind == "near_sync_gap":
+            if near >= NEAR_STALL_RETRIES:
+                return outcome, attempt
+            near += 1
         kept = log_path.parent / "stalled" / f"{log_path.stem}-{attempt + 1}.mcap"
         kept.parent.mkdir(parents=True, exist_ok=True)
         log_path.rename(kept)
-        print(f"{label}: a host stall ({r.host_stall_s * 1e3:.1f} ms without SYNC) tripped the nodes' "
-              f"SYNC timeout at tick {r.ticks}; running it again (log kept as {kept})",
-              file=sys.stderr, flush=True)
+        what = ("past the nodes' SYNC timeout" if r.stall_kind == "sync_gap" else
+                "just under the nodes' SYNC timeout (retried once)")
+        print(f"{label}: a host stall ({r.host_stall_s * 1e3:.1f} ms without SYNC, {what}) tripped the nodes' "
+              f"watchdog at tick {r.ticks}; running it again (log kept as {kept})", file=sys.stderr, flush=True)
         attempt += 1
 
 

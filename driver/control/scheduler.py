@@ -35,7 +35,7 @@ from driver.control.tick_record import TickRecord
 from driver.motion.soft_limits import soft_limit_violation
 from driver.motion.stopping import StopPlan, controlled_stop
 from driver.motion.trajectory import Trajectory
-from driver.protocol.ids import NmtState
+from driver.protocol.ids import EmcyCode, NmtState
 from machine.errors import MotionCardError
 
 LOCKSTEP_RTT_FACTOR = 50.0    # lockstep with expected losses waits up to this many average round trips ...
@@ -43,6 +43,7 @@ LOCKSTEP_MIN_WAIT_S = 0.005   # ... but at least this long
 PRIMING_TRIES = 3
 STOP_SETTLE_S = 0.1           # a controlled stop holds the final reference this long before disabling
 STOP_WINDOW_TICKS = 8192      # the reference a stop is planned on: it covers ramps up to 16 s
+NEAR_STALL_FRACTION = 0.3    # a SYNC gap within 30 % below the nodes' timeout may have tripped them (a stall)
 ABSOLUTE_START_TOLERANCE_MM = 0.01   # an absolute trajectory (a jog --to) starts where it was planned from
 
 
@@ -132,6 +133,7 @@ class RunResult:
     loop_s: float = 0.0                     # wall time of the loop (start and shutdown excluded)
     host_stall_s: float = 0.0               # a drive fault preceded by a SYNC gap longer than the nodes'
                                             # SYNC timeout: that gap (the controller was held up), else 0
+    stall_kind: str = ""                    # host_stall_s's kind: "sync_gap" or "near_sync_gap" (Scheduler._stall_before)
     stopped_by: dict = field(default_factory=dict)   # a controlled or immediate stop: reason, tick, axis,
                                                      # input, position_mm, ramp_s, peak_accel_mm_s2
 
@@ -180,6 +182,7 @@ class Scheduler:
         self.t0 = 0.0
         self.loop_s = 0.0
         self.host_stall_s = 0.0
+        self.stall_kind = ""
         self._stopped_at = 0
 
     # -- start / stop ------------------------------------------------------------------------------
@@ -561,21 +564,34 @@ class Scheduler:
     def _stall_before(self, k: int) -> str:
         """After a drive fault at tick ``k``: was it the nodes' SYNC timeout running out while this
         process was held up? The SYNC of a tick ``late`` seconds late left about T + late after the one
-        before it. Sets ``host_stall_s`` and returns a sentence for the message, or ''."""
+        before it. Only a watchdog trip (EMCY 0x8250) of every faulted node can be one. Two kinds
+        (``stall_kind``): "sync_gap", the gap longer than the timeout; "near_sync_gap", a gap within
+        ``NEAR_STALL_FRACTION`` of the timeout below it, which the nodes, measuring on their own clock
+        after their own delivery delay on a loaded host, can see past it. Sets ``host_stall_s`` and
+        ``stall_kind``; returns a sentence for the message, or ''."""
         timeout = self.card.machine.emulator.sync_timeout_s
         if timeout <= 0:
             return ""
+        faulted = [n for n in self.card.backend.nodes if n.faulted]
+        if not faulted or any(n.last_emcy is None or n.last_emcy[0] != EmcyCode.RPDO_TIMEOUT for n in faulted):
+            return ""                                 # a fault that is not a watchdog trip is never a stall
         T = self.period_s
         first = max(0, k - int(timeout / T) - 10)
         late = self._late_rec[first:k + 1]
         worst = max(late)
-        if worst + T <= timeout:
-            return ""
+        gap = worst + T
         j = first + late.index(worst)
-        self.host_stall_s = worst + T
-        return (f"; tick {j}'s SYNC left {worst * 1e3:.1f} ms late (this process was held up: a host stall), so the "
-                f"nodes saw no SYNC for {(worst + T) * 1e3:.1f} ms, longer than the machine's SYNC timeout "
-                f"({timeout * 1e3:g} ms)")
+        if gap > timeout:
+            self.host_stall_s, self.stall_kind = gap, "sync_gap"
+            return (f"; tick {j}'s SYNC left {worst * 1e3:.1f} ms late (this process was held up: a host stall), so "
+                    f"the nodes saw no SYNC for {gap * 1e3:.1f} ms, longer than the machine's SYNC timeout "
+                    f"({timeout * 1e3:g} ms)")
+        if gap > timeout * (1.0 - NEAR_STALL_FRACTION):
+            self.host_stall_s, self.stall_kind = gap, "near_sync_gap"
+            return (f"; tick {j}'s SYNC left {worst * 1e3:.1f} ms late (this process was held up: a host stall), a "
+                    f"gap of {gap * 1e3:.1f} ms, just under the machine's SYNC timeout ({timeout * 1e3:g} ms), which "
+                    "the nodes, with their own delivery delays on this loaded host, saw past it")
+        return ""
 
     def _result(self, status: RunStatus, message: str, k: int) -> RunResult:
         positions = np.array(self._pos_rec).T[:k] if self._pos_rec else np.zeros((k, 0))
@@ -584,4 +600,4 @@ class Scheduler:
                          compute_s=np.array(self._compute_rec[:k]), rtt_s=np.array(self._rtt_rec[:k]),
                          handoff_s=np.array(self._handoff_rec[:k]), command_delay_s=np.array(self._delay_rec[:k]),
                          missed_slots=self.missed_slots, loop_s=self.loop_s, host_stall_s=self.host_stall_s,
-                         stopped_by=dict(self.stopped_by))
+                         stall_kind=self.stall_kind, stopped_by=dict(self.stopped_by))

@@ -20,6 +20,11 @@ First each node's device type (0x1000), identity (0x1018), name (0x1008) and SYN
 as the node has them. Then the nodes are started and the cycles run with zero commands, outputs disabled
 (a drive goes to READY TO SWITCH ON and no further: probe never enables a drive).
 
+What the machine needs before it can move is reported too ("needs"): a pressed E-stop, an axis on
+a limit switch (and the direction to jog it off), a drive fault (the last EMCY; CiA 402: 0x603F).
+`--fault-reset` sends a fault reset with the first cycle (the driver never resets a fault unasked);
+`motioncard status` is the same command.
+
 Exits 0 when every node of the machine answered every cycle; 1 when a node did not answer (no
 heartbeat, or cycles without feedback); 2 on bad arguments. The SYNC-to-all-feedback round trip is
 reported as percentiles over the cycles run. The nodes are left in PRE-OPERATIONAL.
@@ -32,13 +37,15 @@ examples:
 
 def add_parser(sub) -> None:
     from driver.bus.config import add_bus_args
-    p = sub.add_parser("probe", help=HELP, description=HELP, epilog=EPILOG,
+    p = sub.add_parser("probe", aliases=["status"], help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_machine_arg(p)
     add_bus_args(p)
     p.add_argument("--cycles", type=int, default=100, help="SYNC cycles to run (default 100)")
     p.add_argument("--timeout-s", type=float, default=0.5,
                    help="how long to wait for a cycle's feedback and for heartbeats (default 0.5 s)")
+    p.add_argument("--fault-reset", action="store_true",
+                   help="reset the nodes' faults (watchdog trip, drive fault) with the first cycle")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=run)
 
@@ -83,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
         operational = card.bring_up(max(args.timeout_s, 0.3) * 2)    # again and again: a node may boot late
         for n in backend.nodes:
             n.counters = None
+        if args.fault_reset:
+            card.fault_reset()                        # a rising FAULT_RESET with the first cycle's commands
         done = 0
         keep_until = time.monotonic() + max(args.timeout_s, 0.3) + 2 * machine.emulator.heartbeat_period_s
         # the requested cycles, then on (zero commands, nothing counted) until every card node's counters
@@ -187,8 +196,45 @@ def _report(cycles, choice, machine, card, fresh_cycles, rtt, operational) -> di
             "drive_state": _drive_state(card.backend, i),
             "counters": None if counters is None else dict(zip(
                 ("malformed", "missed_commands", "watchdog_trips", "consecutive_misses", "state"), counters)),
+            "inputs": sorted(card.backend.active_inputs[i]),
+            "last_emcy": None if node.last_emcy is None else f"0x{node.last_emcy[0]:04X}",
+            "faulted": bool(fb.status & StatusWord.FAULT),
         })
+        if report["nodes"][-1]["faulted"] and node.last_emcy is None:    # the EMCY came before this probe
+            report["nodes"][-1]["last_emcy"] = _newest_error(card.backend, i)
+        report["nodes"][-1]["needs"] = needs(ax.name, report["nodes"][-1])
     return report
+
+
+def _newest_error(backend, axis: int) -> str | None:
+    """The newest entry of the node's error history (0x1003:1, its low 16 bits the EMCY code), or None."""
+    from driver.protocol.sdo import SdoAbort
+    try:
+        data = backend.sdo_upload(axis, 0x1003, 1, 0.3)
+    except SdoAbort:
+        return None
+    if not data:
+        return None
+    code = int.from_bytes(data[:4].ljust(4, b"\0"), "little") & 0xFFFF
+    return f"0x{code:04X}"
+
+
+def needs(axis: str, node: dict) -> list[str]:
+    """What the node needs before the machine can move, as a user would do it."""
+    out = []
+    for name in node["inputs"]:
+        if name == "estop":
+            out.append("release the E-stop")
+        elif name in ("negative_limit", "positive_limit"):
+            sign = "+" if name == "negative_limit" else "-"
+            out.append(f"jog axis {axis} off its {name.replace('_', ' ')} switch: motioncard jog {axis} --by {sign}1 "
+                       "--attach (only away from the switch)")
+        else:
+            out.append(f"jog axis {axis} off the limit switch its drive reported")
+    if node["faulted"]:
+        out.append(f"reset the fault{' (EMCY ' + node['last_emcy'] + ')' if node['last_emcy'] else ''}: "
+                   "motioncard probe --fault-reset")
+    return out
 
 
 def _drive_state(backend, axis: int) -> str | None:
@@ -213,6 +259,8 @@ def _print(report: dict) -> None:
                  if c else ("" if n["drive_state"] else ", no counters received"))
               + (f", drive {n['drive_state']}" if n["drive_state"] else "")
               + ("" if n["answered"] else "  <-- DID NOT ANSWER"))
+        for need in n["needs"]:
+            print(f"  needs: {need}")
         ident = n.get("identity", {})
         if ident.get("sdo") == "ok":
             def hx(v):

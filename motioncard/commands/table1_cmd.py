@@ -29,8 +29,10 @@ radius; --radius sets it (default 30 mm).
 
 This host may stall a process for tens of ms now and then, whatever its priority. A real-time run
 whose nodes tripped their SYNC timeout during such a stall (the run says so) is run again, up to
---stall-retries times; the stalled run's log is kept under logs/<time>-table1/stalled/ and the table
-says which runs were repeated.
+--stall-retries times; one whose SYNC gap was just under the timeout (within 30 %: the nodes, on
+their own clock and after their own delivery delay, can see it past) once. A trip that followed no
+stall, or a fault that is not a watchdog trip (EMCY 0x8250), is never run again. The stalled run's
+log is kept under logs/<time>-table1/stalled/ and the table says which runs were repeated.
 
 examples:
   motioncard table1

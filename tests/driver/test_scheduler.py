@@ -236,6 +236,42 @@ def test_a_host_stall_past_the_sync_timeout_is_named_as_such():
     assert ok.status is RunStatus.COMPLETED and ok.host_stall_s == 0.0
 
 
+def test_a_stall_just_under_the_sync_timeout_that_tripped_the_nodes_is_named_apart():
+    """The nodes measure the gap on their own clock, after their own delivery delay: here they time out
+    at 8 ms while the driver knows 10 ms, and a 7.5 ms late SYNC (a gap of 8.5 ms) trips them. The
+    result names it a stall just under the timeout ("near_sync_gap"), which is retried once."""
+    from driver.card.motion_card import MotionCard
+    from machine.model import load_machine as load
+    nodes = load()
+    nodes = dataclasses.replace(nodes, emulator=dataclasses.replace(nodes.emulator, sync_timeout_s=0.008))
+    clock = WallClock(overshoot={50: 7.5e-3})
+    rig = Rig(nodes, clock=clock, lost_after_s=0.1)
+    rig.card = MotionCard(rig.backend, load())                  # the driver's machine file: 10 ms
+    _, _, result, _ = run_scheduler(rig=rig, case="C", feed=600.0, turns=0.02, sleep=clock.sleep,
+                                    config=SchedulerConfig(mode=Mode.REALTIME, spin_s=50e-6, disable_gc=False))
+    assert result.status is RunStatus.NODE_FAULT and result.stall_kind == "near_sync_gap"
+    assert 0.0084 <= result.host_stall_s < 0.0095 and "just under the machine's SYNC timeout (10 ms)" in result.message
+
+
+def test_a_fault_that_is_not_a_watchdog_trip_is_never_a_stall():
+    """A drive fault of another kind (here a following-error EMCY) a few ticks after a SYNC gap longer
+    than the driver's SYNC timeout (the nodes, at 20 ms, did not trip on it) is a fault, not a stall."""
+    from driver.card.motion_card import MotionCard
+    from machine.model import load_machine as load
+    nodes = load()
+    nodes = dataclasses.replace(nodes, emulator=dataclasses.replace(nodes.emulator, sync_timeout_s=0.02))
+    clock = WallClock(overshoot={50: 15e-3})
+    rig = Rig(nodes, clock=clock, lost_after_s=0.1)
+    rig.card = MotionCard(rig.backend, load())
+    node = rig.emulator.nodes[0]
+    _, _, result, _ = run_scheduler(rig=rig, case="C", feed=600.0, turns=0.02, sleep=clock.sleep,
+                                    should_stop=at_call(58, lambda: node.emergency(0x8611, 1)),
+                                    config=SchedulerConfig(mode=Mode.REALTIME, spin_s=50e-6, disable_gc=False))
+    assert max(result.lateness_s) > 0.01                      # the gap was there, inside the window
+    assert result.status is RunStatus.NODE_FAULT and "EMCY 0x8611" in result.message
+    assert result.host_stall_s == 0.0 and result.stall_kind == "" and "host stall" not in result.message
+
+
 def test_lockstep_is_bit_identical_whatever_the_host_stalls():
     """Lockstep on a simulated clock, the feedback of one tick held up 100 ms (an emulator process stalled
     by the host): the run is bit-identical to an undisturbed one and every tick is fresh. Only with

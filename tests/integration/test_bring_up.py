@@ -66,6 +66,10 @@ def test_the_e_stop_on_the_emulator_stops_a_run_and_refuses_the_next_until_relea
         again = _motioncard("run", "--attach", *_bus_args(bus_config), "--mode", "lockstep", "--turns", "0.1",
                             "--log", str(tmp_path / "refused.mcap"))
         assert again.returncode == 2 and "the E-stop is pressed" in again.stderr, again.stderr
+        status = _motioncard("status", *_bus_args(bus_config), "--cycles", "5", "--json")
+        assert status.returncode == 0, status.stderr
+        assert all(n["inputs"] == ["estop"] and n["needs"] == ["release the E-stop"]
+                   for n in json.loads(status.stdout)["nodes"])
 
         emulator.proc.send_signal(signal.SIGUSR2)
         time.sleep(0.5)
@@ -111,5 +115,30 @@ def test_jog_by_and_to_move_an_emulated_machine_that_stays_and_respect_the_soft_
         assert far.returncode == 2 and "beyond limits.max_mm = 75 mm" in far.stderr, far.stderr
         c = read_log(tmp_path / "to.mcap")
         assert c.recovery.complete and json.loads(c.metadata["run"]["params"])["kind"] == "jog"
+    finally:
+        emulator.terminate()
+
+
+def test_status_names_a_tripped_watchdog_and_resets_it_only_when_asked(tmp_path):
+    bus = {"interface": "local", "channel": "st" + tmp_path.name[-6:]}
+    emulator = EmulatorProcess(bus)                        # the machine file's 10 ms SYNC timeout
+    try:
+        log = tmp_path / "stalled.mcap"
+        run = subprocess.Popen([sys.executable, "-m", "motioncard.cli", "run", "--attach", *_bus_args(bus), "--mode",
+                                "realtime", "--no-rt", "--case", "B", "--feed", "600", "--json", "--log", str(log)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        _wait_for_ticks(log, 300, run, START_TIMEOUT_S + 60)
+        run.send_signal(signal.SIGSTOP)                     # the controller held up: no SYNC for 0.2 s
+        time.sleep(0.2)
+        run.send_signal(signal.SIGCONT)
+        out, err = run.communicate(timeout=120)
+        # the trip ends the run (or, when the stall outlasted the heartbeat timeout too, the loss does)
+        assert run.returncode == 1 and json.loads(out)["status"] in ("node_fault", "node_lost"), out + err
+        status = json.loads(_motioncard("status", *_bus_args(bus), "--cycles", "5", "--json").stdout)
+        assert all(n["faulted"] and n["needs"][-1].startswith("reset the fault (EMCY 0x8250)") for n in status["nodes"])
+        still = json.loads(_motioncard("status", *_bus_args(bus), "--cycles", "5", "--json").stdout)
+        assert all(n["faulted"] for n in still["nodes"])                 # not reset unasked
+        reset = json.loads(_motioncard("status", *_bus_args(bus), "--cycles", "5", "--fault-reset", "--json").stdout)
+        assert not any(n["faulted"] for n in reset["nodes"]) and all(n["needs"] == [] for n in reset["nodes"])
     finally:
         emulator.terminate()
