@@ -64,12 +64,31 @@ def jog_trajectory(machine: Machine, axis: str, start_mm, *, by_mm: float | None
         if not math.isfinite(distance):
             raise MotionCardError(f"jog distance {distance!r}: must be finite")
         what = (f"by {by_mm:+g} mm" if by_mm is not None else f"to {to_mm:g} mm") + f" at {feed:g} mm/min"
-    s, _ = ramp_profile(abs(distance), v, amax, machine.period_s, hold_s=SETTLE_S)
-    ref = np.tile(start, (s.size, 1))
-    ref[:, i] = start[i] + math.copysign(1.0, distance) * s
+    end = start.copy()
+    end[i] += distance
+    return linear_move(machine, start, end, v * 60.0, f"jog {axis} {what}", absolute=to_mm is not None,
+                       params={"kind": "jog", "axis": axis, "distance_mm": float(distance)})
+
+
+def linear_move(machine: Machine, start_mm, end_mm, feed_mm_min: float, description: str, *, absolute: bool = True,
+                params: dict | None = None) -> Trajectory:
+    """A straight rest-to-rest move of every axis from ``start_mm`` to ``end_mm`` (mm) at path speed
+    ``feed_mm_min`` (capped so that no axis exceeds its velocity limit), its ramps at the smallest
+    acceleration limit of the axes that move, then ``SETTLE_S`` at rest. ``absolute``: planned in
+    machine coordinates (the scheduler refuses it if the axes stand elsewhere)."""
+    start, end = np.asarray(start_mm, float), np.asarray(end_mm, float)
+    delta = end - start
+    length = float(np.linalg.norm(delta))
+    moving = [k for k in range(len(delta)) if delta[k] != 0.0]
+    v = feed_mm_min / 60.0
+    amax = min((machine.axes[k].limits.max_acceleration_mm_s2 for k in moving), default=1.0)
+    for k in moving:                                  # the path speed at which axis k is at its limit
+        v = min(v, machine.axes[k].limits.max_velocity_mm_s * length / abs(delta[k]))
+        amax = min(amax, machine.axes[k].limits.max_acceleration_mm_s2 * length / abs(delta[k]))
+    s, _ = ramp_profile(length, v, amax, machine.period_s, hold_s=SETTLE_S)
+    ref = start + np.outer(s / length if length > 0 else np.zeros_like(s), delta)
     xy = tuple(float(c) for c in start[:2])
-    end = tuple(float(c) for c in ref[-1, :2])
-    description = f"jog {axis} {what}"
-    return Trajectory(machine.period_s, ref, np.ones(s.size, bool), (Line(xy, end),), np.zeros(s.size, dtype=int),
-                      None, description, {"kind": "jog", "axis": axis, "distance_mm": float(distance),
-                                          "absolute": to_mm is not None, "start_mm": start.tolist()})
+    to = tuple(float(c) for c in end[:2])
+    return Trajectory(machine.period_s, ref, np.ones(s.size, bool), (Line(xy, to),), np.zeros(s.size, dtype=int),
+                      None, description, {"kind": "move", **(params or {}), "absolute": absolute,
+                                          "start_mm": start.tolist(), "end_mm": end.tolist()})

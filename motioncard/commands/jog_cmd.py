@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from .common import load_machine_arg
-from .run_common import DEFAULT_LOG_DIR, add_run_args, load_design, realtime_settings, run_bus, stamp
+from .run_common import DEFAULT_LOG_DIR, add_run_args, load_design, positions_by_sdo, realtime_settings, run_bus, stamp
 
 HELP = "move one axis by a distance, to a position, or at a velocity for a time (within the soft limits)"
 
@@ -96,16 +96,3 @@ def _jog(args: argparse.Namespace, stop) -> int:
         print(f"  now at {where}")
         print(f"  log: {outcome.log_path}")
     return exit_code_for(r.status)
-
-
-def positions_by_sdo(choice, machine) -> list[float]:
-    """Where the axes of the nodes on the bus stand (mm, machine coordinates), read by SDO."""
-    from driver.bus.config import open_bus
-    from driver.card.can_backend import CanBackend
-    from driver.card.configuration import read_position_counts
-    bus = open_bus(choice)
-    try:
-        backend = CanBackend(bus, [a.node_id for a in machine.axes])
-        return [read_position_counts(backend, i, a.profile) / a.counts_per_mm for i, a in enumerate(machine.axes)]
-    finally:
-        bus.shutdown()

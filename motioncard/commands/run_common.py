@@ -105,3 +105,16 @@ def run_bus(args):
     if not args.json:
         print(choice.describe(), file=sys.stderr)
     return choice
+
+
+def positions_by_sdo(choice, machine) -> list[float]:
+    """Where the axes of the nodes on the bus stand (mm, machine coordinates), read by SDO."""
+    from driver.bus.config import open_bus
+    from driver.card.can_backend import CanBackend
+    from driver.card.configuration import read_position_counts
+    bus = open_bus(choice)
+    try:
+        backend = CanBackend(bus, [a.node_id for a in machine.axes])
+        return [read_position_counts(backend, i, a.profile) / a.counts_per_mm for i, a in enumerate(machine.axes)]
+    finally:
+        bus.shutdown()

@@ -14,6 +14,7 @@ from .run_common import (
     explicit_channel,
     live_spec,
     load_design,
+    positions_by_sdo,
     realtime_settings,
     stamp,
 )
@@ -26,6 +27,11 @@ its own emulator process, so every run starts from rest at the origin; writes on
 run under logs/<time>-table1/, and prints the RMS contour and
 tracking errors next to the paper's Table I (Yeh & Sun 2013). The paper does not give the circle
 radius; --radius sets it (default 30 mm).
+
+With --attach every case starts where the table started: before each case after the first, the
+axes move back there (a straight move at half the velocity limits, logged as
+return-<case>-<feed>.mcap), as a circle ends away from its start and the machine would otherwise
+walk out of its soft limits; after the last case they return too.
 
 This host may stall a process for tens of ms now and then, whatever its priority. A real-time run
 whose nodes tripped their SYNC timeout during such a stall (the run says so) is run again, up to
@@ -41,6 +47,8 @@ examples:
 """
 
 FEEDS = (5000.0, 600.0)
+RETURN_TOLERANCE_MM = 0.01    # --attach: closer than this to the table's start, no return move
+RETURN_FEED_FRACTION = 0.5    # the return move's speed: this fraction of the slowest axis's velocity limit
 
 
 def add_parser(sub) -> None:
@@ -84,10 +92,14 @@ def run(args: argparse.Namespace) -> int:
     results, outcomes = [], []
     t_start = time.monotonic()
     total = len(FEEDS) * len(cases)
+    home = positions_by_sdo(base_choice, machine) if args.attach else None
     with StopFlag() as stop:
         for feed in FEEDS:
             traj = circle_test(machine, args.radius, feed, args.direction, turns=args.turns)
             for case_name in cases:
+                if home is not None and outcomes and not _return_to(args, machine, doc, mode, base_choice, home,
+                                                                    log_dir, case_name, feed, stop):
+                    break
                 label = f"[{len(outcomes) + 1}/{total}] case {case_name} {feed:g} mm/min"
                 if not args.json:
                     print(f"{label}: {traj.duration_s:.1f} s of trajectory ...", file=sys.stderr, flush=True)
@@ -100,6 +112,8 @@ def run(args: argparse.Namespace) -> int:
                     break
             if stop():
                 break
+        if home is not None and outcomes and not stop():              # leave the machine where it was found
+            _return_to(args, machine, doc, mode, base_choice, home, log_dir, "end", 0.0, stop)
     elapsed = time.monotonic() - t_start
     if args.json:
         print(json.dumps({"results": results, "radius_mm": args.radius, "mode": mode.value,
@@ -109,6 +123,28 @@ def run(args: argparse.Namespace) -> int:
     if stop():
         return 130
     return 0 if all(o.ok for o in outcomes) and len(outcomes) == total else 1
+
+
+def _return_to(args, machine, doc, mode, choice, home, log_dir, case_name, feed, stop) -> bool:
+    """With --attach, before every case but the first and after the last: the axes back to where the
+    table started (a circle ends away from its start, and the next would start there), as a straight
+    rest-to-rest move at half the velocity limits, logged as return-<case>-<feed>.mcap (after the
+    last: return-end-0.mcap). True when they are there."""
+    from driver.control.controller import Case
+    from driver.motion.jog import linear_move
+    from motioncard.runner import RunSpec, run_case
+    here = positions_by_sdo(choice, machine)
+    if max(abs(a - b) for a, b in zip(here, home)) <= RETURN_TOLERANCE_MM:
+        return True
+    feed_mm_min = RETURN_FEED_FRACTION * min(a.limits.max_velocity_mm_s for a in machine.axes) * 60.0
+    traj = linear_move(machine, here, home, feed_mm_min, "return to the table's start", params={"kind": "return"})
+    spec = RunSpec(case=Case.A, trajectory=traj, mode=mode, log_path=log_dir / f"return-{case_name}-{feed:g}.mcap",
+                   attach=True, label=traj.description, emulator_args=args.emulator_arg)
+    outcome = run_case(spec, machine, doc, choice, stop, {"label": spec.label})
+    if not outcome.ok:
+        print(f"table1: returning to the start before case {case_name} {feed:g} mm/min: "
+              f"{outcome.result.status.value} ({outcome.result.message}); the table stops here", file=sys.stderr)
+    return outcome.ok
 
 
 def _runnable(machine, doc, cases, every: bool):

@@ -137,9 +137,12 @@ def test_a_design_from_the_identified_file_does_as_well_as_one_from_the_true_pla
         contour = {}
         for name in ("truth", "id"):
             proc = motioncard(env, "table1", "--attach", "-i", "local", "-c", channel, "--mode", "lockstep",
-                              "--turns", "0.5", "--machine", str(d / f"{name}.toml"), "--json",
+                              "--turns", "0.5", "--cases", "C", "--machine", str(d / f"{name}.toml"), "--json",
                               "--log-dir", str(d / f"table1-{name}"))
-            assert proc.returncode == 0, proc.stderr
+            assert proc.returncode == 0, proc.stdout + proc.stderr
+            # one attached machine: back to the table's start before the second case and after the last
+            assert sorted(p.name for p in (d / f"table1-{name}").glob("return-*")) == ["return-C-600.mcap",
+                                                                                     "return-end-0.mcap"]
             contour[name] = {r["feed_mm_min"]: r["contour_rms_mm"] for r in json.loads(proc.stdout)["results"]
                              if r["case"] == "C"}
     finally:

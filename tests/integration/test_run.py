@@ -48,7 +48,8 @@ def test_a_program_one_block_beyond_a_soft_limit_is_refused_before_anything_move
     from machine.model import packaged_machines
     text = packaged_machines()["dyna1007"].read_text()
     machine_file = tmp_path / "limited.toml"
-    machine_file.write_text(text.replace("[axes.x.limits]\n", "[axes.x.limits]\nmin_mm = -50.0\nmax_mm = 50.0\n", 1))
+    assert "min_mm = -100.0" in text and "max_mm = 100.0" in text                  # x's soft limits
+    machine_file.write_text(text.replace("min_mm = -100.0", "min_mm = -50.0", 1).replace("max_mm = 100.0", "max_mm = 50.0", 1))
     program = tmp_path / "part.ngc"
     program.write_text("G21 G90\nG1 X10 Y5 F600\nG1 X45\nG1 X55 (one block too far)\nG1 X0 Y0\nM2\n")
     log = tmp_path / "refused.mcap"
