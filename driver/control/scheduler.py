@@ -226,7 +226,9 @@ class Scheduler:
         outside = soft_limit_violation(self.trajectory, p0, self.card.machine.axes)
         if outside:                                   # checked before any command moves an axis
             return RunStatus.REFUSED, outside
-        shift = p0 - self.trajectory.ref_mm[0]        # the trajectory starts where the axes are
+        # the trajectory starts where the axes are (an absolute one is where it was planned, within
+        # ABSOLUTE_START_TOLERANCE_MM: it is not shifted)
+        shift = np.zeros_like(p0) if self.trajectory.params.get("absolute") else p0 - self.trajectory.ref_mm[0]
         self.ref = self.trajectory.ref_mm + shift
         self._ref_shift = shift.tolist()
         self.controller.reset(p0)

@@ -32,7 +32,7 @@ COMMAND = struct.Struct("<iHBB")
 FEEDBACK = struct.Struct("<iHBB")
 POSITION = struct.Struct("<d")
 COUNTERS = struct.Struct("<HHHBB")
-INPUTS = struct.Struct("<BiBB")          # card TPDO4: inputs (bit 0 -limit, 1 +limit, 2 home), index latch, latches, SYNC echo
+INPUTS = struct.Struct("<BiBB")          # card TPDO4: inputs (bit 0 -limit, 1 +limit, 2 home, 3 E-stop), index latch, latches, SYNC echo
 EMCY = struct.Struct("<HBBHBB")
 HEARTBEAT = struct.Struct("<B")
 
@@ -201,7 +201,7 @@ def describe(can_id: int, data: bytes) -> dict[str, Any]:
                    state=_enum_name(ids.NmtState, v[4]))
     elif kind is FrameKind.INPUTS and (v := decode_inputs(data)) is not None:
         out.update(negative_limit=bool(v[0] & 1), positive_limit=bool(v[0] & 2), home_switch=bool(v[0] & 4),
-                   index_latch=v[1], latches=v[2], sync=v[3])
+                   estop=bool(v[0] & 8), index_latch=v[1], latches=v[2], sync=v[3])
     elif kind is FrameKind.EMCY and (v := decode_emcy(data)) is not None:
         out.update(code=v[0], register=v[1], detail=v[2], count=v[3], sync=v[4])
     elif kind is FrameKind.HEARTBEAT and (s := decode_heartbeat(data)) is not None:

@@ -26,7 +26,7 @@ _COUNTERS = [("malformed_frames", 0, 16, False, ""), ("missed_commands", 16, 16,
              ("watchdog_trips", 32, 16, False, ""), ("consecutive_misses", 48, 8, False, ""),
              ("nmt_state", 56, 8, False, "")]
 _INPUTS = [("negative_limit", 0, 1, False, ""), ("positive_limit", 1, 1, False, ""), ("home_switch", 2, 1, False, ""),
-           ("index_latch", 8, 32, True, "counts"), ("index_latches", 40, 8, False, ""), ("sync_echo", 48, 8, False, "")]
+           ("estop", 3, 1, False, ""), ("index_latch", 8, 32, True, "counts"), ("index_latches", 40, 8, False, ""), ("sync_echo", 48, 8, False, "")]
 _EMCY = [("error_code", 0, 16, False, ""), ("error_register", 16, 8, False, ""), ("detail", 24, 8, False, ""),
          ("count", 32, 16, False, ""), ("sync_counter", 48, 8, False, ""), ("reserved", 56, 8, False, "")]
 _HEARTBEAT = [("nmt_state", 0, 8, False, "")]

@@ -194,7 +194,8 @@ def card_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = None
     seen = set()
     for index, name, data_type in COMMAND_OBJECTS:
         d.add_object(_var(name, index, data_type=data_type, access="rww", default=0, mappable=True))
-    descriptions = {0x2015: "bit 0 negative limit switch, bit 1 positive limit switch, bit 2 home switch",
+    descriptions = {0x2015: "bit 0 negative limit switch, bit 1 positive limit switch, bit 2 home switch, "
+                            "bit 3 E-stop (also in the status word, bits 8-11)",
                     0x2016: "the encoder count at the last index pulse (Z channel)",
                     0x2017: "index pulses latched, modulo 256: a change is a new latch"}
     for index, name, data_type in FEEDBACK_OBJECTS + (POSITION_OBJECT,) + COUNTER_OBJECTS + INPUT_OBJECTS:
@@ -336,7 +337,8 @@ def _motion_objects(d: od.ObjectDictionary, machine: Machine, axis: AxisSpec) ->
         (0x60F4, "Following error actual value", dt.INTEGER32, "ro", 0, "inc", "position demand - actual",
          None, None, True),
         (0x60FD, "Digital inputs", dt.UNSIGNED32, "ro", 0, "",
-         "bit 0 negative limit switch, bit 1 positive limit switch, bit 2 home switch", None, None, True),
+         "bit 0 negative limit switch, bit 1 positive limit switch, bit 2 home switch, bit 16 E-stop "
+         "(manufacturer-specific)", None, None, True),
     ):
         d.add_object(_var(name, index, data_type=data_type, access=access, default=default, unit=unit,
                           description=description, low=low, high=high, mappable=mappable))

@@ -77,3 +77,15 @@ def test_the_card_layout_is_unchanged_without_tpdo4():
     drive(node, 0.4, 200)
     assert not node.remapped and not [d for c, d in sent if c == INPUTS_ID]
     assert node.sdo_read(0x2017, 0) == 1                      # the latch is there to read by SDO
+
+
+def test_the_e_stop_is_bit_3_of_the_inputs_and_bit_11_of_the_status_word():
+    node, sent = card(enable_tpdo4=True)
+    node.inputs.estop = True                                  # what Emulator.set_estop does
+    drive(node, 0.0, 3)
+    data = [d for c, d in sent if c == INPUTS_ID][-1]
+    feedback = codec.decode_feedback([d for c, d in sent if c == ids.TPDO1_BASE + 1][-1])
+    assert codec.decode_inputs(data)[0] & 0x8 and feedback[1] & ids.SW_ESTOP
+    assert codec.describe(INPUTS_ID, data)["estop"] is True and node.sdo_read(0x2015, 0) & 0x8
+    db = cantools.database.load_string(dbc.shipped_text(), database_format="dbc")
+    assert db.decode_message(INPUTS_ID, data)["estop"] == 1
