@@ -35,6 +35,7 @@ from driver.recording.live_spec import POLAR_PERIOD_S, LiveSpec
 
 POLAR_TOPIC = "/polar"
 POLAR_FRAME = "path"          # the scene's frame: the machine's x/y plane, in mm
+DRAIN_S = 0.3                 # at the end, the time the SDK is given to send what was queued
 
 
 class LiveStartError(Exception):
@@ -142,10 +143,14 @@ class LiveServer:
         threading.Event().wait(settle_s)
         return True
 
-    def stop(self, timeout_s: float = 1.0) -> None:
+    def stop(self, timeout_s: float = 1.0, drain_s: float = DRAIN_S) -> None:
         """Close the viewers' connections, waiting at most ``timeout_s``: the SDK's stop waits for
-        each connection to close, which a viewer that does not read delays until it gives up."""
+        each connection to close, which a viewer that does not read delays until it gives up. Before
+        that, ``drain_s`` for the SDK's sender to write what was queued last: its stop drops what is
+        still queued (a viewer missed the run's last messages now and then)."""
         if self.server is not None:
+            if self.sent:
+                threading.Event().wait(drain_s)
             server, self.server = self.server, None
             t = threading.Thread(target=server.stop, daemon=True)
             t.start()
