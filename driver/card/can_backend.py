@@ -290,13 +290,13 @@ class CanBackend(CardBackend):
         ``Cia402Backend``: the machine file's ``profile``), and put back the card layout of
         ``defaults`` (each node's object dictionary) where another master remapped a PDO; the
         rewritten PDOs are in ``restored``. A node without an SDO server passes as it is."""
-        from driver.card.configuration import profile_of, restore_card_layout
+        from driver.card.configuration import profile_of, restore_card_layout, u32
         self.restored: list[list[str]] = [[] for _ in self.node_ids]
         for axis, node_id in enumerate(self.node_ids):
             data = self.sdo_upload(axis, 0x1000, 0, timeout_s=0.2)
             if data is None:
                 continue
-            device_type = int.from_bytes(data[:4].ljust(4, b"\0"), "little")
+            device_type = u32(data)
             if profile_of(device_type, None) == "cia402":
                 raise MotionCardError(f"node {node_id} is a CiA 402 drive (device type 0x{device_type:08X}), the "
                                       f"machine file says profile \"card\": set profile = \"cia402\" for its axis")

@@ -34,7 +34,7 @@ from typing import Callable
 import can
 
 from driver.card.can_backend import CanBackend
-from driver.card.configuration import configure_cia402_drive
+from driver.card.configuration import configure_cia402_drive, u32
 from driver.protocol import cia402, ids, sdo
 from driver.protocol.cia402 import (
     CMD_DISABLE_VOLTAGE,
@@ -130,7 +130,7 @@ class Cia402Backend(CanBackend):
             return None
         if data is None:
             return None
-        bits = int.from_bytes(data[:4].ljust(4, b"\0"), "little")
+        bits = u32(data)
         active = {name for bit, name in DIGITAL_INPUTS if bits & bit}
         self.input_changed(axis, active)
         return active

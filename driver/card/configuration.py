@@ -24,7 +24,8 @@ NOT_VALID = 0x80000000
 CSV = int(cia402.Mode.CYCLIC_SYNCHRONOUS_VELOCITY)
 
 
-def _u32(data: bytes | None) -> int | None:
+def u32(data: bytes | None) -> int | None:
+    """An SDO upload's bytes as the UNSIGNED32 they hold (shorter answers zero-padded); None stays None."""
     return None if data is None else int.from_bytes(data[:4].ljust(4, b"\0"), "little")
 
 
@@ -40,12 +41,12 @@ def profile_of(device_type: int, product: int | None) -> str | None:
 def read_identity(backend, axis: int, timeout_s: float = 0.5) -> dict | None:
     """Device type, identity and SYNC counter overflow of ``axis``'s node; None when it does not
     answer SDO at all. Optional objects that are absent read as None."""
-    device_type = _u32(backend.sdo_upload(axis, 0x1000, 0, timeout_s))
+    device_type = u32(backend.sdo_upload(axis, 0x1000, 0, timeout_s))
     if device_type is None:
         return None
     info = {"node_id": backend.node_ids[axis], "device_type": device_type}
     for sub, name in ((1, "vendor_id"), (2, "product_code"), (3, "revision"), (4, "serial")):
-        info[name] = _optional(lambda: _u32(backend.sdo_upload(axis, 0x1018, sub, timeout_s)))
+        info[name] = _optional(lambda: u32(backend.sdo_upload(axis, 0x1018, sub, timeout_s)))
     overflow = _optional(lambda: backend.sdo_upload(axis, 0x1019, 0, timeout_s))
     info["sync_counter_overflow"] = overflow[0] if overflow else 0
     info["profile"] = profile_of(device_type, info["product_code"])
@@ -54,14 +55,14 @@ def read_identity(backend, axis: int, timeout_s: float = 0.5) -> dict | None:
 
 def read_mapping(backend, axis: int, comm_index: int, timeout_s: float = 0.5) -> dict | None:
     """COB-ID, validity, transmission type and mapped objects of one PDO (None when it is absent)."""
-    cob = _optional(lambda: _u32(backend.sdo_upload(axis, comm_index, 1, timeout_s)))
+    cob = _optional(lambda: u32(backend.sdo_upload(axis, comm_index, 1, timeout_s)))
     if cob is None:
         return None
     kind = _optional(lambda: backend.sdo_upload(axis, comm_index, 2, timeout_s))
     count = _optional(lambda: backend.sdo_upload(axis, comm_index + 0x200, 0, timeout_s))
     entries = []
     for sub in range(1, (count[0] if count else 0) + 1):
-        entries.append(_u32(backend.sdo_upload(axis, comm_index + 0x200, sub, timeout_s)))
+        entries.append(u32(backend.sdo_upload(axis, comm_index + 0x200, sub, timeout_s)))
     return {"cob_id": cob & 0x7FF, "valid": not cob & NOT_VALID, "transmission": kind[0] if kind else None,
             "objects": [f"0x{e >> 16:04X}:{(e >> 8) & 0xFF}/{e & 0xFF}" for e in entries if e is not None]}
 
@@ -123,7 +124,7 @@ def configure_cia402_drive(backend, axis: int, period_s: float, deadline_ms: int
     if info["profile"] != "cia402":
         raise _fail(node_id, f"device type 0x{info['device_type']:08X} is not a CiA 402 drive (low word "
                              f"0x0192); set its axis's `profile` in the machine file to what it is")
-    modes = _optional(lambda: _u32(backend.sdo_upload(axis, 0x6502, 0, timeout_s)))
+    modes = _optional(lambda: u32(backend.sdo_upload(axis, 0x6502, 0, timeout_s)))
     if modes is not None and not modes & cia402.supported_mode_bit(cia402.Mode.CYCLIC_SYNCHRONOUS_VELOCITY):
         raise _fail(node_id, f"supported drive modes 0x{modes:08X} (0x6502) lack cyclic synchronous velocity")
     rpdo, tpdo = ids.cob_id(ids.RPDO1_BASE, node_id), ids.cob_id(ids.TPDO1_BASE, node_id)
@@ -144,7 +145,7 @@ def configure_cia402_drive(backend, axis: int, period_s: float, deadline_ms: int
 
 def _disable(backend, axis: int, comm: int, timeout_s: float) -> str | None:
     """Invalidate a TPDO the scheduler does not read (bus load); absent or fixed is fine."""
-    cob = _optional(lambda: _u32(backend.sdo_upload(axis, comm, 1, timeout_s)))
+    cob = _optional(lambda: u32(backend.sdo_upload(axis, comm, 1, timeout_s)))
     if cob is None or cob & NOT_VALID:
         return None
     return _write(backend, axis, comm, 1, "<I", cob | NOT_VALID, timeout_s, optional=True)
@@ -160,10 +161,10 @@ def restore_card_layout(backend, axis: int, defaults, timeout_s: float = 0.5) ->
         rec, mapping = defaults[comm], defaults[comm + 0x200]
         want = {"cob": rec[1].default, "type": rec[2].default, "count": mapping[0].default,
                 "entries": [mapping[k].default for k in range(1, mapping[0].default + 1)]}
-        have = {"cob": _u32(backend.sdo_upload(axis, comm, 1, timeout_s)),
+        have = {"cob": u32(backend.sdo_upload(axis, comm, 1, timeout_s)),
                 "type": (backend.sdo_upload(axis, comm, 2, timeout_s) or b"\0")[0],
                 "count": (backend.sdo_upload(axis, comm + 0x200, 0, timeout_s) or b"\0")[0]}
-        have["entries"] = [_u32(backend.sdo_upload(axis, comm + 0x200, k, timeout_s)) for k in range(1, have["count"] + 1)]
+        have["entries"] = [u32(backend.sdo_upload(axis, comm + 0x200, k, timeout_s)) for k in range(1, have["count"] + 1)]
         if have["cob"] is None:
             continue                              # no such PDO on this node
         # the layout, not whether the PDO is on: a node sends its exact position (TPDO2) or not by

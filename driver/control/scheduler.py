@@ -491,12 +491,13 @@ class Scheduler:
         for trip in trips:
             name = card.axis_names[trip.axis]
             position = float(card.position_mm[trip.axis])
-            what = "E-stop" if trip.name == "estop" else trip.name.replace("_", " ") + " switch"
+            estop = trip.name == "estop"
+            reason = "estop" if estop else "limit"
+            what = "E-stop" if estop else trip.name.replace("_", " ") + " switch"
             message = f"{what} on axis {name} at {position:.3f} mm (tick {k})"
-            self._emit(LogLevel.ERROR, trip.name if trip.name == "estop" else "limit", message)
-            stops.append((RunStatus.ESTOP if trip.name == "estop" else RunStatus.LIMIT, message,
-                          {"reason": "estop" if trip.name == "estop" else "limit", "axis": name, "input": trip.name,
-                           "position_mm": position}))
+            self._emit(LogLevel.ERROR, reason, message)
+            stops.append((RunStatus.ESTOP if estop else RunStatus.LIMIT, message,
+                          {"reason": reason, "axis": name, "input": trip.name, "position_mm": position}))
         return stops[0]
 
     def _guard(self, axis: int, r: float, r_ahead: float) -> tuple[float, float]:

@@ -208,15 +208,13 @@ def _report(cycles, choice, machine, card, fresh_cycles, rtt, operational) -> di
 
 def _newest_error(backend, axis: int) -> str | None:
     """The newest entry of the node's error history (0x1003:1, its low 16 bits the EMCY code), or None."""
+    from driver.card.configuration import u32
     from driver.protocol.sdo import SdoAbort
     try:
         data = backend.sdo_upload(axis, 0x1003, 1, 0.3)
     except SdoAbort:
         return None
-    if not data:
-        return None
-    code = int.from_bytes(data[:4].ljust(4, b"\0"), "little") & 0xFFFF
-    return f"0x{code:04X}"
+    return f"0x{u32(data) & 0xFFFF:04X}" if data else None
 
 
 def needs(axis: str, node: dict) -> list[str]:
