@@ -59,7 +59,7 @@ from driver.protocol.dictionary import drive_max_velocity_inc_s
 from driver.protocol.ids import EmcyCode, ErrorRegister, NmtState
 from machine.model import AxisSpec, EmulatorSettings
 
-from . import homing
+from driver.protocol import homing
 from .axis_io import DRIVE_ESTOP, NEGATIVE_LIMIT, POSITIVE_LIMIT, AxisInputs
 from .device import CanopenDevice, Send
 from .drive_motion import HM, POSITION_MODES, DriveMotion
@@ -162,7 +162,7 @@ class Cia402Node(CanopenDevice):
                          0x60FD: lambda: self.inputs.inputs | (DRIVE_ESTOP if self.inputs.estop else 0), 0x607A: lambda: motion.target_position,
                          0x6081: lambda: motion.profile_velocity, 0x6083: lambda: motion.profile_acceleration,
                          0x6084: lambda: motion.profile_deceleration, 0x60B1: lambda: motion.velocity_offset,
-                         0x60C1: lambda: motion.ip_record}
+                         0x60C1: lambda: motion.ip_record, 0x2019: lambda: int(motion.homed)}
         self.pdo = PdoRuntime(dictionary, send, self._getters)
         self.boot()
 

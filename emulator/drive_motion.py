@@ -45,9 +45,9 @@ from driver.protocol.cia402 import (
     Mode,
 )
 
-from . import homing
+from driver.protocol import homing
 from .axis_io import NEGATIVE_LIMIT, POSITIVE_LIMIT, AxisInputs
-from .homing import HomingStatus
+from driver.protocol.homing import HomingStatus
 from .ramps import ramp_velocity, step_position
 
 PP, PV, HM, IP, CSP = (int(Mode.PROFILE_POSITION), int(Mode.PROFILE_VELOCITY), int(Mode.HOMING),

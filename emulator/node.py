@@ -28,6 +28,7 @@ from driver.protocol.ids import (
     SW_COMMAND_HELD,
     SW_ENABLED,
     SW_FAULT,
+    SW_INDEX_TOGGLE,
     SW_MALFORMED_SEEN,
     SW_RAMPING,
     SW_SATURATED,
@@ -35,10 +36,11 @@ from driver.protocol.ids import (
     ErrorRegister,
     NmtState,
 )
+from driver.protocol.codec import INT32_MAX, INT32_MIN, wrap_int32
 from machine.model import AxisSpec, EmulatorSettings
 
 from .axis_io import CARD_ESTOP, AxisInputs
-from .device import CanopenDevice, Send
+from .device import ABORT_VALUE_RANGE, CanopenDevice, Send
 from .pdo import PdoRuntime
 from .plant import AxisPlant
 
@@ -80,10 +82,12 @@ class ServoNode(CanopenDevice):
         self.on_routes_changed = on_routes_changed or (lambda: None)
         plant = self.plant
         self.inputs = inputs = AxisInputs(spec.emulation.switches, spec.counts_per_mm)
-        getters = {0x2015: lambda: inputs.inputs | (CARD_ESTOP if inputs.estop else 0), 0x2016: lambda: inputs.latched_count,
+        self.count_offset = 0              # 0x2018: subtracted from every count it reports (set by homing)
+        self.homed = 0                     # 0x2019: the master homed the axis since this node booted
+        getters = {0x2015: lambda: inputs.inputs | (CARD_ESTOP if inputs.estop else 0), 0x2016: self.latched_count,
                    0x2017: lambda: inputs.latches & 0xFF, 0x2000: lambda: self.code, 0x2001: lambda: self.control, 0x2002: lambda: self.last_sync,
-                   0x2010: lambda: plant.count, 0x2011: lambda: self.last_status, 0x2012: lambda: self.last_sync,
-                   0x2013: lambda: self.consecutive_misses, 0x2014: lambda: plant.measured_mm,
+                   0x2010: self.count, 0x2011: lambda: self.last_status, 0x2012: lambda: self.last_sync,
+                   0x2013: lambda: self.consecutive_misses, 0x2014: self.measured_mm,
                    0x2020: lambda: self.malformed & 0xFFFF, 0x2021: lambda: self.missed_total & 0xFFFF,
                    0x2022: lambda: self.trips & 0xFFFF, 0x2023: lambda: int(self.state)}
         self.pdo = PdoRuntime(dictionary, send, getters) if dictionary is not None else None
@@ -106,6 +110,20 @@ class ServoNode(CanopenDevice):
     def _reset_drive(self) -> None:
         self.plant.reset()
         self.inputs.reset(self.plant.position_mm)
+        self.count_offset = 0              # a reset forgets the home: the encoder counts from power-on again
+        self.homed = 0
+
+    # -- what the encoder interface reports: counts less the home offset 0x2018 ----------------------
+    def count(self) -> int:
+        c = self.plant.count - self.count_offset
+        return c if INT32_MIN <= c <= INT32_MAX else wrap_int32(c)
+
+    def latched_count(self) -> int:
+        c = self.inputs.latched_count - self.count_offset
+        return c if INT32_MIN <= c <= INT32_MAX else wrap_int32(c)
+
+    def measured_mm(self) -> float:
+        return self.plant.measured_mm - self.count_offset / self.spec.counts_per_mm
 
     def _reset_drive_communication(self) -> None:
         if self.pdo is not None:
@@ -264,6 +282,8 @@ class ServoNode(CanopenDevice):
         inputs = self.inputs
         inputs.update(plant.position_mm)                  # the switches and the Z channel follow the carriage
         status |= (inputs.inputs | (CARD_ESTOP if inputs.estop else 0)) << INPUT_STATUS_SHIFT
+        if inputs.latches & 1:
+            status |= SW_INDEX_TOGGLE
         self.last_sync = counter
         if send_feedback and self.state is NmtState.OPERATIONAL:
             if self.malformed_since_feedback:
@@ -273,10 +293,10 @@ class ServoNode(CanopenDevice):
             if self.remapped:
                 self.pdo.send_sync()
                 return
-            self._send(self.feedback_id, protocol.encode_feedback(plant.count, status, counter,
-                                                                  self.consecutive_misses))
+            self._send(self.feedback_id, protocol.encode_feedback(self.count() if self.count_offset else plant.count,
+                                                                  status, counter, self.consecutive_misses))
             if not plant.quantize:
-                self._send(self.position_id, protocol.encode_position(plant.measured_mm))
+                self._send(self.position_id, protocol.encode_position(self.measured_mm()))
 
     def _trip(self) -> None:
         self.watchdog = WatchdogState.TRIPPED
@@ -301,10 +321,14 @@ class ServoNode(CanopenDevice):
         plant = self.plant
         if index == 0x2011:
             return self.last_status
-        live = {0x2000: self.code, 0x2001: self.control, 0x2002: self.last_sync, 0x2010: plant.count,
-                0x2012: self.last_sync, 0x2013: self.consecutive_misses, 0x2014: plant.measured_mm,
+        if index == 0x2018:
+            return self.count_offset
+        if index == 0x2019:
+            return self.homed
+        live = {0x2000: self.code, 0x2001: self.control, 0x2002: self.last_sync, 0x2010: self.count(),
+                0x2012: self.last_sync, 0x2013: self.consecutive_misses, 0x2014: self.measured_mm(),
                 0x2020: self.malformed & 0xFFFF, 0x2021: self.missed_total & 0xFFFF, 0x2022: self.trips & 0xFFFF,
-                0x2023: int(self.state), 0x2015: self.inputs.inputs | (CARD_ESTOP if self.inputs.estop else 0), 0x2016: self.inputs.latched_count,
+                0x2023: int(self.state), 0x2015: self.inputs.inputs | (CARD_ESTOP if self.inputs.estop else 0), 0x2016: self.latched_count(),
                 0x2017: self.inputs.latches & 0xFF}
         return live.get(index)
 
@@ -318,4 +342,12 @@ class ServoNode(CanopenDevice):
             return abort
         if 0x2000 <= index <= 0x2002:
             return ABORT_LOCAL_CONTROL            # the command objects are the RPDO's
+        if index == 0x2018:
+            self.count_offset = value if value < 2**31 else value - 2**32     # INTEGER32
+            return None
+        if index == 0x2019:
+            if value not in (0, 1):
+                return ABORT_VALUE_RANGE
+            self.homed = value
+            return None
         return None

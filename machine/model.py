@@ -153,6 +153,29 @@ class AxisEmulation:
     drive: DriveLoop = DriveLoop()        # the CiA 402 drive's own position loop
 
 
+HOMING_METHODS = (1, 2, 3, 4, 5, 6, 17, 18, 19, 20, 21, 22, 33, 34, 35, 37)   # CiA 402 numbering
+
+
+@dataclass(frozen=True)
+class HomingSpec:
+    """``[axes.<n>.homing]``: how the driver finds the axis's machine zero. ``method`` is a CiA 402
+    homing method (``driver/protocol/homing.py``: 5 = negative home switch, then the first index pulse
+    on its positive side). A CiA 402 drive gets it with the speeds, the acceleration and the home
+    offset by SDO (0x6098, 0x6099, 0x609A, 0x607C) and homes itself (mode 6); a card node is homed by
+    the driver's own sequence in its 1 ms loop (``driver/control/homing.py``). After homing the home
+    position reads ``home_offset_mm``. Axes home one after the other, by ``sequence`` (then file order:
+    LinuxCNC's HOME_SEQUENCE). A phase that finds nothing within ``search_distance_mm`` (at the search
+    velocity) or ``latch_distance_mm`` (at the latch velocity) is a homing error."""
+    method: int = 5
+    search_velocity_mm_min: float = 1200.0     # the switch search (0x6099:1)
+    latch_velocity_mm_min: float = 60.0        # the final approach, the index search (0x6099:2): 1 um per 1 ms tick
+    acceleration_mm_s2: float = 500.0          # 0x609A; the card's search ramps
+    home_offset_mm: float = 0.0                # 0x607C: what the home position reads afterwards
+    sequence: int = 0
+    search_distance_mm: float = 250.0
+    latch_distance_mm: float = 12.0
+
+
 @dataclass(frozen=True)
 class AxisSpec:
     """One feed axis: its identified velocity loop and its I/O scaling."""
@@ -168,6 +191,7 @@ class AxisSpec:
     pid: PidSettings = PidSettings()
     friction_model: FrictionModel = FrictionModel()
     profile: str = "card"               # one of PROFILES: the device profile of its node (docs/architecture.md)
+    homing: HomingSpec | None = None    # [axes.<n>.homing]; None: the axis cannot be homed
 
     @property
     def node_id(self) -> int:
@@ -235,6 +259,7 @@ class Machine:
     emulator: EmulatorSettings
     master_node_id: int = 0             # the driver's own node id for its heartbeat (0: it sends none)
     master_heartbeat_s: float = 0.1     # the driver's heartbeat period
+    require_homing: bool = False        # run, table1, identify and jog --to refuse axes not homed since their node booted
     source: str = field(default="<memory>", compare=False)
     text: str = field(default="", compare=False, repr=False)   # the TOML text it was read from
     # fields changed after reading ``text`` (machine.overrides.with_overrides), as (dotted path, value)
@@ -341,11 +366,15 @@ def machine_from_data(data: dict, source: str, text: str) -> Machine:
     master_heartbeat_s = bus.number("master_heartbeat_ms", 100.0, low=10.0, high=10_000.0, unit="ms") * 1e-3
     bus.finish()
     emulator = _emulator_settings(top.table("emulator", {}), period_s)
+    require_homing = top.boolean("require_homing", False)
     axes_table = top.table("axes")
     if not list(axes_table.keys()):
         raise MachineError(f"{source}: axes has no axis (at least one [axes.<name>] table is required)")
     axes = tuple(_axis(axes_table, axis_name, i, period_s) for i, axis_name in enumerate(axes_table.keys()))
     axes_table.finish()
+    if require_homing and any(a.homing is None for a in axes):
+        raise top.fail("require_homing", True, "needs an [axes.<n>.homing] table for every axis (missing: "
+                       + ", ".join(a.name for a in axes if a.homing is None) + ")")
     top.finish()
     if master_node_id and master_node_id <= len(axes):
         raise bus.fail("master_node_id", master_node_id,
@@ -353,7 +382,7 @@ def machine_from_data(data: dict, source: str, text: str) -> Machine:
                        f"use {len(axes) + 1}-127, or 0 for no heartbeat")
     return Machine(name=name, period_s=period_s, axes=axes, design=design, bitrate_bps=bitrate,
                    emulator=emulator, master_node_id=master_node_id, master_heartbeat_s=master_heartbeat_s,
-                   source=source, text=text)
+                   require_homing=require_homing, source=source, text=text)
 
 
 def _emulator_settings(t: Table, period_s: float) -> EmulatorSettings:
@@ -531,10 +560,30 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
         if worst >= 1.0:
             raise em_t.fail("mismatch_pole_factor", emulation.mismatch_pole_factor,
                             f"makes the emulated velocity loop unstable (pole radius {worst:.4g} >= 1)")
+    homing = _axis_homing(t.table("homing"), limits) if "homing" in t.keys() else None
     t.finish()
     return AxisSpec(name=name, index=index, velocity_num=num, velocity_den=den,
                     velocity_scale_mm_s_per_v=scale, dac=dac, counts_per_mm=counts_per_mm, limits=limits,
-                    emulation=emulation, pid=pid, friction_model=friction_model, profile=profile)
+                    emulation=emulation, pid=pid, friction_model=friction_model, profile=profile, homing=homing)
+
+
+def _axis_homing(t: Table, limits: AxisLimits) -> HomingSpec:
+    vmax_mm_min = limits.max_velocity_mm_s * 60.0
+    method = t.integer("method", 5, low=1, high=37)
+    if method not in HOMING_METHODS:
+        raise t.fail("method", method, f"not a homing method motioncard implements ({', '.join(map(str, HOMING_METHODS))})")
+    search = t.number("search_velocity_mm_min", 1200.0, low=0.0, high=vmax_mm_min, low_open=True, unit="mm/min")
+    latch = t.number("latch_velocity_mm_min", 60.0, low=0.0, high=search, low_open=True, unit="mm/min")
+    spec = HomingSpec(
+        method=method, search_velocity_mm_min=search, latch_velocity_mm_min=latch,
+        acceleration_mm_s2=t.number("acceleration_mm_s2", min(500.0, limits.max_acceleration_mm_s2), low=0.0,
+                                    high=limits.max_acceleration_mm_s2, low_open=True, unit="mm/s^2"),
+        home_offset_mm=t.number("home_offset_mm", 0.0, low=-1e5, high=1e5, unit="mm"),
+        sequence=t.integer("sequence", 0, low=0, high=99),
+        search_distance_mm=t.number("search_distance_mm", 250.0, low=0.0, high=1e5, low_open=True, unit="mm"),
+        latch_distance_mm=t.number("latch_distance_mm", 12.0, low=0.0, high=1e4, low_open=True, unit="mm"))
+    t.finish()
+    return spec
 
 
 def _velocity_model(t: Table) -> tuple[tuple[float, ...], tuple[float, ...]]:

@@ -16,6 +16,7 @@ COMMANDS = {
     "emulate": "emulate_cmd",
     "probe": "probe_cmd",
     "run": "run_cmd",
+    "home": "home_cmd",
     "jog": "jog_cmd",
     "table1": "table1_cmd",
     "report": "report_cmd",

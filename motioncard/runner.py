@@ -24,6 +24,7 @@ from driver.card.cia402_backend import Cia402Backend
 from driver.card.motion_card import MotionCard
 from driver.card.realtime import RealtimeSettings
 from driver.control.controller import Case, Controller
+from driver.control.homing import unhomed_axes
 from driver.control.log_level import LogLevel
 from driver.control.scheduler import Mode, RunResult, RunStatus, Scheduler, SchedulerConfig, StopRequest
 from driver.motion.trajectory import Trajectory
@@ -55,6 +56,11 @@ class RunSpec:
     inject: str = ""                      # FaultBus spec (driver/bus/fault_injection.py): faults on the driver's bus
     resume_after_reboot: bool = False     # re-home and go on when a node reboots mid-run
     live: LiveSpec | None = None          # serve the run to Foxglove viewers (driver/recording/live.py)
+    dry_run: bool = False                 # the drives stay disabled: the commands are computed and sent, nothing moves
+    needs_homing: bool = True             # refused on a ``require_homing`` machine with an axis not homed
+    session: Any = None                   # a run beyond the reference (homing): ``before(backend)`` after the
+                                          # nodes are configured, ``watch(card)`` for the scheduler,
+                                          # ``after(backend, result)`` at rest, before the log is closed
 
 
 @dataclass
@@ -287,12 +293,23 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
                 recorder.event(LogLevel.WARNING, "canopen.restored",
                                f"node {backend.node_ids[axis]}: remapped by another master, card layout written "
                                f"again: {', '.join(pdos)}")
-        in_effect = rt.apply(spec.realtime) if spec.mode is Mode.REALTIME else {}
-        config = SchedulerConfig(mode=spec.mode, lockstep_expect_losses=bool(spec.inject))
-        sched = Scheduler(card, controller, spec.trajectory, config, sink=recorder)
-        result = sched.run(stop)
+        session = spec.session
+        if session is not None:
+            session.before(backend)
+        unhomed = unhomed_axes(backend, machine) if machine.require_homing and spec.needs_homing else []
+        in_effect = rt.apply(spec.realtime) if spec.mode is Mode.REALTIME and not unhomed else {}
+        config = SchedulerConfig(mode=spec.mode, lockstep_expect_losses=bool(spec.inject), enable_drives=not spec.dry_run)
+        sched = Scheduler(card, controller, spec.trajectory, config, sink=recorder,
+                          watch=session.watch(card) if session is not None else None)
+        if unhomed:
+            result = sched.refuse(f"require_homing: axis {', '.join(unhomed)} not homed since its node booted or was "
+                                  "reset: run `motioncard home` first; nothing moved")
+        else:
+            result = sched.run(stop)
         while result.status is RunStatus.NODE_REBOOTED and spec.resume_after_reboot and not stop():
             result = sched.resume(stop)
+        if session is not None:
+            session.after(backend, result, recorder)
         errors = path_errors(spec.trajectory, result.positions_mm, sched.ref, result.fresh)
     finally:
         if spec.mode is Mode.REALTIME:
@@ -337,11 +354,11 @@ def retry_host_stalls(run_once: Callable[[], RunOutcome], log_path: Path, retrie
 
 
 EXIT_CODES = {RunStatus.COMPLETED: 0, RunStatus.REFUSED: 2, RunStatus.SOFT_LIMIT: 3, RunStatus.LIMIT: 4,
-              RunStatus.ESTOP: 5, RunStatus.INTERRUPTED: 130}
+              RunStatus.ESTOP: 5, RunStatus.HOMING_FAILED: 6, RunStatus.INTERRUPTED: 130}
 
 
 def exit_code_for(status: RunStatus) -> int:
     """The command's exit status for how a run ended: 0 completed, 2 refused before anything moved (a
-    soft limit, an active limit switch or E-stop), 3 stopped at a soft limit, 4 by a limit switch, 5 by
-    the E-stop, 130 interrupted (Ctrl-C / SIGTERM), 1 any other fault."""
+    soft limit, an active limit switch or E-stop, an axis not homed), 3 stopped at a soft limit, 4 by a limit
+    switch, 5 by the E-stop, 6 homing failed, 130 interrupted (Ctrl-C / SIGTERM), 1 any other fault."""
     return EXIT_CODES.get(status, 1)

@@ -1,5 +1,6 @@
 """Machine description loading: the default loads; every kind of bad file gives one clear line."""
 
+import re
 import subprocess
 import sys
 
@@ -55,6 +56,15 @@ BAD = [
      r"axes\.x\.limits\.max_mm = -120\.0: must be greater than min_mm \(-100 mm\)"),
     ("soft limit not a number", _replace("min_mm = -75.0", 'min_mm = "low"'),
      r"axes\.y\.limits\.min_mm = 'low': must be a number"),
+    ("homing method unknown", _replace("method = 5\nsearch", "method = 7\nsearch"),
+     r"axes\.x\.homing\.method = 7: not a homing method motioncard implements \(1, 2, 3"),
+    ("latch faster than search", _replace("latch_velocity_mm_min = 60.0     # 1 mm/s", "latch_velocity_mm_min = 2400.0   # "),
+     r"axes\.x\.homing\.latch_velocity_mm_min = 2400\.0: must be a finite number in \(0, 1200\] mm/min"),
+    ("homing faster than the axis", _replace("search_velocity_mm_min = 1200.0  # 20", "search_velocity_mm_min = 20000.0  # "),
+     r"axes\.x\.homing\.search_velocity_mm_min = 20000\.0: .*12000\] mm/min"),
+    ("require_homing without a homing table",
+     re.sub(r"\[axes\.y\.homing\][^\[]*", "", _replace("# require_homing = true", "require_homing = true")),
+     r"require_homing = True: needs an \[axes\.<n>\.homing\] table for every axis \(missing: y\)"),
 ]
 
 

@@ -109,6 +109,7 @@ class Cia402Backend(CanBackend):
         self.controlwords = [0] * len(node_ids)
         self.identities: list[dict] = []
         self.sync_counter = True
+        self.homing_start = [False] * len(node_ids)   # homing mode (6): bit 4 set in OPERATION ENABLED starts it
 
     # -- before the run --------------------------------------------------------------------------
     def prepare(self, deadline_s: float, deadline_ms: int) -> None:
@@ -159,6 +160,8 @@ class Cia402Backend(CanBackend):
 
     def _output(self, axis: int, code: int, control: int, cycle: int) -> None:
         word = controlword_for(self.drive_states[axis], control)
+        if self.homing_start[axis] and self.drive_states[axis] is DriveState.OPERATION_ENABLED and control & CW_ENABLE:
+            word |= cia402.CW_NEW_SET_POINT           # the rising edge starts the drive's homing
         self.controlwords[axis] = word
         self._send(self.command_ids[axis], DRIVE_COMMAND.pack(word, code))
 

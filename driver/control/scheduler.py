@@ -83,10 +83,30 @@ class RunStatus(Enum):
     NODE_REBOOTED = "node_rebooted"
     NODE_FAULT = "node_fault"                # a drive tripped (EMCY): it refuses commands until a reset
     START_FAILED = "start_failed"
+    HOMING_FAILED = "homing_failed"          # a homing phase found nothing, or the drive reported a homing error
 
     @property
     def ok(self) -> bool:
         return self is RunStatus.COMPLETED
+
+
+class Watch(Protocol):
+    """What a run with a ``watch`` (homing, ``driver.control.homing``) does beyond its reference.
+    ``soft_limits`` / ``following_error``: whether the run checks them (a homing search does not know
+    machine coordinates yet; a drive homing itself leaves the driver's reference behind)."""
+
+    soft_limits: bool
+    following_error: bool
+
+    def check(self, k: int) -> tuple[RunStatus, str, dict, bool] | None:
+        """Once per tick, after the commands: None, or (status, message, detail, controlled): with
+        ``controlled`` a controlled stop, after which ``next_reference`` may go on; else the run ends
+        now with ``status`` (the axes at rest)."""
+
+    def next_reference(self, rest_mm: list[float], start_tick: int):
+        """After a controlled stop the watch asked for, at rest at ``rest_mm`` (every axis, machine
+        mm) from tick ``start_tick`` on: the reference to follow next, an array (ticks, axes) of
+        positions (mm), or None to let the run end there."""
 
 
 class TickSink(Protocol):
@@ -113,6 +133,9 @@ class SchedulerConfig:
     spin_s: float = 150e-6                  # realtime: busy-wait the last part before the deadline
     start_timeout_s: float = 5.0
     disable_gc: bool = True
+    # a dry run: the controller runs and its commands go out, but no command enables a drive (nothing
+    # moves; no following error is checked: the axes stay where they are)
+    enable_drives: bool = True
 
 
 @dataclass
@@ -145,8 +168,10 @@ class Scheduler:
 
     def __init__(self, card: MotionCard, controller: Controller, trajectory: Trajectory,
                  config: SchedulerConfig | None = None, sink: TickSink | None = None,
-                 clock: Callable[[], float] = time.perf_counter, sleep: Callable[[float], None] = time.sleep):
+                 clock: Callable[[], float] = time.perf_counter, sleep: Callable[[float], None] = time.sleep,
+                 watch: Watch | None = None):
         self.card = card
+        self.watch = watch
         self.controller = controller
         self.trajectory = trajectory
         self.config = config or SchedulerConfig()
@@ -165,10 +190,12 @@ class Scheduler:
         self._ref_shift = [0.0] * n_axes
         self._source_ticks = list(range(n_ticks))   # per tick, the tick of the trajectory (its path frame)
         axes_spec = card.machine.axes
-        self.soft_min = [a.limits.min_mm for a in axes_spec]
-        self.soft_max = [a.limits.max_mm for a in axes_spec]
+        soft = watch is None or watch.soft_limits
+        self.soft_min = [a.limits.min_mm if soft else -np.inf for a in axes_spec]
+        self.soft_max = [a.limits.max_mm if soft else np.inf for a in axes_spec]
         self.stopped_by: dict = {}                    # what a controlled or immediate stop was, for the result
-        self.limits = [a.limits.following_error_mm for a in card.machine.axes]
+        checked = (watch is None or watch.following_error) and self.config.enable_drives
+        self.limits = [a.limits.following_error_mm if checked else np.inf for a in card.machine.axes]
         # per-tick records, as preallocated Python lists (cheap to fill in the loop; arrays in the result)
         self._pos_rec = [[0.0] * n_ticks for _ in range(n_axes)]
         self._fresh_rec = [False] * n_ticks
@@ -223,7 +250,8 @@ class Scheduler:
                 return RunStatus.REFUSED, (f"axis {self.card.axis_names[worst]} stands at {p0[worst]:.4f} mm, the move "
                                            f"was planned from {self.trajectory.ref_mm[0, worst]:.4f} mm (it moved "
                                            "since): plan it again; nothing moved")
-        outside = soft_limit_violation(self.trajectory, p0, self.card.machine.axes)
+        outside = soft_limit_violation(self.trajectory, p0, self.card.machine.axes) if self.soft_min[0] > -np.inf or \
+            self.soft_max[0] < np.inf else ""
         if outside:                                   # checked before any command moves an axis
             return RunStatus.REFUSED, outside
         # the trajectory starts where the axes are (an absolute one is where it was planned, within
@@ -233,7 +261,10 @@ class Scheduler:
         self._ref_shift = shift.tolist()
         self.controller.reset(p0)
         self.controller.prepare(self.ref)
-        self.card.enable()
+        if self.config.enable_drives:
+            self.card.enable()
+        else:
+            self._emit(LogLevel.WARNING, "dry_run", "dry run: the drives stay disabled, nothing moves")
         return None
 
     def _active_stop_inputs(self) -> str:
@@ -301,10 +332,17 @@ class Scheduler:
         problem = self._start()
         if problem:
             status, message = problem
-            self._emit(LogLevel.ERROR, "soft_limit" if status is RunStatus.REFUSED else "start", message)
+            self._emit(LogLevel.ERROR, "refused" if status is RunStatus.REFUSED else "start", message)
             self.card.stop()
             return self._result(status, message, 0)
         return self._run_loop(should_stop, 0)
+
+    def refuse(self, message: str) -> RunResult:
+        """Refuse the run before anything moves (an axis not homed on a machine that requires it): the
+        ``refused`` event, the nodes left in PRE-OPERATIONAL."""
+        self._emit(LogLevel.ERROR, "refused", message)
+        self.card.stop()
+        return self._result(RunStatus.REFUSED, message, 0)
 
     def _run_loop(self, should_stop: Callable[[], bool], k0: int) -> RunResult:
         gc_was = gc.isenabled()
@@ -343,6 +381,7 @@ class Scheduler:
         pos_rec, fresh_rec, late_rec = self._pos_rec, self._fresh_rec, self._late_rec
         compute_rec, rtt_rec, handoff_rec, delay_rec = self._compute_rec, self._rtt_rec, self._handoff_rec, self._delay_rec
         sink, record = self.sink, self.record
+        watch = self.watch
         axis_range = range(n_axes)
         FRESH = FeedbackStatus.FRESH
         self.t0 = clock() + (2 * T if realtime else 0.0)
@@ -361,6 +400,8 @@ class Scheduler:
             if begin is not None:
                 stopping = self._begin_stop(k, *begin)
                 begin = None
+                if watch is not None and stopping[0] is RunStatus.COMPLETED and self._watch_next():
+                    stopping = None                   # the watch goes on after its stop (a homing phase)
                 ref, source = self._ref_lists, self._source_ticks
                 n_ticks = len(ref[0])
                 last = n_ticks - 1
@@ -437,12 +478,46 @@ class Scheduler:
                     trip = self._input_stop(k)
                     if stopping is None and begin is None:
                         begin = trip
+            if watch is not None and stopping is None and begin is None:
+                action = watch.check(k)
+                if action is not None:
+                    if not action[3]:
+                        self._emit(LogLevel.INFO if action[0].ok else LogLevel.ERROR, "homing", action[1])
+                        return action[0], action[1], k + 1
+                    begin = action[:3]
             if tripped >= 0:
                 return self._trip(tripped, k)
             k += 1
         if stopping is not None:
             return stopping[0], stopping[1], k
         return RunStatus.COMPLETED, f"{n_ticks} ticks", n_ticks
+
+    def _watch_next(self) -> bool:
+        """After the controlled stop its watch asked for: append what the watch follows with (True), or
+        nothing (False: the run ends at rest)."""
+        n = len(self._ref_lists[0])
+        rest = [lst[-1] + s for lst, s in zip(self._ref_lists, self._ref_shift)]
+        more = self.watch.next_reference(rest, n)
+        self.stopped_by = {}
+        if more is None:
+            return False
+        rows = np.asarray(more, float) - np.array(self._ref_shift)
+        for i, lst in enumerate(self._ref_lists):
+            lst.extend(rows[:, i].tolist())
+        last_source = self._source_ticks[-1]
+        self._source_ticks.extend([last_source] * rows.shape[0])
+        self._grow_records()
+        return True
+
+    def _grow_records(self) -> None:
+        """The per-tick records as long as the reference (after a stop or a watch changed it)."""
+        grow = len(self._ref_lists[0]) - len(self._fresh_rec)
+        if grow > 0:
+            for rec in self._pos_rec:
+                rec.extend([0.0] * grow)
+            for rec, fill in ((self._fresh_rec, False), (self._late_rec, 0.0), (self._compute_rec, 0.0),
+                              (self._rtt_rec, float("nan")), (self._handoff_rec, 0.0), (self._delay_rec, 0.0)):
+                rec.extend([fill] * grow)
 
     def _begin_stop(self, k: int, status: RunStatus, message: str, detail: dict) -> tuple[RunStatus, str]:
         """A controlled stop asked for at tick ``k``: from the first tick whose reference the feedforward
@@ -454,32 +529,32 @@ class Scheduler:
         n = len(self._ref_lists[0])
         k_s = min(k + self.controller.preview + 1, n - 1)
         first = max(k_s - 1, 0)
-        window = self.ref[first:k_s + STOP_WINDOW_TICKS]        # the shifted reference (ndarray)
+        shift = np.array(self._ref_shift)
+        lists = self._ref_lists
+        window = np.array([lst[first:k_s + STOP_WINDOW_TICKS] for lst in lists]).T + shift   # shifted, as followed
         accel = [a.limits.max_acceleration_mm_s2 for a in self.card.machine.axes]
         plan: StopPlan = controlled_stop(window, k_s - first, T, accel, hold_ticks=int(round(STOP_SETTLE_S / T)))
         # from tick k on, nothing beyond a soft limit: the ticks up to k_s too (their reference is still
         # the original's, and the feedforward saw tick k's newest one clamped)
-        tail = np.clip(np.vstack([self.ref[k:k_s], plan.ref_mm]), self.soft_min, self.soft_max) - np.array(self._ref_shift)
+        kept = np.array([lst[k:k_s] for lst in lists]).T.reshape(-1, len(lists)) + shift
+        tail = np.clip(np.vstack([kept, plan.ref_mm]), self.soft_min, self.soft_max) - shift
         for i, lst in enumerate(self._ref_lists):
             del lst[k:]
             lst.extend(tail[:, i].tolist())
         sources = self._source_ticks
         del sources[k_s:]
         sources.extend(first + j for j in plan.source_ticks)
-        grow = len(self._ref_lists[0]) - len(self._fresh_rec)
-        if grow > 0:
-            for rec in self._pos_rec:
-                rec.extend([0.0] * grow)
-            for rec, fill in ((self._fresh_rec, False), (self._late_rec, 0.0), (self._compute_rec, 0.0),
-                              (self._rtt_rec, float("nan")), (self._handoff_rec, 0.0), (self._delay_rec, 0.0)):
-                rec.extend([fill] * grow)
+        self._grow_records()
         end_s = (len(sources) - k) * T
         self.stopped_by = dict(detail, status=status.value, tick=k, ramp_s=plan.ramp_s,
                                peak_accel_mm_s2=[float(a) for a in plan.peak_accel_mm_s2])
         text = (f"{message}: controlled stop from tick {k}, ramp {plan.ramp_s * 1e3:.0f} ms from tick {k_s} "
                 f"(peak acceleration {', '.join(f'{a:.0f}' for a in plan.peak_accel_mm_s2)} mm/s^2), "
                 f"disabled {end_s:.3f} s after the request")
-        self._emit(LogLevel.WARNING, "stop", text)
+        if status is RunStatus.COMPLETED:             # a watch's stop (a homing phase's event): not a fault
+            self._emit(LogLevel.INFO, "homing", message)
+        else:
+            self._emit(LogLevel.WARNING, "stop", text)
         return status, text
 
     def _input_stop(self, k: int) -> tuple[RunStatus, str, dict]:
@@ -558,7 +633,7 @@ class Scheduler:
     def _trip(self, axis: int, k: int) -> tuple[RunStatus, str, int]:
         """Following error on ``axis`` at tick ``k``: outputs to zero and disabled at once."""
         card = self.card
-        message = (f"following error on axis {card.axis_names[axis]}: {abs(self.ref[k, axis] - card.position_mm[axis]):.4f} mm "
+        message = (f"following error on axis {card.axis_names[axis]}: {abs(self._ref_lists[axis][k] + self._ref_shift[axis] - card.position_mm[axis]):.4f} mm "
                    f"> limit {self.limits[axis]:g} mm at tick {k}")
         self._outputs_off()
         self._emit(LogLevel.ERROR, "following_error", message)

@@ -60,6 +60,8 @@ COUNTER_OBJECTS = ((0x2020, "Malformed frames", dt.UNSIGNED16), (0x2021, "Missed
                    (0x2023, "NMT state", dt.UNSIGNED8))
 INPUT_OBJECTS = ((0x2015, "Digital inputs", dt.UNSIGNED8), (0x2016, "Index latch", dt.INTEGER32),
                  (0x2017, "Index latches", dt.UNSIGNED8), (0x2012, "SYNC counter echo", dt.UNSIGNED8))
+HOMED_DESCRIPTION = ("1: the axis was homed since this node last booted or was reset (cleared by both): "
+                     "what `require_homing` checks")
 CARD_PDO_SLOTS = 8                     # mapping entries per card PDO (the default layouts use 1-5)
 DUMMY_UNSIGNED8 = 0x0005               # CiA 301 dummy mapping of a data type entry (the reserved byte)
 
@@ -203,6 +205,11 @@ def card_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = None
             seen.add(index)
             d.add_object(_var(name, index, data_type=data_type, access="ro", default=0, mappable=True,
                               description=descriptions.get(index, "")))
+    d.add_object(_var("Encoder home offset", 0x2018, data_type=dt.INTEGER32, access="rw", default=0, unit="counts",
+                      description="subtracted from every count the node reports (0x2010, 0x2016, TPDO1): the "
+                                  "driver's homing sets it so that the home reads the home offset; 0 after a reset"))
+    d.add_object(_var("Homed", 0x2019, data_type=dt.UNSIGNED8, access="rw", default=0, low=0, high=1,
+                      description=HOMED_DESCRIPTION))
     for index, name, data_type, value, unit in (
         (0x2100, "Encoder counts per mm", dt.REAL64, axis.counts_per_mm, "counts/mm"),
         (0x2101, "D/A range", dt.REAL64, axis.dac.range_v, "V"),
@@ -328,7 +335,7 @@ def _motion_objects(d: od.ObjectDictionary, machine: Machine, axis: AxisSpec) ->
         (0x6086, "Motion profile type", dt.INTEGER16, "rw", int(cia402.MotionProfileType.LINEAR_RAMP), "",
          "0 linear ramp (the only one: no S-curve)", 0, 0, False),
         (0x6098, "Homing method", dt.INTEGER8, "rw", 0, "",
-         "1, 2, 3-6, 17, 18, 19-22, 33, 34, 35, 37 (emulator/homing.py)", -128, 127, False),
+         "1, 2, 3-6, 17, 18, 19-22, 33, 34, 35, 37 (driver/protocol/homing.py)", -128, 127, False),
         (0x609A, "Homing acceleration", dt.UNSIGNED32, "rw", acc, "inc/s^2", "", 1, U32_HIGH, False),
         (0x60B1, "Velocity offset", dt.INTEGER32, "rww", 0, "inc/s", "CSP: added to the velocity feedforward",
          None, None, True),
@@ -357,6 +364,8 @@ def _motion_objects(d: od.ObjectDictionary, machine: Machine, axis: AxisSpec) ->
                       default=axis.emulation.drive.position_gain_per_s or 0.0, unit="1/s",
                       description="K_p of the drive's position loop, (0, 1000]; 0 in the EDS: the drive sets the "
                                   "gain for 0.707 damping of its axis's loop (case A's rule) at boot"))
+    d.add_object(_var("Homed", 0x2019, data_type=dt.UNSIGNED8, access="ro", default=0,
+                      description=HOMED_DESCRIPTION + " (set by homing mode 6 when it completes)"))
     d.add_object(_var("Drive velocity feedforward", 0x2111, data_type=dt.REAL32, access="rw",
                       default=axis.emulation.drive.velocity_feedforward, description="[0, 2]"))
 

@@ -83,6 +83,7 @@ class StatusWord(IntFlag):
     POSITIVE_LIMIT = 0x0200      # positive limit switch,
     HOME_SWITCH = 0x0400         # home switch,
     ESTOP = 0x0800               # E-stop pressed
+    INDEX_TOGGLE = 0x1000        # toggles with every index pulse latched (0x2017 bit 0): a lost frame hides none
 
 
 SW_ENABLED = int(StatusWord.ENABLED)
@@ -94,6 +95,8 @@ SW_MALFORMED_SEEN = int(StatusWord.MALFORMED_SEEN)
 SW_NEGATIVE_LIMIT = int(StatusWord.NEGATIVE_LIMIT)
 SW_POSITIVE_LIMIT = int(StatusWord.POSITIVE_LIMIT)
 SW_ESTOP = int(StatusWord.ESTOP)
+SW_HOME_SWITCH = int(StatusWord.HOME_SWITCH)
+SW_INDEX_TOGGLE = int(StatusWord.INDEX_TOGGLE)
 SW_STOP_INPUTS = SW_NEGATIVE_LIMIT | SW_POSITIVE_LIMIT | SW_ESTOP     # inputs that stop a run
 INPUT_STATUS_SHIFT = 8           # status word bits 8-11 = 0x2015 bits 0-3
 

@@ -133,18 +133,25 @@ class Recorder:
         self._backend_events = backend.events
 
     def close(self, timeout_s: float = 30.0) -> dict[str, int]:
-        """Ask the writer to drain and finish the file; wait for it; return its counters."""
+        """Ask the writer to drain and finish the file; wait for it as long as it makes progress (it
+        may be far behind a lockstep run on a slow machine), giving up only after ``timeout_s`` without
+        a message written; return its counters."""
         if self.pid is None:
             return {}
         self._forward_backend_events()
         self.control[layout.C_STOP] = 1
         deadline = time.monotonic() + timeout_s
+        written = int(self.control[layout.C_MESSAGES])
         status = None
         while time.monotonic() < deadline:
             done, status = os.waitpid(self.pid, os.WNOHANG)
             if done:
                 break
             time.sleep(0.01)
+            now = int(self.control[layout.C_MESSAGES])
+            if now != written:                        # still draining: wait on
+                written = now
+                deadline = time.monotonic() + timeout_s
         else:
             os.kill(self.pid, 9)
             os.waitpid(self.pid, 0)

@@ -207,6 +207,7 @@ class _Writer:
                 "measured": measured}, logschema.PATH_TOPIC if due else None)
             if live is not None:
                 live.tick_done(k, fb_ns)
+            rec.control[layout.C_MESSAGES] = self.messages     # progress, per tick: close() waits while it grows
 
     def _frame(self, fr) -> None:
         flags = int(fr["flags"])

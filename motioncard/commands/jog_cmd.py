@@ -81,7 +81,8 @@ def _jog(args: argparse.Namespace, stop) -> int:
     log = Path(args.log) if args.log else DEFAULT_LOG_DIR / f"{stamp()}-jog-{args.axis}.mcap"
     realtime, emulator_cpu = realtime_settings(args)
     spec = RunSpec(case=case, trajectory=traj, mode=mode, log_path=log, attach=args.attach, label=traj.description,
-                   realtime=realtime, emulator_cpu=emulator_cpu, emulator_args=args.emulator_arg)
+                   realtime=realtime, emulator_cpu=emulator_cpu, emulator_args=args.emulator_arg,
+                   needs_homing=args.to is not None)       # require_homing: --by and --velocity also before homing
     outcome = run_case(spec, machine, doc, choice, stop, {"label": spec.label})
     r = outcome.result
     end = r.positions_mm[-1].tolist() if r.ticks else []

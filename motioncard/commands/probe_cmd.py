@@ -179,6 +179,7 @@ def _mappings(backend, axis: int, timeout_s: float) -> dict:
 
 
 def _report(cycles, choice, machine, card, fresh_cycles, rtt, operational) -> dict:
+    from driver.control.homing import read_homed
     from driver.protocol.ids import StatusWord
     report = {"bus": {"interface": choice.interface, "channel": choice.channel}, "cycles": cycles,
               "operational": operational, "rtt_us": _percentiles(rtt), "nodes": []}
@@ -199,10 +200,11 @@ def _report(cycles, choice, machine, card, fresh_cycles, rtt, operational) -> di
             "inputs": sorted(card.backend.active_inputs[i]),
             "last_emcy": None if node.last_emcy is None else f"0x{node.last_emcy[0]:04X}",
             "faulted": bool(fb.status & StatusWord.FAULT),
+            "homed": read_homed(card.backend, i),      # 0x2019; None: the node cannot say
         })
         if report["nodes"][-1]["faulted"] and node.last_emcy is None:    # the EMCY came before this probe
             report["nodes"][-1]["last_emcy"] = _newest_error(card.backend, i)
-        report["nodes"][-1]["needs"] = needs(ax.name, report["nodes"][-1])
+        report["nodes"][-1]["needs"] = needs(ax.name, report["nodes"][-1], machine.require_homing)
     return report
 
 
@@ -217,9 +219,11 @@ def _newest_error(backend, axis: int) -> str | None:
     return f"0x{u32(data) & 0xFFFF:04X}" if data else None
 
 
-def needs(axis: str, node: dict) -> list[str]:
+def needs(axis: str, node: dict, require_homing: bool = False) -> list[str]:
     """What the node needs before the machine can move, as a user would do it."""
     out = []
+    if require_homing and not node.get("homed"):
+        out.append(f"home axis {axis} (require_homing): motioncard home --attach")
     for name in node["inputs"]:
         if name == "estop":
             out.append("release the E-stop")
@@ -256,6 +260,7 @@ def _print(report: dict) -> None:
               + (f", malformed {c['malformed']}, missed {c['missed_commands']}, trips {c['watchdog_trips']}"
                  if c else ("" if n["drive_state"] else ", no counters received"))
               + (f", drive {n['drive_state']}" if n["drive_state"] else "")
+              + {True: ", homed", False: ", not homed", None: ""}[n["homed"]]
               + ("" if n["answered"] else "  <-- DID NOT ANSWER"))
         for need in n["needs"]:
             print(f"  needs: {need}")

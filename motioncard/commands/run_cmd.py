@@ -26,10 +26,16 @@ stop (the axes slow down along the path within their acceleration limits, then t
 disabled; exit 130); a second Ctrl-C disables at once.
 
 A limit switch or the E-stop that a node reports stops every axis the same controlled way; a run
-does not start while the E-stop is pressed or an axis stands on a limit switch.
+does not start while the E-stop is pressed or an axis stands on a limit switch, nor, on a machine
+file with require_homing = true, while a node does not say it was homed since it booted.
+
+--dry-run runs everything but the motion: the nodes start, the controller follows the trajectory and
+its commands go out and are logged, but no command enables a drive, so nothing moves (and no
+following error is checked): a program's soft limits, the bus and the log, proved before the first cut.
 
 Exit status: 0 completed, 1 a following-error trip or a lost, rebooted or faulted node, 2 refused
-(bad input, a trajectory beyond a soft limit, the E-stop pressed, an axis on a limit switch), 3
+(bad input, a trajectory beyond a soft limit, the E-stop pressed, an axis on a limit switch, an
+axis not homed), 3
 stopped at a soft limit, 4 by a limit switch, 5 by the E-stop, 130 stopped by a signal.
 
 examples:
@@ -52,6 +58,8 @@ def add_parser(sub) -> None:
     p.add_argument("--inject", metavar="SPEC", default="",
                    help="inject bus faults on the driver's side, e.g. drop=0.01,duplicate=0.001,seed=3 or "
                         "outage=2.0:0.02 (START_S:DURATION_S); every injected fault is logged")
+    p.add_argument("--dry-run", action="store_true",
+                   help="run with the drives disabled: commands computed, sent and logged, nothing moves")
     p.add_argument("--resume-after-reboot", action="store_true",
                    help="when a node reboots mid-run, re-home it where it was and go on (default: stop)")
     add_run_args(p)
@@ -88,7 +96,7 @@ def _run(args: argparse.Namespace, stop) -> int:
     spec = RunSpec(live=live, case=case, trajectory=traj, mode=mode, log_path=log, attach=args.attach,
                    label=f"case {case.value} {traj.description}", realtime=realtime, emulator_cpu=emulator_cpu,
                    emulator_args=args.emulator_arg,
-                   inject=args.inject, resume_after_reboot=args.resume_after_reboot)
+                   inject=args.inject, resume_after_reboot=args.resume_after_reboot, dry_run=args.dry_run)
     outcome = run_case(spec, machine, doc, choice, stop, {"label": spec.label})
     s = outcome.summary()
     if args.json:
@@ -96,7 +104,8 @@ def _run(args: argparse.Namespace, stop) -> int:
     elif outcome.result.status is RunStatus.REFUSED:          # one line: what would leave the travel
         print(f"motioncard: error: {outcome.result.message} (log: {outcome.log_path})", file=sys.stderr)
     else:
-        print(f"case {case.value}, {traj.description}, {mode.value}: {outcome.result.status.value}"
+        print(f"case {case.value}, {traj.description}, {mode.value}{', dry run (drives disabled)' if args.dry_run else ''}: "
+              f"{outcome.result.status.value}"
               + ("" if outcome.ok else f" ({outcome.result.message})"))
         print(f"  contour error  RMS {s['contour_rms_mm']:.4f} mm   max {s['contour_max_mm']:.4f} mm")
         print(f"  tracking error RMS {s['tracking_rms_mm']:.4f} mm   max {s['tracking_max_mm']:.4f} mm")

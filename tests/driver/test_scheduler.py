@@ -157,6 +157,19 @@ def test_a_circle_beyond_a_soft_limit_is_refused_before_anything_moves():
     assert all(n.plant.position_mm == 0.0 and not n.enabled for n in rig.emulator.nodes)
 
 
+def test_a_dry_run_sends_the_controller_s_commands_but_enables_no_drive():
+    rig = Rig()
+    commands = []
+    rig.backend.tap = lambda msg, out: commands.append(codec.decode_command(bytes(msg.data))) if (
+        out and msg.arbitration_id in rig.backend.command_ids) else None
+    config = SchedulerConfig(mode=Mode.LOCKSTEP, lockstep_timeout_s=0.0005, disable_gc=False, enable_drives=False)
+    _, _, result, _ = run_scheduler(rig=rig, config=config, turns=0.25)
+    assert result.status is RunStatus.COMPLETED and result.ticks > 1000     # no following-error trip at rest
+    assert max(abs(code) for code, _, _ in commands) > 1000                 # the controller asked for motion ...
+    assert not any(control & CW_ENABLE for _, control, _ in commands)       # ... and no drive was enabled
+    assert all(n.plant.position_mm == 0.0 for n in rig.emulator.nodes)      # the plant never moved
+
+
 def test_a_second_request_disables_at_once():
     rig = Rig()
     _, _, result, _ = run_scheduler(rig=rig, should_stop=_stop_after(300, second_at=320))

@@ -15,7 +15,7 @@ from driver.protocol import cia402, ids
 from driver.protocol.cia402 import DriveState
 from driver.protocol.ids import NmtCommand
 from emulator.drive402 import position_gain_for
-from emulator.homing import METHODS
+from driver.protocol.homing import METHODS
 from machine.errors import MachineError
 from machine.model import load_machine
 from machine.overrides import with_overrides

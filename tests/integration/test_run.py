@@ -61,7 +61,7 @@ def test_a_program_one_block_beyond_a_soft_limit_is_refused_before_anything_move
     c = read_log(log)
     commands = [bytes.fromhex(m["data"]) for m in c.decoded("/can") if m["direction"] == "tx" and m["id"] in (0x201, 0x202)]
     assert commands and all(int.from_bytes(d[:4], "little", signed=True) == 0 and d[4] & 1 == 0 for d in commands)
-    assert any(e["name"] == "soft_limit" for e in c.decoded("/events"))
+    assert any(e["name"] == "refused" and "limits.max_mm" in e["message"] for e in c.decoded("/events"))
 
 
 def test_table1_lockstep_orderings_and_json(env, tmp_path):

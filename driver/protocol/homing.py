@@ -1,5 +1,9 @@
 """CiA 402 homing methods as search phases over the axis's switches and index pulse.
 
+One statement of what each method does, for both sides: the emulated drive runs it in homing
+mode (``emulator/drive_motion.py``), the driver runs it itself on card nodes
+(``driver/control/homing.py``).
+
 A method is a list of phases, chosen by the state of its switch when homing starts: each phase
 moves in one direction at the switch search speed (0x6099:1) or the zero search speed (0x6099:2)
 until its event: a limit switch or the home switch going active or inactive, or (the last phase of
@@ -25,9 +29,10 @@ from __future__ import annotations
 
 from enum import Enum
 
+from driver.protocol.cia402 import DI_HOME_SWITCH as HOME_SWITCH      # 0x60FD bits (the card's status bits 8-10 alike)
+from driver.protocol.cia402 import DI_NEGATIVE_LIMIT as NEGATIVE_LIMIT
+from driver.protocol.cia402 import DI_POSITIVE_LIMIT as POSITIVE_LIMIT
 from driver.protocol.cia402 import HomingMethod as M
-
-from .axis_io import HOME_SWITCH, NEGATIVE_LIMIT, POSITIVE_LIMIT
 
 
 class Event(Enum):
