@@ -1,9 +1,10 @@
 """Bringing up a machine, end to end over a bus with the emulator as a real process: the E-stop
 pressed on `motioncard emulate` (SIGUSR1) and a limit switch inside the circle stop a `motioncard run`
 in a controlled way (exit 5 / exit 4, the event and the stop in an intact log); a pressed E-stop
-refuses the next run (exit 2); released (SIGUSR2), the machine runs again. On the local bus only: in
-vcan-vm the E-stop run did not log 300 ticks within 360 s and the limit run's log was not complete
-when the command exited (not yet understood; see the issue's notes)."""
+refuses the next run (exit 2); released (SIGUSR2), the machine runs again. The limit-switch run
+also in vcan-vm (its log was cut at exit there until the recorder waited for a writer still draining);
+the E-stop test on the local bus only: in vcan-vm its run did not log 300 ticks within 360 s (its
+wait reads the growing log; not understood yet)."""
 
 import json
 import signal
@@ -84,8 +85,7 @@ def test_the_e_stop_on_the_emulator_stops_a_run_and_refuses_the_next_until_relea
     assert "E-stop pressed (SIGUSR1)" in err and "E-stop released (SIGUSR2)" in err
 
 
-def test_a_limit_switch_inside_the_circle_stops_a_cia402_run(tmp_path):
-    bus_config = {"interface": "local", "channel": "ls" + tmp_path.name[-6:]}
+def test_a_limit_switch_inside_the_circle_stops_a_cia402_run(tmp_path, bus_config):
     text = packaged_machines()["dyna1007"].read_text()
     text = text.replace("negative_limit_mm = -105", "negative_limit_mm = -20", 1).replace(
         "home_switch_mm = -95", "home_switch_mm = -15", 1)
