@@ -107,8 +107,11 @@ def _run(args: argparse.Namespace, stop) -> int:
         print(f"case {case.value}, {traj.description}, {mode.value}{', dry run (drives disabled)' if args.dry_run else ''}: "
               f"{outcome.result.status.value}"
               + ("" if outcome.ok else f" ({outcome.result.message})"))
-        print(f"  contour error  RMS {s['contour_rms_mm']:.4f} mm   max {s['contour_max_mm']:.4f} mm")
-        print(f"  tracking error RMS {s['tracking_rms_mm']:.4f} mm   max {s['tracking_max_mm']:.4f} mm")
+        if args.dry_run:
+            print("  the axes stood still: no contour or tracking error to report (the commands are in the log)")
+        else:
+            print(f"  contour error  RMS {s['contour_rms_mm']:.4f} mm   max {s['contour_max_mm']:.4f} mm")
+            print(f"  tracking error RMS {s['tracking_rms_mm']:.4f} mm   max {s['tracking_max_mm']:.4f} mm")
         print(f"  log: {outcome.log_path}")
         if s["log_lost_ticks"] or s["log_lost_frames"]:
             print(f"  warning: the log writer fell behind and lost {s['log_lost_ticks']} ticks and "
