@@ -157,3 +157,11 @@ class FaultRig(Rig):
         self.backend = _SyncTimedBackend(self.bus, [a.node_id for a in self.machine.axes], self.clock,
                                          lost_after_s=lost_after_s, period_s=self.machine.period_s)
         self.card = MotionCard(self.backend, self.machine)
+
+
+def default_sigint() -> None:
+    """For a child the test stops with SIGINT (``preexec_fn``): SIGINT's default action, whatever this
+    runner inherited (a job a shell started in the background ignores SIGINT, children inherit that,
+    and python then installs no KeyboardInterrupt: seen when CI was started with nohup ... &)."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

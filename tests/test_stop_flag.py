@@ -8,14 +8,20 @@ from motioncard.runner import StopFlag
 
 
 def test_first_signal_asks_for_a_controlled_stop_the_second_for_disabling_at_once():
-    with StopFlag() as stop:
-        assert stop() is StopRequest.NONE and not stop.set
-        os.kill(os.getpid(), signal.SIGTERM)
-        assert stop() is StopRequest.CONTROLLED
-        os.kill(os.getpid(), signal.SIGINT)
-        assert stop() is StopRequest.IMMEDIATE and stop.signals == ["SIGTERM", "SIGINT"]
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # put back on exit
-    assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+    # SIGINT as an interactive shell leaves it to python, whatever this test runner inherited (a
+    # background job of a non-interactive shell ignores it: the next test)
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with StopFlag() as stop:
+            assert stop() is StopRequest.NONE and not stop.set
+            os.kill(os.getpid(), signal.SIGTERM)
+            assert stop() is StopRequest.CONTROLLED
+            os.kill(os.getpid(), signal.SIGINT)
+            assert stop() is StopRequest.IMMEDIATE and stop.signals == ["SIGTERM", "SIGINT"]
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # put back on exit
+        assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def test_an_ignored_sigint_stays_ignored_and_sigterm_is_handled_anyway():

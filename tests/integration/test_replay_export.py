@@ -12,6 +12,7 @@ import can
 import pytest
 
 from driver.recording.reader import read_log
+from tests.helpers import default_sigint
 
 pytestmark = [pytest.mark.integration]
 
@@ -27,13 +28,6 @@ def env(tmp_path_factory):
 def cli(env, *args, timeout=600, module="motioncard.cli", **kw):
     return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, env=env,
                           timeout=timeout, **kw)
-
-
-def default_sigint() -> None:
-    """In a child we stop with SIGINT: its default action, whatever this runner inherited (a job a shell
-    started in the background ignores SIGINT, children inherit that, and python then installs no
-    KeyboardInterrupt: can.logger never stopped, seen when CI was started with nohup ... &)."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 @pytest.fixture(scope="module")

@@ -12,6 +12,7 @@ import pytest
 
 from design.timing import loop_model, velocity_model
 from driver.recording.reader import read_log
+from tests.helpers import default_sigint
 from machine.model import load_machine
 
 pytestmark = [pytest.mark.integration]
@@ -109,10 +110,12 @@ def test_invariant_holds_through_the_whole_stack(env, tmp_path):
         assert np.max(np.abs(pos - pos[0] - model.simulate(u))) < 1e-9
 
 
-def _start_run(env, log, *extra):
+def _start_run(env, log, *extra, preexec_fn=default_sigint):
+    """A run in the background; it gets SIGINT's default disposition (what an interactive shell gives),
+    whatever the test runner inherited, unless ``preexec_fn`` says otherwise."""
     return subprocess.Popen([sys.executable, "-m", "motioncard.cli", "run", "-i", "local", "--case", "B",
                              "--feed", "600", "--log", str(log), *extra], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=preexec_fn)
 
 
 def _wait_for_ticks(log, seconds, proc):
