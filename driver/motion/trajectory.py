@@ -142,20 +142,30 @@ def circle_test(machine: Machine, radius_mm: float, feed_mm_min: float, directio
 
 
 def path_trajectory(machine: Machine, moves: Sequence[tuple[Segment, float]], description: str,
-                    settle_s: float = 0.3) -> Trajectory:
-    """Rest-to-rest moves along segments, each at its feed (mm/s, capped by the axis limits)."""
+                    settle_s: float = 0.3, holds_s: Sequence[float] | None = None) -> Trajectory:
+    """Rest-to-rest moves along segments, each at its feed (mm/s, capped by the axis limits).
+
+    ``holds_s`` (len(moves) + 1 values, s): how long to stand before the first move and after each
+    (G4 dwells); None: no holds."""
     if len(machine.axes) < 2:
         raise MotionCardError("path moves need two axes")
     if not moves:
         raise MotionCardError(f"{description}: no moves")
     vmax_axes = [a.limits.max_velocity_mm_s for a in machine.axes[:2]]
     amax = min(a.limits.max_acceleration_mm_s2 for a in machine.axes[:2])
+    if holds_s is not None and len(holds_s) != len(moves) + 1:
+        raise MotionCardError(f"{description}: {len(holds_s)} holds for {len(moves)} moves (need one more than moves)")
     pieces, seg_idx = [], []
+    if holds_s is not None and holds_s[0] > 0:
+        start = moves[0][0].point(np.zeros(1))
+        pieces.append(np.tile(start, (int(round(holds_s[0] / machine.period_s)), 1)))
+        seg_idx.append(np.zeros(pieces[-1].shape[0], dtype=int))
     for j, (seg, feed) in enumerate(moves):
         v = min(feed, _segment_speed_limit(seg, vmax_axes))
         if isinstance(seg, Arc):
             v = min(v, math.sqrt(amax * seg.radius))
-        s, _ = ramp_profile(seg.length, v, amax, machine.period_s)
+        hold = 0.0 if holds_s is None else holds_s[j + 1]
+        s, _ = ramp_profile(seg.length, v, amax, machine.period_s, hold_s=hold)
         pieces.append(seg.point(s))
         seg_idx.append(np.full(s.size, j))
     last = pieces[-1][-1]

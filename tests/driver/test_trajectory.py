@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from driver.motion.gcode import parse_gcode
+from driver.motion.gcode import gcode_text_trajectory, parse_gcode
 from driver.motion.paths import Arc, Line
 from driver.motion.trajectory import circle_test, path_trajectory, ramp_profile
 from machine.errors import MotionCardError
@@ -80,12 +80,38 @@ def test_gcode_subset_parses_lines_and_arcs():
 
 
 @pytest.mark.parametrize("text,match", [
-    ("G91\nG1 X1 F100", "G91"), ("G20\n", "G20"), ("G1 X1", "before any feed"), ("G17\n", "G17"),
-    ("G1 X1 Z2 F100", "unsupported word Z"), ("G2 X10 Y0 F100", "needs I/J or R"),
-    ("G2 X10 Y0 I3 F100", "off the circle"), ("G1 X1 X2 F100", "X given twice"), ("G1 X1 @ F100", "cannot parse")])
+    ("G1 X1", "before any feed"), ("G20\n", "no moves"),
+    ("G1 X1 Z2 F100", r"part.ngc:1: Z2: machine 'DYNA 1007' has 2 axes \(x, y\); Z needs a third axis"),
+    ("G18\n", "needs a third axis"), ("G2 X10 Y0 F100", "needs I J K or R"),
+    ("G2 X10 Y0 I3 F100", "off the circle"), ("G1 X1 X2 F100", "X given twice"), ("G1 X1 @ F100", "cannot read"),
+    ("G1 X1 F100\nM0\nG1 X2", "part.ngc:2: M0 \\(pause\\) is not run by this planner"),
+    ("G53 G0 X1", "machine coordinates")])
 def test_gcode_errors_name_the_line(text, match):
     with pytest.raises(MotionCardError, match=match):
         parse_gcode(text, M, "part.ngc")
+
+
+def test_gcode_incremental_inch_program_is_the_same_path_as_its_absolute_mm_twin():
+    inch = parse_gcode("G20 G91\nG1 X1 Y0.5 F10\nG3 X-1 Y1 I-1 J0\nM2", M)
+    mm = parse_gcode("G21 G90\nG1 X25.4 Y12.7 F254\nG3 X0 Y38.1 I-25.4 J0\nM2", M)
+    assert [type(s) for s, _ in inch] == [type(s) for s, _ in mm] == [Line, Arc]
+    assert np.allclose(inch[0][0].end, mm[0][0].end) and inch[0][1] == pytest.approx(mm[0][1])
+    assert inch[1][0].center == pytest.approx(mm[1][0].center) and inch[1][0].radius == pytest.approx(25.4)
+
+
+def test_gcode_dwell_holds_the_axes_for_its_time():
+    plain = gcode_text_trajectory(M, "G1 X10 F600\nG1 X0\nM2")
+    dwelled = gcode_text_trajectory(M, "G1 X10 F600\nG4 P0.25\nG1 X0\nM2")
+    assert dwelled.ticks - plain.ticks == 250
+    at_end = np.flatnonzero(np.abs(dwelled.ref_mm[:, 0] - 10.0) < 1e-12)
+    assert at_end.size >= 250
+
+
+def test_gcode_equipment_words_are_a_warning_not_a_move():
+    t = gcode_text_trajectory(M, "S1000 M3 M8\nT2 M6\nG1 X10 F600\nM5 M9\nM2")
+    assert t.params["warnings"] == ["<gcode>: 7 word(s) for equipment this machine does not drive "
+                                    "(M3 M5 M6 M8 M9 S T) recorded as events, not executed"]
+    assert "warnings" not in gcode_text_trajectory(M, "G1 X10 F600\nM2").params
 
 
 def test_path_trajectory_respects_axis_limits():
