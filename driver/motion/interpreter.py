@@ -186,6 +186,7 @@ class _Interpreter:
         self._modes(codes, w)
         motion = codes.get("motion", self.motion)
         nonmodal = codes.get("non-modal")
+        self._unused_words(w, codes, motion)
         axis_words = w.has(AXIS_LETTERS)
         consumer = nonmodal if nonmodal in ("10", "28", "30", "92") else codes.get("tool length")
         if consumer not in (None, "43", "49") and "motion" in codes and axis_words:
@@ -210,6 +211,25 @@ class _Interpreter:
         return stop in (2, 30)
 
     # -- words --------------------------------------------------------------------------------
+    def _unused_words(self, w: LineWords, codes: dict[str, str], motion: str | None) -> None:
+        """LinuxCNC's check_other_codes: a word that nothing on its line uses is an error, not ignored."""
+        arc = motion in ("2", "3") and w.has(AXIS_LETTERS)
+        cycle = motion in CYCLES
+        users = {
+            "I": arc, "J": arc, "K": arc, "R": arc or cycle,
+            "H": codes.get("tool length") == "43",
+            "L": cycle or codes.get("non-modal") == "10",
+            "Q": (cycle and motion == "83") or codes.get("path control") == "64",
+            "P": (arc or codes.get("non-modal") in ("4", "10") or codes.get("path control") == "64"
+                  or (cycle and motion == "82")),
+        }
+        for letter, used in users.items():
+            if letter in w.values and not used:
+                raise self.fail(f"{letter}{w.values[letter]:g} with nothing on its line to use it in {w.text!r} "
+                                "(I J K R: G2/G3; R also G81-G83; H: G43; L: G10, G81-G83; Q: G83, G64; "
+                                "P: G2/G3, G4, G10, G64, G82)")
+
+
     def _modal_codes(self, w: LineWords) -> dict[str, str]:
         codes: dict[str, str] = {}
         for g in w.g:
@@ -437,7 +457,8 @@ class _Interpreter:
         wrong = OFFSET_LETTERS[n]
         if wrong in w.values:
             raise self.fail(f"{name}: {wrong} is no centre offset in the {self.plane.name} plane ({self.plane.value}); "
-                            f"use {OFFSET_LETTERS[a]} and {OFFSET_LETTERS[b]}")
+                            f"use {OFFSET_LETTERS[a]} and {OFFSET_LETTERS[b]} (LinuxCNC refuses it too: remove the "
+                            f"{wrong} word)")
         turns = w.values.get("P", 1.0)
         if turns != int(turns) or turns < 1:
             raise self.fail(f"{name} P{turns:g}: the number of turns is a whole number >= 1")

@@ -193,7 +193,9 @@ def test_path_control_and_pauses_and_events():
     ("G1 X1 (open comment", "p.ngc:1: comment '\\(' not closed"),
     ("G12 X1", "p.ngc:1: G12 is not supported; supported: G0 G1"),
     ("G1 X1", "p.ngc:1: G1 before any feed F"), ("X1", "axis words without a motion mode"),
-    ("G92 G1 X1 F10", "G92 and G1 both use the axis words")])
+    ("G92 G1 X1 F10", "G92 and G1 both use the axis words"),
+    ("G1 X1 I5 F10", r"p.ngc:1: I5 with nothing on its line to use it"),
+    ("G0 X1 H2", "H2 with nothing on its line to use it"), ("G1 X1 F10 P2", "P2 with nothing")])
 def test_refusals_name_file_line_and_word(text, match):
     with pytest.raises(MotionCardError, match=match):
         interpret(text, MILL, "p.ngc")
