@@ -30,6 +30,11 @@ PROFILES = ("card", "cia402")  # device profiles of a node: the card's D/A + enc
 MAX_FRICTION_SLOPE = 4.0   # (mm/s)/(mm/s): friction feedback steeper than this destabilises typical velocity loops
 
 
+# The planner's defaults where a machine file says nothing: the jerk limit as a multiple of the
+# acceleration limit (1/s: the acceleration builds up in 20 ms), and the corner tolerance of G64 without P.
+JERK_PER_ACCELERATION_PER_S = 50.0
+DEFAULT_PATH_TOLERANCE_MM = 0.02
+
 @dataclass(frozen=True)
 class DacSpec:
     """A symmetric bipolar D/A converter."""
@@ -70,6 +75,7 @@ class AxisLimits:
     travel_mm: float | None = None   # usable travel; identification stays within +- travel/2 of its start
     min_mm: float = -math.inf        # soft limits in machine coordinates (mm): no reference beyond them
     max_mm: float = math.inf
+    max_jerk_mm_s3: float = math.inf  # jerk limit for trajectory planning (the file's, or JERK_PER_ACCELERATION_PER_S x acceleration)
 
     @property
     def soft(self) -> bool:
@@ -260,6 +266,7 @@ class Machine:
     master_node_id: int = 0             # the driver's own node id for its heartbeat (0: it sends none)
     master_heartbeat_s: float = 0.1     # the driver's heartbeat period
     require_homing: bool = False        # run, table1, identify and jog --to refuse axes not homed since their node booted
+    path_tolerance_mm: float = DEFAULT_PATH_TOLERANCE_MM   # [planner] default_tolerance_mm: G64 without P
     source: str = field(default="<memory>", compare=False)
     text: str = field(default="", compare=False, repr=False)   # the TOML text it was read from
     # fields changed after reading ``text`` (machine.overrides.with_overrides), as (dotted path, value)
@@ -367,6 +374,10 @@ def machine_from_data(data: dict, source: str, text: str) -> Machine:
     bus.finish()
     emulator = _emulator_settings(top.table("emulator", {}), period_s)
     require_homing = top.boolean("require_homing", False)
+    planner = top.table("planner", {})
+    path_tolerance_mm = planner.number("default_tolerance_mm", DEFAULT_PATH_TOLERANCE_MM, low=0.0, high=10.0,
+                                       low_open=True, unit="mm")
+    planner.finish()
     axes_table = top.table("axes")
     if not list(axes_table.keys()):
         raise MachineError(f"{source}: axes has no axis (at least one [axes.<name>] table is required)")
@@ -382,7 +393,7 @@ def machine_from_data(data: dict, source: str, text: str) -> Machine:
                        f"use {len(axes) + 1}-127, or 0 for no heartbeat")
     return Machine(name=name, period_s=period_s, axes=axes, design=design, bitrate_bps=bitrate,
                    emulator=emulator, master_node_id=master_node_id, master_heartbeat_s=master_heartbeat_s,
-                   require_homing=require_homing, source=source, text=text)
+                   require_homing=require_homing, path_tolerance_mm=path_tolerance_mm, source=source, text=text)
 
 
 def _emulator_settings(t: Table, period_s: float) -> EmulatorSettings:
@@ -532,6 +543,9 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
         min_mm=lim_t.number("min_mm", -math.inf, low=-1e5, high=1e5, unit="mm") if "min_mm" in lim_t.keys() else -math.inf,
         max_mm=lim_t.number("max_mm", math.inf, low=-1e5, high=1e5, unit="mm") if "max_mm" in lim_t.keys() else math.inf,
     )
+    acceleration = limits.max_acceleration_mm_s2
+    limits = replace(limits, max_jerk_mm_s3=lim_t.number(
+        "max_jerk_mm_s3", JERK_PER_ACCELERATION_PER_S * acceleration, low=acceleration, high=1e9, unit="mm/s^3"))
     if limits.min_mm >= limits.max_mm:
         raise lim_t.fail("max_mm", limits.max_mm, f"must be greater than min_mm ({limits.min_mm:g} mm)")
     lim_t.finish()

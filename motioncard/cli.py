@@ -18,6 +18,7 @@ COMMANDS = {
     "run": "run_cmd",
     "home": "home_cmd",
     "jog": "jog_cmd",
+    "plan": "plan_cmd",
     "table1": "table1_cmd",
     "report": "report_cmd",
     "replay": "replay_cmd",

@@ -1,25 +1,50 @@
-"""G-code programs as trajectories for the machines of today's path planner: moves in the first two axes.
+"""G-code programs as trajectories: the RS274/NGC interpreter's moves planned for a machine.
 
-The program is read by the RS274/NGC interpreter (``driver.motion.interpreter``: units, distance
-modes, planes, offsets, arcs, dwells, equipment words as events, and every refusal with its line).
-This module turns its moves into the plane segments ``path_trajectory`` plans rest-to-rest (exact
-stop) within the axis limits: lines and arcs in X/Y, G4 dwells as holds. What that planner cannot
-follow is refused with the line: travel on a third axis, arcs outside G17, M0/M1 pauses, and
-machine-coordinate moves (G53/G28/G30: a run follows its program from where the axes stand).
-Rapids go at the slower of the first two axes' velocity limits.
+The program is read by ``driver.motion.interpreter`` (units, distance modes, planes, offsets, arcs,
+helices, drilling cycles, dwells, equipment words as events, every refusal with its line) and
+planned by ``driver.motion.planner`` (look-ahead, corners blended inside the G64 P tolerance,
+jerk-limited; the planner ``PLANNER``) over the machine's first three axes. Its reference is the
+nominal path: the contour error is the distance to it. M0 / M1 end the run there (the reference
+stands at the pause) and say so. Machine-coordinate moves (G53 / G28 / G30) are refused: a run
+follows its program from where the axes stand.
+
+Logs written before the look-ahead planner recorded no planner: they are rebuilt with the planar
+exact-stop planner of that time (``EXACT_STOP``: lines and arcs in X/Y rest-to-rest, G4 as holds),
+so that ``replay --check`` of those logs still holds bit for bit.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from driver.motion.interpreter import InterpreterSettings, interpret
 from driver.motion.moves import ArcMove, Dwell, LinearMove, MoveKind, Pause, Plane, Program
 from driver.motion.paths import Arc, Line, Segment
+from driver.motion.planner import Plan, PlannerLimits, plan_program
 from driver.motion.trajectory import Trajectory, path_trajectory
 from machine.errors import MotionCardError
 from machine.files import read_text
 from machine.model import Machine
+
+
+PLANNER = "lookahead"
+EXACT_STOP = "exact-stop"
+SETTLE_S = 0.3                  # the reference holds the end this long: the axes settle in the metrics
+
+
+def planner_limits(machine: Machine) -> PlannerLimits:
+    """The planner's limits of ``machine``'s first three axes (a two-axis machine's z never moves:
+    it gets y's limits, which nothing uses)."""
+    axes = list(machine.axes[:3])
+    while len(axes) < 3:
+        axes.append(axes[-1])
+    return PlannerLimits(machine.period_s,
+                         tuple(a.limits.max_velocity_mm_s for a in axes),
+                         tuple(a.limits.max_acceleration_mm_s2 for a in axes),
+                         tuple(a.limits.max_jerk_mm_s3 for a in axes),
+                         default_tolerance_mm=machine.path_tolerance_mm)
 
 
 def interpreter_settings(machine: Machine, tools=None) -> InterpreterSettings:
@@ -73,11 +98,62 @@ def _plane_moves(program: Program, machine: Machine) -> tuple[list[tuple[Segment
     return moves, holds
 
 
-def gcode_trajectory(machine: Machine, path: str | Path) -> Trajectory:
-    return gcode_text_trajectory(machine, read_text(path, "G-code"), str(path))
+def gcode_trajectory(machine: Machine, path: str | Path, tools=None) -> Trajectory:
+    return gcode_text_trajectory(machine, read_text(path, "G-code"), str(path), tools=tools)
 
 
-def gcode_text_trajectory(machine: Machine, text: str, source: str = "<gcode>") -> Trajectory:
+def interpret_for(machine: Machine, text: str, source: str = "<gcode>", tools=None) -> Program:
+    """The program as ``machine`` runs it (its axes, its tool table); refuses machine coordinates."""
+    program = interpret(text, interpreter_settings(machine, tools), source)
+    if program.machine_coordinates:
+        raise MotionCardError(f"{source}: G53/G28/G30 address machine coordinates, which a run does not use "
+                              "(it follows its program from where the axes stand)")
+    return program
+
+
+def gcode_text_trajectory(machine: Machine, text: str, source: str = "<gcode>", planner: str = PLANNER,
+                          tools=None) -> Trajectory:
+    """The trajectory of a program's text, planned by ``planner`` (``PLANNER``, or ``EXACT_STOP``
+    to rebuild a log of before the look-ahead planner)."""
+    if planner == EXACT_STOP:
+        return _exact_stop_trajectory(machine, text, source)
+    if planner != PLANNER:
+        raise MotionCardError(f"planner {planner!r}: known are {PLANNER!r} and {EXACT_STOP!r}")
+    program = interpret_for(machine, text, source, tools)
+    return planned_trajectory(machine, program, plan_program(program, planner_limits(machine)), text)
+
+
+def planned_trajectory(machine: Machine, program: Program, plan: Plan, text: str) -> Trajectory:
+    """A plan as a run's trajectory: the reference in the machine's axes, ending at the first pause."""
+    ticks = plan.ticks
+    paused = plan.pauses[0] if plan.pauses else None
+    if paused is not None:
+        ticks = paused[0] + 1
+    n = len(machine.axes)
+    ref = np.zeros((ticks + int(round(SETTLE_S / machine.period_s)), n))
+    used = min(3, n)
+    ref[:ticks, :used] = plan.ref_mm[:ticks, :used]
+    ref[ticks:, :used] = plan.ref_mm[ticks - 1, :used]
+    block = np.concatenate([plan.block[:ticks], np.full(ref.shape[0] - ticks, plan.block[ticks - 1])])
+    description = f"G-code {Path(program.source).name}, {len(plan.moves)} moves"
+    params = {"kind": "gcode", "planner": PLANNER, "source": program.source, "text": text}
+    if program.warnings:
+        params["warnings"] = list(program.warnings)
+    if program.events:
+        params["program_events"] = [[e.line, e.word, e.text] for e in program.events]
+    if paused is not None:
+        line = _pause_line(program, paused[1], plan)
+        params["paused"] = {"code": paused[1], "line": line}
+        description += f", paused at {paused[1]} (line {line})"
+    return Trajectory(machine.period_s, ref, np.ones(ref.shape[0], bool), tuple(plan.moves), block, None,
+                      description, params, list(plan.lines), path_is_reference=True)
+
+
+def _pause_line(program: Program, code: str, plan: Plan) -> int:
+    return next(b.line for b in program.blocks if isinstance(b, Pause) and b.code == code)
+
+
+def _exact_stop_trajectory(machine: Machine, text: str, source: str) -> Trajectory:
     program = interpret(text, interpreter_settings(machine), source)
     moves, holds = _plane_moves(program, machine)
     traj = path_trajectory(machine, [(seg, feed) for seg, feed, _ in moves], f"G-code {Path(source).name}, {len(moves)} moves",

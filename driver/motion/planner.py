@@ -116,13 +116,15 @@ class _Planner:
         vmax, why, acc = self._block_limits(moves, geo)
         corner, corner_why = self._corner_limits(moves, geo, vmax, stops_after)
         zoned = np.array([w.startswith(("tolerance", "acceleration")) for w in corner_why], bool)
-        scale = np.ones(len(moves))
+        scale = np.ones(len(moves))              # per block: its cruise limit, slowed by failed checks
+        corner_scale = np.ones(len(moves))       # per junction after each block: its corner speed, likewise
         half_window = self.fill_s / 2
         for passes in range(1, MAX_PASSES + 1):
-            z_out = self._zones(zoned, corner * scale, geo.length, half_window)
+            corners = corner * corner_scale
+            z_out = self._zones(zoned, corners, geo.length, half_window)
             z_in = np.concatenate([[0.0], z_out[:-1]])
             room = np.maximum(geo.length - z_in - z_out, 0.0)
-            v_in, v_out = self._lookahead(vmax * scale, acc, room, corner * scale, stops_after)
+            v_in, v_out = self._lookahead(vmax * scale, acc, room, corners, stops_after)
             z_out = self._zones(zoned, v_out, geo.length, half_window)        # at the speeds planned
             z_in = np.concatenate([[0.0], z_out[:-1]])
             ref, block, input_block, pause_ticks = self._sample(geo, vmax * scale, acc, v_in, v_out, z_in, z_out,
@@ -130,12 +132,15 @@ class _Planner:
             bad = self._violations(ref, input_block, geo, moves)
             if not bad.any():
                 break
-            scale[self._blocks_in_windows(bad, input_block, len(moves))] *= 0.8
+            # a failing window with a junction in it: slow its corners; inside one block: the block
+            blocks, junctions = self._repairs(bad, input_block, len(moves))
+            scale[blocks] *= 0.8
+            corner_scale[junctions] *= 0.8
         else:
             raise MotionCardError(f"{program.source}: no plan within the limits after {MAX_PASSES} passes "
                                   f"(the checks still fail at {int(bad.sum())} ticks)")
         limited = [w if s == 1.0 else f"{w} (slowed x{s:.2f} by the per-tick checks)" for w, s in zip(why, scale)]
-        corners = np.minimum(v_out, corner * scale)
+        corners = np.minimum(v_out, corner * corner_scale)
         return Plan(ref, block, moves, [m.line for m in moves], vmax * scale, limited, corners,
                     (self.na, self.nb), passes, pause_ticks)
 
@@ -284,8 +289,12 @@ class _Planner:
         L = np.maximum(geo.length - z_in - z_out, 0.0)          # the trapezoid's room between the zones
         t_zin = np.divide(z_in, u, out=np.zeros_like(u), where=u > 0)
         t_zout = np.divide(z_out, w, out=np.zeros_like(w), where=w > 0)
-        vp = np.minimum(vmax, np.sqrt(np.maximum((2 * a * L + u * u + w * w) / 2, 0.0)))
-        vp = np.maximum(vp, np.maximum(u, w))
+        # peak speed: the feed limit, or what leaves a cruise of the first filter's length between
+        # speeding up and slowing down (the profile's acceleration then never steps by 2a at once)
+        ta = self.ta
+        room = L + (u * u + w * w) / (2 * a)
+        vp_gap = a * (-ta + np.sqrt(ta * ta + 4 * room / a)) / 2
+        vp = np.maximum(np.minimum(vmax, vp_gap), np.maximum(u, w))
         t_acc = (vp - u) / a
         t_dec = (vp - w) / a
         d_acc = (vp * vp - u * u) / (2 * a)
@@ -334,7 +343,8 @@ class _Planner:
         pause_ticks = []
         for j, code in enumerate(pauses_after):
             if code:
-                tick = int(math.ceil(starts[2 * j] / dt)) + pad          # the reference stands there
+                # the profile stands there from this tick; the filters have settled na + nb - 2 later
+                tick = int(math.ceil(starts[2 * j] / dt - 1e-9)) + self.na + self.nb - 2
                 pause_ticks.append((min(tick, y.shape[0] - 1), code))
         return y, block, k_in, pause_ticks
 
@@ -368,15 +378,20 @@ class _Planner:
         hi = input_block[:ref.shape[0]]
         return path_distance(ref, geo, lo, hi)
 
-    def _blocks_in_windows(self, bad, input_block, n) -> np.ndarray:
+    def _repairs(self, bad, input_block, n) -> tuple[np.ndarray, np.ndarray]:
+        """(blocks, junctions) to slow for the failing ticks: each tick's filter window spans the
+        blocks lo..hi of the profile; with junctions in it (lo < hi) those corners, else block lo."""
         w = self.na + self.nb
-        marked = np.zeros(n, bool)
+        blocks, junctions = np.zeros(n, bool), np.zeros(n, bool)
         idx = np.flatnonzero(bad)
         lo = input_block[np.maximum(idx - w - 1, 0)]
         hi = input_block[np.minimum(idx, input_block.size - 1)]
         for a, b in zip(lo, hi):
-            marked[a:b + 1] = True
-        return marked
+            if b > a:
+                junctions[a:b] = True
+            else:
+                blocks[a] = True
+        return blocks, junctions
 
 
 def path_distance(points: np.ndarray, geo: PathArrays, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

@@ -7,7 +7,7 @@ build on trajectory.py.
 
 from __future__ import annotations
 
-from driver.motion.gcode import gcode_text_trajectory
+from driver.motion.gcode import EXACT_STOP, gcode_text_trajectory
 from driver.motion.identification import identification_trajectory, plans_from_params
 from driver.motion.trajectory import Trajectory, circle_test
 from machine.errors import MotionCardError
@@ -21,7 +21,9 @@ def trajectory_from_params(machine: Machine, params: dict) -> Trajectory:
         return circle_test(machine, params["radius_mm"], params["feed_mm_min"], params["direction"],
                            params.get("start_angle_deg", 0.0), params.get("turns", 1.0), params.get("settle_s", 0.3))
     if kind == "gcode":
-        return gcode_text_trajectory(machine, params["text"], params.get("source", "<gcode>"))
+        # a log of before the look-ahead planner names none: it ran the exact-stop planner of then
+        return gcode_text_trajectory(machine, params["text"], params.get("source", "<gcode>"),
+                                     params.get("planner", EXACT_STOP))
     if kind == "identify":
         return identification_trajectory(machine, plans_from_params(params))
     raise MotionCardError(f"cannot rebuild a trajectory of kind {kind!r} (known: circle, gcode, identify)")

@@ -33,6 +33,9 @@ class Trajectory:
     description: str = ""
     params: dict = field(default_factory=dict)
     lines: list[int] = field(default_factory=list)   # per segment, the source line it comes from (G-code)
+    # True: the nominal path is the reference itself (a planned part program: its blends inside the
+    # program's tolerance are the path), in every axis up to three; segments then index its moves
+    path_is_reference: bool = False
 
     @property
     def ticks(self) -> int:
@@ -45,6 +48,8 @@ class Trajectory:
     def contour_error_mm(self, positions_mm: np.ndarray, ticks: np.ndarray | None = None) -> np.ndarray:
         """Distance from each position to the nominal path (signed, outside > 0, for a circle). Row i
         is the position at tick ``ticks[i]`` (default: row i is tick i, from the first tick on)."""
+        if self.path_is_reference:
+            return self._reference_distance(np.asarray(positions_mm, float), ticks)
         p = np.asarray(positions_mm, float)[:, :2]
         if self.circle is not None:
             return self.circle.signed_error(p)
@@ -57,6 +62,30 @@ class Trajectory:
                 sel = idx == j
                 out[sel] = np.minimum(out[sel], self.segments[j].distance(p[sel]))
         return out
+
+
+    def _reference_distance(self, positions_mm: np.ndarray, ticks: np.ndarray | None) -> np.ndarray:
+        """Distance (unsigned) of each position to the reference's polyline within
+        REFERENCE_WINDOW_TICKS of its tick (the reference is sampled finely: at 200 mm/s its chords
+        are 0.2 mm and sag by nanometres on the arcs a mill cuts)."""
+        axes = min(3, self.ref_mm.shape[1], positions_mm.shape[1])
+        ref = self.ref_mm[:, :axes]
+        p = positions_mm[:, :axes]
+        k = np.arange(p.shape[0]) if ticks is None else np.asarray(ticks)
+        k = np.clip(k, 0, ref.shape[0] - 1)
+        last = ref.shape[0] - 1
+        out = np.full(p.shape[0], np.inf)
+        for offset in range(-REFERENCE_WINDOW_TICKS, REFERENCE_WINDOW_TICKS):
+            j = np.clip(k + offset, 0, max(last - 1, 0))
+            a, b = ref[j], ref[np.minimum(j + 1, last)]
+            d = b - a
+            l2 = np.einsum("ij,ij->i", d, d)
+            t = np.clip(np.einsum("ij,ij->i", p - a, d) / np.where(l2 > 0, l2, 1.0), 0.0, 1.0)
+            out = np.minimum(out, np.linalg.norm(p - (a + t[:, None] * d), axis=1))
+        return out
+
+
+REFERENCE_WINDOW_TICKS = 150          # how far (ticks) the measured position may lag or lead the reference
 
 
 def ramp_profile(length_mm: float, feed_mm_s: float, accel_mm_s2: float, dt_s: float,

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from driver.motion.gcode import gcode_text_trajectory, parse_gcode
+from driver.motion.gcode import EXACT_STOP, PLANNER, gcode_text_trajectory, parse_gcode
 from driver.motion.paths import Arc, Line
 from driver.motion.trajectory import circle_test, path_trajectory, ramp_profile
 from machine.errors import MotionCardError
@@ -100,8 +100,8 @@ def test_gcode_incremental_inch_program_is_the_same_path_as_its_absolute_mm_twin
 
 
 def test_gcode_dwell_holds_the_axes_for_its_time():
-    plain = gcode_text_trajectory(M, "G1 X10 F600\nG1 X0\nM2")
-    dwelled = gcode_text_trajectory(M, "G1 X10 F600\nG4 P0.25\nG1 X0\nM2")
+    plain = gcode_text_trajectory(M, "G1 X10 F600\nG1 X0\nM2", planner=EXACT_STOP)
+    dwelled = gcode_text_trajectory(M, "G1 X10 F600\nG4 P0.25\nG1 X0\nM2", planner=EXACT_STOP)
     assert dwelled.ticks - plain.ticks == 250
     at_end = np.flatnonzero(np.abs(dwelled.ref_mm[:, 0] - 10.0) < 1e-12)
     assert at_end.size >= 250
@@ -134,3 +134,23 @@ def test_contour_error_of_some_ticks_uses_those_ticks_segments():
     p = t.ref_mm[k] + np.array([-0.01, 0.0] + [0.0] * (t.ref_mm.shape[1] - 2))
     assert t.contour_error_mm(p[None, :], np.array([k]))[0] == pytest.approx(0.01)
     assert t.contour_error_mm(t.ref_mm[:k]).shape == (k,)     # fewer rows than ticks: the first ones
+
+
+def test_planned_gcode_follows_the_program_within_the_limits_and_its_reference_is_the_path():
+    t = gcode_text_trajectory(M, "G21 G64 P0.02\nG1 X20 F3000\nY10\nG3 X10 Y20 I-10 J0\nG1 X0 Y0\nM2", "p.ngc")
+    assert t.params["planner"] == PLANNER and t.path_is_reference and t.lines == [2, 3, 4, 5]
+    v = np.diff(t.ref_mm, axis=0) / 1e-3
+    a = np.diff(v, axis=0) / 1e-3
+    j = np.diff(a, axis=0) / 1e-3
+    assert np.abs(v).max() <= 200.0 and np.abs(a).max() <= 2000.0 * (1 + 1e-6) and np.abs(j).max() <= 1e5 * (1 + 1e-6)
+    assert np.max(t.contour_error_mm(t.ref_mm)) < 1e-9             # the reference is on its own path
+    off = t.ref_mm.copy()
+    off[:, 1] += 0.01                                               # 10 um off in y
+    e = t.contour_error_mm(off)
+    assert 0.0 <= e.min() and e.max() <= 0.01 + 1e-9 and np.median(e) > 0.002
+
+
+def test_a_pause_ends_the_planned_run_where_it_stands():
+    t = gcode_text_trajectory(M, "G1 X10 F600\nM0 (check the part)\nG1 X20\nM2", "p.ngc")
+    assert t.params["paused"] == {"code": "M0", "line": 2} and "paused at M0 (line 2)" in t.description
+    assert np.allclose(t.ref_mm[-1], [10.0, 0.0]) and t.ref_mm[:, 0].max() <= 10.0 + 1e-9
