@@ -249,6 +249,17 @@ def watchdog_ms(machine: Machine) -> int:
     return max(1, int(round(machine.emulator.watchdog_misses * machine.period_s * 1e3)))
 
 
+def _program_events(recorder, trajectory) -> None:
+    """A part program's words for equipment the card does not drive, and its pause, as /events."""
+    params = getattr(trajectory, "params", {}) or {}
+    for line, word, text in params.get("program_events", []):
+        recorder.event(LogLevel.INFO, "program.word", f"{params.get('source', 'program')}:{line}: {word} not driven ({text})")
+    paused = params.get("paused")
+    if paused:
+        recorder.event(LogLevel.INFO, "program.paused", f"{params.get('source', 'program')}:{paused['line']}: "
+                       f"{paused['code']}: the run ends here")
+
+
 def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice: BusChoice,
              stop: Callable[[], bool], run_info: dict[str, Any] | None = None, controller: Any = None) -> RunOutcome:
     """One run: open the bus, fork the log writer, start the emulator (unless ``spec.attach``), wait
@@ -276,6 +287,7 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
             print(f"live: {recorder.live_url} ({spec.label or spec.case.value}; Foxglove: Open connection, "
                   "Foxglove WebSocket)", file=sys.stderr, flush=True)
         recorder.attach_backend(backend)
+        _program_events(recorder, spec.trajectory)
         if faults is not None:
             faults.on_fault = lambda kind, direction, msg: recorder.event(
                 LogLevel.WARNING, f"fault.{kind}", f"{direction} 0x{msg.arbitration_id:03X} {bytes(msg.data).hex()}")

@@ -165,3 +165,19 @@ def default_sigint() -> None:
     and python then installs no KeyboardInterrupt: seen when CI was started with nohup ... &)."""
     import signal
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def localbus_env(tmp_path) -> dict:
+    """The environment of a test's motioncard processes: its own local-bus directory, no CAN_INTERFACE."""
+    import os
+    env = dict(os.environ, MOTIONCARD_LOCALBUS_DIR=str(tmp_path / "lb"))
+    env.pop("CAN_INTERFACE", None)
+    return env
+
+
+def motioncard_cli(env, *args, timeout=600):
+    """``python -m motioncard.cli ARGS`` with ``env``, its output captured as text."""
+    import subprocess
+    import sys
+    return subprocess.run([sys.executable, "-m", "motioncard.cli", *args], capture_output=True, text=True, env=env,
+                          timeout=timeout)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Sequence
 
 import numpy as np
@@ -64,28 +65,52 @@ class Trajectory:
         return out
 
 
+    @cached_property
+    def _reference_chords(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The reference's polyline: chord starts (ticks - 1, axes <= 3), directions, squared lengths."""
+        ref = self.ref_mm[:, :min(3, self.ref_mm.shape[1])]
+        if ref.shape[0] < 2:
+            ref = np.concatenate([ref, ref])
+        a = ref[:-1]
+        d = np.diff(ref, axis=0)
+        l2 = np.einsum("ij,ij->i", d, d)
+        return a, d, np.where(l2 > 0, l2, 1.0)
+
     def _reference_distance(self, positions_mm: np.ndarray, ticks: np.ndarray | None) -> np.ndarray:
         """Distance (unsigned) of each position to the reference's polyline within
         REFERENCE_WINDOW_TICKS of its tick (the reference is sampled finely: at 200 mm/s its chords
         are 0.2 mm and sag by nanometres on the arcs a mill cuts)."""
-        axes = min(3, self.ref_mm.shape[1], positions_mm.shape[1])
-        ref = self.ref_mm[:, :axes]
+        a, d, l2 = self._reference_chords
+        axes = a.shape[1]
         p = positions_mm[:, :axes]
+        n = a.shape[0]
         k = np.arange(p.shape[0]) if ticks is None else np.asarray(ticks)
-        k = np.clip(k, 0, ref.shape[0] - 1)
-        last = ref.shape[0] - 1
-        out = np.full(p.shape[0], np.inf)
-        for offset in range(-REFERENCE_WINDOW_TICKS, REFERENCE_WINDOW_TICKS):
-            j = np.clip(k + offset, 0, max(last - 1, 0))
-            a, b = ref[j], ref[np.minimum(j + 1, last)]
-            d = b - a
-            l2 = np.einsum("ij,ij->i", d, d)
-            t = np.clip(np.einsum("ij,ij->i", p - a, d) / np.where(l2 > 0, l2, 1.0), 0.0, 1.0)
-            out = np.minimum(out, np.linalg.norm(p - (a + t[:, None] * d), axis=1))
+        k = np.clip(k, 0, n - 1)
+        w = REFERENCE_WINDOW_TICKS
+        if p.shape[0] <= 4:                                  # the writer's one tick at a time: slices, no gathers
+            out = np.empty(p.shape[0])
+            for i in range(p.shape[0]):
+                lo, hi = max(int(k[i]) - w, 0), min(int(k[i]) + w, n)
+                rel = p[i] - a[lo:hi]
+                t = np.clip(np.einsum("ij,ij->i", rel, d[lo:hi]) / l2[lo:hi],
+                            0.0, 1.0)
+                out[i] = np.sqrt(np.min(np.einsum("ij,ij->i", rel - t[:, None] * d[lo:hi], rel - t[:, None] * d[lo:hi])))
+            return out
+        offsets = np.arange(-w, w)
+        out = np.empty(p.shape[0])
+        for start in range(0, p.shape[0], REFERENCE_CHUNK):     # (chunk, window) at a time: bounded memory
+            sl = slice(start, start + REFERENCE_CHUNK)
+            j = np.clip(k[sl, None] + offsets, 0, n - 1)
+            rel = p[sl, None, :] - a[j]
+            dj = d[j]
+            t = np.clip(np.einsum("ijk,ijk->ij", rel, dj) / l2[j], 0.0, 1.0)
+            gap = rel - t[..., None] * dj
+            out[sl] = np.sqrt(np.einsum("ijk,ijk->ij", gap, gap).min(axis=1))
         return out
 
 
-REFERENCE_WINDOW_TICKS = 150          # how far (ticks) the measured position may lag or lead the reference
+REFERENCE_WINDOW_TICKS = 60           # how far (ticks) the measured position may lag or lead the reference (a P loop of K_p = 72/s lags 14)
+REFERENCE_CHUNK = 512                 # positions per vectorized step of that search
 
 
 def ramp_profile(length_mm: float, feed_mm_s: float, accel_mm_s2: float, dt_s: float,

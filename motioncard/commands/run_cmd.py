@@ -52,7 +52,10 @@ def add_parser(sub) -> None:
     p.add_argument("--case", default="C", help="A (position control), B (A + DOB), C (B + matched ZPETC); beyond the "
                    "paper: CCC (C + cross-coupled control), CFF (C + friction feedforward), CCF (both); default C")
     p.add_argument("--feed", type=float, default=5000.0, metavar="MM_PER_MIN", help="circle feed (default 5000)")
-    p.add_argument("--gcode", metavar="FILE", help="run this G-code program instead of a circle")
+    p.add_argument("--gcode", metavar="FILE", help="run this G-code program instead of a circle (planned as "
+                   "`motioncard plan` plans it)")
+    p.add_argument("--tools", metavar="FILE", help="with --gcode: a LinuxCNC tool table for G43 (default: every "
+                   "length 0)")
     p.add_argument("--log", metavar="PATH", help="MCAP file to write")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--inject", metavar="SPEC", default="",
@@ -84,8 +87,17 @@ def _run(args: argparse.Namespace, stop) -> int:
     mode = Mode.parse(args.mode)
     doc = load_design(machine, args.design)
     if args.gcode:
-        traj = gcode_trajectory(machine, args.gcode)
+        from driver.motion.tool_table import parse_tool_table
+        from machine.files import read_text
+        tools = parse_tool_table(read_text(args.tools, "tool table"), args.tools) if args.tools else None
+        traj = gcode_trajectory(machine, args.gcode, tools=tools)
         tag = Path(args.gcode).stem
+        for warning in traj.params.get("warnings", []):
+            print(f"motioncard: warning: {warning}", file=sys.stderr)
+        if "paused" in traj.params:
+            p = traj.params["paused"]
+            print(f"motioncard: note: {args.gcode}:{p['line']}: {p['code']} pauses the program: the run ends there",
+                  file=sys.stderr)
     else:
         traj = circle_test(machine, args.radius, args.feed, args.direction, turns=args.turns)
         tag = f"{args.feed:g}"

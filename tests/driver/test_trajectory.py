@@ -154,3 +154,13 @@ def test_a_pause_ends_the_planned_run_where_it_stands():
     t = gcode_text_trajectory(M, "G1 X10 F600\nM0 (check the part)\nG1 X20\nM2", "p.ngc")
     assert t.params["paused"] == {"code": "M0", "line": 2} and "paused at M0 (line 2)" in t.description
     assert np.allclose(t.ref_mm[-1], [10.0, 0.0]) and t.ref_mm[:, 0].max() <= 10.0 + 1e-9
+
+
+def test_a_log_of_before_the_look_ahead_planner_is_rebuilt_with_its_exact_stop_planner():
+    from driver.motion.rebuild import trajectory_from_params
+    text = "G21 G90\nG1 X10 Y5 F600\nG2 X20 Y5 R5\nM2\n"
+    old = trajectory_from_params(M, {"kind": "gcode", "text": text, "source": "part.ngc"})   # no "planner": then
+    assert np.array_equal(old.ref_mm, gcode_text_trajectory(M, text, "part.ngc", planner=EXACT_STOP).ref_mm)
+    new = gcode_text_trajectory(M, text, "part.ngc")
+    assert np.array_equal(trajectory_from_params(M, new.params).ref_mm, new.ref_mm)
+    assert not np.array_equal(old.ref_mm[:min(old.ticks, new.ticks)], new.ref_mm[:min(old.ticks, new.ticks)])
