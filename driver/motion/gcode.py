@@ -142,14 +142,14 @@ def planned_trajectory(machine: Machine, program: Program, plan: Plan, text: str
     if program.events:
         params["program_events"] = [[e.line, e.word, e.text] for e in program.events]
     if paused is not None:
-        line = _pause_line(program, paused[1], plan)
+        line = _pause_line(program, paused[1])
         params["paused"] = {"code": paused[1], "line": line}
         description += f", paused at {paused[1]} (line {line})"
     return Trajectory(machine.period_s, ref, np.ones(ref.shape[0], bool), tuple(plan.moves), block, None,
                       description, params, list(plan.lines), path_is_reference=True)
 
 
-def _pause_line(program: Program, code: str, plan: Plan) -> int:
+def _pause_line(program: Program, code: str) -> int:
     return next(b.line for b in program.blocks if isinstance(b, Pause) and b.code == code)
 
 

@@ -85,14 +85,6 @@ def plan_program(program: Program, limits: PlannerLimits) -> Plan:
     return _Planner(limits).plan(program)
 
 
-@dataclass
-class _Segment:
-    """One element of the profile: a move, or a hold (dwell, exact stop) of ``hold_s``."""
-    move: LinearMove | ArcMove | None
-    hold_s: float = 0.0
-    pause: str | None = None
-
-
 class _Planner:
     def __init__(self, limits: PlannerLimits):
         self.lim = limits

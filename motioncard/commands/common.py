@@ -35,6 +35,15 @@ def load_machine_arg(args: argparse.Namespace):
     return machine
 
 
+def load_tools_arg(args: argparse.Namespace):
+    """The tool table of ``--tools`` (LinuxCNC's format), or None without one."""
+    if not getattr(args, "tools", None):
+        return None
+    from driver.motion.tool_table import parse_tool_table
+    from machine.files import read_text
+    return parse_tool_table(read_text(args.tools, "tool table"), args.tools)
+
+
 def write_text_output(text: str, path: str | None) -> None:
     """Write ``text`` to ``path`` (or stdout when None)."""
     if path is None:

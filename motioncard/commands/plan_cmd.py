@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from .common import load_machine_arg
+from .common import load_machine_arg, load_tools_arg
 
 HELP = "read and plan a G-code part program without moving anything: cycle time, limits, what slows it"
 
@@ -51,12 +51,10 @@ def run(args: argparse.Namespace) -> int:
     from driver.analysis.plan_analysis import analyse_plan, exact_stop_program
     from driver.motion.gcode import interpret_for, planner_limits
     from driver.motion.planner import plan_program
-    from driver.motion.tool_table import parse_tool_table
     from machine.files import read_text
 
     machine = load_machine_arg(args)
-    tools = parse_tool_table(read_text(args.tools, "tool table"), args.tools) if args.tools else None
-    program = interpret_for(machine, read_text(args.program, "G-code"), args.program, tools)
+    program = interpret_for(machine, read_text(args.program, "G-code"), args.program, load_tools_arg(args))
     limits = planner_limits(machine)
     plan = plan_program(program, limits)
     exact = plan_program(exact_stop_program(program), limits)

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from .common import load_machine_arg
+from .common import load_machine_arg, load_tools_arg
 from .run_common import DEFAULT_LOG_DIR, add_run_args, live_spec, load_design, realtime_settings, run_bus, stamp
 
 HELP = "run one control case (circular test or G-code) against the emulator over the bus, log to MCAP"
@@ -87,10 +87,7 @@ def _run(args: argparse.Namespace, stop) -> int:
     mode = Mode.parse(args.mode)
     doc = load_design(machine, args.design)
     if args.gcode:
-        from driver.motion.tool_table import parse_tool_table
-        from machine.files import read_text
-        tools = parse_tool_table(read_text(args.tools, "tool table"), args.tools) if args.tools else None
-        traj = gcode_trajectory(machine, args.gcode, tools=tools)
+        traj = gcode_trajectory(machine, args.gcode, tools=load_tools_arg(args))
         tag = Path(args.gcode).stem
         for warning in traj.params.get("warnings", []):
             print(f"motioncard: warning: {warning}", file=sys.stderr)
