@@ -79,8 +79,14 @@ def _is_watchdog_emcy(m: can.Message) -> bool:
     return kind is protocol.FrameKind.EMCY and protocol.decode_emcy(bytes(m.data))[0] == ids.EmcyCode.RPDO_TIMEOUT
 
 
+# The nodes' SYNC timeout in this test. The 10 ms default is the watchdog's own business (its tests run
+# on a simulated clock); here a slow, shared host stalls the controller for hundreds of ms now and then,
+# which would trip the nodes before the kill and prove nothing about it.
+SYNC_TIMEOUT_S = 0.5
+
+
 def test_controller_killed_axes_trip_by_themselves_and_the_log_survives(env, tmp_path):
-    # a host stall (tens of ms, now and then) may trip the nodes while the controller still runs; that
+    # a host stall longer than the SYNC timeout may still trip the nodes while the controller runs; that
     # attempt proves nothing about the kill and is made again on a fresh emulator
     for attempt in range(3):
         if _kill_the_controller(env, tmp_path / f"attempt{attempt}", f"kc{attempt}"):
@@ -95,7 +101,7 @@ def _kill_the_controller(env, tmp_path, channel) -> bool:
     monitor = can.Bus(**bus_cfg)
     rec = _Recorder(monitor)
     rec.start()
-    emu = EmulatorProcess(bus_cfg)
+    emu = EmulatorProcess(bus_cfg, "--sync-timeout-ms", str(round(SYNC_TIMEOUT_S * 1000)))
     log = tmp_path / "killed.mcap"
     try:
         assert rec.wait_for(lambda m: m.arbitration_id == ids.HEARTBEAT_BASE + 2, 60)
@@ -107,7 +113,7 @@ def _kill_the_controller(env, tmp_path, channel) -> bool:
             ctl.kill()
             ctl.communicate(timeout=60)
             return False
-        killed_at, killed_wall = time.monotonic(), time.time()
+        killed_at = time.monotonic()
         ctl.kill()                                    # SIGKILL the controller only: its log writer lives on
         ctl.wait(timeout=60)
         ctl.stdout.close()                            # the orphaned writer holds the pipes' other ends
@@ -126,7 +132,9 @@ def _kill_the_controller(env, tmp_path, channel) -> bool:
         for t, m in frames:
             if t >= killed_at and _is_watchdog_emcy(m):
                 first_emcy.setdefault(protocol.classify(m.arbitration_id)[1], t - last_sync)
-        assert max(first_emcy.values()) < 1.0         # 10 ms SYNC timeout, plus this machine's scheduling noise
+        assert max(first_emcy.values()) < SYNC_TIMEOUT_S + 1.0    # plus this machine's scheduling noise
+        # the controller's last SYNC: it is dead, and this snapshot was taken before the test's own SYNCs
+        last_counter = next(m.data[0] for t, m in reversed(frames) if m.arbitration_id == ids.SYNC_ID)
         # the nodes are at rest: two SYNCs a while apart find the same encoder counts, FAULT set
         counts = []
         for k in (1, 2):
@@ -154,10 +162,12 @@ def _kill_the_controller(env, tmp_path, channel) -> bool:
             break
         time.sleep(0.2)
     assert c.recovery.complete
-    timing = c.topic("/timing")
-    assert len(timing) > 100
-    # nothing handed off before the kill is lost: the log runs up to the last cycles before it
-    assert killed_wall - timing[-1].log_time_ns * 1e-9 < 0.25
+    timing = c.decoded("/timing")
+    assert len(timing) > 100 and [m["tick"] for m in timing] == list(range(len(timing)))
+    # nothing handed off before the kill is lost: the last logged tick answers the last SYNC on the bus
+    # or the one before (the tick it was killed in); counted in cycles, not seconds, since a stalled
+    # host sends fewer SYNCs. The counter runs 1..240.
+    assert (last_counter - timing[-1]["sync"]) % 240 in (0, 1), (last_counter, timing[-1]["sync"])
     return True
 
 

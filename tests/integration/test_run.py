@@ -197,21 +197,34 @@ def test_sigterm_stops_a_background_run_whose_sigint_is_ignored(env, tmp_path):
     _assert_controlled_stop(log, load_machine())
 
 
-def test_sigkill_leaves_all_but_the_last_second_readable(env, tmp_path):
-    log = tmp_path / "kill.mcap"
+def test_sigkill_leaves_everything_the_writer_flushed_readable(env, tmp_path):
+    """SIGKILL of controller, writer and emulator at once: every chunk the writer had closed before the
+    kill reads back unchanged, the ticks in order with none missing. What the kill takes is what the
+    writer had not flushed yet: half a second (its flush interval) on a quiet host; its lag is not
+    asserted, since the writer runs niced below the control loop and a busy host starves it."""
+    for attempt in range(3):        # a run that a host stall ended before the kill proves nothing: again
+        if _kill_a_run(env, tmp_path / f"kill{attempt}.mcap"):
+            return
+    pytest.fail("in 3 attempts, every run ended by itself (host stalls) before it was killed")
+
+
+def _kill_a_run(env, log) -> bool:
     # what is under test is the log, not the watchdog: a host stall must not end the run before the kill
     proc = _start_run(env, log, "--mode", "realtime", "--no-rt", "--emulator-arg=--sync-timeout-ms=1000")
     _wait_for_ticks(log, 2.0, proc)
     time.sleep(1.0)
-    assert proc.poll() is None, proc.communicate()
-    killed_at_ns = time.time_ns()
-    os.killpg(proc.pid, signal.SIGKILL)                  # controller, writer and emulator at once
+    flushed = read_log(log, {"/timing"}).topic("/timing")     # on disk before the kill
+    os.killpg(proc.pid, signal.SIGKILL)                       # controller, writer and emulator at once
     proc.communicate(timeout=60)
+    if proc.returncode != -signal.SIGKILL:
+        return False
     c = read_log(log)
     assert not c.recovery.complete and c.recovery.chunks > 0
     ticks = c.topic("/timing")
-    assert (killed_at_ns - ticks[-1].log_time_ns) / 1e9 < 1.0
+    assert len(flushed) > 0 and len(ticks) >= len(flushed)
+    assert [m.data for m in ticks[:len(flushed)]] == [m.data for m in flushed]
     assert [m["tick"] for m in c.decoded("/timing")] == list(range(len(ticks)))
+    return True
 
 
 def test_bench_prints_the_figures_it_promises(env):
