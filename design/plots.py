@@ -14,8 +14,10 @@ from .tf import DiscreteTF
 
 
 def save_figure(fig, path, dpi: int = 110) -> Path:
-    """Lay out, write and close ``fig`` (PNG at ``dpi``); return its path."""
-    fig.tight_layout()
+    """Lay out (unless the figure has a layout engine of its own), write and close ``fig`` (PNG at
+    ``dpi``); return its path."""
+    if fig.get_layout_engine() is None:
+        fig.tight_layout()
     fig.savefig(path, dpi=dpi)
     pyplot().close(fig)
     return Path(path)

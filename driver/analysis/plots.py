@@ -1,5 +1,6 @@
 """Report figures (PNG, headless): magnified polar contour error, errors and commands over time,
-disturbance estimate, lateness histogram."""
+disturbance estimate, lateness histogram; for part programs, the contour error along the path and the
+path coloured by it."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from design.plots import pyplot, save_figure
+from driver.analysis import block_errors
 from driver.analysis.report import measured_points
 from driver.recording.runlog import RunLog
 
@@ -38,6 +40,44 @@ def polar_contour(plt, logs: list[RunLog], path: Path, magnification: float) -> 
     ax.set_title(f"contour error x{magnification:g} (radial scale)")
     ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.15), fontsize=8)
     return save_figure(fig, path)
+
+
+def path_plots(plt, log: RunLog, out: Path) -> list[Path]:
+    """A part program: its contour error over the path length, with the worst lines marked, and its
+    measured path in the planes of its axes (xy, and xz with a third axis) coloured by the error."""
+    if not block_errors.has_blocks(log):
+        return []
+    s, err, pos = block_errors.along_path(log)
+    if s.size == 0:
+        return []
+    um = err * 1e3
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.plot(s, um, lw=0.8)
+    worst = block_errors.worst_blocks(block_errors.block_errors(log), 3)
+    lines = block_errors.tick_lines(log)[block_errors.counted(log)[0]]
+    for b in worst:
+        k = np.flatnonzero(lines == b.line)
+        i = k[np.argmax(um[k])]
+        ax.annotate(f"line {b.line}", (s[i], um[i]), textcoords="offset points", xytext=(4, 4), fontsize=8)
+    ax.set_xlabel("path length (mm)")
+    ax.set_ylabel("contour error (um)")
+    ax.set_title(f"contour error along the path, {log.label}")
+    p1 = out / f"{_slug(log)}-along-path.png"
+    save_figure(fig, p1)
+    planes = [(0, 1)] + ([(0, 2)] if pos.shape[1] >= 3 and np.ptp(pos[:, 2]) > 0 else [])
+    names = log.machine.axis_names
+    fig, axes = plt.subplots(1, len(planes), figsize=(6 * len(planes) + 1, 5.5), squeeze=False,
+                             layout="constrained")
+    for ax, (i, j) in zip(axes[0], planes):
+        sc = ax.scatter(pos[:, i], pos[:, j], c=um, s=2, cmap="viridis", vmin=0.0, vmax=max(float(um.max()), 1e-6))
+        ax.set_xlabel(f"{names[i]} (mm)")
+        ax.set_ylabel(f"{names[j]} (mm)")
+        ax.set_aspect("equal", adjustable="datalim")
+    fig.colorbar(sc, ax=axes[0].tolist(), label="contour error (um)")
+    fig.suptitle(f"measured path coloured by its contour error, {log.label}")
+    p2 = out / f"{_slug(log)}-path-error.png"
+    save_figure(fig, p2)
+    return [p1, p2]
 
 
 def time_plots(plt, log: RunLog, out: Path) -> list[Path]:
@@ -87,6 +127,7 @@ def write_report_plots(logs: list[RunLog], out_dir: str | Path, magnification: f
         p = polar_contour(plt, [log], out / f"{_slug(log)}-polar.png", magnification)
         if p:
             files.append(p)
+        files += path_plots(plt, log, out)
         files += time_plots(plt, log, out)
     if len(logs) > 1:
         p = polar_contour(plt, logs, out / "polar-overlay.png", magnification)

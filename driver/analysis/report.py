@@ -3,7 +3,8 @@
 Per log: the paper's Table I quantities (contour and tracking error, RMS and max, over the measured
 ticks with fresh feedback), the ISO 230-4 circular-test figures and diagnostics (driver/analysis/circletest.py)
 for circle runs, and the run's timing. Logs of the same test in both directions are combined into
-the bidirectional figures.
+the bidirectional figures. For part programs, the contour error per program line
+(driver/analysis/block_errors.py) and the lines with the largest.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from driver.analysis import circletest
+from driver.analysis import block_errors, circletest
 from driver.analysis.statistics import max_abs, percentiles, rms
 from driver.recording.runlog import RunLog
 from machine.paper import TABLE_I
@@ -62,6 +63,10 @@ def log_summary(log: RunLog) -> dict[str, Any]:
             out["_points"] = pts
         else:
             out["circle_note"] = "circular-test figures need a full measured turn (run with --turns 1 or more)"
+    if block_errors.has_blocks(log):
+        blocks = block_errors.block_errors(log)
+        out["blocks"] = [b.as_dict() for b in blocks]
+        out["worst_blocks"] = [b.as_dict() for b in block_errors.worst_blocks(blocks)]
     return out
 
 
@@ -123,6 +128,12 @@ def text(report: dict[str, Any]) -> str:
     row("scaling mismatch, ppm", [_f(x["scaling_mismatch_ppm"], "{:.1f}") if x else "-" for x in d])
     row("reversal spikes max, um", [_f(max(abs(v) for v in x["reversal_spikes_um"].values()), "{:.2f}")
                                     if x and x["reversal_spikes_um"] else "-" for x in d])
+    wb = [e.get("worst_blocks") for e in entries]
+    if any(wb):
+        for rank in range(max(len(x) for x in wb if x)):
+            row("worst blocks: line, max um" if rank == 0 else "",
+                [f"{x[rank]['line']}: {x[rank]['contour_max_mm'] * 1e3:.1f}" if x and rank < len(x) else "-"
+                 for x in wb])
     t = [e["timing"] for e in entries]
     row("lateness p50/p99/p99.9, us", [f"{x['lateness_us']['p50']:.0f}/{x['lateness_us']['p99']:.0f}/{x['lateness_us']['p999']:.0f}"
                                        for x in t])

@@ -76,6 +76,20 @@ def test_a_three_axis_program_runs_over_the_bus_logs_its_lines_and_replays(env, 
     assert [e["message"].split(": ")[0] for e in events] == [f"{program}:4", f"{program}:4", f"{program}:13"]
     check = cli(env, "replay", str(log), "--check", "--json")
     assert check.returncode == 0 and json.loads(check.stdout)["ok"], check.stdout + check.stderr
+    # the report: the contour error per program line adds up to the program's, and the plots along the
+    # path and of the path (xy and xz: the helix moves z) are written
+    rep = cli(env, "report", str(log), "--json", "--plot", str(tmp_path / "report"))
+    assert rep.returncode == 0, rep.stderr
+    entry = json.loads(rep.stdout)["logs"][0]
+    blocks = entry["blocks"]
+    assert {b["line"] for b in blocks} <= set(range(5, 13)) and {7, 8, 10} <= {b["line"] for b in blocks}
+    assert sum(b["samples"] for b in blocks) == entry["samples"]
+    assert max(b["contour_max_mm"] for b in blocks) == pytest.approx(entry["contour_max_mm"], rel=1e-12)
+    total_sq = sum(b["samples"] * b["contour_rms_mm"] ** 2 for b in blocks)
+    assert (total_sq / entry["samples"]) ** 0.5 == pytest.approx(entry["contour_rms_mm"], rel=1e-9)
+    assert entry["worst_blocks"][0]["contour_max_mm"] == max(b["contour_max_mm"] for b in blocks)
+    for name in ("part-along-path.png", "part-path-error.png"):
+        assert (tmp_path / "report" / name).stat().st_size > 10_000
 
 
 def test_a_pause_ends_the_run_there_and_says_so(env, tmp_path):
