@@ -252,9 +252,19 @@ def test_bench_prints_the_figures_it_promises(env):
 def test_bench_live_measures_four_variants_and_checks_every_log(env):
     """`motioncard bench --live`, one short round: the three variants ran, the stalled viewer was there
     for everything and stalled, and every tick of every run is in its MCAP file. No timing asserted."""
-    proc = motioncard(env, "bench", "--live", "--repeats", "1", "--seconds", "1.5", "--stall-seconds", "0.5", "--no-rt", "--json")
-    assert proc.returncode == 0, proc.stderr
-    r = json.loads(proc.stdout)
+    for attempt in range(3):
+        proc = motioncard(env, "bench", "--live", "--repeats", "1", "--seconds", "1.5", "--stall-seconds", "0.5", "--no-rt",
+                          "--json")
+        assert proc.returncode in (0, 1), proc.stderr
+        r = json.loads(proc.stdout)
+        if proc.returncode == 0:
+            break
+        # exit 1: a run did not complete. Only a host stall (missed deadlines, on this shared host) may
+        # end one; such a round proves nothing about the viewer and is made again
+        ended = {name: v for name, v in r["variants"].items() if v["status"] != ["completed"]}
+        assert ended and all(v["missed_deadlines"] > 0 and v["log_complete"] for v in ended.values()), ended
+    else:
+        pytest.fail("in 3 rounds, host stalls ended a run every time")
     assert set(r["variants"]) == {"off", "serving", "stalled", "stalled_full"}
     for name, v in r["variants"].items():
         assert v["status"] == ["completed"] and v["log_complete"], name
