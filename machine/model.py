@@ -198,6 +198,8 @@ class AxisSpec:
     friction_model: FrictionModel = FrictionModel()
     profile: str = "card"               # one of PROFILES: the device profile of its node (docs/architecture.md)
     homing: HomingSpec | None = None    # [axes.<n>.homing]; None: the axis cannot be homed
+    g28_mm: float | None = None         # G-code G28 / G30 position (mm, machine coordinates); None: not given
+    g30_mm: float | None = None
 
     @property
     def node_id(self) -> int:
@@ -575,10 +577,15 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
             raise em_t.fail("mismatch_pole_factor", emulation.mismatch_pole_factor,
                             f"makes the emulated velocity loop unstable (pole radius {worst:.4g} >= 1)")
     homing = _axis_homing(t.table("homing"), limits) if "homing" in t.keys() else None
+    # the G28 / G30 positions a part program goes to (LinuxCNC keeps them in parameters 5161 / 5181):
+    # inside the soft limits, where the axis may stand
+    low, high = (limits.min_mm if math.isfinite(limits.min_mm) else -1e5), (limits.max_mm if math.isfinite(limits.max_mm) else 1e5)
+    g28, g30 = (t.number(k, low=low, high=high, unit="mm") if k in t.keys() else None for k in ("g28_mm", "g30_mm"))
     t.finish()
     return AxisSpec(name=name, index=index, velocity_num=num, velocity_den=den,
                     velocity_scale_mm_s_per_v=scale, dac=dac, counts_per_mm=counts_per_mm, limits=limits,
-                    emulation=emulation, pid=pid, friction_model=friction_model, profile=profile, homing=homing)
+                    emulation=emulation, pid=pid, friction_model=friction_model, profile=profile, homing=homing,
+                    g28_mm=g28, g30_mm=g30)
 
 
 def _axis_homing(t: Table, limits: AxisLimits) -> HomingSpec:

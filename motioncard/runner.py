@@ -58,6 +58,7 @@ class RunSpec:
     live: LiveSpec | None = None          # serve the run to Foxglove viewers (driver/recording/live.py)
     dry_run: bool = False                 # the drives stay disabled: the commands are computed and sent, nothing moves
     needs_homing: bool = True             # refused on a ``require_homing`` machine with an axis not homed
+    homed_required: bool = False          # refused with an axis not homed on any machine (G28 / G30 / G53)
     session: Any = None                   # a run beyond the reference (homing): ``before(backend)`` after the
                                           # nodes are configured, ``watch(card)`` for the scheduler,
                                           # ``after(backend, result)`` at rest, before the log is closed
@@ -308,13 +309,15 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
         session = spec.session
         if session is not None:
             session.before(backend)
-        unhomed = unhomed_axes(backend, machine) if machine.require_homing and spec.needs_homing else []
+        unhomed = unhomed_axes(backend, machine) if (machine.require_homing and spec.needs_homing) \
+            or spec.homed_required else []
         in_effect = rt.apply(spec.realtime) if spec.mode is Mode.REALTIME and not unhomed else {}
         config = SchedulerConfig(mode=spec.mode, lockstep_expect_losses=bool(spec.inject), enable_drives=not spec.dry_run)
         sched = Scheduler(card, controller, spec.trajectory, config, sink=recorder,
                           watch=session.watch(card) if session is not None else None)
         if unhomed:
-            result = sched.refuse(f"require_homing: axis {', '.join(unhomed)} not homed since its node booted or was "
+            why = "the program addresses machine coordinates" if spec.homed_required else "require_homing"
+            result = sched.refuse(f"{why}: axis {', '.join(unhomed)} not homed since its node booted or was "
                                   "reset: run `motioncard home` first; nothing moved")
         else:
             result = sched.run(stop)

@@ -62,6 +62,8 @@ BAD = [
      r"axes\.x\.homing\.latch_velocity_mm_min = 2400\.0: must be a finite number in \(0, 1200\] mm/min"),
     ("homing faster than the axis", _replace("search_velocity_mm_min = 1200.0  # 20", "search_velocity_mm_min = 20000.0  # "),
      r"axes\.x\.homing\.search_velocity_mm_min = 20000\.0: .*12000\] mm/min"),
+    ("G28 position beyond the soft limits", _replace("[axes.x.dac]", "g28_mm = 150.0\n\n[axes.x.dac]"),
+     r"axes\.x\.g28_mm = 150\.0: must be a finite number in \[-100, 100\] mm"),
     ("require_homing without a homing table",
      re.sub(r"\[axes\.y\.homing\][^\[]*", "", _replace("# require_homing = true", "require_homing = true")),
      r"require_homing = True: needs an \[axes\.<n>\.homing\] table for every axis \(missing: y\)"),

@@ -5,8 +5,11 @@ helices, drilling cycles, dwells, equipment words as events, every refusal with 
 planned by ``driver.motion.planner`` (look-ahead, corners blended inside the G64 P tolerance,
 jerk-limited; the planner ``PLANNER``) over the machine's first three axes. Its reference is the
 nominal path: the contour error is the distance to it. M0 / M1 end the run there (the reference
-stands at the pause) and say so. Machine-coordinate moves (G53 / G28 / G30) are refused: a run
-follows its program from where the axes stand.
+stands at the pause) and say so. A run follows its program from where the axes stand (the start is the
+program's origin), unless the program addresses machine coordinates (G53, G28 / G30 to the machine
+file's ``g28_mm`` / ``g30_mm``): then it is planned from the axes' machine positions (``start_mm``,
+read from homed nodes), in machine coordinates throughout (G54 = machine zero until G10 moves it, as in
+LinuxCNC), and marked ``absolute`` so that it is not shifted.
 
 Logs written before the look-ahead planner recorded no planner: they are rebuilt with the planar
 exact-stop planner of that time (``EXACT_STOP``: lines and arcs in X/Y rest-to-rest, G4 as holds),
@@ -47,9 +50,17 @@ def planner_limits(machine: Machine) -> PlannerLimits:
                          default_tolerance_mm=machine.path_tolerance_mm)
 
 
-def interpreter_settings(machine: Machine, tools=None) -> InterpreterSettings:
-    """The interpreter's view of ``machine``: its first three axes, starting at the origin."""
-    return InterpreterSettings(axes=min(3, len(machine.axes)), machine_name=f"machine {machine.name!r}", tools=tools)
+def interpreter_settings(machine: Machine, tools=None, start_mm=None) -> InterpreterSettings:
+    """The interpreter's view of ``machine``: its first three axes, their G28 / G30 positions, starting
+    at ``start_mm`` (machine coordinates; default the origin)."""
+    axes = machine.axes[:3]
+
+    def three(values):
+        return tuple(list(values) + [None] * (3 - len(values)))
+    start = tuple(float(v) for v in (list(start_mm or [])[:3] + [0.0] * 3)[:3])
+    return InterpreterSettings(axes=min(3, len(machine.axes)), machine_name=f"machine {machine.name!r}",
+                               start_mm=start, g28_mm=three([a.g28_mm for a in axes]),
+                               g30_mm=three([a.g30_mm for a in axes]), tools=tools)
 
 
 def parse_gcode(text: str, machine: Machine, source: str = "<gcode>") -> list[tuple[Segment, float]]:
@@ -98,29 +109,42 @@ def _plane_moves(program: Program, machine: Machine) -> tuple[list[tuple[Segment
     return moves, holds
 
 
-def gcode_trajectory(machine: Machine, path: str | Path, tools=None) -> Trajectory:
-    return gcode_text_trajectory(machine, read_text(path, "G-code"), str(path), tools=tools)
+def gcode_trajectory(machine: Machine, path: str | Path, tools=None, start_mm=None) -> Trajectory:
+    return gcode_text_trajectory(machine, read_text(path, "G-code"), str(path), tools=tools, start_mm=start_mm)
 
 
-def interpret_for(machine: Machine, text: str, source: str = "<gcode>", tools=None) -> Program:
-    """The program as ``machine`` runs it (its axes, its tool table); refuses machine coordinates."""
-    program = interpret(text, interpreter_settings(machine, tools), source)
-    if program.machine_coordinates:
-        raise MotionCardError(f"{source}: G53/G28/G30 address machine coordinates, which a run does not use "
-                              "(it follows its program from where the axes stand)")
+def uses_machine_coordinates(machine: Machine, text: str, source: str = "<gcode>", tools=None) -> bool:
+    """Whether the program addresses machine coordinates (G53, G28, G30): a run then needs where the
+    homed axes stand before it is planned."""
+    return interpret(text, interpreter_settings(machine, tools), source).machine_coordinates
+
+
+def interpret_for(machine: Machine, text: str, source: str = "<gcode>", tools=None, start_mm=None) -> Program:
+    """The program as ``machine`` runs it (its axes, its tool table, its G28 / G30 positions). A program
+    in machine coordinates needs ``start_mm``, the axes' machine positions (mm)."""
+    program = interpret(text, interpreter_settings(machine, tools, start_mm), source)
+    if program.machine_coordinates and start_mm is None:
+        raise MotionCardError(f"{source}: G53/G28/G30 address machine coordinates: the run needs where the axes "
+                              "stand, from homed nodes (motioncard home, then run --attach)")
     return program
 
 
 def gcode_text_trajectory(machine: Machine, text: str, source: str = "<gcode>", planner: str = PLANNER,
-                          tools=None) -> Trajectory:
+                          tools=None, start_mm=None) -> Trajectory:
     """The trajectory of a program's text, planned by ``planner`` (``PLANNER``, or ``EXACT_STOP``
-    to rebuild a log of before the look-ahead planner)."""
+    to rebuild a log of before the look-ahead planner); ``start_mm`` as ``interpret_for``."""
     if planner == EXACT_STOP:
         return _exact_stop_trajectory(machine, text, source)
     if planner != PLANNER:
         raise MotionCardError(f"planner {planner!r}: known are {PLANNER!r} and {EXACT_STOP!r}")
-    program = interpret_for(machine, text, source, tools)
-    return planned_trajectory(machine, program, plan_program(program, planner_limits(machine)), text)
+    program = interpret_for(machine, text, source, tools, start_mm)
+    traj = planned_trajectory(machine, program, plan_program(program, planner_limits(machine)), text)
+    if tools is not None:                        # what the run read: a replay rebuilds it with the same lengths
+        traj.params["tools"] = [[t.number, t.pocket, t.length_mm, t.diameter_mm, t.comment] for t in tools.values()]
+    if program.machine_coordinates:              # planned where the axes stood: not shifted (driver/control/scheduler.py)
+        traj.params.update(absolute=True, start_mm=[float(v) for v in start_mm])
+        traj.ref_mm[:, 3:] = np.asarray(start_mm, float)[3:]     # axes beyond z stay where they stand
+    return traj
 
 
 def planned_trajectory(machine: Machine, program: Program, plan: Plan, text: str) -> Trajectory:

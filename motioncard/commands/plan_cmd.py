@@ -49,12 +49,18 @@ def run(args: argparse.Namespace) -> int:
     import sys
 
     from driver.analysis.plan_analysis import analyse_plan, exact_stop_program
-    from driver.motion.gcode import interpret_for, planner_limits
+    from driver.motion.gcode import interpret_for, planner_limits, uses_machine_coordinates
     from driver.motion.planner import plan_program
     from machine.files import read_text
 
     machine = load_machine_arg(args)
-    program = interpret_for(machine, read_text(args.program, "G-code"), args.program, load_tools_arg(args))
+    text, tools = read_text(args.program, "G-code"), load_tools_arg(args)
+    start = None
+    if uses_machine_coordinates(machine, text, args.program, tools):
+        start = [0.0] * len(machine.axes)
+        print(f"motioncard: note: {args.program} addresses machine coordinates (G53/G28/G30): planned from machine "
+              "zero; a run plans it from where the homed axes stand", file=sys.stderr)
+    program = interpret_for(machine, text, args.program, tools, start)
     limits = planner_limits(machine)
     plan = plan_program(program, limits)
     exact = plan_program(exact_stop_program(program), limits)

@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 
 from .common import load_machine_arg, load_tools_arg
-from .run_common import DEFAULT_LOG_DIR, add_run_args, live_spec, load_design, realtime_settings, run_bus, stamp
+from .run_common import (DEFAULT_LOG_DIR, add_run_args, live_spec, load_design, positions_by_sdo, realtime_settings,
+                         run_bus, stamp)
 
 HELP = "run one control case (circular test or G-code) against the emulator over the bus, log to MCAP"
 
@@ -28,6 +29,10 @@ disabled; exit 130); a second Ctrl-C disables at once.
 A limit switch or the E-stop that a node reports stops every axis the same controlled way; a run
 does not start while the E-stop is pressed or an axis stands on a limit switch, nor, on a machine
 file with require_homing = true, while a node does not say it was homed since it booted.
+
+A G-code program runs from where the axes stand, which is its origin, unless it addresses machine
+coordinates (G53, G28 / G30 to the machine file's [axes.<n>] g28_mm / g30_mm): such a program needs
+homed nodes and --attach; the axes' positions are read first and it runs in machine coordinates.
 
 --dry-run runs everything but the motion: the nodes start, the controller follows the trajectory and
 its commands go out and are logged, but no command enables a drive, so nothing moves (and no
@@ -78,7 +83,9 @@ def run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace, stop) -> int:
     from driver.control.controller import Case
     from driver.control.scheduler import Mode, RunStatus
-    from driver.motion.gcode import gcode_trajectory
+    from driver.motion.gcode import gcode_text_trajectory, uses_machine_coordinates
+    from machine.errors import MotionCardError
+    from machine.files import read_text
     from driver.motion.trajectory import circle_test
     from motioncard.runner import RunSpec, exit_code_for, run_case
 
@@ -86,8 +93,20 @@ def _run(args: argparse.Namespace, stop) -> int:
     case = Case.parse(args.case)
     mode = Mode.parse(args.mode)
     doc = load_design(machine, args.design)
+    choice = run_bus(args)
+    machine_coordinates = False
     if args.gcode:
-        traj = gcode_trajectory(machine, args.gcode, tools=load_tools_arg(args))
+        tools = load_tools_arg(args)
+        text = read_text(args.gcode, "G-code")
+        start = None
+        machine_coordinates = uses_machine_coordinates(machine, text, args.gcode, tools)
+        if machine_coordinates:                   # G53 / G28 / G30: planned from where the homed axes stand
+            if not args.attach:
+                raise MotionCardError(f"{args.gcode}: G53/G28/G30 address machine coordinates, and a run's own "
+                                      "emulator powers on un-homed: home the nodes (motioncard home --attach) "
+                                      "and run with --attach")
+            start = positions_by_sdo(choice, machine)
+        traj = gcode_text_trajectory(machine, text, args.gcode, tools=tools, start_mm=start)
         tag = Path(args.gcode).stem
         for warning in traj.params.get("warnings", []):
             print(f"motioncard: warning: {warning}", file=sys.stderr)
@@ -100,12 +119,12 @@ def _run(args: argparse.Namespace, stop) -> int:
         tag = f"{args.feed:g}"
     log = Path(args.log) if args.log else DEFAULT_LOG_DIR / f"{stamp()}-{case.value}-{tag}.mcap"
     live = live_spec(args, machine.period_s)
-    choice = run_bus(args)
     realtime, emulator_cpu = realtime_settings(args)
     spec = RunSpec(live=live, case=case, trajectory=traj, mode=mode, log_path=log, attach=args.attach,
                    label=f"case {case.value} {traj.description}", realtime=realtime, emulator_cpu=emulator_cpu,
                    emulator_args=args.emulator_arg,
-                   inject=args.inject, resume_after_reboot=args.resume_after_reboot, dry_run=args.dry_run)
+                   inject=args.inject, resume_after_reboot=args.resume_after_reboot, dry_run=args.dry_run,
+                   homed_required=machine_coordinates)
     outcome = run_case(spec, machine, doc, choice, stop, {"label": spec.label})
     s = outcome.summary()
     if args.json:

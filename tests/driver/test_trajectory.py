@@ -164,3 +164,41 @@ def test_a_log_of_before_the_look_ahead_planner_is_rebuilt_with_its_exact_stop_p
     new = gcode_text_trajectory(M, text, "part.ngc")
     assert np.array_equal(trajectory_from_params(M, new.params).ref_mm, new.ref_mm)
     assert not np.array_equal(old.ref_mm[:min(old.ticks, new.ticks)], new.ref_mm[:min(old.ticks, new.ticks)])
+
+
+def _with_g28(machine, g28, g30=None):
+    from dataclasses import replace
+    axes = tuple(replace(a, g28_mm=g28[i], g30_mm=None if g30 is None else g30[i]) for i, a in enumerate(machine.axes))
+    return replace(machine, axes=axes)
+
+
+def test_a_program_in_machine_coordinates_is_planned_from_where_the_axes_stand_and_not_shifted():
+    from driver.motion.rebuild import trajectory_from_params
+    m = _with_g28(M, (-50.0, 20.0))
+    text = "G21 G90\nG1 X10 F1200\nG53 G0 X-5 Y5\nG28\nM2"
+    with pytest.raises(MotionCardError, match="p.ngc: G53/G28/G30 address machine coordinates: the run needs where"):
+        gcode_text_trajectory(m, text, "p.ngc")
+    t = gcode_text_trajectory(m, text, "p.ngc", start_mm=[3.0, -2.0])
+    assert t.params["absolute"] and t.params["start_mm"] == [3.0, -2.0]
+    assert np.allclose(t.ref_mm[0], [3.0, -2.0])             # where the axes stand, in machine coordinates
+    path = t.ref_mm[:, 0]
+    assert path.max() == pytest.approx(10.0, abs=m.path_tolerance_mm)   # G1 X10: machine 10 (G54: machine zero), blended
+    assert np.allclose(t.ref_mm[-1], [-50.0, 20.0])           # G28: the machine file's position
+    again = trajectory_from_params(m, t.params)               # replay --check rebuilds it the same
+    assert np.array_equal(again.ref_mm, t.ref_mm)
+    with pytest.raises(MotionCardError, match="p.ngc:2: G30: the machine file gives no G30 position for axis x"):
+        gcode_text_trajectory(m, "G21\nG30\nM2", "p.ngc", start_mm=[0.0, 0.0])
+    plain = gcode_text_trajectory(m, "G21 G1 X10 F1200\nM2", "p.ngc")
+    assert "absolute" not in plain.params and "start_mm" not in plain.params
+
+
+def test_a_tool_table_is_recorded_so_that_a_replay_rebuilds_the_same_lengths():
+    from driver.motion.rebuild import trajectory_from_params
+    from driver.motion.tool_table import parse_tool_table
+    xyz = load_machine("dyna1007-xyz")
+    tools = parse_tool_table("T1 P1 Z12.5 D6 ;end mill\nT2 P2 Z-3 D3\n")
+    text = "G21 G90 G43 H1\nG1 X10 Z-1 F1200\nG43 H2\nG1 Z2\nM2"
+    t = gcode_text_trajectory(xyz, text, "p.ngc", tools=tools)
+    again = trajectory_from_params(xyz, t.params)
+    assert np.array_equal(again.ref_mm, t.ref_mm)
+    assert not np.array_equal(gcode_text_trajectory(xyz, text, "p.ngc").ref_mm, t.ref_mm)

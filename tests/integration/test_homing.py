@@ -23,6 +23,8 @@ pytestmark = [pytest.mark.integration]
 
 HOME_MM = -3.75                 # the first index pulse above the home switch edge at -4 mm (pitch 5, offset 1.25)
 COUNTS_PER_MM = 2000
+G28_MM = {"x": 2.5, "y": -1.5}
+MACHINE_PROGRAM = "G21 G90 (machine coordinates)\nG53 G0 X1 Y-2\nG1 X3 F1200\nG28\nM2\n"
 
 
 def _machine(tmp_path, require: bool) -> str:
@@ -30,6 +32,8 @@ def _machine(tmp_path, require: bool) -> str:
     text = text.replace("home_switch_mm = -95", "home_switch_mm = -4").replace("home_switch_mm = -70", "home_switch_mm = -4")
     text = text.replace("home_offset_mm = -93.75", f"home_offset_mm = {HOME_MM}").replace(
         "home_offset_mm = -68.75", f"home_offset_mm = {HOME_MM}")
+    for axis, g28 in G28_MM.items():                   # where a program's G28 goes (machine coordinates)
+        text = text.replace(f"[axes.{axis}.dac]", f"g28_mm = {g28}\n\n[axes.{axis}.dac]", 1)
     if require:
         text = text.replace("# require_homing = true", "require_homing = true", 1)
     path = tmp_path / ("required.toml" if require else "near.toml")
@@ -106,9 +110,27 @@ def test_homing_from_three_start_positions_finds_one_machine_zero_and_require_ho
         assert zeros[0] == pytest.approx(HOME_MM * COUNTS_PER_MM, abs=1)   # the emulated machine's index pulse
         assert all(abs(p - HOME_MM) < 0.1 for p in positions), positions  # at rest just past home
 
+        # homed: a program in machine coordinates starts where the axes stand and ends at G28's position
+        program = tmp_path / "machine.ngc"
+        program.write_text(MACHINE_PROGRAM)
+        g28 = _motioncard("run", "--gcode", str(program), "--case", "C", *common, "--json", "--log",
+                          str(tmp_path / "g28.mcap"))
+        assert g28.returncode == 0, g28.stdout + g28.stderr
+        c = read_log(tmp_path / "g28.mcap")
+        for axis, where in G28_MM.items():
+            signals = c.decoded(f"/axis/{axis}")
+            assert signals[-1]["reference_mm"] == pytest.approx(where, abs=1e-9)
+            assert signals[-1]["position_mm"] == pytest.approx(where, abs=0.01)
+        y = [m["reference_mm"] for m in c.decoded("/axis/y")]
+        assert abs(y[0] - HOME_MM) < 0.1                      # not shifted: from where y stood after homing
+        assert min(abs(v + 2.0) for v in y) < 1e-9              # G53 Y-2, held along G1 X3
+
         _reset_node(bus, 1)                             # x's node forgets its home
         after = _motioncard("jog", "x", "--to", "0", *common, "--log", str(tmp_path / "after.mcap"))
         assert after.returncode == 2 and "require_homing: axis x not homed" in after.stderr, after.stderr
+        again = _motioncard("run", "--gcode", str(program), *common, "--log", str(tmp_path / "unhomed.mcap"))
+        assert again.returncode == 2, again.stdout + again.stderr
+        assert "the program addresses machine coordinates: axis x not homed" in again.stderr
         status = _status(bus, machine, profile)
         assert [(n["axis"], n["homed"]) for n in status["nodes"]] == [("x", False), ("y", True)]
         assert status["nodes"][0]["needs"] == ["home axis x (require_homing): motioncard home --attach"]
