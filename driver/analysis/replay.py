@@ -8,6 +8,7 @@ code. ``replay_to_bus`` re-emits recorded frames with their original relative ti
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable
@@ -19,10 +20,12 @@ from driver.card.dac import DacConverter
 from driver.card.realtime import wait_until
 from driver.control.controller import Case, Controller
 from driver.control.identification import DEFAULT_LOOP_HZ, IdentificationController
+from driver.control.scheduler import START_POSITION_EVENT
 from driver.recording.frames import frame_message
 from driver.recording.reader import LogContents
 from driver.recording.runlog import RunLog
 from driver.recording.schema import CAN_TOPIC
+from machine.errors import MotionCardError
 
 SPIN_S = 200e-6
 
@@ -67,8 +70,16 @@ def check(log: RunLog, design: dict[str, Any] | None = None) -> CheckResult:
     if n == 0:
         return CheckResult(0, None)
     ref = traj.ref_mm.copy()
-    ref += np.array([a.reference_mm[0] for a in axes]) - ref[0]      # the run's start-position offset
-    ctl.reset(ref[0])                                                 # the scheduler makes ref[0] = p0
+    if traj.params.get("absolute"):                                   # not shifted; started from where it stood
+        start = [json.loads(e["message"]) for e in log.contents.decoded("/events") if e["name"] == START_POSITION_EVENT]
+        if not start:
+            raise MotionCardError(f"{log.path}: an absolute trajectory without its {START_POSITION_EVENT!r} event: "
+                                  "the controller's start cannot be rebuilt")
+        p0 = np.asarray(start[0], float)
+    else:
+        ref += np.array([a.reference_mm[0] for a in axes]) - ref[0]  # the run's start-position offset
+        p0 = ref[0]                                                   # the scheduler makes ref[0] = p0
+    ctl.reset(p0)
     ctl.prepare(ref)
     extended = ctl.extended
     dacs = [DacConverter(a.command) for a in machine.axes]

@@ -20,6 +20,7 @@ drives and the nodes back in PRE-OPERATIONAL.
 from __future__ import annotations
 
 import gc
+import json
 import time
 from dataclasses import dataclass, field
 from enum import Enum, IntEnum
@@ -44,6 +45,7 @@ PRIMING_TRIES = 3
 STOP_SETTLE_S = 0.1           # a controlled stop holds the final reference this long before disabling
 STOP_WINDOW_TICKS = 8192      # the reference a stop is planned on: it covers ramps up to 16 s
 NEAR_STALL_FRACTION = 0.3    # a SYNC gap within 30 % below the nodes' timeout may have tripped them (a stall)
+START_POSITION_EVENT = "start.position"   # /events: where the axes stood (mm, JSON list) when an absolute trajectory began
 ABSOLUTE_START_TOLERANCE_MM = 0.01   # an absolute trajectory (a jog --to) starts where it was planned from
 
 
@@ -257,6 +259,8 @@ class Scheduler:
         # the trajectory starts where the axes are (an absolute one is where it was planned, within
         # ABSOLUTE_START_TOLERANCE_MM: it is not shifted)
         shift = np.zeros_like(p0) if self.trajectory.params.get("absolute") else p0 - self.trajectory.ref_mm[0]
+        if self.trajectory.params.get("absolute"):    # the controller starts from p0, not ref[0]: a replay needs it
+            self._emit(LogLevel.INFO, START_POSITION_EVENT, json.dumps([float(v) for v in p0]))
         self.ref = self.trajectory.ref_mm + shift
         self._ref_shift = shift.tolist()
         self.controller.reset(p0)

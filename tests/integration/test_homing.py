@@ -124,6 +124,8 @@ def test_homing_from_three_start_positions_finds_one_machine_zero_and_require_ho
         y = [m["reference_mm"] for m in c.decoded("/axis/y")]
         assert abs(y[0] - HOME_MM) < 0.1                      # not shifted: from where y stood after homing
         assert min(abs(v + 2.0) for v in y) < 1e-9              # G53 Y-2, held along G1 X3
+        check = _motioncard("replay", str(tmp_path / "g28.mcap"), "--check", "--json")
+        assert check.returncode == 0 and json.loads(check.stdout)["ok"], check.stdout + check.stderr
 
         _reset_node(bus, 1)                             # x's node forgets its home
         after = _motioncard("jog", "x", "--to", "0", *common, "--log", str(tmp_path / "after.mcap"))
