@@ -140,7 +140,7 @@ def add_base_node_402s(network, eds: str, slow_s: float, node_ids=(1, 2)) -> lis
         for name in ("TIMEOUT_SWITCH_OP_MODE", "TIMEOUT_SWITCH_STATE_FINAL", "TIMEOUT_SWITCH_STATE_SINGLE",
                      "TIMEOUT_CHECK_TPDO"):
             setattr(node, name, slow_s)
-        node.nmt.wait_for_heartbeat(60)
+        node.nmt.wait_for_heartbeat(START_TIMEOUT_S)   # the emulator starts slowly in the guest
         nodes.append(node)
     return nodes
 

@@ -13,7 +13,7 @@ from driver import protocol
 from driver.protocol import ids
 from driver.protocol.dictionary import PRODUCT_CARD
 
-from .conftest import EmulatorProcess
+from .conftest import START_TIMEOUT_S, EmulatorProcess
 
 pytestmark = [pytest.mark.integration]
 
@@ -29,7 +29,7 @@ def master(bus_config):
         nodes = [network.add_node(n, EDS) for n in (1, 2)]
         for n in nodes:
             n.sdo.RESPONSE_TIMEOUT = 5.0                  # vcan-vm is a slow qemu guest
-            n.nmt.wait_for_heartbeat(60)          # booted before we listened: its heartbeat says it is there
+            n.nmt.wait_for_heartbeat(START_TIMEOUT_S)   # booted before we listened: its heartbeat says it is there
         yield network, nodes
     finally:
         network.disconnect()
