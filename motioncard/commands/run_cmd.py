@@ -93,7 +93,7 @@ def _run(args: argparse.Namespace, stop) -> int:
     case = Case.parse(args.case)
     mode = Mode.parse(args.mode)
     doc = load_design(machine, args.design)
-    choice = run_bus(args)
+    choice = None
     machine_coordinates = False
     if args.gcode:
         tools = load_tools_arg(args)
@@ -105,6 +105,8 @@ def _run(args: argparse.Namespace, stop) -> int:
                 raise MotionCardError(f"{args.gcode}: G53/G28/G30 address machine coordinates, and a run's own "
                                       "emulator powers on un-homed: home the nodes (motioncard home --attach) "
                                       "and run with --attach")
+            live_spec(args, machine.period_s)     # a bad --live is one line, before the bus says which it is
+            choice = run_bus(args)
             start = positions_by_sdo(choice, machine)
         traj = gcode_text_trajectory(machine, text, args.gcode, tools=tools, start_mm=start)
         tag = Path(args.gcode).stem
@@ -119,6 +121,8 @@ def _run(args: argparse.Namespace, stop) -> int:
         tag = f"{args.feed:g}"
     log = Path(args.log) if args.log else DEFAULT_LOG_DIR / f"{stamp()}-{case.value}-{tag}.mcap"
     live = live_spec(args, machine.period_s)
+    if choice is None:
+        choice = run_bus(args)
     realtime, emulator_cpu = realtime_settings(args)
     spec = RunSpec(live=live, case=case, trajectory=traj, mode=mode, log_path=log, attach=args.attach,
                    label=f"case {case.value} {traj.description}", realtime=realtime, emulator_cpu=emulator_cpu,
