@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -119,6 +120,19 @@ def test_orders_that_do_not_fit_the_data_are_refused_and_nothing_is_written(iden
     assert not out.exists()
 
 
+def _wait_for_nodes(env, channel, machine, timeout_s=120.0):
+    """Until every node of the emulator just started answers (`motioncard status`): a busy host may
+    start the emulator process after the command that attaches to it."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        proc = motioncard(env, "status", "-i", "local", "-c", channel, "--machine", str(machine), "--cycles", "3",
+                          "--json")
+        if proc.returncode == 0 and proc.stdout and all(n["answered"] for n in json.loads(proc.stdout)["nodes"]):
+            return
+        time.sleep(0.5)
+    raise AssertionError(f"the emulator's nodes did not answer within {timeout_s:g} s")
+
+
 def test_a_design_from_the_identified_file_does_as_well_as_one_from_the_true_plant(identified, env):
     """Both designs run against the same emulated plant (the real machine, attached), case C."""
     d, _ = identified
@@ -134,6 +148,7 @@ def test_a_design_from_the_identified_file_does_as_well_as_one_from_the_true_pla
                                  "--machine", str(d / "real.toml"), "--idle-poll-us", "300", "--sync-timeout-ms", "10000"],
                                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
+        _wait_for_nodes(env, channel, d / "real.toml")       # table1 --attach reads their positions first
         contour = {}
         for name in ("truth", "id"):
             proc = motioncard(env, "table1", "--attach", "-i", "local", "-c", channel, "--mode", "lockstep",
