@@ -102,3 +102,19 @@ def test_cycle_finder_finds_a_cycle():
 def test_driver_has_at_most_ten_modules_of_its_own():
     modules = [p.name for p in (ROOT / "driver").glob("*.py")]
     assert modules and len(modules) <= 10, modules
+
+
+NUMERIC_PACKAGES = {"scipy", "matplotlib", "dask", "foxglove"}
+
+
+def _imported_by(code: str) -> set[str]:
+    probe = f"import sys; {code}; print(' '.join(sorted({{m.split('.')[0] for m in sys.modules}})))"
+    return set(subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout.split())
+
+
+def test_building_the_command_line_imports_no_numerics():
+    """Every `motioncard` start (each `motioncard emulate` too) builds the whole parser: that must not
+    import scipy, matplotlib, dask or foxglove (it imported scipy.signal through two parsers' defaults:
+    2.5 s here, over a minute in the vcan VM)."""
+    assert not _imported_by("from motioncard.cli import build_parser; build_parser()") & NUMERIC_PACKAGES
+    assert "scipy" in _imported_by("import motioncard.identify.experiment")      # the check sees an import

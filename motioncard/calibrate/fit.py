@@ -24,28 +24,12 @@ from scipy import optimize
 from machine.errors import MotionCardError
 from machine.model import Machine
 from motioncard.calibrate import parameters as par
+from motioncard.calibrate.settings import FitSettings
 from motioncard.calibrate.table import PAPER_MM, Circle, table_of
 
 FAILED_COST = 1e3
 TOLERANCE_LOG = float(np.log(1.25))     # the target: every cell within +-25 % of the paper's
 OUTSIDE_WEIGHT = 4.0                    # and each log unit beyond it costs 4 more, linearly
-
-
-@dataclass(frozen=True)
-class FitSettings:
-    seed: int = 20130601
-    generations: int = 60          # differential evolution's maxiter
-    population: int = 10           # its popsize: members = population x parameters
-    polish: int = 60               # iterations of the compass search that refines its best
-    circle: Circle = Circle()
-
-    def check(self) -> None:
-        if not 1 <= self.generations <= 10_000:
-            raise MotionCardError(f"generations {self.generations}: must be in [1, 10000]")
-        if not 2 <= self.population <= 100:
-            raise MotionCardError(f"population {self.population}: must be in [2, 100] (members per parameter)")
-        if not 0 <= self.polish <= 1000:
-            raise MotionCardError(f"polish {self.polish}: must be in [0, 1000] (compass-search iterations)")
 
 
 @dataclass

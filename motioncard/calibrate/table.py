@@ -5,7 +5,6 @@ them (the batch simulator follows that run to 1e-9 mm; ``tests/test_batch.py``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -19,6 +18,7 @@ from machine.model import Machine
 from machine.overrides import with_overrides
 from machine.paper import TABLE_I
 from motioncard.batch import BatchSimulator
+from motioncard.calibrate.settings import Circle
 from motioncard.sweep.runs import design_document
 
 FEEDS_MM_MIN = (5000.0, 600.0)
@@ -27,14 +27,6 @@ METRICS = ("contour", "tracking")
 # the 12 cells, in the order of the vectors below: (feed, case, metric)
 CELLS = tuple((feed, case, metric) for feed in FEEDS_MM_MIN for case in CASES for metric in METRICS)
 PAPER_MM = np.array([TABLE_I[(feed, case)][METRICS.index(metric)] for feed, case, metric in CELLS])
-
-
-@dataclass(frozen=True)
-class Circle:
-    """The circular test of Table I: radius (the paper does not give it), direction, measured turns."""
-    radius_mm: float = 30.0
-    direction: str = "ccw"
-    turns: float = 1.0
 
 
 def cell_label(cell: tuple[float, str, str]) -> str:

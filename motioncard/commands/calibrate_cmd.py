@@ -35,7 +35,7 @@ examples:
 
 
 def add_parser(sub) -> None:
-    from motioncard.calibrate.fit import FitSettings
+    from motioncard.calibrate.settings import FitSettings
     d = FitSettings()
     p = sub.add_parser("calibrate", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)

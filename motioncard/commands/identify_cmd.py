@@ -35,8 +35,7 @@ examples:
 
 def add_parser(sub) -> None:
     from driver.bus.config import add_bus_args
-    from motioncard.identify.experiment import DEFAULT_SECONDS
-    from motioncard.identify.output import DEFAULT_MAX_FRF_DEVIATION, DEFAULT_MIN_FIT_PERCENT
+    from motioncard.identify.defaults import DEFAULT_MAX_FRF_DEVIATION, DEFAULT_MIN_FIT_PERCENT, DEFAULT_SECONDS
     p = sub.add_parser("identify", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     from .common import add_machine_arg, add_profile_arg

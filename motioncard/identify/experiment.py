@@ -19,9 +19,8 @@ from driver.control.scheduler import Mode
 from driver.motion.identification import identification_trajectory
 from machine.errors import MotionCardError
 from machine.model import Machine
+from motioncard.identify.defaults import DEFAULT_SECONDS
 from motioncard.runner import RunOutcome, RunSpec, run_case
-
-DEFAULT_SECONDS = 20.0
 
 
 def plans_for(machine: Machine, axes: list[str] | None = None, seconds: float = DEFAULT_SECONDS,

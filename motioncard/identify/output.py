@@ -24,10 +24,8 @@ from design.plots import pyplot, save_figure
 from machine.errors import MotionCardError
 from machine.model import parse_machine
 from machine.toml_edit import edited_text
+from motioncard.identify.defaults import DEFAULT_MAX_FRF_DEVIATION, DEFAULT_MIN_FIT_PERCENT
 from motioncard.identify.estimate import AxisIdentification, Identification, axis_summary
-
-DEFAULT_MIN_FIT_PERCENT = 50.0
-DEFAULT_MAX_FRF_DEVIATION = 0.02
 
 
 def _g(x: float) -> float:

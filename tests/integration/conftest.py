@@ -27,6 +27,13 @@ from machine.model import load_machine
 START_TIMEOUT_S = float(os.environ.get("MOTIONCARD_TEST_START_TIMEOUT_S", "90"))
 CYCLE_TIMEOUT_S = 2.0
 BUS_KINDS = ["local", pytest.param("socketcan", marks=pytest.mark.vcan)]
+# A test whose socketcan variant would prove nothing of SocketCAN that another vcan test does not: its
+# logic is the same over any bus, and in the vcan guest (qemu TCG, ~15-25x slower) every process start
+# costs 20-80 s, so such variants made the vcan part of CI longer than the rest of it (two guests, 36 and
+# 43 min, on 2026-12-21). The vcan tests that stay prove SocketCAN itself: the bus choice, NMT and the
+# PDO cycle, raw malformed frames, the design loop over vcan0, python-canopen as master (SDO, BaseNode402),
+# a third-party LocalNode drive run by `motioncard run`, and can-utils playing an exported log.
+local_bus_only = pytest.mark.parametrize("bus_kind", ["local"])
 
 
 def bus_params(kind: str, tmp_path: Path) -> dict:

@@ -1,4 +1,5 @@
-"""The emulator as a real process, driven through the driver over a real bus."""
+"""The emulator as a real process, driven through the driver over a real bus. In vcan-vm: the NMT
+life cycle and the malformed frames (what SocketCAN carries differently); the rest on the local bus."""
 
 import time
 
@@ -9,6 +10,7 @@ from driver.card.motion_card import FeedbackStatus
 from driver.protocol import codec as protocol
 from driver.protocol import ids
 from driver.protocol.ids import EmcyCode, NmtCommand, NmtState, StatusWord
+from tests.integration.conftest import local_bus_only
 
 pytestmark = [pytest.mark.integration]
 
@@ -34,6 +36,7 @@ def test_lifecycle_boot_start_stop_reset(session_factory):
     assert s.cycle() is FeedbackStatus.FRESH
 
 
+@local_bus_only
 def test_feedback_freshness_by_sync_counter(session_factory):
     s = session_factory()
     s.start()
@@ -47,6 +50,7 @@ def test_feedback_freshness_by_sync_counter(session_factory):
     assert all(fb.echo == s.card.cycle for fb in s.backend.feedback)
 
 
+@local_bus_only
 def test_watchdog_trip_emcy_and_fault_reset(session_factory):
     s = session_factory("--watchdog-misses", "4")
     s.start()
@@ -99,6 +103,7 @@ def test_malformed_frames_are_counted_and_move_nothing(session_factory):
     assert s.emulator.proc.poll() is None                     # still alive
 
 
+@local_bus_only
 def test_emulator_killed_mid_run_is_reported_within_three_cycles(session_factory):
     s = session_factory()
     s.start()
@@ -115,6 +120,7 @@ def test_emulator_killed_mid_run_is_reported_within_three_cycles(session_factory
     assert {e.kind for e in s.backend.events} >= {"lost"}
 
 
+@local_bus_only
 def test_sigterm_shuts_down_cleanly(session_factory):
     s = session_factory()
     s.start()

@@ -1,5 +1,6 @@
 """python canopen's ``BaseNode402``, unmodified, as the master of the emulated drives in every mode
-(a real `motioncard emulate --profile cia402` process, on the local bus and, in vcan-vm, on vcan0):
+(a real `motioncard emulate --profile cia402` process, on the local bus; in vcan-vm, test_canopen_cia402
+runs BaseNode402 over vcan0, as this takes minutes there):
 homing with method 37 and with a home switch method, profile position (absolute, relative, change
 immediately), profile velocity, interpolated position, cyclic synchronous position with its
 following error compared with the same drive stepped in this process, a limit switch and a
@@ -24,7 +25,7 @@ from machine.model import default_machine_path, parse_machine
 from machine.toml_edit import edited_text
 from tests.emulator.test_node import Sent
 
-from .conftest import EmulatorProcess, add_base_node_402s
+from .conftest import EmulatorProcess, add_base_node_402s, local_bus_only
 
 pytestmark = [pytest.mark.integration]
 
@@ -143,6 +144,7 @@ def reached(node):
     return node.sdo[0x6064].raw
 
 
+@local_bus_only
 def test_base_node_402_homes_positions_jogs_and_interpolates_the_emulated_drives(drives):
     network, (x, y) = drives
     configure(x, (0x607A, 0))                                              # by SDO, before any SYNC

@@ -111,19 +111,26 @@ def decode_scenes(polar_messages, channel):
     return [cls.FromString(base64.b64decode(m["base64"])) for m in polar_messages]
 
 
-def check_scene(scene, logged, radius_mm=30.0):
-    """The last polar scene: its trace is the log's contour error, magnified by the factor it states."""
+def check_scene(scene, logged, radius_mm=30.0, least_magnification=1.0):
+    """The last polar scene: its trace is the log's contour error, magnified by the factor it states,
+    which is the 1-2-5 step its stated largest error calls for (at least ``least_magnification``)."""
     import re
+
+    from driver.recording import polar_view
     entity = scene.entities[0]
     assert entity.frame_id == "path" and len(entity.lines) == 4
     m = float(re.search(r"contour error x([0-9.e+]+)", entity.texts[0].text).group(1))
+    largest_mm = float(re.search(r"largest so far ([0-9.e+-]+) um", entity.texts[0].text).group(1)) / 1e3
+    # the text rounds the largest error to 3 digits: the factor is the step of a value within that rounding
+    assert m in {polar_view.magnification_for(largest_mm * f, radius_mm) for f in (0.995, 1.0, 1.005)}
+    assert m >= least_magnification
     nominal = np.array([[p.x, p.y] for p in entity.lines[0].points])
     center = (nominal.max(axis=0) + nominal.min(axis=0)) / 2
     assert np.allclose(np.hypot(*(nominal - center).T), radius_mm, atol=1e-6)
     trace = np.array([[p.x, p.y] for p in entity.lines[3].points])
     shown = (np.hypot(*(trace - center).T) - radius_mm) / m       # the errors the trace draws, in mm
     contour = np.array([d["contour_error_mm"] for _, d in logged["/path"] if d["measured"]])
-    assert len(shown) > 100 and m >= 100
+    assert len(shown) > 100 and np.abs(shown).max() <= largest_mm * 1.005 + 1e-9
     assert shown.min() >= contour.min() - 1e-6 and shown.max() <= contour.max() + 1e-6
     assert np.ptp(shown) > 0.5 * np.ptp(contour[:len(shown)])    # it is the error signal, not a flat line
 
@@ -133,7 +140,7 @@ def test_a_foxglove_client_sees_the_logged_values_of_a_lockstep_run(node_client,
     polar, channel = check_against_log(lines, logged)
     scenes = decode_scenes(polar, channel)
     assert len(scenes) >= 1
-    check_scene(scenes[-1], logged)
+    check_scene(scenes[-1], logged, least_magnification=100)   # the paper's x100 for a 5000 mm/min circle
     assert summary["log_lost_ticks"] == 0
 
 
@@ -144,7 +151,7 @@ def test_a_foxglove_client_sees_the_logged_values_of_a_realtime_run(node_client,
     polar, channel = check_against_log(lines, logged)
     scenes = decode_scenes(polar, channel)
     assert len(scenes) >= 2                                 # 0.3 turn at 5000 mm/min: over 1 s of run time
-    check_scene(scenes[-1], logged)
+    check_scene(scenes[-1], logged)      # a host stall can make the error large here, and the factor small
     assert summary["status"] == "completed" and summary["log_lost_ticks"] == 0
 
 

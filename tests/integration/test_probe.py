@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from tests.integration.conftest import EmulatorProcess
+from tests.integration.conftest import EmulatorProcess, local_bus_only
 
 pytestmark = [pytest.mark.integration]
 
@@ -16,6 +16,7 @@ def _probe(bus_config, *extra):
                            "-c", bus_config["channel"], *extra], capture_output=True, text=True, timeout=600)
 
 
+@local_bus_only
 def test_probe_reports_operational_nodes(bus_config):
     emu = EmulatorProcess(bus_config)
     try:
@@ -41,6 +42,7 @@ def test_probe_reports_operational_nodes(bus_config):
     assert rc == 0, err
 
 
+@local_bus_only
 def test_probe_without_emulator_exits_non_zero(bus_config):
     proc = _probe(bus_config, "--cycles", "3", "--timeout-s", "0.2")
     assert proc.returncode == 1

@@ -166,14 +166,40 @@ def test_export_candump_decodes_with_cantools(env, run_log, tmp_path):
     assert "FEEDBACK_1(" in dec.stdout and "encoder_count:" in dec.stdout and "COMMAND_2(" in dec.stdout
 
 
+def _cycles_log(path, cycles=300, nodes=(1, 2)):
+    """A recording of ``cycles`` SYNC cycles of card nodes as the controller sees them: the SYNC and
+    the commands it sends, the feedback it receives, 1 ms apart, written with the project's python-can
+    MCAP writer (``can.Logger`` of a ``.mcap`` file). The vcan test plays this, not a run's log: in
+    vcan-vm a run to record one took 10 min (the tests above export a real run's log)."""
+    from driver.protocol import codec, ids
+    from driver.recording.canlog import McapWriter
+    writer, t0, counter = McapWriter(str(path)), 1_797_000_000.0, 1
+    for k in range(cycles):
+        t = t0 + k * 1e-3
+        writer.on_message_received(can.Message(timestamp=t, arbitration_id=ids.SYNC_ID, is_extended_id=False,
+                                               data=codec.encode_sync(counter), is_rx=False))
+        for n in nodes:
+            writer.on_message_received(can.Message(
+                timestamp=t + 2e-4 * n, arbitration_id=ids.RPDO1_BASE + n, is_extended_id=False, is_rx=False,
+                data=codec.encode_command(2048 + 10 * k * n, 1, counter)))
+            writer.on_message_received(can.Message(
+                timestamp=t + 1e-4 + 2e-4 * n, arbitration_id=ids.TPDO1_BASE + n, is_extended_id=False, is_rx=True,
+                data=codec.encode_feedback(-5 * k * n, 1, counter, 0)))
+        counter = ids.next_sync_counter(counter)
+    writer.stop()
+    return cycles * (1 + len(nodes))                   # the frames sent (direction tx)
+
+
 @pytest.mark.vcan
-def test_candump_export_plays_with_canplayer(env, run_log, tmp_path):
+def test_candump_export_plays_with_canplayer(env, tmp_path):
     from driver.bus.config import socketcan_available
     if not socketcan_available("vcan0") or not shutil.which("canplayer") or not shutil.which("candump"):
         pytest.skip("needs SocketCAN vcan0 and can-utils (canplayer, candump): runs inside vcan-vm in CI")
-    dump = tmp_path / "run.log"
-    assert cli(env, "export", str(run_log), "--candump", str(dump), "--direction", "tx").returncode == 0
+    log, dump = tmp_path / "cycles.mcap", tmp_path / "run.log"
+    sent = _cycles_log(log)
+    assert cli(env, "export", str(log), "--candump", str(dump), "--direction", "tx").returncode == 0
     want = [line.split()[2] for line in dump.read_text().splitlines()]
+    assert len(want) == sent and want[0] == "080#01" and want[1].startswith("201#")
     cap = tmp_path / "cap.log"
     with open(cap, "w") as f:
         # a big receive buffer and 2 ms gaps: the VM has one slow CPU shared with the test itself
