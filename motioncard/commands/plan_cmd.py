@@ -31,6 +31,11 @@ examples:
   motioncard plan examples/gcode/pocket.ngc --machine dyna1007-xyz
   motioncard plan part.ngc --machine my-mill.toml --tools tool.tbl --json
   motioncard plan part.ngc --machine dyna1007-xyz --plot plots/
+  motioncard plan g28.ngc --machine dyna1007-xyz --start-mm 20,-35,40
+
+A program that addresses machine coordinates (G53, G28, G30) depends on where the axes stand:
+a run reads that from the homed nodes; plan starts it at --start-mm (machine coordinates, one value
+per axis in the machine file's order, inside the soft limits), or at machine zero and says so.
 """
 
 
@@ -42,6 +47,9 @@ def add_parser(sub) -> None:
     p.add_argument("--tools", metavar="FILE", help="a LinuxCNC tool table for G43 (default: none, every length 0)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.add_argument("--plot", metavar="DIR", help="write the plan's figures (PNG) into this directory")
+    p.add_argument("--start-mm", type=_numbers, metavar="X,Y[,Z]",
+                   help="where the axes stand, machine coordinates in mm, one per axis: the start of a program "
+                        "that uses G53/G28/G30 (default: machine zero)")
     p.set_defaults(func=run)
 
 
@@ -55,11 +63,17 @@ def run(args: argparse.Namespace) -> int:
 
     machine = load_machine_arg(args)
     text, tools = read_text(args.program, "G-code"), load_tools_arg(args)
-    start = None
-    if uses_machine_coordinates(machine, text, args.program, tools):
+    start = None if args.start_mm is None else start_positions(machine, args.start_mm)
+    if not uses_machine_coordinates(machine, text, args.program, tools):
+        if start is not None:
+            print(f"motioncard: note: {args.program} does not address machine coordinates: --start-mm changes "
+                  "nothing", file=sys.stderr)
+        start = None
+    elif start is None:
         start = [0.0] * len(machine.axes)
         print(f"motioncard: note: {args.program} addresses machine coordinates (G53/G28/G30): planned from machine "
-              "zero; a run plans it from where the homed axes stand", file=sys.stderr)
+              "zero (--start-mm gives where the axes stand); a run plans it from where the homed axes stand",
+              file=sys.stderr)
     program = interpret_for(machine, text, args.program, tools, start)
     limits = planner_limits(machine)
     plan = plan_program(program, limits)
@@ -77,6 +91,30 @@ def run(args: argparse.Namespace) -> int:
         return 0
     _print(out)
     return 0
+
+
+def _numbers(text: str) -> list[float]:
+    """argparse type for 'X,Y[,Z]' (mm)."""
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected numbers separated by commas, mm "
+                                         "(for example 20,-35,40)") from None
+
+
+def start_positions(machine, values: list[float]) -> list[float]:
+    """``values`` (mm) as the machine's start positions: one per axis, each inside its soft limits."""
+    from machine.errors import MotionCardError
+    names = ", ".join(a.name for a in machine.axes)
+    if len(values) != len(machine.axes):
+        raise MotionCardError(f"--start-mm: {len(values)} value(s) for {len(machine.axes)} axes ({names}): "
+                              "give one per axis, in that order")
+    for axis, v in zip(machine.axes, values):
+        lim = axis.limits
+        if not lim.min_mm <= v <= lim.max_mm:
+            raise MotionCardError(f"--start-mm: axis {axis.name} at {v:g} mm is outside its soft limits "
+                                  f"[{lim.min_mm:g}, {lim.max_mm:g}] mm")
+    return list(values)
 
 
 def _print(out: dict) -> None:
