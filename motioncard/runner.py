@@ -277,6 +277,8 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
     try:
         if not spec.attach:
             _refuse_busy_nodes(card, choice)
+        gap = getattr(controller, "feedback_gap", None)             # how its ticks without feedback were run
+        run_info = {**(run_info or {}), **({"feedback_gap": gap.value} if gap is not None else {})}
         recorder = Recorder(spec.log_path, list(machine.axis_names), run_metadata(spec, machine, design_doc, choice, run_info),
                             spec.trajectory, channel=f"{choice.interface}:{choice.channel}", live=spec.live,
                             period_s=machine.period_s, live_name=f"motioncard {spec.label or spec.case.value}",

@@ -108,13 +108,13 @@ class TickSpy:
 
 def run_scheduler(machine: Machine | None = None, case: str = "C", feed: float = 5000.0, radius: float = 30.0,
                   turns: float = 1.0, sink=None, rig: "Rig | None" = None, should_stop=lambda: False,
-                  trajectory=None, design_doc=None, config=None, sleep=None, **traj_kw):
+                  trajectory=None, design_doc=None, config=None, sleep=None, feedback_gap=None, **traj_kw):
     """A run of the real scheduler over the in-process loopback, on the rig's simulated clock: lockstep
     with a short feedback wait unless ``config`` says otherwise (and ``sleep`` for real-time mode)."""
     from design.document import build_document
     from design.machine_design import design_machine
     from driver.analysis.metrics import path_errors
-    from driver.control.controller import Case, Controller
+    from driver.control.controller import Case, Controller, FeedbackGap
     from driver.control.scheduler import Mode, Scheduler, SchedulerConfig
     from driver.motion.trajectory import circle_test
     rig = rig or Rig(machine)
@@ -122,7 +122,8 @@ def run_scheduler(machine: Machine | None = None, case: str = "C", feed: float =
     traj = trajectory or circle_test(m, radius, feed, turns=turns, **traj_kw)
     doc = design_doc or build_document(design_machine(m))
     config = config or SchedulerConfig(mode=Mode.LOCKSTEP, lockstep_timeout_s=0.0005, disable_gc=False)
-    sched = Scheduler(rig.card, Controller(m, doc, Case(case)), traj, config, sink=sink, clock=rig.clock,
+    controller = Controller(m, doc, Case(case), feedback_gap or FeedbackGap.MODEL)
+    sched = Scheduler(rig.card, controller, traj, config, sink=sink, clock=rig.clock,
                       **({"sleep": sleep} if sleep else {}))
     result = sched.run(should_stop)
     return rig, sched, result, path_errors(traj, result.positions_mm, sched.ref, result.fresh)

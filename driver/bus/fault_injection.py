@@ -42,15 +42,19 @@ class FaultBus(BusABC):
         self.on_fault = on_fault
         self.rng = random.Random(seed)
         self.stats = {f"{d}_{k}": 0 for d in ("tx", "rx") for k in (*FAULTS, "outage")}
-        self._outages: list[tuple[float, float]] = []
+        self._outages: list[tuple[float, float, frozenset[str]]] = []
         self._held: dict[str, deque] = {"tx": deque(), "rx": deque()}      # delayed: [frames left, msg]
         self._rx_ready: deque[can.Message] = deque()
         self.channel_info = f"fault injection over {getattr(inner, 'channel_info', inner)}"
         super().__init__(channel=getattr(inner, "channel", None))
 
-    def outage(self, start_s: float, duration_s: float) -> None:
-        """Drop every frame, both ways, from ``start_s`` for ``duration_s`` (on ``clock``)."""
-        self._outages.append((start_s, start_s + duration_s))
+    def outage(self, start_s: float, duration_s: float, directions: tuple[str, ...] = ("tx", "rx")) -> None:
+        """Drop every frame in ``directions`` (default both ways: the bus cut off) from ``start_s`` for
+        ``duration_s`` (on ``clock``); ``("rx",)`` loses only what the nodes send (their feedback)."""
+        bad = set(directions) - {"tx", "rx"}
+        if bad or not directions:
+            raise ValueError(f"outage directions {directions!r}: must be 'tx' and/or 'rx'")
+        self._outages.append((start_s, start_s + duration_s, frozenset(directions)))
 
     # -- the faults ----------------------------------------------------------------------------
     def _fault(self, kind: str, direction: str, msg: can.Message) -> None:
@@ -58,9 +62,9 @@ class FaultBus(BusABC):
         if self.on_fault is not None:
             self.on_fault(kind, direction, msg)
 
-    def _in_outage(self) -> bool:
+    def _in_outage(self, direction: str) -> bool:
         now = self.clock()
-        return any(a <= now < b for a, b in self._outages)
+        return any(a <= now < b and direction in dirs for a, b, dirs in self._outages)
 
     def _filter(self, msg: can.Message, direction: str) -> list[can.Message]:
         """What goes on instead of ``msg``: nothing, it, it twice, a corrupted copy, or delayed ones."""
@@ -71,7 +75,7 @@ class FaultBus(BusABC):
             if item[0] <= 0:
                 held.remove(item)
                 out.append(item[1])
-        if self._in_outage():
+        if self._in_outage(direction):
             self._fault("outage", direction, msg)
             return out
         if direction not in self.directions:

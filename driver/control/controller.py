@@ -9,9 +9,13 @@ Per tick and axis: ``update(r_now, r_ahead, p, fresh)`` returns the D/A voltage;
 code is chosen, ``commit(code)`` tells the observer what was actually applied. No allocation: every
 signal is a slot, read by the logger after the tick.
 
-A tick without fresh feedback (the node answered late) has no new position: the controller
-extrapolates the last measured one with the last velocity, and the first fresh sample after such a
-gap divides its displacement by the cycles it spans, so the observer never sees a velocity spike.
+A tick without fresh feedback (the node answered late) has no new position, and the first fresh
+sample after such a gap divides its displacement by the cycles it spans, so the observer never sees
+a velocity spike. In the gap the controller predicts the position (``FeedbackGap``): by default from
+the commands it applied, through the identified velocity loop V(z) (the observer's nominal plant,
+eq. 14), starting from the last measured velocity; logs recorded before that (no ``feedback_gap`` in
+their run metadata) held the last measured velocity, which a gap of tens of ms at a corner turned
+into an excursion of millimetres, the observer winding up on a velocity nobody measured.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from design.filters import Filter
 from driver.control.blocks import DisturbanceObserver, Feedforward
 from driver.control.contouring import CrossCoupling, friction_feedforward_mm_s, reference_velocity_mm_s
 from driver.control.pid import Pid, PidGains
@@ -85,15 +90,40 @@ class Case(Enum):
         return cases
 
 
+class FeedbackGap(Enum):
+    """How a tick without fresh feedback gets its position."""
+    MODEL = "model"                  # the velocity loop's model V(z) driven by the applied commands
+    HOLD_VELOCITY = "hold-velocity"  # the last measured velocity, held (logs recorded before "model")
+
+    @classmethod
+    def of_run(cls, run: dict[str, str]) -> "FeedbackGap":
+        """The policy a run recorded (its log's ``run`` metadata); a log without one held the velocity."""
+        value = run.get("feedback_gap", cls.HOLD_VELOCITY.value)
+        try:
+            return cls(value)
+        except ValueError:
+            raise MotionCardError(f"feedback_gap {value!r}: known are "
+                                  f"{', '.join(g.value for g in cls)}") from None
+
+
 class AxisController:
     __slots__ = ("name", "case", "dt", "pid", "ff", "dob", "scale", "applied_per_code", "p_prev", "gap",
                  "reference", "shaped", "position", "error", "velocity", "output", "disturbance",
-                 "volts", "applied", "friction_model", "friction_ff", "friction", "coupling")
+                 "volts", "applied", "friction_model", "friction_ff", "friction", "coupling",
+                 "gap_policy", "model", "model_velocity", "model_at_fresh", "v_fresh", "p_pred")
 
-    def __init__(self, spec: AxisSpec, doc_axis: dict[str, Any], case: Case, dt_s: float):
+    def __init__(self, spec: AxisSpec, doc_axis: dict[str, Any], case: Case, dt_s: float,
+                 gap_policy: FeedbackGap = FeedbackGap.MODEL):
         self.name = spec.name
         self.case = case
         self.dt = dt_s
+        self.gap_policy = gap_policy
+        # the velocity loop V(z), run every tick on what it was given; its numerator starts with z^-1,
+        # so a tick's model velocity comes from the commands of earlier ticks
+        if float(doc_axis["velocity_num"][0]) != 0.0:
+            raise MotionCardError(f"axis {spec.name}: the velocity model's numerator must start with z^-1 "
+                                  f"(velocity_num[0] = 0, it is {doc_axis['velocity_num'][0]!r})")
+        self.model = Filter(doc_axis["velocity_num"], doc_axis["velocity_den"])
         p = spec.pid
         self.pid = Pid(PidGains(pgain=float(doc_axis["position_gain"]), igain=p.igain, dgain=p.dgain, bias=p.bias,
                                 ff0=p.ff0, ff1=p.ff1, ff2=p.ff2, deadband_mm=p.deadband_mm,
@@ -121,6 +151,10 @@ class AxisController:
             self.dob.reset()
         self.p_prev = position_mm                 # last measured position
         self.gap = 0                              # ticks since it was measured
+        self.model.reset()
+        self.model_velocity = self.model_at_fresh = 0.0   # mm/s
+        self.v_fresh = 0.0                        # the last measured velocity (mm/s)
+        self.p_pred = position_mm                 # the predicted position in a gap (mm)
         self.reference = self.shaped = self.position = position_mm
         self.error = self.velocity = self.output = self.disturbance = self.volts = self.applied = 0.0
         self.friction = self.coupling = 0.0       # this tick's friction feedforward and CCC correction (mm/s)
@@ -135,11 +169,20 @@ class AxisController:
         self.reference = r_now
         shaped = self.ff.step(r_ahead) if self.ff is not None else r_now
         self.shaped = shaped
+        model = self.model                        # V(z) on the commands up to the last tick (num[0] = 0)
+        vm = model.z[0] if model.n else 0.0
+        self.model_velocity = vm
         if fresh:
             v = (p - self.p_prev) / (self.dt * (self.gap + 1))
-            self.p_prev = p
+            self.p_prev = self.p_pred = p
             self.gap = 0
-        else:                                     # no measurement this tick: extrapolate
+            self.v_fresh = v
+            self.model_at_fresh = vm
+        elif self.gap_policy is FeedbackGap.MODEL:  # no measurement: the model's change since the last one
+            self.gap += 1
+            v = self.v_fresh + (vm - self.model_at_fresh)
+            p = self.p_pred = self.p_pred + v * self.dt
+        else:                                     # no measurement: hold the last velocity (logs of before)
             self.gap += 1
             v = self.velocity
             p = self.p_prev + v * self.dt * self.gap
@@ -169,6 +212,9 @@ class AxisController:
     def commit(self, code: int) -> None:
         applied = code * self.applied_per_code
         self.applied = applied
+        # what drove the velocity loop, in the observer's terms (v = V (eps + d_hat), eps without the
+        # friction feedforward): its model velocity next tick
+        self.model.step(applied - self.friction + self.disturbance)
         if self.dob is not None:
             self.dob.commit(applied - self.friction)      # the observer's nominal input leaves the feedforward out
 
@@ -189,7 +235,8 @@ def axis_document(design_doc: dict[str, Any], name: str, case: Case) -> dict[str
 class Controller:
     """Every axis of a machine, for one case."""
 
-    def __init__(self, machine: Machine, design_doc: dict[str, Any], case: Case):
+    def __init__(self, machine: Machine, design_doc: dict[str, Any], case: Case,
+                 feedback_gap: FeedbackGap = FeedbackGap.MODEL):
         missing = [a.name for a in machine.axes if a.name not in design_doc["axes"]]
         if missing:
             raise MotionCardError(f"design document has no axis {missing[0]!r} (it has "
@@ -198,8 +245,9 @@ class Controller:
         if abs(doc_dt - machine.period_s) > 1e-12:
             raise MotionCardError(f"design document period {doc_dt} s differs from the machine's {machine.period_s} s")
         self.case = case
-        self.axes = [AxisController(spec, axis_document(design_doc, spec.name, case), case, machine.period_s)
-                     for spec in machine.axes]
+        self.feedback_gap = feedback_gap
+        self.axes = [AxisController(spec, axis_document(design_doc, spec.name, case), case, machine.period_s,
+                                    feedback_gap) for spec in machine.axes]
         self.preview = max(a.preview for a in self.axes)
         d = machine.design
         if case.friction_feedforward:

@@ -17,9 +17,10 @@ from __future__ import annotations
 
 import math
 
+from design.filters import Filter
 from design.tf import DiscreteTF
 from driver.control.blocks import Feedforward
-from driver.control.controller import AxisController
+from driver.control.controller import AxisController, FeedbackGap
 from driver.control.pid import Pid, PidGains
 from machine.errors import MotionCardError
 from machine.model import AxisSpec, Machine
@@ -46,6 +47,9 @@ class IdentificationAxis(AxisController):
         self.friction_ff = []
         self.scale = spec.velocity_scale_mm_s_per_v
         self.applied_per_code = spec.command.lsb_v * spec.velocity_scale_mm_s_per_v
+        # a gap holds the last velocity: the model it would predict with is the one being identified
+        self.gap_policy = FeedbackGap.HOLD_VELOCITY
+        self.model = Filter(spec.velocity_num, spec.velocity_den)
         self.reset(0.0)
 
 
@@ -54,6 +58,7 @@ class IdentificationController:
 
     case = None
     extended = False                              # no per-tick add(): nothing beyond each axis's own loop
+    feedback_gap = FeedbackGap.HOLD_VELOCITY
 
     def __init__(self, machine: Machine, loop_hz: float = DEFAULT_LOOP_HZ):
         nyquist = 0.5 / machine.period_s
