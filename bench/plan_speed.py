@@ -2,8 +2,9 @@
 
     .venv/bin/python bench/plan_speed.py [--blocks 10000] [--runs 3] [--json]
 
-The program is the common planner test: blocks of 25 um along a gentle curve (G64 P0.01, F1500),
-on the packaged three-axis dyna1007-xyz. Each run is a fresh process (its peak resident memory is
+The program is the common planner test: blocks of 25 um along a gentle curve (F1500), on the
+packaged three-axis dyna1007-xyz, planned twice: every block as written (G64 P0.01 Q0: the
+planner's own speed), and with G64 Q's naive-CAM detector joining the blocks (G64 P0.01, Q = P). Each run is a fresh process (its peak resident memory is
 the run's), so the figures are per program, not warmed up. Target: 10 000 blocks in <= 2 s on one
 core, <= 200 MB.
 """
@@ -38,8 +39,11 @@ print(json.dumps({"interpret_s": t1 - t0, "plan_s": t2 - t1, "total_s": t2 - t0,
 """
 
 
-def program(blocks: int) -> str:
-    lines = ["G21 G90 G64 P0.01", "G0 X0 Y0 Z0", "F1500"]
+VARIANTS = {"as written": "G64 P0.01 Q0", "naive CAM": "G64 P0.01"}
+
+
+def program(blocks: int, path_control: str = VARIANTS["as written"]) -> str:
+    lines = ["G21 G90 " + path_control, "G0 X0 Y0 Z0", "F1500"]
     for k in range(1, blocks + 1):
         x = 0.025 * k
         lines.append(f"G1 X{x:.4f} Y{2.0 * math.sin(x / 3.0):.4f}")
@@ -53,20 +57,27 @@ def main() -> int:
     p.add_argument("--json", action="store_true")
     args = p.parse_args()
     root = Path(__file__).resolve().parents[1]
+    results = {}
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / f"blocks-{args.blocks}.ngc"
-        path.write_text(program(args.blocks))
-        runs = [json.loads(subprocess.run([sys.executable, "-c", CHILD, str(path)], capture_output=True, text=True,
-                                          check=True, cwd=root).stdout) for _ in range(args.runs)]
-    med = {k: statistics.median(r[k] for r in runs) for k in ("interpret_s", "plan_s", "total_s", "peak_rss_mb")}
-    out = {"blocks": args.blocks, "runs": args.runs, "median": med, "cycle_time_s": runs[0]["cycle_time_s"],
-           "bound_s": runs[0]["bound_s"], "ratio": runs[0]["cycle_time_s"] / runs[0]["bound_s"], "each": runs}
+        for name, path_control in VARIANTS.items():
+            path = Path(tmp) / f"blocks-{args.blocks}.ngc"
+            path.write_text(program(args.blocks, path_control))
+            runs = [json.loads(subprocess.run([sys.executable, "-c", CHILD, str(path)], capture_output=True, text=True,
+                                              check=True, cwd=root).stdout) for _ in range(args.runs)]
+            med = {k: statistics.median(r[k] for r in runs) for k in ("interpret_s", "plan_s", "total_s", "peak_rss_mb")}
+            results[name] = {"path_control": path_control, "median": med, "moves": runs[0]["moves"],
+                             "cycle_time_s": runs[0]["cycle_time_s"], "bound_s": runs[0]["bound_s"],
+                             "ratio": runs[0]["cycle_time_s"] / runs[0]["bound_s"], "each": runs}
+    out = {"blocks": args.blocks, "runs": args.runs, "variants": results}
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"{args.blocks} blocks, median of {args.runs}: interpret {med['interpret_s']:.2f} s, plan "
-              f"{med['plan_s']:.2f} s, total {med['total_s']:.2f} s, peak {med['peak_rss_mb']:.0f} MB; cycle "
-              f"{out['cycle_time_s']:.2f} s vs bound {out['bound_s']:.2f} s (x{out['ratio']:.3f})")
+        for name, r in results.items():
+            med = r["median"]
+            print(f"{args.blocks} blocks, {name} ({r['path_control']}: {r['moves']} moves), median of {args.runs}: "
+                  f"interpret {med['interpret_s']:.2f} s, plan {med['plan_s']:.2f} s, total {med['total_s']:.2f} s, "
+                  f"peak {med['peak_rss_mb']:.0f} MB; cycle {r['cycle_time_s']:.2f} s vs bound {r['bound_s']:.2f} s "
+                  f"(x{r['ratio']:.3f})")
     return 0
 
 

@@ -56,3 +56,19 @@ def test_a_start_changes_nothing_for_a_program_in_work_coordinates(capsys, tmp_p
     with_start = json.loads(out)
     code, out, _ = _plan(capsys, path, "--json")
     assert json.loads(out) == with_start
+
+
+def test_plan_says_what_g64_q_joined_and_how_far_the_programmed_points_lie(capsys, tmp_path):
+    path = tmp_path / "chain.ngc"
+    path.write_text("G21 G90 G64 P0.01\nF1200\n" + "".join(f"G1 X{0.05 * k:.2f} Y{0.003 * (k % 2):.3f}\n"
+                                                           for k in range(1, 41)) + "M2\n")
+    code, out, err = _plan(capsys, path, "--json")
+    merged = json.loads(out)
+    assert code == 0 and merged["moves"] == 1
+    assert merged["naive_cam"] == {"chains": 1, "moves_joined": 40, "moves_removed": 39,
+                                   "deviation_max_mm": pytest.approx(0.003, abs=1e-9)}
+    code, out, err = _plan(capsys, path)
+    assert "G64 Q: 40 short collinear moves joined into 1, the programmed points within 3.00 um of them" in out
+    path.write_text(path.read_text().replace("G64 P0.01", "G64 P0.01 Q0"))
+    code, out, err = _plan(capsys, path, "--json")
+    assert json.loads(out)["moves"] == 40 and "G64 Q" not in out

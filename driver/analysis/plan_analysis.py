@@ -77,4 +77,14 @@ def analyse_plan(program: Program, plan: Plan, limits: PlannerLimits, axes: int 
         "filter_ms": [t * dt * 1e3 for t in plan.filter_ticks], "check_passes": plan.passes,
         "pauses": [{"code": code, "tick": tick} for tick, code in plan.pauses],
         "events": len(program.events), "warnings": list(program.warnings),
+        "naive_cam": _naive_cam(program),
     }
+
+
+def _naive_cam(program: Program) -> dict | None:
+    """What G64 Q's detector joined (None: the program was planned without it)."""
+    merge = program.naive_cam
+    if merge is None:
+        return None
+    return {"chains": merge.chains, "moves_joined": merge.moves_joined, "moves_removed": merge.moves_removed,
+            "deviation_max_mm": merge.deviation_max_mm}

@@ -3,7 +3,9 @@
 The program is read by ``driver.motion.interpreter`` (units, distance modes, planes, offsets, arcs,
 helices, drilling cycles, dwells, equipment words as events, every refusal with its line) and
 planned by ``driver.motion.planner`` (look-ahead, corners blended inside the G64 P tolerance,
-jerk-limited; the planner ``PLANNER``) over the machine's first three axes. Its reference is the
+jerk-limited) over the machine's first three axes, after G64 Q's naive-CAM detector
+(``driver.motion.naive_cam``) has joined the runs of short collinear blocks: together the planner
+``PLANNER``. Its reference is the
 nominal path: the contour error is the distance to it. M0 / M1 end the run there (the reference
 stands at the pause) and say so. A run follows its program from where the axes stand (the start is the
 program's origin), unless the program addresses machine coordinates (G53, G28 / G30 to the machine
@@ -13,7 +15,8 @@ LinuxCNC), and marked ``absolute`` so that it is not shifted.
 
 Logs written before the look-ahead planner recorded no planner: they are rebuilt with the planar
 exact-stop planner of that time (``EXACT_STOP``: lines and arcs in X/Y rest-to-rest, G4 as holds),
-so that ``replay --check`` of those logs still holds bit for bit.
+so that ``replay --check`` of those logs still holds bit for bit. Logs written before the naive-CAM
+detector name ``LOOKAHEAD``: they are rebuilt without it (and with Q as they read it: unused).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from driver.motion.interpreter import InterpreterSettings, interpret
+from driver.motion.naive_cam import merge_collinear
 from driver.motion.moves import ArcMove, Dwell, LinearMove, MoveKind, Pause, Plane, Program
 from driver.motion.paths import Arc, Line, Segment
 from driver.motion.planner import Plan, PlannerLimits, plan_program
@@ -32,8 +36,10 @@ from machine.files import read_text
 from machine.model import Machine
 
 
-PLANNER = "lookahead"
-EXACT_STOP = "exact-stop"
+PLANNER = "lookahead-naive-cam"     # G64 Q joins collinear blocks, then the look-ahead planner
+LOOKAHEAD = "lookahead"             # the look-ahead planner alone (logs of before G64 Q)
+EXACT_STOP = "exact-stop"           # the planar rest-to-rest planner (logs of before the look-ahead)
+PLANNERS = (PLANNER, LOOKAHEAD, EXACT_STOP)
 SETTLE_S = 0.3                  # the reference holds the end this long: the axes settle in the metrics
 
 
@@ -119,10 +125,14 @@ def uses_machine_coordinates(machine: Machine, text: str, source: str = "<gcode>
     return interpret(text, interpreter_settings(machine, tools), source).machine_coordinates
 
 
-def interpret_for(machine: Machine, text: str, source: str = "<gcode>", tools=None, start_mm=None) -> Program:
-    """The program as ``machine`` runs it (its axes, its tool table, its G28 / G30 positions). A program
-    in machine coordinates needs ``start_mm``, the axes' machine positions (mm)."""
+def interpret_for(machine: Machine, text: str, source: str = "<gcode>", tools=None, start_mm=None,
+                  naive_cam: bool = True) -> Program:
+    """The program as ``machine`` runs it (its axes, its tool table, its G28 / G30 positions), with its
+    G64 Q chains joined unless ``naive_cam`` is False (the planner ``LOOKAHEAD`` of older logs). A
+    program in machine coordinates needs ``start_mm``, the axes' machine positions (mm)."""
     program = interpret(text, interpreter_settings(machine, tools, start_mm), source)
+    if naive_cam:
+        program = merge_collinear(program)
     if program.machine_coordinates and start_mm is None:
         raise MotionCardError(f"{source}: G53/G28/G30 address machine coordinates: the run needs where the axes "
                               "stand, from homed nodes (motioncard home, then run --attach)")
@@ -131,14 +141,15 @@ def interpret_for(machine: Machine, text: str, source: str = "<gcode>", tools=No
 
 def gcode_text_trajectory(machine: Machine, text: str, source: str = "<gcode>", planner: str = PLANNER,
                           tools=None, start_mm=None) -> Trajectory:
-    """The trajectory of a program's text, planned by ``planner`` (``PLANNER``, or ``EXACT_STOP``
-    to rebuild a log of before the look-ahead planner); ``start_mm`` as ``interpret_for``."""
+    """The trajectory of a program's text, planned by ``planner`` (``PLANNER``; ``LOOKAHEAD`` or
+    ``EXACT_STOP`` to rebuild a log of before G64 Q or before the look-ahead planner); ``start_mm`` as
+    ``interpret_for``."""
     if planner == EXACT_STOP:
         return _exact_stop_trajectory(machine, text, source)
-    if planner != PLANNER:
-        raise MotionCardError(f"planner {planner!r}: known are {PLANNER!r} and {EXACT_STOP!r}")
-    program = interpret_for(machine, text, source, tools, start_mm)
-    traj = planned_trajectory(machine, program, plan_program(program, planner_limits(machine)), text)
+    if planner not in PLANNERS:
+        raise MotionCardError(f"planner {planner!r}: known are {', '.join(map(repr, PLANNERS))}")
+    program = interpret_for(machine, text, source, tools, start_mm, naive_cam=planner == PLANNER)
+    traj = planned_trajectory(machine, program, plan_program(program, planner_limits(machine)), text, planner)
     if tools is not None:                        # what the run read: a replay rebuilds it with the same lengths
         traj.params["tools"] = [[t.number, t.pocket, t.length_mm, t.diameter_mm, t.comment] for t in tools.values()]
     if program.machine_coordinates:              # planned where the axes stood: not shifted (driver/control/scheduler.py)
@@ -147,8 +158,9 @@ def gcode_text_trajectory(machine: Machine, text: str, source: str = "<gcode>", 
     return traj
 
 
-def planned_trajectory(machine: Machine, program: Program, plan: Plan, text: str) -> Trajectory:
-    """A plan as a run's trajectory: the reference in the machine's axes, ending at the first pause."""
+def planned_trajectory(machine: Machine, program: Program, plan: Plan, text: str, planner: str = PLANNER) -> Trajectory:
+    """A plan as a run's trajectory: the reference in the machine's axes, ending at the first pause;
+    ``planner`` is the name a replay rebuilds it with."""
     ticks = plan.ticks
     paused = plan.pauses[0] if plan.pauses else None
     if paused is not None:
@@ -160,7 +172,7 @@ def planned_trajectory(machine: Machine, program: Program, plan: Plan, text: str
     ref[ticks:, :used] = plan.ref_mm[ticks - 1, :used]
     block = np.concatenate([plan.block[:ticks], np.full(ref.shape[0] - ticks, plan.block[ticks - 1])])
     description = f"G-code {Path(program.source).name}, {len(plan.moves)} moves"
-    params = {"kind": "gcode", "planner": PLANNER, "source": program.source, "text": text}
+    params = {"kind": "gcode", "planner": planner, "source": program.source, "text": text}
     if program.warnings:
         params["warnings"] = list(program.warnings)
     if program.events:

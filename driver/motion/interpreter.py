@@ -310,6 +310,8 @@ class _Interpreter:
             for letter, v in (("P", p), ("Q", q)):
                 if v is not None and v < 0:
                     raise self.fail(f"G64 {letter}{v:g}: a tolerance must be >= 0")
+            if q is None:
+                q = p                           # LinuxCNC: Q defaults to P; G64 alone has neither
             self.blending = Blending(PathMode.BLEND, None if p is None else p * self.units,
                                      None if q is None else q * self.units)
         distance = codes.get("distance")

@@ -142,6 +142,18 @@ class ProgramEvent:
 
 
 @dataclass(frozen=True)
+class NaiveCamMerge:
+    """What G64 Q's naive-CAM detector (``driver.motion.naive_cam``) did to a program."""
+    chains: int                 # runs of two or more moves that became one move each
+    moves_joined: int           # programmed moves in those runs
+    deviation_max_mm: float     # the largest distance of a programmed point to its merged line
+
+    @property
+    def moves_removed(self) -> int:
+        return self.moves_joined - self.chains
+
+
+@dataclass(frozen=True)
 class Program:
     source: str
     blocks: tuple[Block, ...]
@@ -149,6 +161,7 @@ class Program:
     warnings: tuple[str, ...]
     end_line: int | None                    # the M2/M30 line, or None (the program ran off its end)
     machine_coordinates: bool               # uses G53/G28/G30: needs the machine position (homed)
+    naive_cam: NaiveCamMerge | None = None  # set once the G64 Q chains are joined (None: not applied)
 
     @property
     def moves(self) -> list[Move]:

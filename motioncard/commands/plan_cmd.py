@@ -125,6 +125,10 @@ def _print(out: dict) -> None:
     print(f"  corners: {out['corners']['blended']} blended, {out['corners']['exact_stops']} exact stops; "
           f"path deviation max {out['path_deviation_max_mm'] * 1e3:.2f} um (G64 default "
           f"{out['tolerance_mm'] * 1e3:g} um)")
+    merged = out.get("naive_cam")
+    if merged and merged["chains"]:
+        print(f"  G64 Q: {merged['moves_joined']} short collinear moves joined into {merged['chains']}, the programmed "
+              f"points within {merged['deviation_max_mm'] * 1e3:.2f} um of them")
     print("  axis   velocity mm/s (limit)   acceleration mm/s^2 (limit)   jerk mm/s^3 (limit)")
     for name, p in out["peaks"].items():
         print(f"  {name:4} {p['velocity_mm_s']:9.1f} ({p['velocity_limit_mm_s']:g}) {p['acceleration_mm_s2']:14.0f} "
