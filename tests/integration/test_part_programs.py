@@ -1,5 +1,6 @@
 """Part programs end to end: `motioncard plan`, and `run --gcode` on the three-axis machine over the
-local bus (emulator process, MCAP log, program events, replay --check bit for bit)."""
+local bus, in lockstep and in real time (emulator process, MCAP log, program events, replay --check bit
+for bit)."""
 
 import json
 import os
@@ -102,3 +103,26 @@ def test_a_pause_ends_the_run_there_and_says_so(env, tmp_path):
     x = [m["reference_mm"] for m in read_log(log).decoded("/axis/x")]
     assert max(x) == pytest.approx(5.0, abs=1e-9)
     assert any(e["name"] == "program.paused" for e in read_log(log).decoded("/events"))
+
+
+def test_the_program_runs_in_real_time_over_the_bus_and_replays_bit_for_bit(env, tmp_path):
+    """The same program against the emulator's 1 ms SYNC in real time: the run completes, its log holds
+    the program's words as events and replays bit for bit. The contour error is a benchmark figure
+    on a shared host, not asserted here beyond a sanity bound."""
+    program = tmp_path / "part.ngc"
+    program.write_text(HELIX_AND_CORNERS)
+    for attempt in range(3):        # a host stall that trips the nodes' watchdog ends a run: again
+        log = tmp_path / f"realtime{attempt}.mcap"
+        p = cli(env, "run", "-i", "local", "--machine", "dyna1007-xyz", "--gcode", str(program), "--case", "C",
+                "--mode", "realtime", "--no-rt", "--emulator-arg=--sync-timeout-ms=1000", "--json", "--log", str(log))
+        out = json.loads(p.stdout) if p.stdout.strip() else {}
+        if p.returncode == 0 or out.get("status") not in ("node_fault", "node_lost"):
+            break
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert out["contour_max_mm"] < 0.5
+    c = read_log(log)
+    assert json.loads(c.metadata["run"]["params"])["planner"] == "lookahead-naive-cam"
+    events = [e for e in c.decoded("/events") if e["name"] == "program.word"]
+    assert [e["message"].split(": ")[0] for e in events] == [f"{program}:4", f"{program}:4", f"{program}:13"]
+    check = cli(env, "replay", str(log), "--check", "--json")
+    assert check.returncode == 0 and json.loads(check.stdout)["ok"], check.stdout + check.stderr
