@@ -183,3 +183,30 @@ def test_the_hand_off_never_waits_for_a_writer_that_does_not_read(tmp_path):
     c = read_log(path)
     assert [m.json()["tick"] for m in c.topic("/timing")] == list(range(result.ticks - 64, result.ticks))
     assert len(c.topic("/can")) == 256
+
+
+def test_the_logged_contour_error_of_a_program_is_the_distance_of_each_tick_to_its_path(tmp_path):
+    """The writer searches the path once per drained batch of ticks; each tick's value must be what a
+    search for that tick alone gives, in the trajectory's frame, and NaN nowhere on the path."""
+    import numpy as np
+
+    from driver.motion.gcode import gcode_text_trajectory
+    rig = Rig(None)
+    traj = gcode_text_trajectory(rig.machine, "G21 G64 P0.02\nG1 X20 F3000\nG3 X30 Y10 R10\nG1 Y20\nM2", "p.ngc")
+    path = tmp_path / "program.mcap"
+    rec = Recorder(path, list(rig.machine.axis_names), {"run": {"case": "C"}, "machine": {"name": "test"}},
+                   traj, clock=rig.clock, channel="loopback")
+    rec.start()
+    rec.attach_backend(rig.backend)
+    run_scheduler(rig=rig, case="C", trajectory=traj, sink=rec)
+    rec.close()
+    c = read_log(path)
+    logged = c.decoded("/path")
+    x, y = ([m["position_mm"] for m in c.decoded(f"/axis/{a}")] for a in "xy")
+    ticks = [m["tick"] for m in logged]
+    assert ticks == list(range(len(ticks))) and len(ticks) == traj.ticks
+    for k in range(0, len(ticks), 7):
+        alone = traj.contour_error_mm(np.array([[x[k], y[k]]]), np.array([k]))[0]
+        assert logged[k]["contour_error_mm"] == alone, k
+    errors = np.array([m["contour_error_mm"] for m in logged])
+    assert np.isfinite(errors).all() and 0 < errors.max() < 0.05
