@@ -29,6 +29,7 @@ COMMANDS = {
     "calibrate": "calibrate_cmd",
     "eds": "eds_cmd",
     "layout": "layout_cmd",
+    "backends": "backends_cmd",
 }
 
 DESCRIPTION = """\

@@ -22,6 +22,7 @@ from driver.card import realtime as rt
 from driver.card.can_backend import CanBackend
 from driver.card.cia402_backend import Cia402Backend
 from driver.card.motion_card import MotionCard
+from driver.card.plugins import BUILT_IN, BackendPlugin, find_backend, open_backend
 from driver.card.realtime import RealtimeSettings
 from driver.control.controller import Case, Controller
 from driver.control.homing import unhomed_axes
@@ -62,6 +63,7 @@ class RunSpec:
     session: Any = None                   # a run beyond the reference (homing): ``before(backend)`` after the
                                           # nodes are configured, ``watch(card)`` for the scheduler,
                                           # ``after(backend, result)`` at rest, before the log is closed
+    backend: str = BUILT_IN               # the card: the CAN nodes on the bus, or a backend plug-in's name
 
 
 @dataclass
@@ -181,16 +183,19 @@ def _refuse_busy_nodes(card: MotionCard, choice: BusChoice) -> None:
                               "use --attach to run against them, or another channel")
 
 
-def run_metadata(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice: BusChoice,
-                 run_info: dict[str, Any] | None) -> dict[str, dict[str, str]]:
-    """The MCAP metadata of a run: machine, design, software and run records."""
-    return {"machine": {"name": machine.name, "source": machine.source, "toml": effective_text(machine)},
+def run_metadata(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice: BusChoice | None,
+                 run_info: dict[str, Any] | None, plugin: BackendPlugin | None = None) -> dict[str, dict[str, str]]:
+    """The MCAP metadata of a run: machine, design, software and run records; a run on a backend
+    plug-in records the plug-in (name, factory, distribution and version) as ``backend``."""
+    bus = f"backend:{plugin.name}" if plugin is not None else f"{choice.interface}:{choice.channel}"
+    extra = {"backend": metadata_strings(plugin.metadata())} if plugin is not None else {}
+    return {**extra, "machine": {"name": machine.name, "source": machine.source, "toml": effective_text(machine)},
             "design": {"json": json.dumps(design_doc)},
             "software": software_versions(),
             "run": metadata_strings({"case": spec.case.value, "mode": spec.mode.value,
                                      "trajectory": spec.trajectory.description,
                                      "params": json.dumps(spec.trajectory.params),
-                                     "bus": f"{choice.interface}:{choice.channel}", "attach": str(spec.attach),
+                                     "bus": bus, "attach": str(spec.attach),
                                      "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                                      **(run_info or {})})}
 
@@ -267,20 +272,30 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
     for its nodes, run the scheduler, stop, finish the log. Every way out closes what was opened.
     ``controller``: one with the interface of ``Controller`` (an identification run's); default the
     case's controller from ``design_doc``."""
-    machine_file = None if spec.attach else emulator_machine_file(machine, spec.log_path.parent)
+    plugin = None if spec.backend == BUILT_IN else find_backend(spec.backend)
+    if plugin is not None and (spec.attach or spec.inject or spec.session is not None):
+        raise MotionCardError(f"backend {plugin.name!r}: --attach, --inject and homing are for the CAN card "
+                              f"({BUILT_IN!r})")
+    machine_file = None if spec.attach or plugin is not None else emulator_machine_file(machine, spec.log_path.parent)
     controller = controller if controller is not None else Controller(machine, design_doc, spec.case)
-    bus, faults, outages = _driver_bus(spec, choice)
-    backend = make_backend(bus, machine, lost_after_s=REALTIME_LOST_AFTER_S if spec.mode is Mode.REALTIME else 0.0)
+    if plugin is None:
+        bus, faults, outages = _driver_bus(spec, choice)
+        backend = make_backend(bus, machine, lost_after_s=REALTIME_LOST_AFTER_S if spec.mode is Mode.REALTIME else 0.0)
+    else:
+        bus, faults, outages = None, None, []
+        backend = open_backend(plugin, machine, clock=time.monotonic, realtime=spec.mode is Mode.REALTIME)
     card = MotionCard(backend, machine)
     emulator = None
     recorder = None
     try:
-        if not spec.attach:
+        if not spec.attach and plugin is None:
             _refuse_busy_nodes(card, choice)
         gap = getattr(controller, "feedback_gap", None)             # how its ticks without feedback were run
         run_info = {**(run_info or {}), **({"feedback_gap": gap.value} if gap is not None else {})}
-        recorder = Recorder(spec.log_path, list(machine.axis_names), run_metadata(spec, machine, design_doc, choice, run_info),
-                            spec.trajectory, channel=f"{choice.interface}:{choice.channel}", live=spec.live,
+        recorder = Recorder(spec.log_path, list(machine.axis_names),
+                            run_metadata(spec, machine, design_doc, choice, run_info, plugin), spec.trajectory,
+                            channel=f"backend:{plugin.name}" if plugin else f"{choice.interface}:{choice.channel}",
+                            live=spec.live,
                             period_s=machine.period_s, live_name=f"motioncard {spec.label or spec.case.value}",
                             live_avoid_cpus=frozenset({spec.realtime.cpu}) if spec.mode is Mode.REALTIME
                             and spec.realtime.cpu is not None else frozenset())
@@ -297,10 +312,11 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
             t0 = time.monotonic()
             for start, duration in outages:
                 faults.outage(t0 + start, duration)
-        if not spec.attach:
+        if not spec.attach and plugin is None:
             emulator = EmulatorProcess(choice, machine_file, _emulator_process_args(spec))
             emulator.wait_ready(card, EMULATOR_START_TIMEOUT_S)
-        prepare_backend(backend, machine, backend.clock() + EMULATOR_START_TIMEOUT_S)
+        if plugin is None:
+            prepare_backend(backend, machine, backend.clock() + EMULATOR_START_TIMEOUT_S)
         for info in getattr(backend, "identities", []):
             recorder.event(LogLevel.INFO, "canopen.configured", describe_identity(info))
         for axis, pdos in enumerate(getattr(backend, "restored", [])):
@@ -311,8 +327,11 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
         session = spec.session
         if session is not None:
             session.before(backend)
-        unhomed = unhomed_axes(backend, machine) if (machine.require_homing and spec.needs_homing) \
-            or spec.homed_required else []
+        homing = (machine.require_homing and spec.needs_homing) or spec.homed_required
+        if homing and plugin is not None:
+            unhomed = [f"{', '.join(machine.axis_names)} (backend {plugin.name!r} has no homing: home on the CAN card)"]
+        else:
+            unhomed = unhomed_axes(backend, machine) if homing else []
         in_effect = rt.apply(spec.realtime) if spec.mode is Mode.REALTIME and not unhomed else {}
         config = SchedulerConfig(mode=spec.mode, lockstep_expect_losses=bool(spec.inject), enable_drives=not spec.dry_run)
         sched = Scheduler(card, controller, spec.trajectory, config, sink=recorder,
@@ -333,7 +352,10 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
             rt.reset_inherited()          # what the process computes next runs normally (see reset_inherited)
         stats = recorder.close() if recorder is not None else {}
         exit_code = emulator.stop() if emulator is not None else None
-        bus.shutdown()
+        if bus is not None:
+            bus.shutdown()
+        else:
+            backend.close()
     return RunOutcome(spec=spec, result=result, errors=errors, log_path=spec.log_path, log_stats=stats,
                       in_effect=in_effect, emulator_exit=exit_code,
                       fault_stats={k: v for k, v in faults.stats.items() if v} if faults is not None else {})

@@ -128,7 +128,7 @@ def _run(args: argparse.Namespace, stop) -> int:
                    label=f"case {case.value} {traj.description}", realtime=realtime, emulator_cpu=emulator_cpu,
                    emulator_args=args.emulator_arg,
                    inject=args.inject, resume_after_reboot=args.resume_after_reboot, dry_run=args.dry_run,
-                   homed_required=machine_coordinates)
+                   homed_required=machine_coordinates, backend=args.backend)
     outcome = run_case(spec, machine, doc, choice, stop, {"label": spec.label})
     s = outcome.summary()
     if args.json:

@@ -34,6 +34,10 @@ def add_run_args(p: argparse.ArgumentParser, circle: bool = True) -> None:
                    help="extra argument for the emulator process, repeatable (e.g. --emulator-arg=--ideal)")
     p.add_argument("--no-rt", action="store_true",
                    help="realtime mode without SCHED_FIFO, CPU affinity and mlockall (timer slack and gc stay)")
+    p.add_argument("--backend", default="can", metavar="NAME",
+                   help="the card: can (default: the CANopen nodes on the bus, the run's own emulator or real "
+                        "ones) or an installed backend plug-in (`motioncard backends` lists them; the bus flags "
+                        "and --attach are then unused)")
     add_live_args(p)
     add_bus_args(p)
 
@@ -94,11 +98,18 @@ def explicit_channel(args) -> bool:
 
 def run_bus(args):
     """The bus of a run from the bus flags (python-can's conventions): a private local channel for
-    the run's own emulator unless ``--attach`` or a channel was given; said on stderr unless ``--json``."""
+    the run's own emulator unless ``--attach`` or a channel was given; said on stderr unless ``--json``.
+    None on a backend plug-in (``--backend``), which has no bus; with ``--attach`` that is an error."""
     import sys
 
     from driver.bus.config import choose_bus
+    from machine.errors import MotionCardError
     from motioncard.runner import private_channel
+    backend = getattr(args, "backend", "can")
+    if backend != "can":
+        if args.attach:
+            raise MotionCardError(f"--backend {backend}: --attach is for the CAN card (nodes already on a bus)")
+        return None
     choice = choose_bus(args)
     if not args.attach:
         choice = private_channel(choice, explicit_channel(args))

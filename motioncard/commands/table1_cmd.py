@@ -16,6 +16,7 @@ from .run_common import (
     load_design,
     positions_by_sdo,
     realtime_settings,
+    run_bus,
     stamp,
 )
 
@@ -85,8 +86,11 @@ def run(args: argparse.Namespace) -> int:
     cases = [c.value for c in _runnable(machine, doc, cases, every)]
     log_dir = Path(args.log_dir) if args.log_dir else DEFAULT_LOG_DIR / f"{stamp()}-table1"
     live = live_spec(args, machine.period_s)
-    base_choice = choose_bus(args)
-    if not args.json:
+    plugin = args.backend != "can"                    # a backend plug-in: no bus (run_bus says why not --attach)
+    base_choice = None if plugin else choose_bus(args)
+    if plugin and args.attach:
+        run_bus(args)
+    if not args.json and base_choice is not None:
         print(base_choice.describe(), file=sys.stderr)
     realtime, emulator_cpu = realtime_settings(args)
     results, outcomes = [], []
@@ -174,10 +178,11 @@ def _run_retrying_stalls(args, machine, doc, mode, base_choice, traj, case_name:
     from motioncard.runner import RunSpec, private_channel, retry_host_stalls, run_case
 
     def once():
-        choice = base_choice if args.attach else private_channel(base_choice, explicit_channel(args))
+        choice = base_choice if args.attach or base_choice is None else private_channel(base_choice,
+                                                                                         explicit_channel(args))
         spec = RunSpec(case=Case(case_name), trajectory=traj, mode=mode, log_path=log_path,
                        attach=args.attach, label=label, realtime=realtime, emulator_cpu=emulator_cpu,
-                       emulator_args=args.emulator_arg, live=live)
+                       emulator_args=args.emulator_arg, live=live, backend=args.backend)
         return run_case(spec, machine, doc, choice, stop, {"label": label, "table1": "true"})
     return retry_host_stalls(once, log_path, args.stall_retries, stop, label)
 
