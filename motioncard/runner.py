@@ -213,16 +213,15 @@ def _emulator_process_args(spec: RunSpec) -> list[str]:
 
 
 def make_backend(bus, machine: Machine, **kw) -> CanBackend:
-    """The backend the machine file's profiles call for: ``Cia402Backend`` when every axis is on a
-    CiA 402 drive, ``CanBackend`` when every axis is a card node (``prepare`` checks the devices);
-    with ``[bus] master_node_id`` it sends the driver's heartbeat and the nodes are set to watch it."""
+    """The backend the machine file's profiles call for: ``CanBackend`` when every axis is a card
+    node, ``Cia402Backend`` when any axis is on a CiA 402 drive (the card axes of a mixed machine
+    are card nodes in it; ``prepare`` checks the devices); with ``[bus] master_node_id`` it sends
+    the driver's heartbeat and the nodes are set to watch it."""
     profiles = {a.profile for a in machine.axes}
-    if len(profiles) > 1:
-        raise MotionCardError("axes on different profiles (" + ", ".join(f"{a.name}: {a.profile}" for a in machine.axes)
-                              + "): one run drives one kind of node; put every axis on the same profile")
     node_ids = [a.node_id for a in machine.axes]
-    if profiles == {"cia402"}:
-        backend = Cia402Backend(bus, node_ids, period_s=machine.period_s, **kw)
+    if "cia402" in profiles:
+        backend = Cia402Backend(bus, node_ids, period_s=machine.period_s,
+                                drives=[a.profile == "cia402" for a in machine.axes], **kw)
     else:
         backend = CanBackend(bus, node_ids, **kw)
     if machine.master_node_id:
@@ -232,12 +231,9 @@ def make_backend(bus, machine: Machine, **kw) -> CanBackend:
 
 def prepare_backend(backend: CanBackend, machine: Machine, deadline_s: float) -> None:
     """Identify and configure the nodes by SDO before the scheduler starts (``prepare``)."""
-    if isinstance(backend, Cia402Backend):
-        backend.prepare(deadline_s, watchdog_ms(machine))
-    else:
-        from driver.protocol.dictionary import dictionary
-        backend.prepare(deadline_s, watchdog_ms(machine),
-                        defaults=[dictionary(machine, a.name, "card", a.node_id) for a in machine.axes])
+    from driver.protocol.dictionary import dictionary
+    defaults = [dictionary(machine, a.name, "card", a.node_id) if a.profile == "card" else None for a in machine.axes]
+    backend.prepare(deadline_s, watchdog_ms(machine), defaults=defaults)
 
 
 def describe_identity(info: dict) -> str:

@@ -73,6 +73,7 @@ class CanBackend(CardBackend):
             FrameKind.EMCY: (protocol.decode_emcy, self._on_emcy),
             FrameKind.COUNTERS: (protocol.decode_counters, self._on_counters),
         }
+        self.restored: list[list[str]] = [[] for _ in node_ids]   # per node, the PDOs ``prepare`` rewrote
         self._pending = 0
         self._stop_inputs = [0] * len(node_ids)   # the status word's stop-input bits, as last seen
         self._complete = [False] * len(node_ids)
@@ -290,9 +291,14 @@ class CanBackend(CardBackend):
         ``Cia402Backend``: the machine file's ``profile``), and put back the card layout of
         ``defaults`` (each node's object dictionary) where another master remapped a PDO; the
         rewritten PDOs are in ``restored``. A node without an SDO server passes as it is."""
+        self.restored = [[] for _ in self.node_ids]
+        self.prepare_card_nodes(range(len(self.node_ids)), defaults)
+
+    def prepare_card_nodes(self, axes, defaults: list | None) -> None:
+        """``prepare`` for the card nodes of ``axes`` (a mixed machine's card axes, or every axis)."""
         from driver.card.configuration import profile_of, restore_card_layout, u32
-        self.restored: list[list[str]] = [[] for _ in self.node_ids]
-        for axis, node_id in enumerate(self.node_ids):
+        for axis in axes:
+            node_id = self.node_ids[axis]
             data = self.sdo_upload(axis, 0x1000, 0, timeout_s=0.2)
             if data is None:
                 continue

@@ -23,6 +23,12 @@ in increments per second, so everything above the seam is unchanged.
 * ``stop()`` is the safe stop: quick stop (controlword 0x0002) SYNC by SYNC until no drive is in
   OPERATION ENABLED or ramping (at most ``STOP_TIMEOUT_S``), then disable voltage, then NMT
   PRE-OPERATIONAL.
+
+A machine may mix the two profiles (a retrofit that replaced some servo packs by CiA 402 drives and
+kept the others behind card nodes): ``drives[axis]`` False makes that axis a card node, run exactly
+as ``CanBackend`` runs it (its command frame, its feedback with the SYNC echo, its exact position,
+the card layout restored by ``prepare``), on the same SYNC. The card nodes need the SYNC counter, so
+a mix with a drive that takes SYNC without one (0x1019 absent or 0) is refused by ``prepare``.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ import can
 from driver.card.can_backend import CanBackend
 from driver.card.configuration import configure_cia402_drive, u32
 from driver.protocol import cia402, ids, sdo
+from driver.protocol import codec as protocol
 from driver.protocol.cia402 import (
     CMD_DISABLE_VOLTAGE,
     CMD_ENABLE_OPERATION,
@@ -49,6 +56,7 @@ from driver.protocol.cia402 import (
 )
 from driver.protocol.codec import FrameKind
 from driver.protocol.ids import CW_ENABLE, CW_FAULT_RESET, NmtCommand
+from machine.errors import MotionCardError
 
 DRIVE_COMMAND = struct.Struct("<Hi")      # RPDO1: controlword, target velocity (inc/s)
 DRIVE_FEEDBACK = struct.Struct("<Hi")     # TPDO1: statusword, position actual (inc)
@@ -94,16 +102,24 @@ def controlword_for(state: DriveState | None, control: int) -> int:
 
 
 class Cia402Backend(CanBackend):
-    """``CanBackend`` whose nodes are CiA 402 drives in CSV (module docstring)."""
+    """``CanBackend`` whose nodes are CiA 402 drives in CSV, and card nodes where ``drives`` says so
+    (module docstring)."""
 
     def __init__(self, bus: can.BusABC, node_ids: list[int], clock: Callable[[], float] = time.monotonic, *,
-                 period_s: float, **kw):
-        super().__init__(bus, node_ids, clock, exact_positions=False, **kw)
+                 period_s: float, drives: list[bool] | None = None, exact_positions: bool = False, **kw):
+        super().__init__(bus, node_ids, clock, exact_positions=exact_positions, **kw)
         self.period_s = period_s
-        for n in node_ids:                             # a drive has no exact-position or counters TPDO
-            self.routes.pop(ids.cob_id(ids.TPDO2_BASE, n), None)
+        self.drives = [True] * len(node_ids) if drives is None else [bool(d) for d in drives]
+        if len(self.drives) != len(node_ids):
+            raise ValueError(f"{len(self.drives)} drive flags for {len(node_ids)} nodes")
+        for i, n in enumerate(node_ids):
+            if not self.drives[i]:
+                continue
+            self.routes.pop(ids.cob_id(ids.TPDO2_BASE, n), None)     # a drive has no exact-position or counters TPDO
             self.routes.pop(ids.cob_id(ids.TPDO3_BASE, n), None)
-        self._handlers[FrameKind.FEEDBACK] = (decode_drive_feedback, self._on_drive_feedback)
+            self.routes[ids.cob_id(ids.TPDO1_BASE, n)] = (FrameKind.DRIVE_FEEDBACK, i)
+            self._expect_exact[i] = False
+        self._handlers[FrameKind.DRIVE_FEEDBACK] = (decode_drive_feedback, self._on_drive_feedback)
         self.drive_states: list[DriveState | None] = [None] * len(node_ids)
         self.statuswords = [0] * len(node_ids)
         self.controlwords = [0] * len(node_ids)
@@ -112,15 +128,27 @@ class Cia402Backend(CanBackend):
         self.homing_start = [False] * len(node_ids)   # homing mode (6): bit 4 set in OPERATION ENABLED starts it
 
     # -- before the run --------------------------------------------------------------------------
-    def prepare(self, deadline_s: float, deadline_ms: int) -> None:
-        """Identify and configure every drive by SDO (module docstring); raises ``MotionCardError``
-        naming the node, the object and the reason when one cannot be used."""
+    def prepare(self, deadline_s: float, deadline_ms: int, defaults: list | None = None) -> None:
+        """Identify and configure every drive by SDO (module docstring), and check the card nodes and
+        restore their layout from ``defaults`` (per axis, a card node's object dictionary; only the
+        card axes' entries are used); raises ``MotionCardError`` naming the node, the object and the
+        reason when one cannot be used."""
         self.nmt(NmtCommand.ENTER_PRE_OPERATIONAL)
+        drive_axes = [a for a in range(len(self.node_ids)) if self.drives[a]]
         self.identities = [configure_cia402_drive(self, axis, self.period_s, deadline_ms, deadline_s)
-                           for axis in range(len(self.node_ids))]
-        for axis in range(len(self.node_ids)):
+                           for axis in drive_axes]
+        for axis in drive_axes:
             self.read_inputs(axis)                     # a switch or E-stop already active refuses the start
         self.sync_counter = all(i["sync_counter_overflow"] for i in self.identities)
+        card_axes = [a for a in range(len(self.node_ids)) if not self.drives[a]]
+        if card_axes:
+            if not self.sync_counter:
+                without = [i["node_id"] for i in self.identities if not i["sync_counter_overflow"]]
+                raise MotionCardError(
+                    f"node(s) {', '.join(map(str, without))}: CiA 402 drive(s) that take SYNC without a counter "
+                    f"(0x1019 absent or 0), and card node(s) {', '.join(str(self.node_ids[a]) for a in card_axes)} "
+                    "echo the counter: one bus cannot serve both; put these axes on one profile")
+            self.prepare_card_nodes(card_axes, defaults)
 
     def read_inputs(self, axis: int) -> set[str] | None:
         """The stop inputs active now on ``axis``'s drive, from 0x60FD by SDO (None: the drive has no
@@ -159,6 +187,9 @@ class Cia402Backend(CanBackend):
         return super()._sync_payload(cycle) if self.sync_counter else b""   # 0x1019 = 0 or absent: no counter
 
     def _output(self, axis: int, code: int, control: int, cycle: int) -> None:
+        if not self.drives[axis]:
+            super()._output(axis, code, control, cycle)
+            return
         word = controlword_for(self.drive_states[axis], control)
         if self.homing_start[axis] and self.drive_states[axis] is DriveState.OPERATION_ENABLED and control & CW_ENABLE:
             word |= cia402.CW_NEW_SET_POINT           # the rising edge starts the drive's homing
@@ -193,7 +224,10 @@ class Cia402Backend(CanBackend):
             moving = [s in MOVING for s in self.drive_states]
             stopped = not any(moving)
             for i, m in enumerate(moving):
-                self._send(self.command_ids[i], DRIVE_COMMAND.pack(CMD_QUICK_STOP if m else CMD_DISABLE_VOLTAGE, 0))
+                if self.drives[i]:
+                    self._send(self.command_ids[i], DRIVE_COMMAND.pack(CMD_QUICK_STOP if m else CMD_DISABLE_VOLTAGE, 0))
+                else:                                  # a card node: zero output, disabled
+                    self._send(self.command_ids[i], protocol.encode_command(0, 0, cycle))
             cycle = ids.next_sync_counter(cycle)
             t = self.latch(cycle)
             self.collect(cycle, t + max(0.1, self.period_s))

@@ -46,6 +46,7 @@ class FrameKind(Enum):
     SYNC = "sync"
     EMCY = "emcy"
     FEEDBACK = "feedback"
+    DRIVE_FEEDBACK = "drive_feedback"     # a CiA 402 drive's TPDO1 (statusword, position): the backend routes it
     COMMAND = "command"
     POSITION = "position"
     COUNTERS = "counters"

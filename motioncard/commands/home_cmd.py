@@ -61,7 +61,13 @@ class HomingSession:
     def __init__(self, machine, order: list[int]):
         self.machine = machine
         self.order = order
-        self.drive = all(machine.axes[i].profile == "cia402" for i in range(len(machine.axes)))
+        profiles = {machine.axes[i].profile for i in range(len(machine.axes))}
+        if len(profiles) > 1:
+            from machine.errors import MotionCardError
+            raise MotionCardError("homing a machine that mixes card nodes and CiA 402 drives is not supported: "
+                                  "a drive homes itself (mode 6), a card node by the driver's sequence; home "
+                                  "the axes of each profile with a machine file of that profile")
+        self.drive = profiles == {"cia402"}
         self.homing = None
 
     def before(self, backend) -> None:
