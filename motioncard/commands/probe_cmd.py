@@ -151,15 +151,18 @@ def _identities(backend, timeout_s: float, deadline: float) -> list[dict]:
 
 def _backend_for(bus, machine, identities: list[dict], timeout_s: float):
     """The backend the device types call for: CiA 402 drives are configured by SDO for CSV (as a
-    run does); card nodes, and nodes that do not answer SDO, get the card backend."""
+    run does); card nodes, and nodes that do not answer SDO, get the card backend (beside drives:
+    as the card axes of a mixed machine)."""
     from driver.card.can_backend import CanBackend
     from driver.card.cia402_backend import Cia402Backend
     from motioncard.runner import watchdog_ms
     node_ids = [a.node_id for a in machine.axes]
-    if all(i.get("profile") == "cia402" for i in identities):
-        backend = Cia402Backend(bus, node_ids, period_s=machine.period_s)
+    drives = [i.get("profile") == "cia402" for i in identities]
+    if any(drives):
+        backend = Cia402Backend(bus, node_ids, period_s=machine.period_s, drives=drives)
         backend.prepare(time.monotonic() + max(timeout_s, 0.3) * 2, watchdog_ms(machine))
-        for identity, configured in zip(identities, backend.identities):
+        drive_identities = [i for i, d in zip(identities, drives) if d]
+        for identity, configured in zip(drive_identities, backend.identities):
             identity["not_set"] = configured["skipped"]
         return backend
     return CanBackend(bus, node_ids)

@@ -66,3 +66,22 @@ def test_probe_configures_and_reports_cia402_drives():
     finally:
         rc, err = emu.terminate()
     assert rc == 0, err
+
+
+def test_probe_reports_a_machine_that_mixes_card_nodes_and_drives(tmp_path):
+    from machine.model import default_machine_path
+    mixed = tmp_path / "mixed.toml"
+    mixed.write_text(default_machine_path().read_text().replace("[axes.y]\n", '[axes.y]\nprofile = "cia402"\n', 1))
+    config = {"interface": "local", "channel": "probemix"}
+    emu = EmulatorProcess(config, machine=str(mixed))
+    try:
+        proc = _probe(config, "--machine", str(mixed), "--json", "--timeout-s", "3", "--cycles", "20")
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        card, drive = json.loads(proc.stdout)["nodes"]
+        assert card["identity"]["profile"] == "card" and drive["identity"]["profile"] == "cia402"
+        assert drive["identity"]["mapping"]["rpdo1"]["objects"] == ["0x6040:0/16", "0x60FF:0/32"]
+        assert card["fresh_cycles"] == 20 and drive["fresh_cycles"] == 20
+        assert drive["drive_state"] == "READY_TO_SWITCH_ON"
+    finally:
+        rc, err = emu.terminate()
+    assert rc == 0, err
