@@ -15,11 +15,13 @@ import can
 
 from driver.protocol import ids
 from driver.protocol.dictionary import dictionary
+from driver.protocol.io_dictionary import encoder_dictionary, module_dictionary
 from machine.model import Machine
 
 from .drive402 import Cia402Node
+from .io_nodes import IoEncoder, IoModule
 from .node import ServoNode, WatchdogState
-from .plant import axis_seed
+from .plant import AxisPlant, axis_seed
 from .sdo import SdoResponder
 
 MAX_RECV_WAIT_S = 0.05
@@ -68,10 +70,20 @@ class Emulator:
         self.tx_errors = 0
         self.foreign = 0                      # frames of other nodes or unknown ids (ignored)
         self.routes: dict[int, Callable[[bytes, float], None]] = {}
-        self.nodes: list[ServoNode | Cia402Node] = []
+        self.nodes: list = []                  # ServoNode | Cia402Node | IoModule | IoEncoder
         self.sdo: list[SdoResponder] = []
+        self._building = True
+        wiring = []                            # cia406 axes: (plant, module output, servo-on bit)
         for spec in machine.axes:
             seed = axis_seed(machine.emulator.seed, spec.index)
+            if spec.profile == "cia406":       # a CiA 406 encoder; its servo pack is driven by the module
+                plant = AxisPlant(spec, machine.emulator, machine.period_s, seed)
+                wiring.append((plant, spec.io.output, spec.io.servo_on_bit))
+                od = encoder_dictionary(machine, spec, spec.node_id)
+                node = IoEncoder(spec, machine.emulator, self._send, plant, od)
+                self.nodes.append(node)
+                self.sdo.append(SdoResponder(node, od, self._send))
+                continue
             od = dictionary(machine, spec.name, node_id=spec.node_id)
             if spec.profile == "cia402":
                 node = Cia402Node(spec, machine.emulator, machine.period_s, self._send, seed, od,
@@ -81,6 +93,12 @@ class Emulator:
                                  on_routes_changed=self._route)
             self.nodes.append(node)
             self.sdo.append(SdoResponder(node, od, self._send))
+        if wiring:                             # the module first: at SYNC it steps the plants the encoders latch
+            od = module_dictionary(machine, machine.io_module_node_id)
+            module = IoModule(machine.io_module_node_id, machine.emulator, machine.period_s, self._send, wiring, od)
+            self.nodes.insert(0, module)
+            self.sdo.insert(0, SdoResponder(module, od, self._send))
+        self._building = False
         self._route()
         now = self.clock()
         self.poll_timers(now)                       # the heartbeat grid starts now
@@ -93,12 +111,13 @@ class Emulator:
         """Press (True) or release the machine's E-stop input: every node sees it at its next SYNC
         (``emulator/axis_io.py``: the card reports it, a CiA 402 drive also stops itself)."""
         for node in self.nodes:
-            node.inputs.estop = bool(pressed)
+            if hasattr(node, "inputs"):             # card nodes and drives (the I/O module's inputs: not yet)
+                node.inputs.estop = bool(pressed)
 
     def _route(self) -> None:
         """Which handler takes which identifier: NMT, SYNC, each node's PDOs and SDO requests (a CiA 402
         node's RPDOs follow its configuration: it calls this after every change)."""
-        if len(self.sdo) < len(self.machine.axes):
+        if self._building:
             return                                  # still constructing
         routes: dict[int, Callable[[bytes, float], None]] = {ids.NMT_ID: self._on_nmt, ids.SYNC_ID: self._on_sync}
         for node, sdo in zip(self.nodes, self.sdo):

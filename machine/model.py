@@ -27,6 +27,10 @@ GAIN_MATCHING = ("balanced", "min_damping", "none")   # what case A matches once
 DOB_LPF_ORDERS = (1, 12)     # allowed orders of the DOB's Butterworth low-pass (eq. 19), inclusive
 DPF_ORDERS = (0, 60)         # allowed orders N of the optimal digital pre-filter (eqs. 5-13), inclusive
 PROFILES = ("card", "cia402")  # device profiles of a node: the card's D/A + encoder PDOs, or a CiA 402 servo drive
+# what an axis may be: a card node or a CiA 402 drive (PROFILES), or a CiA 406
+# encoder as its node with its command on an output of the machine's CiA 401 module
+AXIS_PROFILES = PROFILES + ("cia406",)
+MODULE_ANALOG_OUTPUTS = 4          # a CiA 401 module's analog outputs (0x6411:1-4)
 MAX_FRICTION_SLOPE = 4.0   # (mm/s)/(mm/s): friction feedback steeper than this destabilises typical velocity loops
 
 
@@ -183,6 +187,13 @@ class HomingSpec:
 
 
 @dataclass(frozen=True)
+class AxisIo:
+    """``[axes.<n>.io]`` of a ``cia406`` axis: where the machine's CiA 401 module commands it."""
+    output: int                         # its analog output, 0x6411 sub-index 1-4 (+-32767 = +-range_v)
+    servo_on_bit: int                   # its servo-on: bit 0-7 of the module's digital outputs 0x6200:1
+
+
+@dataclass(frozen=True)
 class AxisSpec:
     """One feed axis: its identified velocity loop and its I/O scaling."""
     name: str
@@ -200,6 +211,7 @@ class AxisSpec:
     homing: HomingSpec | None = None    # [axes.<n>.homing]; None: the axis cannot be homed
     g28_mm: float | None = None         # G-code G28 / G30 position (mm, machine coordinates); None: not given
     g30_mm: float | None = None
+    io: AxisIo | None = None            # a cia406 axis: its module output and servo-on bit
 
     @property
     def node_id(self) -> int:
@@ -267,6 +279,7 @@ class Machine:
     emulator: EmulatorSettings
     master_node_id: int = 0             # the driver's own node id for its heartbeat (0: it sends none)
     master_heartbeat_s: float = 0.1     # the driver's heartbeat period
+    io_module_node_id: int = 0          # [io] module_node_id: the CiA 401 module of the cia406 axes (0: none)
     require_homing: bool = False        # run, table1, identify and jog --to refuse axes not homed since their node booted
     path_tolerance_mm: float = DEFAULT_PATH_TOLERANCE_MM   # [planner] default_tolerance_mm: G64 without P
     source: str = field(default="<memory>", compare=False)
@@ -388,13 +401,16 @@ def machine_from_data(data: dict, source: str, text: str) -> Machine:
     if require_homing and any(a.homing is None for a in axes):
         raise top.fail("require_homing", True, "needs an [axes.<n>.homing] table for every axis (missing: "
                        + ", ".join(a.name for a in axes if a.homing is None) + ")")
+    io_t = top.table("io") if "io" in top.keys() else None
     top.finish()
+    io_module = _check_io(top, io_t, axes, master_node_id)
     if master_node_id and master_node_id <= len(axes):
         raise bus.fail("master_node_id", master_node_id,
                        f"is the node id of axis {axes[master_node_id - 1].name} (axes are nodes 1-{len(axes)}); "
                        f"use {len(axes) + 1}-127, or 0 for no heartbeat")
     return Machine(name=name, period_s=period_s, axes=axes, design=design, bitrate_bps=bitrate,
                    emulator=emulator, master_node_id=master_node_id, master_heartbeat_s=master_heartbeat_s,
+                   io_module_node_id=io_module,
                    require_homing=require_homing, path_tolerance_mm=path_tolerance_mm, source=source, text=text)
 
 
@@ -556,7 +572,12 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
     if limits.max_velocity_mm_s > reach:
         raise lim_t.fail("max_velocity_mm_s", limits.max_velocity_mm_s,
                          f"exceeds what the D/A can command (range_v x velocity_scale = {reach:g} mm/s)")
-    profile = t.string("profile", "card", choices=PROFILES)
+    profile = t.string("profile", "card", choices=AXIS_PROFILES)
+    io = _axis_io(t.table("io"), dac) if "io" in t.keys() else None
+    if profile == "cia406" and io is None:
+        raise t.fail("profile", profile, "needs an [axes.<n>.io] table: the module output and servo-on bit")
+    if io is not None and profile != "cia406":
+        raise t.fail("io", "{...}", f"is for a cia406 axis (its command on a CiA 401 module); this axis is {profile}")
     pid_t = t.table("pid", {})
     pid = PidSettings(**{k: pid_t.number(k, 0.0, low=0.0 if k in ("deadband_mm", "maxerror_mm", "maxoutput_mm_s") else None)
                          for k in PidSettings.__dataclass_fields__})
@@ -585,7 +606,44 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
     return AxisSpec(name=name, index=index, velocity_num=num, velocity_den=den,
                     velocity_scale_mm_s_per_v=scale, dac=dac, counts_per_mm=counts_per_mm, limits=limits,
                     emulation=emulation, pid=pid, friction_model=friction_model, profile=profile, homing=homing,
-                    g28_mm=g28, g30_mm=g30)
+                    g28_mm=g28, g30_mm=g30, io=io)
+
+
+def _axis_io(t: Table, dac: DacSpec) -> AxisIo:
+    io = AxisIo(output=t.integer("output", low=1, high=MODULE_ANALOG_OUTPUTS),
+                servo_on_bit=t.integer("servo_on_bit", low=0, high=7))
+    t.finish()
+    if dac.bits != 16:
+        raise t.fail("output", io.output, f"is a 16-bit output of the CiA 401 module (0x6411), the axis's "
+                                          f"[dac] bits = {dac.bits}: set bits = 16")
+    return io
+
+
+def _check_io(top: Table, io: Table | None, axes: tuple[AxisSpec, ...], master_node_id: int) -> int:
+    """The ``[io]`` module of the cia406 axes: its node id, no two axes on one output or one servo-on
+    bit, no node id twice. Returns the module's node id (0: no module)."""
+    users = [a for a in axes if a.profile == "cia406"]
+    if io is None:
+        if users:
+            raise top.fail("io", None, "is required: axis " + ", ".join(a.name for a in users) + " has profile "
+                           "cia406, its command on a CiA 401 module ([io] module_node_id)")
+        return 0
+    module = io.integer("module_node_id", low=1, high=127)
+    io.finish()
+    if not users:
+        raise io.fail("module_node_id", module, "no axis has profile cia406: the module commands nothing")
+    for what, key in (("analog output", "output"), ("servo-on bit", "servo_on_bit")):
+        seen: dict[int, str] = {}
+        for a in users:
+            v = getattr(a.io, key)
+            if v in seen:
+                raise MachineError(f"{top.source}: axes.{a.name}.io.{key} = {v}: axis {seen[v]} is wired to that "
+                                   f"{what} of the module already: one per axis")
+            seen[v] = a.name
+    if module <= len(axes) or module == master_node_id:
+        whose = "the driver's (master_node_id)" if module == master_node_id else f"axis {axes[module - 1].name}'s"
+        raise io.fail("module_node_id", module, f"is {whose} node id (axes are nodes 1-{len(axes)}): use another")
+    return module
 
 
 def _axis_homing(t: Table, limits: AxisLimits) -> HomingSpec:

@@ -170,3 +170,31 @@ def test_a_packaged_machine_is_loaded_by_its_name(tmp_path, monkeypatch):
         load_machine("dyna1008")
     (tmp_path / "dyna1007").write_text(default_machine_path().read_text())    # a file of that name wins
     assert load_machine("dyna1007").source == "dyna1007"
+
+
+IO_TEXT = (default_machine_path().parent / "dyna1007-io.toml").read_text()
+
+
+def test_the_packaged_io_machine_is_the_paper_machine_on_a_cia401_module_and_cia406_encoders():
+    io, paper = load_machine("dyna1007-io"), load_machine()
+    assert io.io_module_node_id == 10 and [a.profile for a in io.axes] == ["cia406", "cia406"]
+    assert [(a.io.output, a.io.servo_on_bit) for a in io.axes] == [(1, 0), (2, 1)]
+    for a, b in zip(io.axes, paper.axes):       # the same servo packs behind other frames
+        assert (a.velocity_num, a.velocity_den, a.dac, a.counts_per_mm, a.limits) == \
+               (b.velocity_num, b.velocity_den, b.dac, b.counts_per_mm, b.limits)
+
+
+@pytest.mark.parametrize("old,new,match", [
+    ("output = 2 ", "output = 1 ", r"axes.y.io.output = 1: axis x is wired to that analog output of the module already"),
+    ("servo_on_bit = 1 ", "servo_on_bit = 0 ", r"axes.y.io.servo_on_bit = 0: axis x is wired to that servo-on bit"),
+    ("module_node_id = 10", "module_node_id = 2", r"io.module_node_id = 2: is axis y's node id"),
+    ("[io]\n# the CiA 401 module: its node id (the encoders are the axes' nodes, 1 and 2)\nmodule_node_id = 10\n", "",
+     r"io = None: is required: axis x, y has profile cia406"),
+    ("output = 2 ", "output = 5 ", r"axes.y.io.output = 5: .*\[1, 4\]"),
+    ('[axes.y]\nprofile = "cia406"', '[axes.y]\nprofile = "card"', r"axes.y.io = .*: is for a cia406 axis.*this axis is card"),
+    ("bits = 16", "bits = 12", r"axes.x.io.output = 1: is a 16-bit output of the CiA 401 module.*bits = 12"),
+])
+def test_an_io_machine_file_that_cannot_be_wired_is_one_line(old, new, match):
+    assert old in IO_TEXT
+    with pytest.raises(MachineError, match=match):
+        parse_machine(IO_TEXT.replace(old, new, 1), source="io.toml")

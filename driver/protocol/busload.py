@@ -55,6 +55,10 @@ class BusLoad:
 
 CIA402_COMMAND_BYTES = 6      # 0x6040 (U16) + 0x60FF (I32)
 CIA402_FEEDBACK_BYTES = 6     # 0x6041 (U16) + 0x6064 (I32)
+IO_ANALOG_BYTES = 8           # the CiA 401 module's RPDO2: 0x6411:1-4 (I16 each), up to four axes
+IO_SERVO_ON_BYTES = 1         # its RPDO1: 0x6200:1, the servo-on bits
+IO_INPUTS_BYTES = 1           # its TPDO1: 0x6000:1, the digital inputs
+IO_POSITION_BYTES = 4         # a CiA 406 encoder's TPDO1: 0x6004 (U32)
 
 
 def bus_load(axes: int, period_s: float, bitrate_bps: int, *, high_resolution_position: bool = False,
@@ -65,10 +69,16 @@ def bus_load(axes: int, period_s: float, bitrate_bps: int, *, high_resolution_po
         raise MotionCardError(f"cycle period {period_s!r} s: must be positive")
     if bitrate_bps <= 0:
         raise MotionCardError(f"bitrate {bitrate_bps!r} bit/s: must be positive")
-    if profile not in ("card", "cia402"):
-        raise MotionCardError(f"profile {profile!r}: must be card or cia402")
+    if profile not in ("card", "cia402", "io"):
+        raise MotionCardError(f"profile {profile!r}: must be card, cia402 or io")
     per_cycle = frame_bits_worst_case(protocol.SYNC.size)
-    if profile == "cia402":
+    if profile == "io":                # one CiA 401 module for all axes, a CiA 406 encoder per axis
+        per_cycle += (frame_bits_worst_case(IO_ANALOG_BYTES) + frame_bits_worst_case(IO_SERVO_ON_BYTES)
+                      + frame_bits_worst_case(IO_INPUTS_BYTES)
+                      + frame_bits_worst_case(protocol.HEARTBEAT.size) * period_s / heartbeat_period_s)
+        per_axis = frame_bits_worst_case(IO_POSITION_BYTES)
+        periodic = frame_bits_worst_case(protocol.HEARTBEAT.size)
+    elif profile == "cia402":
         per_axis = frame_bits_worst_case(CIA402_COMMAND_BYTES) + frame_bits_worst_case(CIA402_FEEDBACK_BYTES)
         periodic = frame_bits_worst_case(protocol.HEARTBEAT.size)
     else:

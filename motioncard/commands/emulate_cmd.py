@@ -107,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
     load = bus_load(len(machine.axes), machine.period_s, machine.bitrate_bps,
                     high_resolution_position=not machine.emulator.encoder_quantization,
                     heartbeat_period_s=machine.emulator.heartbeat_period_s,
-                    profile="cia402" if all(a.profile == "cia402" for a in machine.axes) else "card")
+                    profile="io" if all(a.profile == "cia406" for a in machine.axes) else
+                    "cia402" if all(a.profile == "cia402" for a in machine.axes) else "card")
     warning = check_bus_load(load)
     from driver.card import realtime as rt
     anticipate = args.anticipate_us if args.anticipate_us is not None else (250.0 if args.rt else 0.0)
@@ -136,7 +137,9 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGUSR2, _estop)
     if not args.quiet:
         print(choice.describe(), file=sys.stderr)
-        print(f"emulating {machine.name}: " + ", ".join(f"axis {n.spec.name} = node {n.node_id} ({n.profile})" for n in emu.nodes)
+        print(f"emulating {machine.name}: " + ", ".join(
+            (f"axis {n.spec.name} = node {n.node_id} ({n.profile})" if hasattr(n, "spec") else
+             f"I/O module = node {n.node_id} ({n.profile})") for n in emu.nodes)
               + f"; {load.describe()}", file=sys.stderr)
         if warning:
             print(warning, file=sys.stderr)
