@@ -219,7 +219,14 @@ def make_backend(bus, machine: Machine, **kw) -> CanBackend:
     the driver's heartbeat and the nodes are set to watch it."""
     profiles = {a.profile for a in machine.axes}
     node_ids = [a.node_id for a in machine.axes]
-    if "cia402" in profiles:
+    if "cia406" in profiles:
+        if profiles != {"cia406"}:
+            raise MotionCardError("axes on a CiA 401 module with CiA 406 encoders beside card nodes or drives ("
+                                  + ", ".join(f"{a.name}: {a.profile}" for a in machine.axes)
+                                  + "): not supported yet; put every axis on the module")
+        from driver.card.io_backend import IoBackend
+        backend = IoBackend(bus, machine, **kw)
+    elif "cia402" in profiles:
         backend = Cia402Backend(bus, node_ids, period_s=machine.period_s,
                                 drives=[a.profile == "cia402" for a in machine.axes], **kw)
     else:

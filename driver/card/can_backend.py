@@ -267,8 +267,9 @@ class CanBackend(CardBackend):
                 break
             self.dispatch(msg)
         fresh = 0
-        for i, node in enumerate(self.nodes):
-            if self._complete[i]:
+        complete = self._complete
+        for i, node in enumerate(self.nodes):        # beyond the axes: nodes that carry no position (an I/O module)
+            if i < len(complete) and complete[i]:
                 fresh += 1
             if node.heard:                            # fresh, late or any other frame: alive
                 node.missing_cycles = 0
@@ -325,7 +326,10 @@ class CanBackend(CardBackend):
         """Read object ``index:subindex`` of ``axis``'s node by SDO (expedited or segmented), serving
         the bus while it waits. None when the node does not answer within ``timeout_s`` per frame
         (no SDO server); raises ``driver.protocol.sdo.SdoAbort`` when the node refuses."""
-        node_id = self.node_ids[axis]
+        return self.node_sdo_upload(self.node_ids[axis], index, subindex, timeout_s)
+
+    def node_sdo_upload(self, node_id: int, index: int, subindex: int, timeout_s: float = 0.5) -> bytes | None:
+        """``sdo_upload`` of any node by its id (a node that is no axis's: an I/O module)."""
         answers = self._sdo_answers
         request_id = ids.cob_id(ids.SDO_RX_BASE, node_id)
         self._sdo_answer_id = ids.cob_id(ids.SDO_TX_BASE, node_id)
@@ -339,7 +343,10 @@ class CanBackend(CardBackend):
         """Write 1-4 bytes to ``index:subindex`` of ``axis``'s node by SDO (expedited), serving the bus
         while it waits. False when the node does not answer within ``timeout_s``; raises
         ``driver.protocol.sdo.SdoAbort`` when it refuses."""
-        node_id = self.node_ids[axis]
+        return self.node_sdo_download(self.node_ids[axis], index, subindex, data, timeout_s)
+
+    def node_sdo_download(self, node_id: int, index: int, subindex: int, data: bytes, timeout_s: float = 0.5) -> bool:
+        """``sdo_download`` to any node by its id."""
         self._sdo_answer_id = ids.cob_id(ids.SDO_TX_BASE, node_id)
         try:
             got = self._sdo_exchange(self._sdo_answers, ids.cob_id(ids.SDO_RX_BASE, node_id),

@@ -299,7 +299,7 @@ class Scheduler:
         tick where the run stopped."""
         card = self.card
         k0 = self._stopped_at
-        rebooted = [i for i, n in enumerate(card.backend.nodes) if n.rebooted]
+        rebooted = [i for i, n in enumerate(card.backend.nodes[:len(card.axis_names)]) if n.rebooted]
         last = [self._pos_rec[i][k0 - 1] if k0 > 0 else self.ref[0, i] for i in range(len(card.axis_names))]
         self._emit(LogLevel.WARNING, "resume", f"re-homing node(s) {[card.backend.node_ids[i] for i in rebooted]} and resuming at tick {k0}")
         problem = self._bring_up()

@@ -47,6 +47,8 @@ class FrameKind(Enum):
     EMCY = "emcy"
     FEEDBACK = "feedback"
     DRIVE_FEEDBACK = "drive_feedback"     # a CiA 402 drive's TPDO1 (statusword, position): the backend routes it
+    ENCODER = "encoder"                   # a CiA 406 encoder's TPDO1 (position value)
+    IO_INPUTS = "io_inputs"               # a CiA 401 module's TPDO1 (digital inputs)
     COMMAND = "command"
     POSITION = "position"
     COUNTERS = "counters"

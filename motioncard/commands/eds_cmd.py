@@ -38,13 +38,22 @@ def add_parser(sub) -> None:
     p.add_argument("--axis", help="the axis whose node it describes (default the first)")
     p.add_argument("--profile", choices=PROFILES, help="device profile (default: the axis's, `profile` in the machine file)")
     p.add_argument("--node-id", type=int, metavar="N", help="write absolute COB-IDs for this node id")
+    p.add_argument("--module", action="store_true",
+                   help="the machine's CiA 401 I/O module ([io], the command side of its cia406 axes) instead of an axis's node")
     p.add_argument("--out", metavar="FILE", help="write here (default standard output)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from driver.protocol.dictionary import eds_text
+    from machine.errors import MotionCardError
     machine = load_machine_arg(args)
+    if args.module:
+        from driver.protocol.io_dictionary import module_eds_text
+        if not machine.io_module_node_id:
+            raise MotionCardError(f"--module: {machine.name} has no CiA 401 module ([io] module_node_id)")
+        write_text_output(module_eds_text(machine, args.node_id), args.out)
+        return 0
     axis = args.axis or machine.axes[0].name
     machine.axis(axis)                                  # a clear error for an unknown axis
     write_text_output(eds_text(machine, axis, args.profile, args.node_id), args.out)

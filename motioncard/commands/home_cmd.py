@@ -62,6 +62,10 @@ class HomingSession:
         self.machine = machine
         self.order = order
         profiles = {machine.axes[i].profile for i in range(len(machine.axes))}
+        if "cia406" in profiles:
+            from machine.errors import MotionCardError
+            raise MotionCardError("homing on a CiA 401 module with CiA 406 encoders is not supported yet (the "
+                                  "switches on the module's inputs, the zero by the encoders' preset 0x6003)")
         if len(profiles) > 1:
             from machine.errors import MotionCardError
             raise MotionCardError("homing a machine that mixes card nodes and CiA 402 drives is not supported: "

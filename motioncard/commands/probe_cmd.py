@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
         keep_until = time.monotonic() + max(args.timeout_s, 0.3) + 2 * machine.emulator.heartbeat_period_s
         # the requested cycles, then on (zero commands, nothing counted) until every card node's counters
         # came with its heartbeat: a pause while a command is held would trip the node's SYNC watchdog
-        wants_counters = not isinstance(backend, Cia402Backend)
+        wants_counters = type(backend) is CanBackend          # card nodes send them; drives and I/O do not
         while done < args.cycles or (wants_counters and any(n.counters is None for n in backend.nodes)
                                      and time.monotonic() < keep_until):
             t0 = time.perf_counter()
@@ -157,6 +157,11 @@ def _backend_for(bus, machine, identities: list[dict], timeout_s: float):
     from driver.card.cia402_backend import Cia402Backend
     from motioncard.runner import watchdog_ms
     node_ids = [a.node_id for a in machine.axes]
+    if all(a.profile == "cia406" for a in machine.axes):      # a CiA 401 module and CiA 406 encoders
+        from driver.card.io_backend import IoBackend
+        backend = IoBackend(bus, machine)
+        backend.prepare(time.monotonic() + max(timeout_s, 0.3) * 2, watchdog_ms(machine))
+        return backend
     drives = [i.get("profile") == "cia402" for i in identities]
     if any(drives):
         backend = Cia402Backend(bus, node_ids, period_s=machine.period_s, drives=drives)

@@ -1,0 +1,169 @@
+"""``CardBackend`` for standard CANopen I/O: a CiA 401 analog output module commands the servo packs,
+a CiA 406 encoder per axis reads them (driver/protocol/io_dictionary.py).
+
+* The axes' nodes (``node_ids``) are their encoders; the module (``module_node_id``) is one more
+  node in ``nodes``, after the axes': its heartbeat, EMCY and silence stop a run like an axis's. Its
+  reboot stops the run too (it has no position to re-home).
+* ``prepare()`` (nodes in PRE-OPERATIONAL): the module must be a CiA 401 device with analog outputs
+  (0x1000), each encoder a CiA 406 device whose position step (0x6005:1, where it has one) is the
+  machine file's resolution; then, by the CiA 301 procedure, the module's RPDO1 = 0x6200:1 (the
+  servo-on bits), RPDO2 = 0x6411:1-4 (the analog outputs), TPDO1 = 0x6000:1 (the inputs), each
+  encoder's TPDO1 = 0x6004, all transmission type 1, and the used outputs' error mode 1 with value
+  0 (0x6443, 0x6444: 0 V when the module loses the master).
+* Per cycle: ``output`` keeps each axis's D/A code (its analog output, +-32767 = +-range_v) and
+  servo-on (the control word's ENABLE); after the last axis the two RPDOs go out, acting at the next
+  SYNC. An encoder's TPDO1 received after SYNC k is cycle k's (it has no SYNC echo).
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+from typing import Callable
+
+import can
+
+from driver.card.backend import NodeInfo
+from driver.card.can_backend import CanBackend
+from driver.card.configuration import _map_pdo, _write, read_identity, u32
+from driver.protocol import ids
+from driver.protocol.codec import FrameKind, wrap_int32
+from driver.protocol.ids import CW_ENABLE, NmtCommand
+from driver.protocol.io_dictionary import (
+    ANALOG_OUTPUTS,
+    IO_ANALOG_OUTPUTS,
+    PROFILE_401,
+    PROFILE_406,
+    RPDO2_BASE,
+)
+from machine.errors import MotionCardError
+from machine.model import Machine
+
+ANALOG = struct.Struct(f"<{ANALOG_OUTPUTS}h")
+POSITION = struct.Struct("<I")
+
+
+def _entry(index: int, sub: int, bits: int) -> int:
+    return (index << 16) | (sub << 8) | bits
+
+
+class _Node:
+    """SDO access to one node by id, shaped like a one-axis backend for driver.card.configuration."""
+
+    def __init__(self, backend: "IoBackend", node_id: int):
+        self.backend, self.node_ids = backend, [node_id]
+
+    def sdo_upload(self, axis: int, index: int, sub: int, timeout_s: float = 0.5):
+        return self.backend.node_sdo_upload(self.node_ids[0], index, sub, timeout_s)
+
+    def sdo_download(self, axis: int, index: int, sub: int, data: bytes, timeout_s: float = 0.5) -> bool:
+        return self.backend.node_sdo_download(self.node_ids[0], index, sub, data, timeout_s)
+
+
+class IoBackend(CanBackend):
+    """The card as a CiA 401 module and CiA 406 encoders (module docstring)."""
+
+    def __init__(self, bus: can.BusABC, machine: Machine, clock: Callable[[], float] = time.monotonic, **kw):
+        node_ids = [a.node_id for a in machine.axes]
+        super().__init__(bus, node_ids, clock, **kw)
+        self.machine = machine
+        self.module_node_id = machine.io_module_node_id
+        self.wiring = [(a.io.output, a.io.servo_on_bit) for a in machine.axes]
+        for i, n in enumerate(node_ids):
+            self.routes.pop(ids.cob_id(ids.TPDO2_BASE, n), None)
+            self.routes.pop(ids.cob_id(ids.TPDO3_BASE, n), None)
+            self.routes[ids.cob_id(ids.TPDO1_BASE, n)] = (FrameKind.ENCODER, i)
+        m = len(node_ids)                                  # the module's index in ``nodes``
+        self.nodes.append(NodeInfo(self.module_node_id))
+        self._last_heard.append(float("-inf"))
+        for base, kind in ((ids.TPDO1_BASE, FrameKind.IO_INPUTS), (ids.EMCY_BASE, FrameKind.EMCY),
+                           (ids.HEARTBEAT_BASE, FrameKind.HEARTBEAT)):
+            self.routes[ids.cob_id(base, self.module_node_id)] = (kind, m)
+        self._handlers[FrameKind.ENCODER] = (self._decode_position, self._on_position_value)
+        self._handlers[FrameKind.IO_INPUTS] = (self._decode_inputs, self._on_inputs)
+        self._analog = [0] * ANALOG_OUTPUTS
+        self._servo = 0
+        self._analog_id = ids.cob_id(RPDO2_BASE, self.module_node_id)
+        self._digital_id = ids.cob_id(ids.RPDO1_BASE, self.module_node_id)
+        self.digital_inputs = 0
+        self.identities: list[dict] = []
+
+    # -- frames in ---------------------------------------------------------------------------------
+    @staticmethod
+    def _decode_position(data: bytes):
+        return POSITION.unpack(data)[0] if len(data) == POSITION.size else None
+
+    @staticmethod
+    def _decode_inputs(data: bytes):
+        return data[0] if len(data) >= 1 else None
+
+    def _on_position_value(self, i: int, value: int) -> None:
+        count = wrap_int32(value)
+        bit = self.wiring[i][1]
+        status = ids.SW_ENABLED if self._servo >> bit & 1 else 0
+        if self.nodes[-1].faulted:
+            status |= ids.SW_FAULT
+        self._on_feedback(i, (count, status, self._cycle, 0))
+
+    def _on_inputs(self, i: int, bits: int) -> None:
+        self.digital_inputs = bits
+
+    # -- the cycle -----------------------------------------------------------------------------------
+    def _output(self, axis: int, code: int, control: int, cycle: int) -> None:
+        output, bit = self.wiring[axis]
+        self._analog[output - 1] = max(-32767, min(32767, code))
+        if control & CW_ENABLE:
+            self._servo |= 1 << bit
+        else:
+            self._servo &= ~(1 << bit)
+        if axis == len(self.node_ids) - 1:                 # every axis written: both RPDOs for the next SYNC
+            self._send(self._analog_id, ANALOG.pack(*self._analog))
+            self._send(self._digital_id, bytes([self._servo & 0xFF]))
+
+    def _stop(self) -> None:
+        self._analog = [0] * ANALOG_OUTPUTS
+        self._servo = 0
+        self._send(self._analog_id, ANALOG.pack(*self._analog))
+        self._send(self._digital_id, b"\x00")
+        super()._stop()
+
+    # -- before the run ------------------------------------------------------------------------------
+    def prepare(self, deadline_s: float, deadline_ms: int, defaults: list | None = None) -> None:
+        """Identify and configure the module and the encoders by SDO (module docstring); one line
+        naming the node and the reason for each that cannot be used."""
+        self.nmt(NmtCommand.ENTER_PRE_OPERATIONAL)
+        module = _Node(self, self.module_node_id)
+        device_type = self._device_type(module, deadline_s)
+        if device_type & 0xFFFF != PROFILE_401 or not (device_type >> 16) & IO_ANALOG_OUTPUTS:
+            raise MotionCardError(f"node {self.module_node_id} ([io] module_node_id): device type 0x{device_type:08X} "
+                                  "is not a CiA 401 module with analog outputs (0x....0191, bit 3 of the high word)")
+        t = 0.5
+        m = self.module_node_id
+        _map_pdo(module, 0, 0x1400, ids.cob_id(ids.RPDO1_BASE, m), [_entry(0x6200, 1, 8)], t)
+        _map_pdo(module, 0, 0x1401, ids.cob_id(RPDO2_BASE, m), [_entry(0x6411, k, 16) for k in range(1, 5)], t)
+        _map_pdo(module, 0, 0x1800, ids.cob_id(ids.TPDO1_BASE, m), [_entry(0x6000, 1, 8)], t)
+        for output, _ in self.wiring:
+            _write(module, 0, 0x6443, output, "<B", 1, t, optional=True)
+            _write(module, 0, 0x6444, output, "<i", 0, t, optional=True)
+        self.identities = [dict(read_identity(module, 0, t), profile="cia401")]
+        for axis, spec in enumerate(self.machine.axes):
+            node_id = self.node_ids[axis]
+            device_type = self._device_type(_Node(self, node_id), deadline_s)
+            if device_type & 0xFFFF != PROFILE_406:
+                raise MotionCardError(f"node {node_id} (axis {spec.name}): device type 0x{device_type:08X} is not a "
+                                      "CiA 406 encoder (0x....0196)")
+            step = self.sdo_upload(axis, 0x6005, 1, timeout_s=t)
+            want = int(round(1e6 / spec.counts_per_mm))
+            if step is not None and u32(step) != want:
+                raise MotionCardError(f"node {node_id} (axis {spec.name}): position step 0x6005:1 = {u32(step)} nm, "
+                                      f"the machine file's {spec.counts_per_mm:g} counts/mm is {want} nm")
+            _map_pdo(self, axis, 0x1800, ids.cob_id(ids.TPDO1_BASE, node_id), [_entry(0x6004, 0, 32)], t)
+            self.identities.append(dict(read_identity(self, axis, t), profile="cia406"))
+
+    def _device_type(self, node: _Node, deadline_s: float) -> int:
+        while True:
+            data = node.sdo_upload(0, 0x1000, 0, 0.2)
+            if data is not None:
+                return u32(data)
+            if self.clock() >= deadline_s:
+                raise MotionCardError(f"node {node.node_ids[0]}: no SDO answer (device type 0x1000)")

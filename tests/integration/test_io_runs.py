@@ -1,0 +1,64 @@
+"""The paper's mill retrofitted with standard CANopen I/O (dyna1007-io: a CiA 401 analog output
+module and two CiA 406 encoders, emulated as separate nodes around the same servo packs): case C
+runs over the local bus exactly as on card nodes, configured by SDO, six frames per SYNC; a node
+that is not what the machine file says is refused with one line before anything moves."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from driver.recording.reader import read_log
+from machine.model import default_machine_path
+from tests.helpers import localbus_env, motioncard_cli
+
+from .conftest import EmulatorProcess
+
+pytestmark = [pytest.mark.integration]
+IO_TEXT = (default_machine_path().parent / "dyna1007-io.toml").read_text()
+
+
+def test_case_c_on_cia401_406_io_is_the_card_profiles_run_and_replays(tmp_path):
+    env = localbus_env(tmp_path)
+    common = ["run", "-i", "local", "--mode", "lockstep", "--case", "C", "--turns", "0.2", "--json"]
+    io = motioncard_cli(env, *common, "--machine", "dyna1007-io", "--log", str(tmp_path / "io.mcap"))
+    card = motioncard_cli(env, *common, "--log", str(tmp_path / "card.mcap"))
+    assert io.returncode == 0 and card.returncode == 0, io.stderr + card.stderr
+    a, b = json.loads(io.stdout), json.loads(card.stdout)
+    for key in ("contour_rms_mm", "contour_max_mm", "tracking_rms_mm", "samples", "stale_samples"):
+        assert a[key] == b[key], key
+    c = read_log(tmp_path / "io.mcap")
+    configured = [e["message"] for e in c.decoded("/events") if e["name"] == "canopen.configured"]
+    assert [m.split(":")[0] for m in configured] == ["node 10", "node 1", "node 2"]
+    assert "device type 0x000B0191" in configured[0] and "device type 0x00080196" in configured[1]
+    # per SYNC: the module's analog outputs (8 bytes) and servo-on (1), its inputs, each encoder's position
+    frames = {}
+    for f in c.decoded("/can"):
+        frames[(f["id"], f["direction"], f["dlc"])] = frames.get((f["id"], f["direction"], f["dlc"]), 0) + 1
+    syncs = frames[(0x080, "tx", 1)]
+    for key in ((0x30A, "tx", 8), (0x20A, "tx", 1), (0x18A, "rx", 1), (0x181, "rx", 4), (0x182, "rx", 4)):
+        assert abs(frames[key] - syncs) <= 3, (key, frames[key], syncs)
+    check = motioncard_cli(env, "replay", str(tmp_path / "io.mcap"), "--check", "--json")
+    assert check.returncode == 0 and json.loads(check.stdout)["ok"], check.stdout + check.stderr
+    eds = motioncard_cli(env, "eds", "--machine", "dyna1007-io", "--module")
+    assert eds.returncode == 0 and "CiA 401 analog output module" in eds.stdout
+
+
+def test_a_card_node_where_the_machine_file_has_an_encoder_is_refused_before_anything_moves(tmp_path, monkeypatch):
+    env = localbus_env(tmp_path)
+    monkeypatch.setenv("MOTIONCARD_LOCALBUS_DIR", env["MOTIONCARD_LOCALBUS_DIR"])
+    # on the bus: the module and x's encoder, but y is still a card node
+    wrong = IO_TEXT.replace('[axes.y]\nprofile = "cia406"', '[axes.y]\nprofile = "card"', 1)
+    wrong = wrong[:wrong.index("[axes.y.io]")] + wrong[wrong.index("[axes.y.dac]"):]
+    path = Path(tmp_path / "wrong.toml")
+    path.write_text(wrong)
+    bus = {"interface": "local", "channel": "iow" + tmp_path.name[-5:]}
+    emulator = EmulatorProcess(bus, machine=str(path))
+    try:
+        p = motioncard_cli(env, "run", "--attach", "-i", "local", "-c", bus["channel"], "--machine", "dyna1007-io",
+                           "--mode", "lockstep", "--turns", "0.1", "--log", str(tmp_path / "refused.mcap"))
+    finally:
+        emulator.terminate()
+    errors = [ln for ln in p.stderr.splitlines() if ln.startswith("motioncard: error:")]
+    assert p.returncode == 2 and len(errors) == 1, p.stderr
+    assert "node 2 (axis y): device type 0x00000000 is not a CiA 406 encoder" in errors[0]
