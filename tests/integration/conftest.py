@@ -151,3 +151,20 @@ def add_base_node_402s(network, eds: str, slow_s: float, node_ids=(1, 2)) -> lis
         nodes.append(node)
     return nodes
 
+
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def start_standin(module: str, bus_config: dict, *args: str) -> tuple[subprocess.Popen, dict]:
+    """``python -m tests.integration.MODULE -i .. -c .. ARGS`` (a third-party device stand-in), once
+    it says "ready"; with the environment a motioncard process beside it needs (the repository on
+    PYTHONPATH)."""
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-m", f"tests.integration.{module}", "-i", bus_config["interface"],
+                             "-c", bus_config["channel"], *args], cwd=REPO, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + START_TIMEOUT_S
+    line = proc.stderr.readline()
+    assert line.strip() == "ready" or time.monotonic() > deadline, line + proc.stderr.read()
+    return proc, env

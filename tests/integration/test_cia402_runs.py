@@ -4,20 +4,16 @@ the project's plant behind it), configuring it by SDO and handling what the driv
 lockstep Table I on the emulated drives is in test_run.py, beside the card's)."""
 
 import json
-import os
 import subprocess
 import sys
-import time
-from pathlib import Path
 
 import pytest
 
 from driver.recording.reader import read_log
 
-from .conftest import START_TIMEOUT_S
+from .conftest import start_standin
 
 pytestmark = [pytest.mark.integration]
-REPO = Path(__file__).resolve().parents[2]
 
 
 def motioncard(env, *args, timeout=900):
@@ -26,14 +22,8 @@ def motioncard(env, *args, timeout=900):
 
 
 def test_the_driver_configures_and_runs_a_third_party_cia402_drive(bus_config, tmp_path):
-    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    slave = subprocess.Popen([sys.executable, "-m", "tests.integration.thirdparty_drive", "-i", bus_config["interface"],
-                              "-c", bus_config["channel"], "--nodes", "1", "2"], cwd=REPO, env=env,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    slave, env = start_standin("thirdparty_drive", bus_config, "--nodes", "1", "2")
     try:
-        deadline = time.monotonic() + START_TIMEOUT_S
-        line = slave.stderr.readline()
-        assert line.strip() == "ready" or time.monotonic() > deadline, line + slave.stderr.read()
         log = tmp_path / "xd40.mcap"
         proc = motioncard(env, "run", "--attach", "--case", "C", "--profile", "cia402", "--mode", "lockstep",
                           "--turns", "0.5", "--json", "-i", bus_config["interface"], "-c", bus_config["channel"],

@@ -4,10 +4,6 @@ without a counter cannot share the bus with card nodes, which echo it: refused b
 
 import json
 import os
-import subprocess
-import sys
-import time
-from pathlib import Path
 
 import pytest
 
@@ -15,10 +11,9 @@ from driver.recording.reader import read_log
 from machine.model import default_machine_path
 from tests.helpers import localbus_env, motioncard_cli
 
-from .conftest import START_TIMEOUT_S, EmulatorProcess
+from .conftest import REPO, EmulatorProcess, start_standin
 
 pytestmark = [pytest.mark.integration]
-REPO = Path(__file__).resolve().parents[2]
 PAPER = default_machine_path().read_text()
 
 
@@ -52,19 +47,14 @@ def test_card_x_and_drive_y_run_case_c_together_and_replay(tmp_path):
 
 def test_a_drive_without_a_sync_counter_beside_card_nodes_is_refused_before_anything_moves(tmp_path, monkeypatch):
     env = localbus_env(tmp_path)
-    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")     # the stand-in's modules
     bus = {"interface": "local", "channel": "mx" + tmp_path.name[-6:]}
     x_only = _machine(tmp_path, PAPER[:PAPER.index("[axes.y]")], "x.toml")
     mixed = _machine(tmp_path, PAPER.replace("[axes.y]\n", '[axes.y]\nprofile = "cia402"\n', 1), "mixed.toml")
     monkeypatch.setenv("MOTIONCARD_LOCALBUS_DIR", env["MOTIONCARD_LOCALBUS_DIR"])     # the emulator's too
     emulator = EmulatorProcess(bus, machine=x_only)                       # node 1: a card node
-    drive = subprocess.Popen([sys.executable, "-m", "tests.integration.thirdparty_drive", "-i", "local", "-c",
-                              bus["channel"], "--nodes", "2"], cwd=REPO, env=env,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    drive, _ = start_standin("thirdparty_drive", bus, "--nodes", "2")
     try:
-        deadline = time.monotonic() + START_TIMEOUT_S
-        line = drive.stderr.readline()
-        assert line.strip() == "ready" or time.monotonic() > deadline, line
         p = motioncard_cli(env, "run", "--attach", "-i", "local", "-c", bus["channel"], "--machine", mixed,
                            "--mode", "lockstep", "--turns", "0.1", "--log", str(tmp_path / "refused.mcap"))
         errors = [ln for ln in p.stderr.splitlines() if ln.startswith("motioncard: error:")]
