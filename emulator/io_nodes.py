@@ -32,7 +32,43 @@ def _mapped(ch: PdoChannel) -> list[tuple[int, int]]:
     return [(e >> 16, (e >> 8) & 0xFF) for e in ch.entries[:ch.count]]
 
 
-class IoModule(CanopenDevice):
+class _IoDevice(CanopenDevice):
+    """What the module and the encoder share: configurable PDOs from ``dictionary`` (their SDO
+    records, reset with the communication, event-driven TPDOs at the timer poll), and the
+    profile's own objects through ``_object_read`` / ``_object_write``."""
+
+    def __init__(self, node_id: int, settings: EmulatorSettings, send: Send, dictionary, getters: dict):
+        super().__init__(node_id, settings.heartbeat_period_s, settings.heartbeat_period_s, send)
+        self.dictionary = dictionary
+        self.pdo = PdoRuntime(dictionary, send, getters)
+        self.boot()
+
+    def _reset_drive_communication(self) -> None:
+        self.pdo.reset()
+
+    def poll(self, now_s: float) -> None:
+        super().poll(now_s)
+        if self.pdo.event_tx and self.state is NmtState.OPERATIONAL:
+            self.pdo.send_events(now_s, timers=True)
+
+    def _drive_read(self, index: int, subindex: int):
+        if self.pdo.table.handles(index):
+            return self.pdo.table.read(index, subindex)
+        return self._object_read(index, subindex)
+
+    def _drive_write(self, index: int, subindex: int, value: int) -> int | None:
+        if self.pdo.table.handles(index):
+            return self.pdo.write(index, subindex, value, self.state is NmtState.PRE_OPERATIONAL)
+        return self._object_write(index, subindex, value)
+
+    def _object_read(self, index: int, subindex: int):
+        return None
+
+    def _object_write(self, index: int, subindex: int, value: int) -> int | None:
+        return None
+
+
+class IoModule(_IoDevice):
     """The CiA 401 module: analog output ``channel`` and servo-on bit ``bit`` per axis, given as
     ``wiring`` = [(plant, output 1-4, servo-on bit 0-7)]."""
 
@@ -40,13 +76,10 @@ class IoModule(CanopenDevice):
 
     def __init__(self, node_id: int, settings: EmulatorSettings, period_s: float, send: Send,
                  wiring: list[tuple[AxisPlant, int, int]], dictionary):
-        super().__init__(node_id, settings.heartbeat_period_s, settings.heartbeat_period_s, send)
         self.settings = settings
         self.period_s = period_s
         self.wiring = wiring
-        self.dictionary = dictionary
-        self.pdo = PdoRuntime(dictionary, send, {0x6000: lambda: self.digital_inputs})
-        self.boot()
+        super().__init__(node_id, settings, send, dictionary, {0x6000: lambda: self.digital_inputs})
 
     # -- state ----------------------------------------------------------------------------------
     def _reset_drive(self) -> None:
@@ -60,9 +93,6 @@ class IoModule(CanopenDevice):
         self.analog_fresh = False
         for plant, _, _ in self.wiring:
             plant.reset()
-
-    def _reset_drive_communication(self) -> None:
-        self.pdo.reset()
 
     def _on_start(self) -> None:
         self.tripped = False
@@ -176,15 +206,8 @@ class IoModule(CanopenDevice):
         self.digital_outputs = 0
         self.emergency(EmcyCode.RPDO_TIMEOUT, int(ErrorRegister.GENERIC), count=self.trips)
 
-    def poll(self, now_s: float) -> None:
-        super().poll(now_s)
-        if self.pdo.event_tx and self.state is NmtState.OPERATIONAL:
-            self.pdo.send_events(now_s, timers=True)
-
     # -- SDO --------------------------------------------------------------------------------------
-    def _drive_read(self, index: int, subindex: int):
-        if self.pdo.table.handles(index):
-            return self.pdo.table.read(index, subindex)
+    def _object_read(self, index: int, subindex: int):
         if index == 0x6411 and subindex:
             return self.analog[subindex - 1]
         if index == 0x6200 and subindex:
@@ -197,9 +220,7 @@ class IoModule(CanopenDevice):
             return self.error_value[subindex - 1]
         return None
 
-    def _drive_write(self, index: int, subindex: int, value: int) -> int | None:
-        if self.pdo.table.handles(index):
-            return self.pdo.write(index, subindex, value, self.state is NmtState.PRE_OPERATIONAL)
+    def _object_write(self, index: int, subindex: int, value: int) -> int | None:
         if index == 0x6443 and 1 <= subindex <= ANALOG_OUTPUTS:
             if value not in (0, 1):
                 return ABORT_VALUE_RANGE
@@ -211,25 +232,19 @@ class IoModule(CanopenDevice):
         return None
 
 
-class IoEncoder(CanopenDevice):
+class IoEncoder(_IoDevice):
     """The CiA 406 encoder of one axis: the position value of ``plant`` less the preset offset."""
 
     profile = "cia406"
 
     def __init__(self, spec: AxisSpec, settings: EmulatorSettings, send: Send, plant: AxisPlant, dictionary):
-        super().__init__(spec.node_id, settings.heartbeat_period_s, settings.heartbeat_period_s, send)
         self.spec = spec
         self.plant = plant
-        self.dictionary = dictionary
-        self.pdo = PdoRuntime(dictionary, send, {0x6004: self.position_value})
-        self.boot()
+        super().__init__(spec.node_id, settings, send, dictionary, {0x6004: self.position_value})
 
     def _reset_drive(self) -> None:
         self.offset = 0                                   # counts: the preset (0x6003) moved the zero
         self.preset = 0                                   # 0x6003 as last written
-
-    def _reset_drive_communication(self) -> None:
-        self.pdo.reset()
 
     @property
     def error_register(self) -> int:
@@ -261,23 +276,14 @@ class IoEncoder(CanopenDevice):
         self.syncs += 1
         self.pdo.send_sync()
 
-    def poll(self, now_s: float) -> None:
-        super().poll(now_s)
-        if self.pdo.event_tx and self.state is NmtState.OPERATIONAL:
-            self.pdo.send_events(now_s, timers=True)
-
-    def _drive_read(self, index: int, subindex: int):
-        if self.pdo.table.handles(index):
-            return self.pdo.table.read(index, subindex)
+    def _object_read(self, index: int, subindex: int):
         if index == 0x6004:
             return self.position_value()
         if index == 0x6003:
             return self.preset
         return None
 
-    def _drive_write(self, index: int, subindex: int, value: int) -> int | None:
-        if self.pdo.table.handles(index):
-            return self.pdo.write(index, subindex, value, self.state is NmtState.PRE_OPERATIONAL)
+    def _object_write(self, index: int, subindex: int, value: int) -> int | None:
         if index == 0x6003:
             preset = value - (1 << 32) if value & 0x80000000 else value
             self.offset = self.plant.count - preset       # the position reads the preset from now on
