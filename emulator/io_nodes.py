@@ -8,6 +8,11 @@ and steps every plant one period with them; then each encoder latches its plant'
 sends it (its TPDO, type 1). The server hands SYNC to the module first. Event-driven RPDOs (254/255,
 the CiA 401 default) act at once and are held; event-driven TPDOs go on a change or their timer.
 
+The module's digital inputs (0x6000:1) carry the machine's switches where the machine file wires
+them (``[axes.<n>.io]`` negative_limit_input, positive_limit_input, home_input; ``[io]``
+estop_input): each axis's ``AxisInputs`` (emulator/axis_io.py) follows its plant at every step, and
+the inputs are sampled after the step, with the position the encoders latch at the same SYNC.
+
 Watchdog: while any servo-on output is set, a SYNC without a fresh analog-output RPDO is a miss;
 ``watchdog_misses`` in a row (or no SYNC for ``sync_timeout_s``) trip it: the analog outputs go to
 their error value where their error mode (0x6443) says so (0 V by default), every servo-on output
@@ -18,9 +23,11 @@ from __future__ import annotations
 
 from driver.protocol.codec import INT32_MAX, INT32_MIN, wrap_int32
 from driver.protocol.ids import EmcyCode, ErrorRegister, NmtState
-from driver.protocol.io_dictionary import ANALOG_OUTPUTS
-from machine.model import AxisSpec, EmulatorSettings
+from driver.protocol.cia402 import DI_HOME_SWITCH, DI_NEGATIVE_LIMIT, DI_POSITIVE_LIMIT
+from driver.protocol.io_dictionary import ANALOG_OUTPUTS, HOMED_OBJECT
+from machine.model import AxisIo, AxisSpec, EmulatorSettings
 
+from .axis_io import AxisInputs
 from .device import ABORT_VALUE_RANGE, CanopenDevice, Send
 from .node import REST_VELOCITY_MM_S, WatchdogState
 from .pdo import SYNC_TYPES_MAX, PdoChannel, PdoRuntime
@@ -68,17 +75,30 @@ class _IoDevice(CanopenDevice):
         return None
 
 
+def switch_inputs(spec: AxisSpec, io: AxisIo) -> tuple[AxisInputs, tuple[tuple[int, int], ...]]:
+    """An axis's switches as the module sees them: its ``AxisInputs`` and, for each switch wired to the
+    module, (its 0x60FD-style bit in ``AxisInputs.inputs``, the module input's mask)."""
+    wired = tuple((bit, 1 << getattr(io, key)) for bit, key in (
+        (DI_NEGATIVE_LIMIT, "negative_limit_input"), (DI_POSITIVE_LIMIT, "positive_limit_input"),
+        (DI_HOME_SWITCH, "home_input")) if getattr(io, key) is not None)
+    return AxisInputs(spec.emulation.switches, spec.counts_per_mm), wired
+
+
 class IoModule(_IoDevice):
     """The CiA 401 module: analog output ``channel`` and servo-on bit ``bit`` per axis, given as
-    ``wiring`` = [(plant, output 1-4, servo-on bit 0-7)]."""
+    ``wiring`` = [(plant, output 1-4, servo-on bit 0-7)]; ``switches`` (one per wiring entry, or
+    none) what ``switch_inputs`` gives for its axis, ``estop_input`` the E-stop's input bit."""
 
     profile = "cia401"
 
     def __init__(self, node_id: int, settings: EmulatorSettings, period_s: float, send: Send,
-                 wiring: list[tuple[AxisPlant, int, int]], dictionary):
+                 wiring: list[tuple[AxisPlant, int, int]], dictionary, switches=(), estop_input: int | None = None):
         self.settings = settings
         self.period_s = period_s
         self.wiring = wiring
+        self.switches = list(switches)
+        self.estop_mask = 0 if estop_input is None else 1 << estop_input
+        self.estop = False                 # the machine's E-stop (``Emulator.set_estop``; not reset by NMT)
         super().__init__(node_id, settings, send, dictionary, {0x6000: lambda: self.digital_inputs})
 
     # -- state ----------------------------------------------------------------------------------
@@ -93,6 +113,9 @@ class IoModule(_IoDevice):
         self.analog_fresh = False
         for plant, _, _ in self.wiring:
             plant.reset()
+        for inputs, _ in self.switches:
+            inputs.reset()
+        self.sample_inputs()
 
     def _on_start(self) -> None:
         self.tripped = False
@@ -187,9 +210,22 @@ class IoModule(_IoDevice):
         self.pdo.send_sync()
 
     def step_plants(self) -> None:
-        """One period of every servo pack with its analog output and servo-on."""
+        """One period of every servo pack with its analog output and servo-on; then the inputs."""
         for plant, output, bit in self.wiring:
             plant.step(self.analog[output - 1], bool(self.digital_outputs >> bit & 1))
+        for (plant, _, _), (inputs, _) in zip(self.wiring, self.switches):
+            inputs.update(plant.position_mm)          # the switches follow the carriage
+        self.sample_inputs()
+
+    def sample_inputs(self) -> None:
+        """0x6000:1 from the switches and the E-stop as they are now."""
+        bits = self.estop_mask if self.estop else 0
+        for inputs, wired in self.switches:
+            level = inputs.inputs
+            for bit, mask in wired:
+                if level & bit:
+                    bits |= mask
+        self.digital_inputs = bits
 
     def on_sync_timeout(self) -> None:
         """One period without SYNC while driving: trip, and the axes move on (coasting)."""
@@ -245,6 +281,7 @@ class IoEncoder(_IoDevice):
     def _reset_drive(self) -> None:
         self.offset = 0                                   # counts: the preset (0x6003) moved the zero
         self.preset = 0                                   # 0x6003 as last written
+        self.homed = False                                # 0x2019: a preset was written since boot / reset
 
     @property
     def error_register(self) -> int:
@@ -281,6 +318,8 @@ class IoEncoder(_IoDevice):
             return self.position_value()
         if index == 0x6003:
             return self.preset
+        if index == HOMED_OBJECT:
+            return int(self.homed)
         return None
 
     def _object_write(self, index: int, subindex: int, value: int) -> int | None:
@@ -288,4 +327,5 @@ class IoEncoder(_IoDevice):
             preset = value - (1 << 32) if value & 0x80000000 else value
             self.offset = self.plant.count - preset       # the position reads the preset from now on
             self.preset = value
+            self.homed = True
         return None

@@ -19,7 +19,7 @@ from driver.protocol.io_dictionary import encoder_dictionary, module_dictionary
 from machine.model import Machine
 
 from .drive402 import Cia402Node
-from .io_nodes import IoEncoder, IoModule
+from .io_nodes import IoEncoder, IoModule, switch_inputs
 from .node import ServoNode, WatchdogState
 from .plant import AxisPlant, axis_seed
 from .sdo import SdoResponder
@@ -74,11 +74,13 @@ class Emulator:
         self.sdo: list[SdoResponder] = []
         self._building = True
         wiring = []                            # cia406 axes: (plant, module output, servo-on bit)
+        switches = []                          # ... and their switches on the module's inputs
         for spec in machine.axes:
             seed = axis_seed(machine.emulator.seed, spec.index)
             if spec.profile == "cia406":       # a CiA 406 encoder; its servo pack is driven by the module
                 plant = AxisPlant(spec, machine.emulator, machine.period_s, seed)
                 wiring.append((plant, spec.io.output, spec.io.servo_on_bit))
+                switches.append(switch_inputs(spec, spec.io))
                 od = encoder_dictionary(machine, spec, spec.node_id)
                 node = IoEncoder(spec, machine.emulator, self._send, plant, od)
                 self.nodes.append(node)
@@ -95,7 +97,8 @@ class Emulator:
             self.sdo.append(SdoResponder(node, od, self._send))
         if wiring:                             # the module first: at SYNC it steps the plants the encoders latch
             od = module_dictionary(machine, machine.io_module_node_id)
-            module = IoModule(machine.io_module_node_id, machine.emulator, machine.period_s, self._send, wiring, od)
+            module = IoModule(machine.io_module_node_id, machine.emulator, machine.period_s, self._send, wiring, od,
+                              switches, machine.io_estop_input)
             self.nodes.insert(0, module)
             self.sdo.insert(0, SdoResponder(module, od, self._send))
         self._building = False
@@ -109,9 +112,12 @@ class Emulator:
 
     def set_estop(self, pressed: bool) -> None:
         """Press (True) or release the machine's E-stop input: every node sees it at its next SYNC
-        (``emulator/axis_io.py``: the card reports it, a CiA 402 drive also stops itself)."""
+        (``emulator/axis_io.py``: the card reports it, a CiA 402 drive also stops itself, a CiA 401
+        module has it on its ``[io] estop_input``)."""
         for node in self.nodes:
-            if hasattr(node, "inputs"):             # card nodes and drives (the I/O module's inputs: not yet)
+            if isinstance(node, IoModule):
+                node.estop = bool(pressed)
+            elif hasattr(node, "inputs"):           # card nodes and drives
                 node.inputs.estop = bool(pressed)
 
     def _route(self) -> None:

@@ -31,6 +31,11 @@ PROFILES = ("card", "cia402")  # device profiles of a node: the card's D/A + enc
 # encoder as its node with its command on an output of the machine's CiA 401 module
 AXIS_PROFILES = PROFILES + ("cia406",)
 MODULE_ANALOG_OUTPUTS = 4          # a CiA 401 module's analog outputs (0x6411:1-4)
+MODULE_INPUT_BITS = 8              # its digital inputs 0x6000:1, bits 0-7 (switches, E-stop)
+# the CiA 402 methods a cia406 axis homes with: the home switch without index pulse (a CiA 406
+# encoder latches none), or the current position; not the limit-switch methods (a limit stops a run)
+ENCODER_HOMING_METHODS = (19, 20, 21, 22, 35, 37)
+IO_SWITCH_INPUTS = ("negative_limit_input", "positive_limit_input", "home_input")
 MAX_FRICTION_SLOPE = 4.0   # (mm/s)/(mm/s): friction feedback steeper than this destabilises typical velocity loops
 
 
@@ -191,6 +196,9 @@ class AxisIo:
     """``[axes.<n>.io]`` of a ``cia406`` axis: where the machine's CiA 401 module commands it."""
     output: int                         # its analog output, 0x6411 sub-index 1-4 (+-32767 = +-range_v)
     servo_on_bit: int                   # its servo-on: bit 0-7 of the module's digital outputs 0x6200:1
+    negative_limit_input: int | None = None   # its switches: bit 0-7 of the module's digital inputs
+    positive_limit_input: int | None = None   # 0x6000:1 (None: not wired to the module)
+    home_input: int | None = None
 
 
 @dataclass(frozen=True)
@@ -280,6 +288,7 @@ class Machine:
     master_node_id: int = 0             # the driver's own node id for its heartbeat (0: it sends none)
     master_heartbeat_s: float = 0.1     # the driver's heartbeat period
     io_module_node_id: int = 0          # [io] module_node_id: the CiA 401 module of the cia406 axes (0: none)
+    io_estop_input: int | None = None   # [io] estop_input: the E-stop on bit 0-7 of its inputs 0x6000:1
     require_homing: bool = False        # run, table1, identify and jog --to refuse axes not homed since their node booted
     path_tolerance_mm: float = DEFAULT_PATH_TOLERANCE_MM   # [planner] default_tolerance_mm: G64 without P
     source: str = field(default="<memory>", compare=False)
@@ -403,14 +412,14 @@ def machine_from_data(data: dict, source: str, text: str) -> Machine:
                        + ", ".join(a.name for a in axes if a.homing is None) + ")")
     io_t = top.table("io") if "io" in top.keys() else None
     top.finish()
-    io_module = _check_io(top, io_t, axes, master_node_id)
+    io_module, estop_input = _check_io(top, io_t, axes, master_node_id)
     if master_node_id and master_node_id <= len(axes):
         raise bus.fail("master_node_id", master_node_id,
                        f"is the node id of axis {axes[master_node_id - 1].name} (axes are nodes 1-{len(axes)}); "
                        f"use {len(axes) + 1}-127, or 0 for no heartbeat")
     return Machine(name=name, period_s=period_s, axes=axes, design=design, bitrate_bps=bitrate,
                    emulator=emulator, master_node_id=master_node_id, master_heartbeat_s=master_heartbeat_s,
-                   io_module_node_id=io_module,
+                   io_module_node_id=io_module, io_estop_input=estop_input,
                    require_homing=require_homing, path_tolerance_mm=path_tolerance_mm, source=source, text=text)
 
 
@@ -598,6 +607,8 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
             raise em_t.fail("mismatch_pole_factor", emulation.mismatch_pole_factor,
                             f"makes the emulated velocity loop unstable (pole radius {worst:.4g} >= 1)")
     homing = _axis_homing(t.table("homing"), limits) if "homing" in t.keys() else None
+    if homing is not None and io is not None:
+        _check_encoder_homing(t, homing, io)
     # the G28 / G30 positions a part program goes to (LinuxCNC keeps them in parameters 5161 / 5181):
     # inside the soft limits, where the axis may stand
     low, high = (limits.min_mm if math.isfinite(limits.min_mm) else -1e5), (limits.max_mm if math.isfinite(limits.max_mm) else 1e5)
@@ -611,7 +622,8 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
 
 def _axis_io(t: Table, dac: DacSpec) -> AxisIo:
     io = AxisIo(output=t.integer("output", low=1, high=MODULE_ANALOG_OUTPUTS),
-                servo_on_bit=t.integer("servo_on_bit", low=0, high=7))
+                servo_on_bit=t.integer("servo_on_bit", low=0, high=7),
+                **{k: t.integer(k, low=0, high=MODULE_INPUT_BITS - 1) for k in IO_SWITCH_INPUTS if k in t.keys()})
     t.finish()
     if dac.bits != 16:
         raise t.fail("output", io.output, f"is a 16-bit output of the CiA 401 module (0x6411), the axis's "
@@ -619,16 +631,30 @@ def _axis_io(t: Table, dac: DacSpec) -> AxisIo:
     return io
 
 
-def _check_io(top: Table, io: Table | None, axes: tuple[AxisSpec, ...], master_node_id: int) -> int:
+def _check_encoder_homing(t: Table, homing: HomingSpec, io: AxisIo) -> None:
+    """A cia406 axis homes on its module's home-switch input, the zero set by the encoder's preset."""
+    h = t.table("homing")
+    if homing.method not in ENCODER_HOMING_METHODS:
+        raise h.fail("method", homing.method, "is not a method of a cia406 axis: its CiA 406 encoder latches no "
+                     "index pulse, and a limit switch stops a run; use "
+                     + ", ".join(map(str, ENCODER_HOMING_METHODS)) + " (home switch without index, current position)")
+    if homing.method in (19, 20, 21, 22) and io.home_input is None:
+        raise h.fail("method", homing.method, "searches the home switch, and [io] of this axis wires none to the "
+                     "module: set home_input (bit 0-7 of 0x6000:1)")
+
+
+def _check_io(top: Table, io: Table | None, axes: tuple[AxisSpec, ...], master_node_id: int) -> tuple[int, int | None]:
     """The ``[io]`` module of the cia406 axes: its node id, no two axes on one output or one servo-on
-    bit, no node id twice. Returns the module's node id (0: no module)."""
+    bit, no input wired twice, no node id twice. Returns the module's node id (0: no module) and its
+    E-stop input (None: not wired)."""
     users = [a for a in axes if a.profile == "cia406"]
     if io is None:
         if users:
             raise top.fail("io", None, "is required: axis " + ", ".join(a.name for a in users) + " has profile "
                            "cia406, its command on a CiA 401 module ([io] module_node_id)")
-        return 0
+        return 0, None
     module = io.integer("module_node_id", low=1, high=127)
+    estop = io.integer("estop_input", low=0, high=MODULE_INPUT_BITS - 1) if "estop_input" in io.keys() else None
     io.finish()
     if not users:
         raise io.fail("module_node_id", module, "no axis has profile cia406: the module commands nothing")
@@ -640,10 +666,20 @@ def _check_io(top: Table, io: Table | None, axes: tuple[AxisSpec, ...], master_n
                 raise MachineError(f"{top.source}: axes.{a.name}.io.{key} = {v}: axis {seen[v]} is wired to that "
                                    f"{what} of the module already: one per axis")
             seen[v] = a.name
+    inputs: dict[int, str] = {} if estop is None else {estop: "[io] estop_input"}
+    for a in users:
+        for key in IO_SWITCH_INPUTS:
+            v = getattr(a.io, key)
+            if v is None:
+                continue
+            if v in inputs:
+                raise MachineError(f"{top.source}: axes.{a.name}.io.{key} = {v}: input {v} of the module is "
+                                   f"{inputs[v]} already: one signal per input")
+            inputs[v] = f"axes.{a.name}.io.{key}"
     if module <= len(axes) or module == master_node_id:
         whose = "the driver's (master_node_id)" if module == master_node_id else f"axis {axes[module - 1].name}'s"
         raise io.fail("module_node_id", module, f"is {whose} node id (axes are nodes 1-{len(axes)}): use another")
-    return module
+    return module, estop
 
 
 def _axis_homing(t: Table, limits: AxisLimits) -> HomingSpec:

@@ -30,7 +30,7 @@ from driver.recording.recorder import Recorder
 from machine.errors import MotionCardError
 from machine.model import Machine, load_machine, with_axis_copy
 from motioncard.bench_batch import batch_figures, sweep_figures
-from motioncard.runner import SPIN_S, RunSpec, private_channel, run_case
+from motioncard.runner import SPIN_S, RunSpec, make_backend, prepare_backend, private_channel, run_case
 
 LATE_S = 500e-6
 # The nodes' SYNC timeout during the real-time part. The machine's own (10 ms by default) is a safety
@@ -118,11 +118,16 @@ def _recorder(machine, traj, tmp: Path, name: str, clock=time.perf_counter) -> R
 
 
 def in_process_cps(machine: Machine, doc: dict, case: Case, ticks_s: float, tmp: Path) -> float:
-    """Lockstep over python-can's virtual bus with the emulator in the same process (and thread)."""
+    """Lockstep over python-can's virtual bus with the emulator in the same process (and thread); nodes
+    of another profile than the card's are configured by SDO first, as a run does."""
     from emulator.inprocess import PumpedVirtualBus
     bus = PumpedVirtualBus(machine, time.perf_counter)
     try:
-        backend = CanBackend(bus, [a.node_id for a in machine.axes], time.perf_counter)
+        if all(a.profile == "card" for a in machine.axes):
+            backend = CanBackend(bus, [a.node_id for a in machine.axes], time.perf_counter)
+        else:
+            backend = make_backend(bus, machine, clock=time.perf_counter)
+            prepare_backend(backend, machine, time.perf_counter() + 10.0)
         card = MotionCard(backend, machine)
         traj = _traj_for(machine, ticks_s)
         rec = _recorder(machine, traj, tmp, "in_process")

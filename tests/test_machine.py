@@ -188,11 +188,18 @@ def test_the_packaged_io_machine_is_the_paper_machine_on_a_cia401_module_and_cia
     ("output = 2 ", "output = 1 ", r"axes.y.io.output = 1: axis x is wired to that analog output of the module already"),
     ("servo_on_bit = 1 ", "servo_on_bit = 0 ", r"axes.y.io.servo_on_bit = 0: axis x is wired to that servo-on bit"),
     ("module_node_id = 10", "module_node_id = 2", r"io.module_node_id = 2: is axis y's node id"),
-    ("[io]\n# the CiA 401 module: its node id (the encoders are the axes' nodes, 1 and 2)\nmodule_node_id = 10\n", "",
-     r"io = None: is required: axis x, y has profile cia406"),
+    ("[io]\n# the CiA 401 module: its node id (the encoders are the axes' nodes, 1 and 2)\nmodule_node_id = 10\n"
+     "estop_input = 7 ", "", r"io = None: is required: axis x, y has profile cia406"),
     ("output = 2 ", "output = 5 ", r"axes.y.io.output = 5: .*\[1, 4\]"),
     ('[axes.y]\nprofile = "cia406"', '[axes.y]\nprofile = "card"', r"axes.y.io = .*: is for a cia406 axis.*this axis is card"),
     ("bits = 16", "bits = 12", r"axes.x.io.output = 1: is a 16-bit output of the CiA 401 module.*bits = 12"),
+    ("home_input = 5", "home_input = 2", r"axes.y.io.home_input = 2: input 2 of the module is axes.x.io.home_input"),
+    ("negative_limit_input = 3", "negative_limit_input = 7",
+     r"axes.y.io.negative_limit_input = 7: input 7 of the module is \[io\] estop_input already"),
+    ("estop_input = 7 ", "estop_input = 8 ", r"io.estop_input = 8: .*\[0, 7\]"),
+    ("home_input = 2", "home_input = -1", r"axes.x.io.home_input = -1: .*\[0, 7\]"),
+    ("method = 21\n", "method = 5\n", r"axes.x.homing.method = 5: is not a method of a cia406 axis.*latches no index"),
+    ("home_input = 2\n", "", r"axes.x.homing.method = 21: searches the home switch.*set home_input"),
 ])
 def test_an_io_machine_file_that_cannot_be_wired_is_one_line(old, new, match):
     assert old in IO_TEXT

@@ -266,6 +266,7 @@ class CanBackend(CardBackend):
             if msg is None:
                 break
             self.dispatch(msg)
+        self._collected()
         fresh = 0
         complete = self._complete
         for i, node in enumerate(self.nodes):        # beyond the axes: nodes that carry no position (an I/O module)
@@ -285,6 +286,9 @@ class CanBackend(CardBackend):
         self._check_heartbeats(now)
         self._beat(now)
         return fresh
+
+    def _collected(self) -> None:
+        """The cycle's frames are in (or its deadline passed): a profile that holds frames back hands them over."""
 
     # -- before the run --------------------------------------------------------------------------
     def prepare(self, deadline_s: float, deadline_ms: int, defaults: list | None = None) -> None:

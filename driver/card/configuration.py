@@ -191,11 +191,11 @@ def write_optional(backend, axis: int, index: int, sub: int, fmt: str, value: in
     return _write(backend, axis, index, sub, fmt, value, timeout_s, optional=True)
 
 
-POSITION_OBJECTS = {"card": 0x2010, "cia402": 0x6064}     # encoder count / position actual value (INTEGER32)
+POSITION_OBJECTS = {"card": 0x2010, "cia402": 0x6064, "cia406": 0x6004}     # encoder count / position actual value (INTEGER32)
 
 
 def read_position_counts(backend, axis: int, profile: str, timeout_s: float = 0.5) -> int:
-    """The position ``axis``'s node reports now, in counts, by SDO (card 0x2010, CiA 402 0x6064): what
+    """The position ``axis``'s node reports now, in counts, by SDO (card 0x2010, CiA 402 0x6064, CiA 406 0x6004): what
     a move in machine coordinates is planned from. Raises ``MotionCardError`` naming the node when it
     does not answer."""
     index = POSITION_OBJECTS[profile]

@@ -13,6 +13,12 @@ a CiA 406 encoder per axis reads them (driver/protocol/io_dictionary.py).
 * Per cycle: ``output`` keeps each axis's D/A code (its analog output, +-32767 = +-range_v) and
   servo-on (the control word's ENABLE); after the last axis the two RPDOs go out, acting at the next
   SYNC. An encoder's TPDO1 received after SYNC k is cycle k's (it has no SYNC echo).
+* The switches: where the machine file wires limit switches, home switches or the E-stop to the
+  module's inputs, each axis's feedback status carries them in the card's bits 8-11 (so a limit
+  stops a run and ``CardHoming`` searches the home switch as on a card node). The module's inputs
+  of cycle k and each encoder's position of cycle k are paired: an encoder frame that comes before
+  the inputs (a lower COB-ID wins arbitration on a real bus) is held until they come; if they do not
+  come within the cycle, the axis gets the inputs last seen (``stale_inputs`` counts those cycles).
 """
 
 from __future__ import annotations
@@ -41,6 +47,15 @@ from machine.model import Machine
 
 ANALOG = struct.Struct(f"<{ANALOG_OUTPUTS}h")
 POSITION = struct.Struct("<I")
+SWITCH_STATUS = (("negative_limit_input", ids.SW_NEGATIVE_LIMIT), ("positive_limit_input", ids.SW_POSITIVE_LIMIT),
+                 ("home_input", ids.SW_HOME_SWITCH))
+
+
+def switch_masks(machine: Machine) -> list[tuple[tuple[int, int], ...]]:
+    """Per axis, (module input mask, status bit) of each switch wired to the module, the E-stop included."""
+    estop = () if machine.io_estop_input is None else ((1 << machine.io_estop_input, ids.SW_ESTOP),)
+    return [tuple((1 << getattr(a.io, key), bit) for key, bit in SWITCH_STATUS if getattr(a.io, key) is not None)
+            + estop for a in machine.axes]
 
 
 def _entry(index: int, sub: int, bits: int) -> int:
@@ -87,6 +102,14 @@ class IoBackend(CanBackend):
         self._digital_id = ids.cob_id(ids.RPDO1_BASE, self.module_node_id)
         self.digital_inputs = 0
         self.identities: list[dict] = []
+        n = len(node_ids)
+        self._switch_masks = switch_masks(machine)
+        self._wait_inputs = any(self._switch_masks)      # inputs wired: pair them with the positions
+        self._input_status = [0] * n                     # status bits 8-11 from the inputs last seen
+        self._inputs_in = False                          # this cycle's inputs have come
+        self._held = [False] * n                         # an encoder's position waits for them
+        self._held_count = [0] * n
+        self.stale_inputs = 0
 
     # -- frames in ---------------------------------------------------------------------------------
     @staticmethod
@@ -99,14 +122,46 @@ class IoBackend(CanBackend):
 
     def _on_position_value(self, i: int, value: int) -> None:
         count = wrap_int32(value)
+        if self._wait_inputs and not self._inputs_in:
+            self._held[i] = True
+            self._held_count[i] = count
+            return
+        self._deliver(i, count)
+
+    def _deliver(self, i: int, count: int) -> None:
         bit = self.wiring[i][1]
-        status = ids.SW_ENABLED if self._servo >> bit & 1 else 0
+        status = (ids.SW_ENABLED if self._servo >> bit & 1 else 0) | self._input_status[i]
         if self.nodes[-1].faulted:
             status |= ids.SW_FAULT
         self._on_feedback(i, (count, status, self._cycle, 0))
 
     def _on_inputs(self, i: int, bits: int) -> None:
         self.digital_inputs = bits
+        status = self._input_status
+        for axis, masks in enumerate(self._switch_masks):
+            word = 0
+            for mask, bit in masks:
+                if bits & mask:
+                    word |= bit
+            status[axis] = word
+        self._inputs_in = True
+        self._release_held()
+
+    def _release_held(self) -> None:
+        held = self._held
+        for axis in range(len(held)):
+            if held[axis]:
+                held[axis] = False
+                self._deliver(axis, self._held_count[axis])
+
+    def _latch(self, cycle: int) -> float:
+        self._inputs_in = False
+        return super()._latch(cycle)
+
+    def _collected(self) -> None:
+        if any(self._held):                               # no inputs this cycle: the last ones
+            self.stale_inputs += 1
+            self._release_held()
 
     # -- the cycle -----------------------------------------------------------------------------------
     def _output(self, axis: int, code: int, control: int, cycle: int) -> None:

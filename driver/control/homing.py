@@ -16,6 +16,11 @@ homing an axis's position is the power-on one, so a homing run checks no soft li
   ``apply_card_homes`` then sets each node's 0x2018 (the offset it subtracts from every count it
   reports) so that the home reads ``home_offset_mm``, and 0x2019 (homed), which the node clears when
   it boots or is reset.
+* ``CardHoming`` also homes ``cia406`` axes (a CiA 401 module and CiA 406 encoders): their switches
+  come in the same status bits from the module's inputs (driver/card/io_backend.py); the encoders
+  latch no index pulse, so only the methods without one (``ENCODER_HOMING_METHODS``).
+  ``apply_encoder_presets`` then writes each encoder's preset 0x6003 so that the home reads
+  ``home_offset_mm``; the emulated encoder's 0x2019 says homed from then on.
 * ``DriveHoming`` (CiA 402): the drive was given the method, speeds, acceleration and home offset
   by SDO (``configure_drive_homing``) and mode 6; in OPERATION ENABLED bit 4 of the controlword
   starts it, and the statusword's bits 13, 12, 10 (``HomingStatus``) say when it is done or failed.
@@ -40,7 +45,7 @@ from driver.protocol.homing import IN_PLACE, INDEX_TWINS, SWITCH, Event, HomingS
 from driver.protocol.ids import INPUT_STATUS_SHIFT, SW_INDEX_TOGGLE
 from driver.protocol.sdo import SdoAbort
 from machine.errors import MotionCardError
-from machine.model import HomingSpec, Machine
+from machine.model import ENCODER_HOMING_METHODS, HomingSpec, Machine
 
 CARD_METHODS = (3, 4, 5, 6, 19, 20, 21, 22, 33, 34, 35, 37)   # the driver's sequence: not the limit-switch methods
 INPUT_BITS = 0x7                        # status word bits 8-10 (>> 8): the 0x60FD bits of the switches
@@ -123,6 +128,9 @@ class CardHoming(_AxesInTurn):
     def __init__(self, card, order: list[int]):
         for i in order:
             spec = card.machine.axes[i]
+            if spec.profile == "cia406" and spec.homing.method not in ENCODER_HOMING_METHODS:
+                raise MotionCardError(f"axis {spec.name}: homing method {spec.homing.method} needs what its CiA 406 encoder "
+                                      f"does not have; cia406 axes home with {', '.join(map(str, ENCODER_HOMING_METHODS))}")
             if spec.homing.method not in CARD_METHODS:
                 raise MotionCardError(f"axis {spec.name}: homing method {spec.homing.method} (a limit-switch method) is not "
                                       f"in the driver's card sequence; card nodes home with {', '.join(map(str, CARD_METHODS))}")
@@ -258,6 +266,42 @@ def apply_card_homes(backend, machine: Machine, watch: CardHoming) -> None:
         for p in r.phases:
             p["count"] += old
         r.position_mm = _read_int(backend, axis, 0x2010) / spec.counts_per_mm
+
+
+PRESET_OBJECT, POSITION_VALUE_OBJECT = 0x6003, 0x6004      # CiA 406
+STANDSTILL_READS = 20                   # reads of 0x6004 that may pass before two agree
+
+
+def _standstill_count(backend, axis: int) -> int:
+    """The encoder's position value once two reads in a row agree (the axis at rest after the run)."""
+    last = _read_int(backend, axis, POSITION_VALUE_OBJECT)
+    for _ in range(STANDSTILL_READS):
+        now = _read_int(backend, axis, POSITION_VALUE_OBJECT)
+        if now == last:
+            return now
+        last = now
+    raise MotionCardError(f"node {backend.node_ids[axis]}: the position value 0x6004 still changes after "
+                          f"{STANDSTILL_READS} reads: the axis is not at rest, no preset written")
+
+
+def apply_encoder_presets(backend, machine: Machine, watch: CardHoming) -> None:
+    """After a homing run of cia406 axes (nodes in PRE-OPERATIONAL): each homed axis's encoder gets the
+    preset 0x6003 that makes its home read home_offset_mm (the axis at rest: where it stands now, less
+    the home, plus the offset, in counts); the result gets the position the encoder reports then.
+    Counts in the result are the encoder's before the preset."""
+    for r in watch.results:
+        if not r.ok:
+            continue
+        axis = machine.axis_names.index(r.axis)
+        spec = machine.axes[axis]
+        here = _standstill_count(backend, axis)
+        preset = here - r.home_count + round(spec.homing.home_offset_mm * spec.counts_per_mm)
+        _write(backend, axis, PRESET_OBJECT, 0, "<I", preset & 0xFFFFFFFF)
+        reads = _read_int(backend, axis, POSITION_VALUE_OBJECT)
+        if reads != preset:
+            r.ok, r.message = False, (f"the encoder reads {reads} counts after its preset was set to {preset} "
+                                      "(0x6003 / 0x6004)")
+        r.position_mm = reads / spec.counts_per_mm
 
 
 def drive_homing_timeout_s(h: HomingSpec) -> float:

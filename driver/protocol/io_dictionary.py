@@ -13,7 +13,8 @@ inputs for the switches) and one CiA 406 encoder per axis.
   0x6004 position value (U32, counts; the driver reads it as int32), 0x6003 preset value (U32,
   writable: the position reads it from then on), 0x6005:1 position step (U32, nm per count), TPDO1
   (0x180 + id) the position value, event-driven with a 1 ms event timer by default; the driver sets
-  type 1.
+  type 1. Manufacturer-specific, as on motioncard's other nodes: 0x2019 homed (1 once a preset was
+  written since the encoder booted or was reset; what ``require_homing`` checks).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ REVISION_IO = 1
 ANALOG_OUTPUTS = 4
 EVENT_DRIVEN = 255
 RPDO2_BASE = 0x300
+HOMED_OBJECT = 0x2019                      # the emulated encoder's homed flag (as on card nodes and drives)
 
 
 def module_dictionary(machine: Machine, node_id: int | None = None) -> od.ObjectDictionary:
@@ -83,6 +85,8 @@ def encoder_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = N
     d.add_object(_var("Position value", 0x6004, data_type=dt.UNSIGNED32, default=0, mappable=True, unit="counts"))
     d.add_object(_var("Preset value", 0x6003, data_type=dt.UNSIGNED32, access="rw", default=0, unit="counts",
                       description="the position value reads this from the moment it is written"))
+    d.add_object(_var("Homed", HOMED_OBJECT, data_type=dt.UNSIGNED8, access="ro", default=0,
+                      description="1: a preset (0x6003) was written since the encoder booted or was reset"))
     step_nm = int(round(1e6 / axis.counts_per_mm))
     d.add_object(_record("Linear encoder measuring step settings", 0x6005, [
         _var("Position step setting", 0x6005, data_type=dt.UNSIGNED32, access="const", default=step_nm, unit="nm")]))

@@ -1,4 +1,5 @@
-"""``motioncard home``: find each axis's machine zero (card nodes: the driver's sequence; CiA 402: mode 6)."""
+"""``motioncard home``: find each axis's machine zero (card nodes and CiA 406 encoders: the driver's
+sequence; CiA 402: mode 6)."""
 
 from __future__ import annotations
 
@@ -24,7 +25,10 @@ count latched on the index (0x2016) is the home. The node then gets the count of
 makes the home read home_offset_mm, and its homed flag (0x2019), which it clears when it boots or is
 reset. CiA 402 drives: the method, speeds, acceleration and home offset are written by SDO (0x6098,
 0x6099, 0x609A, 0x607C), the drive homes itself in mode 6, and the driver waits for its statusword
-(bits 12 and 10: homing attained, target reached; bit 13: error) and reads 0x2019.
+(bits 12 and 10: homing attained, target reached; bit 13: error) and reads 0x2019. A CiA 401 module
+with CiA 406 encoders (profile cia406): the driver's sequence on the switches wired to the module's
+inputs ([axes.<n>.io] home_input, ...), methods 19-22, 35, 37 (an encoder latches no index pulse);
+then each encoder's preset (0x6003) makes the home read home_offset_mm.
 
 Before homing, positions are the power-on ones: a homing run checks no soft limits, but it stops on
 a limit switch (unless the method searches it), on the E-stop and on Ctrl-C like any run. Homing an
@@ -62,16 +66,13 @@ class HomingSession:
         self.machine = machine
         self.order = order
         profiles = {machine.axes[i].profile for i in range(len(machine.axes))}
-        if "cia406" in profiles:
-            from machine.errors import MotionCardError
-            raise MotionCardError("homing on a CiA 401 module with CiA 406 encoders is not supported yet (the "
-                                  "switches on the module's inputs, the zero by the encoders' preset 0x6003)")
         if len(profiles) > 1:
             from machine.errors import MotionCardError
-            raise MotionCardError("homing a machine that mixes card nodes and CiA 402 drives is not supported: "
-                                  "a drive homes itself (mode 6), a card node by the driver's sequence; home "
-                                  "the axes of each profile with a machine file of that profile")
+            raise MotionCardError("homing a machine that mixes node profiles (" + ", ".join(sorted(profiles)) + ") is "
+                                  "not supported: a drive homes itself (mode 6), a card node and a CiA 406 encoder by "
+                                  "the driver's sequence; home the axes of each profile with a machine file of that profile")
         self.drive = profiles == {"cia402"}
+        self.encoders = profiles == {"cia406"}
         self.homing = None
 
     def before(self, backend) -> None:
@@ -85,12 +86,13 @@ class HomingSession:
         return self.homing
 
     def after(self, backend, result, recorder) -> None:
-        from driver.control.homing import apply_card_homes, finish_drive_homes
+        from driver.control.homing import apply_card_homes, apply_encoder_presets, finish_drive_homes
         from driver.control.log_level import LogLevel
         from driver.control.scheduler import RunStatus
         self.homing.unfinished(result.ticks)
         if result.status is RunStatus.COMPLETED:
-            (finish_drive_homes if self.drive else apply_card_homes)(backend, self.machine, self.homing)
+            finish = finish_drive_homes if self.drive else apply_encoder_presets if self.encoders else apply_card_homes
+            finish(backend, self.machine, self.homing)
             failed = [r for r in self.homing.results if not r.ok]
             if failed:
                 result.status = RunStatus.HOMING_FAILED

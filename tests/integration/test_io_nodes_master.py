@@ -13,19 +13,13 @@ from canopen.objectdictionary.eds import export_eds
 
 from driver.protocol.io_dictionary import DEVICE_TYPE_ENCODER, DEVICE_TYPE_MODULE, encoder_dictionary, module_dictionary
 from emulator.server import Emulator
-from machine.model import default_machine_path, load_toml, machine_from_data
+from machine.model import load_machine
 
 pytestmark = [pytest.mark.integration]
 
 
 def io_machine():
-    text = default_machine_path().read_text()
-    for axis, output, bit in (("x", 1, 0), ("y", 2, 1)):
-        text = text.replace(f"[axes.{axis}]\n", f'[axes.{axis}]\nprofile = "cia406"\n', 1)
-        text = text.replace(f"[axes.{axis}.dac]", f"[axes.{axis}.io]\noutput = {output}\nservo_on_bit = {bit}\n\n"
-                                                  f"[axes.{axis}.dac]")
-    text = text.replace("[timing]", "[io]\nmodule_node_id = 10\n\n[timing]")
-    return machine_from_data(load_toml(text, "io.toml"), "io.toml", text)
+    return load_machine("dyna1007-io")
 
 
 def _eds(dictionary) -> str:

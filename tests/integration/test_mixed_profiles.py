@@ -42,7 +42,7 @@ def test_card_x_and_drive_y_run_case_c_together_and_replay(tmp_path):
     check = motioncard_cli(env, "replay", str(tmp_path / "mixed.mcap"), "--check", "--json")
     assert check.returncode == 0 and json.loads(check.stdout)["ok"], check.stdout + check.stderr
     home = motioncard_cli(env, "home", "-i", "local", "--machine", mixed, "--attach")
-    assert home.returncode == 2 and "mixes card nodes and CiA 402 drives" in home.stderr
+    assert home.returncode == 2 and "mixes node profiles (card, cia402)" in home.stderr
 
 
 def test_a_drive_without_a_sync_counter_beside_card_nodes_is_refused_before_anything_moves(tmp_path, monkeypatch):

@@ -6,8 +6,10 @@ outputs. Only the plant is shared with ``emulator/``.
 
 At a SYNC the module applies the synchronous RPDOs of the cycle before, moves each axis one period
 with its analog output (0x6411:k, +-32767 = the D/A range) and its servo-on bit (0x6200:1), and
-sends its inputs; then each encoder sends 0x6004 (the module subscribed to SYNC first). A written
-preset (0x6003) is what the position reads from then on. No watchdog, no error mode.
+sends its inputs (each axis's limit and home switches where the machine file wires them to an input,
+judged on the carriage's position after the step); then each encoder sends 0x6004 (the module
+subscribed to SYNC first). A written preset (0x6003) is what the position reads from then on. No
+watchdog, no error mode, no E-stop.
 
     python -m tests.integration.thirdparty_io -i local -c CHANNEL [--machine dyna1007-io]
 """
@@ -26,9 +28,24 @@ from tests.integration.thirdparty_pdo import LocalPdoApp, serve
 DATA = __file__.rsplit("/", 1)[0] + "/data/"
 
 
+def switch_inputs(spec, x_mm: float) -> int:
+    """The module's input bits of one axis's switches at carriage position ``x_mm``: a limit switch is
+    on at and beyond its position, the home switch on its side of its edge."""
+    sw, io, bits = spec.emulation.switches, spec.io, 0
+    on = {"negative_limit_input": sw.negative_limit_mm is not None and x_mm <= sw.negative_limit_mm,
+          "positive_limit_input": sw.positive_limit_mm is not None and x_mm >= sw.positive_limit_mm,
+          "home_input": sw.home_switch_mm is not None and (
+              x_mm > sw.home_switch_mm if sw.home_switch_side == "positive" else x_mm < sw.home_switch_mm)}
+    for key, active in on.items():
+        if active and getattr(io, key) is not None:
+            bits |= 1 << getattr(io, key)
+    return bits
+
+
 class AioModule(LocalPdoApp):
-    def __init__(self, network, node_id: int, wiring):
+    def __init__(self, network, node_id: int, wiring, specs=()):
         self.wiring = wiring                      # [(plant, output 1-4, servo-on bit)]
+        self.specs = list(specs)                  # the axes (their switches and inputs), as wiring
         self.analog, self.outputs, self.inputs = [0, 0, 0, 0], 0, 0
         super().__init__(network, node_id, DATA + "aio8.eds")
         self.node.add_read_callback(self._read)
@@ -56,6 +73,10 @@ class AioModule(LocalPdoApp):
     def cycle(self) -> None:
         for plant, output, bit in self.wiring:
             plant.step(self.analog[output - 1], bool(self.outputs >> bit & 1))
+        inputs = 0
+        for (plant, _, _), spec in zip(self.wiring, self.specs):
+            inputs |= switch_inputs(spec, plant.position_mm)
+        self.inputs = inputs
 
 
 class LeEncoder(LocalPdoApp):
@@ -92,7 +113,7 @@ def main(argv=None) -> int:
     plants = [AxisPlant(a, machine.emulator, machine.period_s, axis_seed(machine.emulator.seed, a.index))
               for a in machine.axes]
     module = AioModule(network, machine.io_module_node_id,
-                       [(plant, a.io.output, a.io.servo_on_bit) for plant, a in zip(plants, machine.axes)])
+                       [(plant, a.io.output, a.io.servo_on_bit) for plant, a in zip(plants, machine.axes)], machine.axes)
     encoders = [LeEncoder(network, a.node_id, plant) for plant, a in zip(plants, machine.axes)]
     return serve(network, [module, *encoders])
 
