@@ -80,6 +80,10 @@ class Plan:
         return self.ref_mm.shape[0]
 
 
+WINDOW_REACH = 1         # the repairs look this many ticks before a failing tick's filter window ...
+WIDE_REACH = 3           # ... and this many when that finds no plan (the jerk's third difference)
+
+
 def plan_program(program: Program, limits: PlannerLimits) -> Plan:
     """The reference for ``program``'s blocks, within ``limits``."""
     return _Planner(limits).plan(program)
@@ -100,6 +104,15 @@ class _Planner:
 
     # -- the whole plan ---------------------------------------------------------------------------
     def plan(self, program: Program) -> Plan:
+        """The plan; where the repairs find none, once more with the repairs' wider reach (``_repairs``)."""
+        try:
+            return self._plan(program, reach=WINDOW_REACH)
+        except MotionCardError as first:
+            if "no plan within the limits" not in str(first):
+                raise
+            return self._plan(program, reach=WIDE_REACH)
+
+    def _plan(self, program: Program, reach: int) -> Plan:
         moves = [b for b in program.blocks if isinstance(b, (LinearMove, ArcMove))]
         if not moves:
             raise MotionCardError(f"{program.source}: no moves")
@@ -110,24 +123,27 @@ class _Planner:
         zoned = np.array([w.startswith(("tolerance", "acceleration")) for w in corner_why], bool)
         scale = np.ones(len(moves))              # per block: its cruise limit, slowed by failed checks
         corner_scale = np.ones(len(moves))       # per junction after each block: its corner speed, likewise
+        acc_scale = np.ones(len(moves))          # per block: its acceleration (the wide repairs only)
         half_window = self.fill_s / 2
         for passes in range(1, MAX_PASSES + 1):
             corners = corner * corner_scale
             z_out = self._zones(zoned, corners, geo.length, half_window)
             z_in = np.concatenate([[0.0], z_out[:-1]])
             room = np.maximum(geo.length - z_in - z_out, 0.0)
-            v_in, v_out = self._lookahead(vmax * scale, acc, room, corners, stops_after)
+            v_in, v_out = self._lookahead(vmax * scale, acc * acc_scale, room, corners, stops_after)
             z_out = self._zones(zoned, v_out, geo.length, half_window)        # at the speeds planned
             z_in = np.concatenate([[0.0], z_out[:-1]])
-            ref, block, input_block, pause_ticks = self._sample(geo, vmax * scale, acc, v_in, v_out, z_in, z_out,
+            ref, block, input_block, pause_ticks = self._sample(geo, vmax * scale, acc * acc_scale, v_in, v_out, z_in, z_out,
                                                                 stops_after, holds_after, pauses_after)
             bad = self._violations(ref, input_block, geo, moves)
             if not bad.any():
                 break
             # a failing window with a junction in it: slow its corners; inside one block: the block
-            blocks, junctions = self._repairs(bad, input_block, len(moves))
+            blocks, junctions = self._repairs(bad, input_block, len(moves), reach)
             scale[blocks] *= 0.8
             corner_scale[junctions] *= 0.8
+            if reach == WIDE_REACH:              # a jerk where one block's ramp meets the next's: gentler ramps
+                acc_scale[blocks | junctions | np.concatenate([[False], junctions[:-1]])] *= 0.8
         else:
             raise MotionCardError(f"{program.source}: no plan within the limits after {MAX_PASSES} passes "
                                   f"(the checks still fail at {int(bad.sum())} ticks)")
@@ -370,13 +386,16 @@ class _Planner:
         hi = input_block[:ref.shape[0]]
         return path_distance(ref, geo, lo, hi)
 
-    def _repairs(self, bad, input_block, n) -> tuple[np.ndarray, np.ndarray]:
-        """(blocks, junctions) to slow for the failing ticks: each tick's filter window spans the
-        blocks lo..hi of the profile; with junctions in it (lo < hi) those corners, else block lo."""
+    def _repairs(self, bad, input_block, n, reach: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """(blocks, junctions) to slow for the failing ticks: each tick's filter window, and ``reach``
+        ticks before it, spans the blocks lo..hi of the profile; with junctions in it (lo < hi) those
+        corners, else block lo. A third difference at tick k reads the reference back to k - 3, so its
+        window reaches 3 ticks before the filters': ``WIDE_REACH``, tried when ``WINDOW_REACH`` (what
+        every plan made so far used, which ``replay --check`` rebuilds) finds no plan."""
         w = self.na + self.nb
         blocks, junctions = np.zeros(n, bool), np.zeros(n, bool)
         idx = np.flatnonzero(bad)
-        lo = input_block[np.maximum(idx - w - 1, 0)]
+        lo = input_block[np.maximum(idx - w - reach, 0)]
         hi = input_block[np.minimum(idx, input_block.size - 1)]
         for a, b in zip(lo, hi):
             if b > a:

@@ -146,3 +146,16 @@ def test_random_programs_keep_every_limit_and_the_tolerance(case):
     assert_within_limits(p)
     assert deviation(p).max() <= tol * (1 + 1e-6)
     assert p.ticks * 1e-3 >= time_optimal_bound_s(prog, LIMITS)
+
+
+def test_a_rapid_into_a_slow_feed_that_the_first_repairs_cannot_plan_is_planned_within_every_limit():
+    # found by the random programs above: the rapid's deceleration meets the feed's ramp in the
+    # filters' window and y's jerk stays 6 % over its limit however slow the corner gets; the first
+    # repairs (what every recorded plan used) find no plan, the wider ones slow the ramps too
+    text = "G21 G90 G64 P0.005\nF300\nG0 X0.0 Y-3.0 Z0.0\nG1 X0.0 Y-8.0 Z2.0\nM2\n"
+    prog = interpret(text, MILL)
+    p = plan_program(prog, LIMITS)
+    assert_within_limits(p)
+    assert deviation(p).max() <= 0.005 * (1 + 1e-6)
+    assert p.ticks * 1e-3 >= time_optimal_bound_s(prog, LIMITS)
+    assert np.allclose(p.ref_mm[-1], [0.0, -8.0, 2.0], atol=1e-9)
