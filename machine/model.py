@@ -346,10 +346,13 @@ _TABLE_HEADER = re.compile(r"^[ \t]*\[(?!\[)([^\]]+)\][ \t]*(#.*)?$", re.M)
 def with_axis_copy(machine: Machine, src: str, new: str) -> Machine:
     """The machine with axis ``src`` copied as a new axis ``new``: every ``[axes.<src>...]`` table of its
     TOML text, renamed, appended, and the result parsed (its ``text`` is a file the emulator process can
-    load). Only standard table headers are understood; anything else is refused."""
+    load). Only standard table headers are understood; anything else is refused. A copy of a cia406
+    axis gets the module's first free analog output and servo-on bit, no switch inputs, and so no
+    homing table (it could not search a home switch)."""
     if new in machine.axis_names:
         raise MachineError(f"{machine.source}: axis {new!r} exists already")
-    machine.axis(src)
+    spec = machine.axis(src)
+    wiring = _free_wiring(machine, src, new) if spec.io is not None else None
     text = machine.text
     heads = list(_TABLE_HEADER.finditer(text))
     pieces = []
@@ -357,6 +360,10 @@ def with_axis_copy(machine: Machine, src: str, new: str) -> Machine:
         name = h.group(1).strip()
         if name == f"axes.{src}" or name.startswith(f"axes.{src}."):
             body = text[h.end():nxt.start() if nxt else len(text)]
+            if wiring is not None and name == f"axes.{src}.homing":
+                continue
+            if wiring is not None and name == f"axes.{src}.io":
+                body = _rewired(body, wiring)
             pieces.append(f"[axes.{new}{name[len('axes.' + src):]}]{body}")
     if not pieces:
         raise MachineError(f"{machine.source}: axis {src!r} is not written as [axes.{src}] tables; "
@@ -364,9 +371,30 @@ def with_axis_copy(machine: Machine, src: str, new: str) -> Machine:
     out = text.rstrip("\n") + "\n\n" + "".join(p if p.endswith("\n") else p + "\n" for p in pieces)
     extended = parse_machine(out, source=machine.source)
     copy = extended.axis(new)
-    if copy != replace(extended.axis(src), name=new, index=copy.index):
+    want = replace(spec, name=new, index=copy.index)
+    if wiring is not None:
+        want = replace(want, io=wiring, homing=None)
+    if copy != want:
         raise MachineError(f"{machine.source}: copying axis {src!r} as {new!r} did not give the same axis")
     return extended
+
+
+def _free_wiring(machine: Machine, src: str, new: str) -> AxisIo:
+    """The first analog output and servo-on bit of the module that no axis uses (no switch inputs)."""
+    used = [a.io for a in machine.axes if a.io is not None]
+    output = next((k for k in range(1, MODULE_ANALOG_OUTPUTS + 1) if k not in {u.output for u in used}), None)
+    bit = next((b for b in range(8) if b not in {u.servo_on_bit for u in used}), None)
+    if output is None or bit is None:
+        raise MachineError(f"{machine.source}: axis {src!r} cannot be copied as {new!r}: every analog output "
+                           f"of the CiA 401 module (1-{MODULE_ANALOG_OUTPUTS}) is taken")
+    return AxisIo(output=output, servo_on_bit=bit)
+
+
+def _rewired(body: str, io: AxisIo) -> str:
+    """An ``[axes.<n>.io]`` table's text with ``io``'s output and servo-on bit and no switch inputs."""
+    body = re.sub(r"(?m)^output\s*=\s*\d+", f"output = {io.output}", body)
+    body = re.sub(r"(?m)^servo_on_bit\s*=\s*\d+", f"servo_on_bit = {io.servo_on_bit}", body)
+    return re.sub(r"(?m)^(" + "|".join(IO_SWITCH_INPUTS) + r")\s*=.*\n?", "", body)
 
 
 def parse_machine(text: str, source: str = "<memory>") -> Machine:

@@ -111,6 +111,21 @@ def test_an_axis_copied_in_the_text_is_the_same_axis_under_a_new_name():
         with_axis_copy(m, "q", "z")
 
 
+def test_a_copied_cia406_axis_takes_the_modules_next_free_output_and_no_switches():
+    import dataclasses
+
+    from machine.model import AxisIo, with_axis_copy
+    m = load_machine("dyna1007-io")
+    m3 = with_axis_copy(m, "y", "z")                    # what `motioncard bench --axes 3` does
+    assert parse_machine(m3.text) == m3 and m3.axes[:2] == m.axes
+    assert m3.axes[2].io == AxisIo(output=3, servo_on_bit=2) and m3.axes[2].homing is None
+    assert m3.axes[2] == dataclasses.replace(m3.axes[1], name="z", index=2, io=m3.axes[2].io, homing=None)
+    m4 = with_axis_copy(m3, "z", "a")
+    assert [a.io.output for a in m4.axes] == [1, 2, 3, 4] and [a.io.servo_on_bit for a in m4.axes] == [0, 1, 2, 3]
+    with pytest.raises(MachineError, match="every analog output of the CiA 401 module \\(1-4\\) is taken"):
+        with_axis_copy(m4, "a", "b")
+
+
 def test_the_emulator_is_never_given_a_file_that_differs_from_the_machine(tmp_path):
     import dataclasses
 
