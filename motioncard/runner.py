@@ -214,16 +214,13 @@ def _emulator_process_args(spec: RunSpec) -> list[str]:
 
 def make_backend(bus, machine: Machine, **kw) -> CanBackend:
     """The backend the machine file's profiles call for: ``CanBackend`` when every axis is a card
-    node, ``Cia402Backend`` when any axis is on a CiA 402 drive (the card axes of a mixed machine
+    node, ``IoBackend`` when any axis is on the CiA 401 module (its other axes drives or card nodes),
+    else ``Cia402Backend`` when any axis is on a CiA 402 drive (the card axes of a mixed machine
     are card nodes in it; ``prepare`` checks the devices); with ``[bus] master_node_id`` it sends
     the driver's heartbeat and the nodes are set to watch it."""
     profiles = {a.profile for a in machine.axes}
     node_ids = [a.node_id for a in machine.axes]
-    if "cia406" in profiles:
-        if profiles != {"cia406"}:
-            raise MotionCardError("axes on a CiA 401 module with CiA 406 encoders beside card nodes or drives ("
-                                  + ", ".join(f"{a.name}: {a.profile}" for a in machine.axes)
-                                  + "): not supported yet; put every axis on the module")
+    if "cia406" in profiles:                   # a CiA 401 module and encoders, beside drives and card nodes
         from driver.card.io_backend import IoBackend
         backend = IoBackend(bus, machine, **kw)
     elif "cia402" in profiles:

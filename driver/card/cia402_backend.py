@@ -112,6 +112,7 @@ class Cia402Backend(CanBackend):
         self.drives = [True] * len(node_ids) if drives is None else [bool(d) for d in drives]
         if len(self.drives) != len(node_ids):
             raise ValueError(f"{len(self.drives)} drive flags for {len(node_ids)} nodes")
+        self.cards = [not d for d in self.drives]     # the card nodes (a subclass may take some axes itself)
         for i, n in enumerate(node_ids):
             if not self.drives[i]:
                 continue
@@ -140,7 +141,7 @@ class Cia402Backend(CanBackend):
         for axis in drive_axes:
             self.read_inputs(axis)                     # a switch or E-stop already active refuses the start
         self.sync_counter = all(i["sync_counter_overflow"] for i in self.identities)
-        card_axes = [a for a in range(len(self.node_ids)) if not self.drives[a]]
+        card_axes = [a for a in range(len(self.node_ids)) if self.cards[a]]
         if card_axes:
             if not self.sync_counter:
                 without = [i["node_id"] for i in self.identities if not i["sync_counter_overflow"]]
@@ -226,7 +227,7 @@ class Cia402Backend(CanBackend):
             for i, m in enumerate(moving):
                 if self.drives[i]:
                     self._send(self.command_ids[i], DRIVE_COMMAND.pack(CMD_QUICK_STOP if m else CMD_DISABLE_VOLTAGE, 0))
-                else:                                  # a card node: zero output, disabled
+                elif self.cards[i]:                    # a card node: zero output, disabled
                     self._send(self.command_ids[i], protocol.encode_command(0, 0, cycle))
             cycle = ids.next_sync_counter(cycle)
             t = self.latch(cycle)

@@ -1,9 +1,13 @@
 """``CardBackend`` for standard CANopen I/O: a CiA 401 analog output module commands the servo packs,
 a CiA 406 encoder per axis reads them (driver/protocol/io_dictionary.py).
 
-* The axes' nodes (``node_ids``) are their encoders; the module (``module_node_id``) is one more
-  node in ``nodes``, after the axes': its heartbeat, EMCY and silence stop a run like an axis's. Its
-  reboot stops the run too (it has no position to re-home).
+* The cia406 axes' nodes (``node_ids``) are their encoders; the module (``module_node_id``) is one
+  more node in ``nodes``, after the axes': its heartbeat, EMCY and silence stop a run like an axis's.
+  Its reboot stops the run too (it has no position to re-home).
+* The other axes of a mixed machine are what their profile says, run by ``Cia402Backend`` (this
+  class's base): CiA 402 drives, and card nodes (``cards``), on the same SYNC. The rules are the
+  base's: beside card nodes every drive must take the SYNC counter; the module and the encoders
+  take SYNC with or without one.
 * ``prepare()`` (nodes in PRE-OPERATIONAL): the module must be a CiA 401 device with analog outputs
   (0x1000), each encoder a CiA 406 device whose position step (0x6005:1, where it has one) is the
   machine file's resolution; then, by the CiA 301 procedure, the module's RPDO1 = 0x6200:1 (the
@@ -31,6 +35,7 @@ import can
 
 from driver.card.backend import NodeInfo
 from driver.card.can_backend import CanBackend
+from driver.card.cia402_backend import Cia402Backend
 from driver.card.configuration import _map_pdo, _write, read_identity, u32
 from driver.protocol import ids
 from driver.protocol.codec import FrameKind, wrap_int32
@@ -55,7 +60,7 @@ def switch_masks(machine: Machine) -> list[tuple[tuple[int, int], ...]]:
     """Per axis, (module input mask, status bit) of each switch wired to the module, the E-stop included."""
     estop = () if machine.io_estop_input is None else ((1 << machine.io_estop_input, ids.SW_ESTOP),)
     return [tuple((1 << getattr(a.io, key), bit) for key, bit in SWITCH_STATUS if getattr(a.io, key) is not None)
-            + estop for a in machine.axes]
+            + estop if a.io is not None else () for a in machine.axes]
 
 
 def _entry(index: int, sub: int, bits: int) -> int:
@@ -75,19 +80,26 @@ class _Node:
         return self.backend.node_sdo_download(self.node_ids[0], index, sub, data, timeout_s)
 
 
-class IoBackend(CanBackend):
-    """The card as a CiA 401 module and CiA 406 encoders (module docstring)."""
+class IoBackend(Cia402Backend):
+    """The card as a CiA 401 module and CiA 406 encoders, beside drives and card nodes (module docstring)."""
 
     def __init__(self, bus: can.BusABC, machine: Machine, clock: Callable[[], float] = time.monotonic, **kw):
         node_ids = [a.node_id for a in machine.axes]
-        super().__init__(bus, node_ids, clock, **kw)
+        super().__init__(bus, node_ids, clock, period_s=machine.period_s,
+                         drives=[a.profile == "cia402" for a in machine.axes], **kw)
         self.machine = machine
         self.module_node_id = machine.io_module_node_id
-        self.wiring = [(a.io.output, a.io.servo_on_bit) for a in machine.axes]
+        self.io_axes = [a.profile == "cia406" for a in machine.axes]
+        self.wiring = [(a.io.output, a.io.servo_on_bit) if a.io is not None else (0, 0) for a in machine.axes]
         for i, n in enumerate(node_ids):
+            if not self.io_axes[i]:
+                continue
+            self.cards[i] = False
+            self._expect_exact[i] = False                  # an encoder sends counts only
             self.routes.pop(ids.cob_id(ids.TPDO2_BASE, n), None)
             self.routes.pop(ids.cob_id(ids.TPDO3_BASE, n), None)
             self.routes[ids.cob_id(ids.TPDO1_BASE, n)] = (FrameKind.ENCODER, i)
+        self._last_io_axis = max(i for i, io in enumerate(self.io_axes) if io)
         m = len(node_ids)                                  # the module's index in ``nodes``
         self.nodes.append(NodeInfo(self.module_node_id))
         self._last_heard.append(float("-inf"))
@@ -165,13 +177,16 @@ class IoBackend(CanBackend):
 
     # -- the cycle -----------------------------------------------------------------------------------
     def _output(self, axis: int, code: int, control: int, cycle: int) -> None:
+        if not self.io_axes[axis]:
+            super()._output(axis, code, control, cycle)
+            return
         output, bit = self.wiring[axis]
         self._analog[output - 1] = max(-32767, min(32767, code))
         if control & CW_ENABLE:
             self._servo |= 1 << bit
         else:
             self._servo &= ~(1 << bit)
-        if axis == len(self.node_ids) - 1:                 # every axis written: both RPDOs for the next SYNC
+        if axis == self._last_io_axis:                     # every module axis written: both RPDOs for the next SYNC
             self._send(self._analog_id, ANALOG.pack(*self._analog))
             self._send(self._digital_id, bytes([self._servo & 0xFF]))
 
@@ -180,12 +195,16 @@ class IoBackend(CanBackend):
         self._servo = 0
         self._send(self._analog_id, ANALOG.pack(*self._analog))
         self._send(self._digital_id, b"\x00")
-        super()._stop()
+        if any(self.drives):
+            super()._stop()                               # the drives' safe stop, SYNC by SYNC
+        else:
+            CanBackend._stop(self)                        # card nodes and the module: pre-operational at once
 
     # -- before the run ------------------------------------------------------------------------------
     def prepare(self, deadline_s: float, deadline_ms: int, defaults: list | None = None) -> None:
         """Identify and configure the module and the encoders by SDO (module docstring); one line
-        naming the node and the reason for each that cannot be used."""
+        naming the node and the reason for each that cannot be used; then the drives and the card
+        nodes of a mixed machine, as ``Cia402Backend.prepare`` does."""
         self.nmt(NmtCommand.ENTER_PRE_OPERATIONAL)
         module = _Node(self, self.module_node_id)
         device_type = self._device_type(module, deadline_s)
@@ -202,6 +221,8 @@ class IoBackend(CanBackend):
             _write(module, 0, 0x6444, output, "<i", 0, t, optional=True)
         self.identities = [dict(read_identity(module, 0, t), profile="cia401")]
         for axis, spec in enumerate(self.machine.axes):
+            if not self.io_axes[axis]:
+                continue
             node_id = self.node_ids[axis]
             device_type = self._device_type(_Node(self, node_id), deadline_s)
             if device_type & 0xFFFF != PROFILE_406:
@@ -214,6 +235,10 @@ class IoBackend(CanBackend):
                                       f"the machine file's {spec.counts_per_mm:g} counts/mm is {want} nm")
             _map_pdo(self, axis, 0x1800, ids.cob_id(ids.TPDO1_BASE, node_id), [_entry(0x6004, 0, 32)], t)
             self.identities.append(dict(read_identity(self, axis, t), profile="cia406"))
+        if not all(self.io_axes):
+            io_identities = self.identities
+            super().prepare(deadline_s, deadline_ms, defaults)
+            self.identities = io_identities + self.identities
 
     def _device_type(self, node: _Node, deadline_s: float) -> int:
         while True:

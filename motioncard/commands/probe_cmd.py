@@ -157,7 +157,7 @@ def _backend_for(bus, machine, identities: list[dict], timeout_s: float):
     from driver.card.cia402_backend import Cia402Backend
     from motioncard.runner import watchdog_ms
     node_ids = [a.node_id for a in machine.axes]
-    if all(a.profile == "cia406" for a in machine.axes):      # a CiA 401 module and CiA 406 encoders
+    if any(a.profile == "cia406" for a in machine.axes):      # a CiA 401 module and CiA 406 encoders (and others)
         from driver.card.io_backend import IoBackend
         backend = IoBackend(bus, machine)
         backend.prepare(time.monotonic() + max(timeout_s, 0.3) * 2, watchdog_ms(machine))
@@ -250,7 +250,7 @@ def needs(axis: str, node: dict, require_homing: bool = False) -> list[str]:
 def _drive_state(backend, axis: int) -> str | None:
     """The CiA 402 power state the drive's statusword says (None for a card node)."""
     states = getattr(backend, "drive_states", None)
-    if states is None:
+    if states is None or not backend.drives[axis]:
         return None
     return states[axis].name if states[axis] is not None else "UNKNOWN"
 

@@ -62,3 +62,37 @@ def test_a_card_node_where_the_machine_file_has_an_encoder_is_refused_before_any
     errors = [ln for ln in p.stderr.splitlines() if ln.startswith("motioncard: error:")]
     assert p.returncode == 2 and len(errors) == 1, p.stderr
     assert "node 2 (axis y): device type 0x00000000 is not a CiA 406 encoder" in errors[0]
+
+
+def _mixed(tmp_path, y_profile: str) -> str:
+    """dyna1007-io with y moved off the module onto a node of ``y_profile`` (x stays on the module)."""
+    text = IO_TEXT.replace('[axes.y]\nprofile = "cia406"', f'[axes.y]\nprofile = "{y_profile}"', 1)
+    text = text[:text.index("[axes.y.io]")] + text[text.index("[axes.y.dac]"):]
+    path = tmp_path / f"io-{y_profile}.toml"
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.parametrize("y_profile", ["card", "cia402"])
+def test_an_axis_on_the_module_beside_a_card_node_or_a_drive_runs_case_c_on_one_sync(tmp_path, y_profile):
+    env = localbus_env(tmp_path)
+    common = ["run", "-i", "local", "--mode", "lockstep", "--case", "C", "--turns", "0.2", "--json"]
+    p = motioncard_cli(env, *common, "--machine", _mixed(tmp_path, y_profile), "--log", str(tmp_path / "mixed.mcap"))
+    card = motioncard_cli(env, *common, "--log", str(tmp_path / "card.mcap"))
+    assert p.returncode == 0 and card.returncode == 0, p.stderr + card.stderr
+    out, ref = json.loads(p.stdout), json.loads(card.stdout)
+    assert out["status"] == "completed" and out["stale_samples"] == 0
+    if y_profile == "card":                  # the same plants behind the same D/A codes: the same run
+        for key in ("contour_rms_mm", "contour_max_mm", "tracking_rms_mm", "samples"):
+            assert out[key] == ref[key], key
+    else:                                    # y's command in inc/s rounds differently from a D/A code
+        assert out["contour_rms_mm"] == pytest.approx(ref["contour_rms_mm"], rel=1e-3)
+    c = read_log(tmp_path / "mixed.mcap")
+    sent = {(f["id"], f["dlc"]) for f in c.decoded("/can") if f["direction"] == "tx"}
+    assert (0x30A, 8) in sent and (0x20A, 1) in sent          # x: the module's analog outputs and servo-on
+    assert ((0x202, 8) if y_profile == "card" else (0x202, 6)) in sent
+    assert (0x201, 8) not in sent and (0x201, 6) not in sent   # nothing to x's encoder
+    configured = [e["message"].split(":")[0] for e in c.decoded("/events") if e["name"] == "canopen.configured"]
+    assert configured == (["node 10", "node 1"] if y_profile == "card" else ["node 10", "node 1", "node 2"])
+    check = motioncard_cli(env, "replay", str(tmp_path / "mixed.mcap"), "--check", "--json")
+    assert check.returncode == 0 and json.loads(check.stdout)["ok"], check.stdout + check.stderr
