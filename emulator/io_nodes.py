@@ -25,7 +25,7 @@ from driver.protocol.codec import INT32_MAX, INT32_MIN, wrap_int32
 from driver.protocol.ids import EmcyCode, ErrorRegister, NmtState
 from driver.protocol.cia402 import DI_HOME_SWITCH, DI_NEGATIVE_LIMIT, DI_POSITIVE_LIMIT
 from driver.protocol.io_dictionary import ANALOG_OUTPUTS, HOMED_OBJECT
-from machine.model import AxisIo, AxisSpec, EmulatorSettings
+from machine.model import IO_SWITCH_INPUTS, AxisIo, AxisSpec, EmulatorSettings
 
 from .axis_io import AxisInputs
 from .device import ABORT_VALUE_RANGE, CanopenDevice, Send
@@ -78,9 +78,8 @@ class _IoDevice(CanopenDevice):
 def switch_inputs(spec: AxisSpec, io: AxisIo) -> tuple[AxisInputs, tuple[tuple[int, int], ...]]:
     """An axis's switches as the module sees them: its ``AxisInputs`` and, for each switch wired to the
     module, (its 0x60FD-style bit in ``AxisInputs.inputs``, the module input's mask)."""
-    wired = tuple((bit, 1 << getattr(io, key)) for bit, key in (
-        (DI_NEGATIVE_LIMIT, "negative_limit_input"), (DI_POSITIVE_LIMIT, "positive_limit_input"),
-        (DI_HOME_SWITCH, "home_input")) if getattr(io, key) is not None)
+    wired = tuple((bit, 1 << getattr(io, key)) for bit, key in zip(
+        (DI_NEGATIVE_LIMIT, DI_POSITIVE_LIMIT, DI_HOME_SWITCH), IO_SWITCH_INPUTS) if getattr(io, key) is not None)
     return AxisInputs(spec.emulation.switches, spec.counts_per_mm), wired
 
 

@@ -210,7 +210,8 @@ class Cia402Backend(CanBackend):
 
     # -- the safe stop ---------------------------------------------------------------------------
     def _stop(self) -> None:
-        self.safe_stop()
+        if any(self.drives):                          # without drives: pre-operational at once, as CanBackend
+            self.safe_stop()
         self.nmt(NmtCommand.ENTER_PRE_OPERATIONAL)
         self.unwatch_master()
 

@@ -34,7 +34,6 @@ from typing import Callable
 import can
 
 from driver.card.backend import NodeInfo
-from driver.card.can_backend import CanBackend
 from driver.card.cia402_backend import Cia402Backend
 from driver.card.configuration import _map_pdo, _write, read_identity, u32
 from driver.protocol import ids
@@ -48,12 +47,11 @@ from driver.protocol.io_dictionary import (
     RPDO2_BASE,
 )
 from machine.errors import MotionCardError
-from machine.model import Machine
+from machine.model import IO_SWITCH_INPUTS, Machine
 
 ANALOG = struct.Struct(f"<{ANALOG_OUTPUTS}h")
 POSITION = struct.Struct("<I")
-SWITCH_STATUS = (("negative_limit_input", ids.SW_NEGATIVE_LIMIT), ("positive_limit_input", ids.SW_POSITIVE_LIMIT),
-                 ("home_input", ids.SW_HOME_SWITCH))
+SWITCH_STATUS = tuple(zip(IO_SWITCH_INPUTS, (ids.SW_NEGATIVE_LIMIT, ids.SW_POSITIVE_LIMIT, ids.SW_HOME_SWITCH)))
 
 
 def switch_masks(machine: Machine) -> list[tuple[tuple[int, int], ...]]:
@@ -195,10 +193,7 @@ class IoBackend(Cia402Backend):
         self._servo = 0
         self._send(self._analog_id, ANALOG.pack(*self._analog))
         self._send(self._digital_id, b"\x00")
-        if any(self.drives):
-            super()._stop()                               # the drives' safe stop, SYNC by SYNC
-        else:
-            CanBackend._stop(self)                        # card nodes and the module: pre-operational at once
+        super()._stop()
 
     # -- before the run ------------------------------------------------------------------------------
     def prepare(self, deadline_s: float, deadline_ms: int, defaults: list | None = None) -> None:

@@ -18,7 +18,8 @@ homing an axis's position is the power-on one, so a homing run checks no soft li
   it boots or is reset.
 * ``CardHoming`` also homes ``cia406`` axes (a CiA 401 module and CiA 406 encoders): their switches
   come in the same status bits from the module's inputs (driver/card/io_backend.py); the encoders
-  latch no index pulse, so only the methods without one (``ENCODER_HOMING_METHODS``).
+  latch no index pulse, so only the methods without one (``machine.model.ENCODER_HOMING_METHODS``:
+  the machine loader refuses the others).
   ``apply_encoder_presets`` then writes each encoder's preset 0x6003 so that the home reads
   ``home_offset_mm``; the emulated encoder's 0x2019 says homed from then on.
 * ``DriveHoming`` (CiA 402): the drive was given the method, speeds, acceleration and home offset
@@ -37,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from driver.card.configuration import u32
+from driver.card.configuration import POSITION_OBJECTS, u32
 from driver.control.scheduler import RunStatus
 from driver.motion.trajectory import ramp_profile
 from driver.protocol import cia402
@@ -45,7 +46,7 @@ from driver.protocol.homing import IN_PLACE, INDEX_TWINS, SWITCH, Event, HomingS
 from driver.protocol.ids import INPUT_STATUS_SHIFT, SW_INDEX_TOGGLE
 from driver.protocol.sdo import SdoAbort
 from machine.errors import MotionCardError
-from machine.model import ENCODER_HOMING_METHODS, HomingSpec, Machine
+from machine.model import HomingSpec, Machine
 
 CARD_METHODS = (3, 4, 5, 6, 19, 20, 21, 22, 33, 34, 35, 37)   # the driver's sequence: not the limit-switch methods
 INPUT_BITS = 0x7                        # status word bits 8-10 (>> 8): the 0x60FD bits of the switches
@@ -128,9 +129,6 @@ class CardHoming(_AxesInTurn):
     def __init__(self, card, order: list[int]):
         for i in order:
             spec = card.machine.axes[i]
-            if spec.profile == "cia406" and spec.homing.method not in ENCODER_HOMING_METHODS:
-                raise MotionCardError(f"axis {spec.name}: homing method {spec.homing.method} needs what its CiA 406 encoder "
-                                      f"does not have; cia406 axes home with {', '.join(map(str, ENCODER_HOMING_METHODS))}")
             if spec.homing.method not in CARD_METHODS:
                 raise MotionCardError(f"axis {spec.name}: homing method {spec.homing.method} (a limit-switch method) is not "
                                       f"in the driver's card sequence; card nodes home with {', '.join(map(str, CARD_METHODS))}")
@@ -268,7 +266,7 @@ def apply_card_homes(backend, machine: Machine, watch: CardHoming) -> None:
         r.position_mm = _read_int(backend, axis, 0x2010) / spec.counts_per_mm
 
 
-PRESET_OBJECT, POSITION_VALUE_OBJECT = 0x6003, 0x6004      # CiA 406
+PRESET_OBJECT, POSITION_VALUE_OBJECT = 0x6003, POSITION_OBJECTS["cia406"]      # CiA 406
 STANDSTILL_READS = 20                   # reads of 0x6004 that may pass before two agree
 
 
