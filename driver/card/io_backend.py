@@ -13,7 +13,9 @@ a CiA 406 encoder per axis reads them (driver/protocol/io_dictionary.py).
   machine file's resolution; then, by the CiA 301 procedure, the module's RPDO1 = 0x6200:1 (the
   servo-on bits), RPDO2 = 0x6411:1-4 (the analog outputs), TPDO1 = 0x6000:1 (the inputs), each
   encoder's TPDO1 = 0x6004, all transmission type 1, and the used outputs' error mode 1 with value
-  0 (0x6443, 0x6444: 0 V when the module loses the master).
+  0 (0x6443, 0x6444: 0 V when the module loses the master). Where the module states a used
+  output's range (CiA 401-1: 0x6447 scaling, 0x6446 offset, 0x6450 SI unit), it must be the
+  axis's D/A of the machine file: a voltage, symmetric about 0 V, full scale ``range_v``.
 * Per cycle: ``output`` keeps each axis's D/A code (its analog output, +-32767 = +-range_v) and
   servo-on (the control word's ENABLE); after the last axis the two RPDOs go out, acting at the next
   SYNC. An encoder's TPDO1 received after SYNC k is cycle k's (it has no SYNC echo).
@@ -35,16 +37,22 @@ import can
 
 from driver.card.backend import NodeInfo
 from driver.card.cia402_backend import Cia402Backend
-from driver.card.configuration import _map_pdo, _write, read_identity, u32
+from driver.card.configuration import OPTIONAL_ABORTS, _map_pdo, _write, read_identity, u32
 from driver.protocol import ids
 from driver.protocol.codec import FrameKind, wrap_int32
 from driver.protocol.ids import CW_ENABLE, NmtCommand
+from driver.protocol.sdo import SdoAbort
 from driver.protocol.io_dictionary import (
     ANALOG_OUTPUTS,
     IO_ANALOG_OUTPUTS,
+    OUTPUT_OFFSET,
+    OUTPUT_SCALING,
+    OUTPUT_SI_UNIT,
     PROFILE_401,
     PROFILE_406,
     RPDO2_BASE,
+    output_range_v,
+    volts_per_unit,
 )
 from machine.errors import MotionCardError
 from machine.model import IO_SWITCH_INPUTS, Machine
@@ -52,6 +60,10 @@ from machine.model import IO_SWITCH_INPUTS, Machine
 ANALOG = struct.Struct(f"<{ANALOG_OUTPUTS}h")
 POSITION = struct.Struct("<I")
 SWITCH_STATUS = tuple(zip(IO_SWITCH_INPUTS, (ids.SW_NEGATIVE_LIMIT, ids.SW_POSITIVE_LIMIT, ids.SW_HOME_SWITCH)))
+
+
+def _i32(data: bytes) -> int:
+    return int.from_bytes(data[:4].ljust(4, b"\0"), "little", signed=True)
 
 
 def switch_masks(machine: Machine) -> list[tuple[tuple[int, int], ...]]:
@@ -211,6 +223,9 @@ class IoBackend(Cia402Backend):
         _map_pdo(module, 0, 0x1400, ids.cob_id(ids.RPDO1_BASE, m), [_entry(0x6200, 1, 8)], t)
         _map_pdo(module, 0, 0x1401, ids.cob_id(RPDO2_BASE, m), [_entry(0x6411, k, 16) for k in range(1, 5)], t)
         _map_pdo(module, 0, 0x1800, ids.cob_id(ids.TPDO1_BASE, m), [_entry(0x6000, 1, 8)], t)
+        for axis, spec in enumerate(self.machine.axes):
+            if self.io_axes[axis]:
+                self._check_output_range(module, spec, t)
         for output, _ in self.wiring:
             _write(module, 0, 0x6443, output, "<B", 1, t, optional=True)
             _write(module, 0, 0x6444, output, "<i", 0, t, optional=True)
@@ -234,6 +249,45 @@ class IoBackend(Cia402Backend):
             io_identities = self.identities
             super().prepare(deadline_s, deadline_ms, defaults)
             self.identities = io_identities + self.identities
+
+    def _check_output_range(self, module: _Node, spec, timeout_s: float) -> None:
+        """The module's stated range of ``spec``'s output against ``[axes.<n>.dac]`` (module
+        docstring): nothing to check where the module has no scaling object; a mismatch of more
+        than half a unit of the module's statement is one line naming both."""
+        k = spec.io.output
+        where = f"node {self.module_node_id} ([io] module_node_id): analog output {k} (axis {spec.name})"
+        def read(index: int) -> bytes | None:               # None: the module has no such object
+            try:
+                data = module.sdo_upload(0, index, k, timeout_s)
+            except SdoAbort as e:
+                if e.code in OPTIONAL_ABORTS:
+                    return None
+                raise MotionCardError(f"{where}: refused reading 0x{index:04X}:{k} (abort 0x{e.code:08X})") from None
+            if data is None:
+                raise MotionCardError(f"{where}: no SDO answer reading 0x{index:04X}:{k}")
+            return data
+
+        scaling = read(OUTPUT_SCALING)
+        if scaling is None:
+            return
+        unit, offset = read(OUTPUT_SI_UNIT), read(OUTPUT_OFFSET)
+        if unit is None:
+            raise MotionCardError(f"{where}: states a scaling (0x{OUTPUT_SCALING:04X}:{k}) but no SI unit "
+                                  f"(0x{OUTPUT_SI_UNIT:04X}:{k})")
+        scaling_i, offset_i = _i32(scaling), _i32(offset) if offset is not None else 0
+        stated = output_range_v(scaling_i, offset_i, u32(unit))
+        if stated is None:
+            raise MotionCardError(f"{where}: SI unit 0x{u32(unit):08X} (0x{OUTPUT_SI_UNIT:04X}:{k}) is not a "
+                                  "voltage; the machine file's D/A puts out volts")
+        full_scale_v, offset_v = stated
+        half_unit_v = 0.5 * volts_per_unit(u32(unit))
+        if abs(offset_v) > half_unit_v:
+            raise MotionCardError(f"{where}: offset 0x{OUTPUT_OFFSET:04X}:{k} = {offset_v:g} V; the machine "
+                                  "file's D/A is symmetric about 0 V")
+        if abs(full_scale_v - spec.dac.range_v) > half_unit_v:
+            raise MotionCardError(f"{where}: the module's range is +-{full_scale_v:g} V "
+                                  f"(0x{OUTPUT_SCALING:04X}:{k} = {scaling_i}), the machine file's "
+                                  f"axes.{spec.name}.dac.range_v is {spec.dac.range_v:g} V")
 
     def _device_type(self, node: _Node, deadline_s: float) -> int:
         while True:

@@ -6,7 +6,11 @@ inputs for the switches) and one CiA 406 encoder per axis.
   1 digital outputs, 3 analog outputs). 0x6000:1 digital inputs (8 bits), 0x6200:1 digital outputs
   (8 bits: bit k is servo-on of the axis wired to it), 0x6411:1-4 analog outputs (I16, +-32767 full
   scale), 0x6443:1-4 analog output error mode (1: go to the error value on a communication fault),
-  0x6444:1-4 error value (I32, 0). Default PDOs as CiA 401 has them: RPDO1 (0x200 + id) the digital
+  0x6444:1-4 error value (I32, 0), and each output's range as CiA 401-1's analog output set-up
+  states it (``output_range_objects``): 0x6450:1-4 SI unit (CiA 303-2: mV), 0x6447:1-4 scaling
+  integer (the output at full scale, +32767, in that unit), 0x6446:1-4 offset integer (the output at
+  0): an output wired to an axis is that axis's D/A range (``[axes.<n>.dac] range_v``), the others
+  +-10 V; read-only, as on modules whose range is set by hardware. Default PDOs as CiA 401 has them: RPDO1 (0x200 + id) the digital
   outputs, RPDO2 (0x300 + id) the four analog outputs, TPDO1 (0x180 + id) the digital inputs, all
   event-driven (255); the driver sets transmission type 1 by SDO.
 * Encoder (CiA 406): device type 0x00080196 (profile 406; encoder type 8, absolute linear encoder),
@@ -42,6 +46,37 @@ ANALOG_OUTPUTS = 4
 EVENT_DRIVEN = 255
 RPDO2_BASE = 0x300
 HOMED_OBJECT = 0x2019                      # the emulated encoder's homed flag (as on card nodes and drives)
+OUTPUT_OFFSET, OUTPUT_SCALING, OUTPUT_SI_UNIT = 0x6446, 0x6447, 0x6450   # CiA 401-1 analog output set-up
+SI_VOLT = 0x26                             # CiA 303-2 unit code of the volt (byte 2 of an SI unit)
+SI_MILLIVOLT = (0xFD << 24) | (SI_VOLT << 16)   # 10^-3 V: 0xFD260000
+DEFAULT_OUTPUT_RANGE_V = 10.0
+
+
+def volts_per_unit(si_unit: int) -> float | None:
+    """The volts of one unit of a CiA 303-2 SI unit (byte 3 the signed power of ten, byte 2 the
+    unit, bytes 1-0 the denominator and a reserved byte, both 0); None when it is not a voltage."""
+    if (si_unit >> 16) & 0xFF != SI_VOLT or si_unit & 0xFFFF:
+        return None
+    exponent = (si_unit >> 24) & 0xFF
+    return 10.0 ** (exponent - 256 if exponent > 127 else exponent)
+
+
+def output_range_v(scaling: int, offset: int, si_unit: int) -> tuple[float, float] | None:
+    """(full scale, offset) of an analog output in volts from its CiA 401-1 scaling (0x6447, the
+    output at field value +32767), offset (0x6446, the output at 0) and SI unit (0x6450); None when
+    the unit is not a voltage."""
+    per_unit = volts_per_unit(si_unit)
+    return None if per_unit is None else (scaling * per_unit, offset * per_unit)
+
+
+def output_ranges_mv(machine: Machine) -> list[int]:
+    """What the module states for each output 1-4 (0x6447:k in mV): the D/A range of the axis wired
+    to it, else +-10 V."""
+    ranges = [int(round(DEFAULT_OUTPUT_RANGE_V * 1000))] * ANALOG_OUTPUTS
+    for axis in machine.axes:
+        if axis.io is not None:
+            ranges[axis.io.output - 1] = int(round(axis.dac.range_v * 1000))
+    return ranges
 
 
 def module_dictionary(machine: Machine, node_id: int | None = None) -> od.ObjectDictionary:
@@ -64,6 +99,17 @@ def module_dictionary(machine: Machine, node_id: int | None = None) -> od.Object
         for k in range(1, ANALOG_OUTPUTS + 1)], array=True))
     d.add_object(_record("Analog output error value integer", 0x6444, [
         _var(f"Error value output {k}", 0x6444, data_type=dt.INTEGER32, access="rw", default=0)
+        for k in range(1, ANALOG_OUTPUTS + 1)], array=True))
+    ranges = output_ranges_mv(machine)
+    d.add_object(_record("Analog output offset integer", OUTPUT_OFFSET, [
+        _var(f"Offset output {k}", OUTPUT_OFFSET, data_type=dt.INTEGER32, access="ro", default=0, unit="mV")
+        for k in range(1, ANALOG_OUTPUTS + 1)], array=True))
+    d.add_object(_record("Analog output scaling integer", OUTPUT_SCALING, [
+        _var(f"Scaling output {k}", OUTPUT_SCALING, data_type=dt.INTEGER32, access="ro", default=ranges[k - 1],
+             unit="mV", description="the output at full scale (+32767)") for k in range(1, ANALOG_OUTPUTS + 1)],
+        array=True))
+    d.add_object(_record("Analog output SI unit", OUTPUT_SI_UNIT, [
+        _var(f"SI unit output {k}", OUTPUT_SI_UNIT, data_type=dt.UNSIGNED32, access="ro", default=SI_MILLIVOLT)
         for k in range(1, ANALOG_OUTPUTS + 1)], array=True))
     rw = {"access": "rw", "slots": 8}
     _pdo(d, 0x1400, "RPDO1 (digital outputs)", ids.RPDO1_BASE, EVENT_DRIVEN, ((0x6200, "", dt.UNSIGNED8, 1),), node_id,

@@ -17,7 +17,7 @@ from machine.model import AxisSpec, Machine
 from machine.version import __version__
 
 VENDOR_ID = 0x00000000
-DICTIONARY_DATES = {"card": "12-17-2026", "cia402": "12-17-2026", "cia401": "12-21-2026", "cia406": "12-23-2026"}   # of each revision (EDS FileInfo dates)
+DICTIONARY_DATES = {"card": "12-17-2026", "cia402": "12-17-2026", "cia401": "12-23-2026", "cia406": "12-23-2026"}   # of each revision (EDS FileInfo dates)
 DEVICE_NAME = "motioncard emulated servo pack"
 COB_ID_NOT_VALID = 0x80000000
 ERROR_HISTORY_LENGTH = 8

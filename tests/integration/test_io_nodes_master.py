@@ -56,6 +56,9 @@ def test_a_canopen_master_configures_the_module_and_an_encoder_and_moves_the_axi
         node.sdo.RESPONSE_TIMEOUT = 2.0
     assert module.sdo[0x1000].raw == DEVICE_TYPE_MODULE and encoder.sdo[0x1000].raw == DEVICE_TYPE_ENCODER
     assert encoder.sdo[0x6005][1].raw == 500                       # 2000 counts/mm: 500 nm per count
+    # each output's range as CiA 401-1 states it: +-10 V (10000 mV at full scale, offset 0)
+    assert [module.sdo[0x6450][k].raw for k in (1, 2)] == [0xFD260000] * 2
+    assert [module.sdo[0x6447][k].raw for k in (1, 2)] == [10000] * 2 and module.sdo[0x6446][1].raw == 0
     module.rpdo.read()
     encoder.tpdo.read()
     for pdo in (module.rpdo[1], module.rpdo[2], encoder.tpdo[1]):
