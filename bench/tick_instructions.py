@@ -26,7 +26,8 @@ from design.document import build_document
 from design.machine_design import design_machine
 from driver.card.motion_card import MotionCard
 from driver.card.stepped_backend import SteppedBackend
-from driver.control.controller import Case, Controller
+from driver.control.cases import Case
+from driver.control.controller import Controller
 from driver.control.scheduler import Mode, Scheduler, SchedulerConfig
 from driver.motion.trajectory import circle_test
 from emulator.direct import DirectAxes

@@ -29,7 +29,7 @@ from pathlib import Path
 
 from contouring_sweep import plant_lines
 
-from driver.control.controller import Case
+from driver.control.cases import Case
 from machine.model import load_machine
 from machine.paper import TABLE_I
 from motioncard.sweep.runs import case_margins, design_document

@@ -32,7 +32,7 @@ import numpy as np
 from design.position import closed_loop
 from design.timing import velocity_model
 from driver.analysis.metrics import path_errors
-from driver.control.controller import Case
+from driver.control.cases import Case
 from driver.motion.trajectory import circle_test
 from machine.model import load_machine
 from machine.overrides import with_overrides

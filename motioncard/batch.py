@@ -31,7 +31,8 @@ from scipy import signal
 
 from design.filters import Filter
 from driver.control.contouring import contour_estimate, friction_feedforward_mm_s, path_frame, reference_velocity_mm_s
-from driver.control.controller import Case, Controller
+from driver.control.cases import Case
+from driver.control.controller import Controller
 from driver.control.scheduler import RunStatus
 from driver.motion.trajectory import Trajectory
 from emulator.plant import AxisPlant, axis_seed

@@ -23,7 +23,8 @@ from driver.bus.config import choose_bus
 from driver.card import realtime as rt
 from driver.card.can_backend import CanBackend
 from driver.card.motion_card import MotionCard
-from driver.control.controller import Case, Controller
+from driver.control.cases import Case
+from driver.control.controller import Controller
 from driver.control.scheduler import Mode, RunResult, Scheduler, SchedulerConfig
 from driver.motion.trajectory import circle_test
 from driver.recording.recorder import Recorder

@@ -11,7 +11,8 @@ from typing import Any
 
 from driver.card.motion_card import MotionCard
 from driver.card.stepped_backend import SteppedBackend
-from driver.control.controller import Case, Controller
+from driver.control.cases import Case
+from driver.control.controller import Controller
 from driver.control.scheduler import Mode, Scheduler, SchedulerConfig
 from emulator.direct import DirectAxes
 from machine.model import Machine

@@ -30,7 +30,7 @@ from mcap.reader import make_reader
 
 from driver.bus.config import choose_bus
 from driver.card import realtime as rt
-from driver.control.controller import Case
+from driver.control.cases import Case
 from driver.control.scheduler import Mode
 from driver.recording.live_spec import LiveSpec
 from machine.model import Machine

@@ -30,6 +30,7 @@ COMMANDS = {
     "eds": "eds_cmd",
     "layout": "layout_cmd",
     "backends": "backends_cmd",
+    "cases": "cases_cmd",
 }
 
 DESCRIPTION = """\

@@ -24,7 +24,8 @@ from driver.card.cia402_backend import Cia402Backend
 from driver.card.motion_card import MotionCard
 from driver.card.plugins import BUILT_IN, BackendPlugin, find_backend, open_backend
 from driver.card.realtime import RealtimeSettings
-from driver.control.controller import Case, Controller
+from driver.control.cases import Case
+from driver.control.controller import Controller
 from driver.control.homing import unhomed_axes
 from driver.control.log_level import LogLevel
 from driver.control.scheduler import Mode, RunResult, RunStatus, Scheduler, SchedulerConfig, StopRequest
@@ -192,12 +193,21 @@ def run_metadata(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], ch
     return {**extra, "machine": {"name": machine.name, "source": machine.source, "toml": effective_text(machine)},
             "design": {"json": json.dumps(design_doc)},
             "software": software_versions(),
-            "run": metadata_strings({"case": spec.case.value, "mode": spec.mode.value,
+            "run": metadata_strings({"case": spec.case.value, **_case_plugin(spec.case), "mode": spec.mode.value,
                                      "trajectory": spec.trajectory.description,
                                      "params": json.dumps(spec.trajectory.params),
                                      "bus": bus, "attach": str(spec.attach),
                                      "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                                      **(run_info or {})})}
+
+
+def _case_plugin(case) -> dict[str, str]:
+    """A plug-in case's origin, as the run metadata records it (``case_plugin``: distribution and
+    version, ``case_entry_point``: module:attribute)."""
+    plugin = getattr(case, "plugin", None)
+    if plugin is None:
+        return {}
+    return {"case_plugin": f"{plugin.distribution} {plugin.version}", "case_entry_point": plugin.target}
 
 
 def _emulator_process_args(spec: RunSpec) -> list[str]:
@@ -278,6 +288,7 @@ def run_case(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], choice
                               f"({BUILT_IN!r})")
     machine_file = None if spec.attach or plugin is not None else emulator_machine_file(machine, spec.log_path.parent)
     controller = controller if controller is not None else Controller(machine, design_doc, spec.case)
+    design_doc = getattr(controller, "design_doc", design_doc)      # with a plug-in case's own design
     if plugin is None:
         bus, faults, outages = _driver_bus(spec, choice)
         backend = make_backend(bus, machine, lost_after_s=REALTIME_LOST_AFTER_S if spec.mode is Mode.REALTIME else 0.0)

@@ -114,7 +114,8 @@ def run_scheduler(machine: Machine | None = None, case: str = "C", feed: float =
     from design.document import build_document
     from design.machine_design import design_machine
     from driver.analysis.metrics import path_errors
-    from driver.control.controller import Case, Controller, FeedbackGap
+    from driver.control.cases import Case
+    from driver.control.controller import Controller, FeedbackGap
     from driver.control.scheduler import Mode, Scheduler, SchedulerConfig
     from driver.motion.trajectory import circle_test
     rig = rig or Rig(machine)

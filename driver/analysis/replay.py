@@ -18,7 +18,8 @@ import numpy as np
 
 from driver.card.dac import DacConverter
 from driver.card.realtime import wait_until
-from driver.control.controller import Case, Controller, FeedbackGap
+from driver.control.cases import Case
+from driver.control.controller import Controller, FeedbackGap
 from driver.control.identification import DEFAULT_LOOP_HZ, IdentificationController
 from driver.control.scheduler import START_POSITION_EVENT
 from driver.recording.frames import frame_message
@@ -58,8 +59,8 @@ def _controller(log: RunLog, design: dict[str, Any] | None):
     """The controller the run used: the case's from the design, or an identification run's."""
     if log.run.get("kind") == "identify":
         return IdentificationController(log.machine, float(log.run.get("loop_hz", DEFAULT_LOOP_HZ)))
-    return Controller(log.machine, design if design is not None else log.design, Case.parse(log.case),
-                      FeedbackGap.of_run(log.run))
+    doc = design if design is not None else log.design
+    return Controller(log.machine, doc, Case.of_log(log.case, doc), FeedbackGap.of_run(log.run))
 
 
 def check(log: RunLog, design: dict[str, Any] | None = None) -> CheckResult:

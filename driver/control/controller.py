@@ -27,67 +27,11 @@ import numpy as np
 
 from design.filters import Filter
 from driver.control.blocks import DisturbanceObserver, Feedforward
+from driver.control.cases import ControlCase, case_document
 from driver.control.contouring import CrossCoupling, friction_feedforward_mm_s, reference_velocity_mm_s
 from driver.control.pid import Pid, PidGains
 from machine.errors import MotionCardError
 from machine.model import AxisSpec, Machine
-
-
-class Case(Enum):
-    A = "A"      # position control, 0.707 damping, matched Kv
-    B = "B"      # A + disturbance observer
-    C = "C"      # B + matched ZPETC feedforward with the optimal DPF
-    CCC = "CCC"  # C + cross-coupled control (Koren 1980; variable gain for circles, Koren & Lo 1991)
-    CFF = "CFF"  # C + friction feedforward at the reference velocity (Armstrong-Helouvry et al. 1994)
-    CCF = "CCF"  # C + both
-    CCFT = "CCFT"  # CCF with the paper's DOB (eq. 19) and DPF (eqs. 5-13) at [design.tuned]'s settings
-
-    @property
-    def observer(self) -> bool:
-        return self is not Case.A
-
-    @property
-    def feedforward(self) -> bool:
-        return self not in (Case.A, Case.B)
-
-    @property
-    def coupled(self) -> bool:
-        return self in (Case.CCC, Case.CCF, Case.CCFT)
-
-    @property
-    def friction_feedforward(self) -> bool:
-        return self in (Case.CFF, Case.CCF, Case.CCFT)
-
-    @property
-    def tuned(self) -> bool:
-        """The observer and feedforward come from the design's ``tuned`` part: the same laws as case C's
-        (the DOB's low-pass of eq. 19, the DPF of eqs. 5-13) designed with ``[design.tuned]``'s order,
-        cutoff and band, which ``bench/tuning_sweep.py`` chooses for the worst case over a plant spread."""
-        return self is Case.CCFT
-
-    @property
-    def paper(self) -> bool:
-        """One of the paper's cases (Table I has figures for it)."""
-        return self in (Case.A, Case.B, Case.C)
-
-    @classmethod
-    def parse(cls, text: str) -> "Case":
-        try:
-            return cls(text.upper())
-        except ValueError:
-            raise MotionCardError(f"case {text!r}: must be one of {', '.join(c.value for c in cls)}") from None
-
-    @classmethod
-    def parse_list(cls, text: str) -> list["Case"]:
-        """A comma-separated list of cases ("A,C"), or "all" for every case, in the order given."""
-        if text.strip().lower() == "all":
-            return list(cls)
-        cases = [cls.parse(part.strip()) for part in text.split(",") if part.strip()]
-        if not cases:
-            raise MotionCardError(f"cases {text!r}: name at least one of {', '.join(c.value for c in cls)}, or all")
-        if len(set(cases)) != len(cases):
-            raise MotionCardError(f"cases {text!r}: a case is named twice")
-        return cases
 
 
 class FeedbackGap(Enum):
@@ -112,7 +56,7 @@ class AxisController:
                  "volts", "applied", "friction_model", "friction_ff", "friction", "coupling",
                  "gap_policy", "model", "model_velocity", "model_at_fresh", "v_fresh", "p_pred")
 
-    def __init__(self, spec: AxisSpec, doc_axis: dict[str, Any], case: Case, dt_s: float,
+    def __init__(self, spec: AxisSpec, doc_axis: dict[str, Any], case: ControlCase, dt_s: float,
                  gap_policy: FeedbackGap = FeedbackGap.MODEL):
         self.name = spec.name
         self.case = case
@@ -219,10 +163,16 @@ class AxisController:
             self.dob.commit(applied - self.friction)      # the observer's nominal input leaves the feedforward out
 
 
-def axis_document(design_doc: dict[str, Any], name: str, case: Case) -> dict[str, Any]:
+def axis_document(design_doc: dict[str, Any], name: str, case: ControlCase) -> dict[str, Any]:
     """Axis ``name``'s part of the design document as ``case`` uses it: for case CCFT the observer and
-    feedforward (and the CCC's margins) of the document's ``tuned`` design, the rest as for every case."""
+    feedforward (and the CCC's margins) of the document's ``tuned`` design, for a plug-in case the
+    blocks it designed (``case_document``), the rest as for every case."""
     doc_axis = design_doc["axes"][name]
+    if case.design is not None:
+        record = (design_doc.get("cases") or {}).get(case.name)
+        if record is None:
+            raise MotionCardError(f"case {case.name}: the design document has no design of it (cases.{case.name})")
+        return {**doc_axis, **record["axes"].get(name, {})}
     if not case.tuned:
         return doc_axis
     tuned = design_doc.get("tuned")
@@ -233,9 +183,9 @@ def axis_document(design_doc: dict[str, Any], name: str, case: Case) -> dict[str
 
 
 class Controller:
-    """Every axis of a machine, for one case."""
+    """Every axis of a machine, for one case (``Case``: driver/control/cases.py)."""
 
-    def __init__(self, machine: Machine, design_doc: dict[str, Any], case: Case,
+    def __init__(self, machine: Machine, design_doc: dict[str, Any], case: ControlCase,
                  feedback_gap: FeedbackGap = FeedbackGap.MODEL):
         missing = [a.name for a in machine.axes if a.name not in design_doc["axes"]]
         if missing:
@@ -244,6 +194,8 @@ class Controller:
         doc_dt = design_doc.get("machine", {}).get("period_s", machine.period_s)
         if abs(doc_dt - machine.period_s) > 1e-12:
             raise MotionCardError(f"design document period {doc_dt} s differs from the machine's {machine.period_s} s")
+        design_doc = case_document(machine, design_doc, case)
+        self.design_doc = design_doc              # with the case's own design (a plug-in's): what a log records
         self.case = case
         self.feedback_gap = feedback_gap
         self.axes = [AxisController(spec, axis_document(design_doc, spec.name, case), case, machine.period_s,

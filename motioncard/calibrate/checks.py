@@ -17,7 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from driver.analysis import circletest
-from driver.control.controller import Case
+from driver.control.cases import Case
 from driver.control.scheduler import RunStatus
 from driver.motion.trajectory import circle_test
 from machine.errors import MotionCardError

@@ -10,7 +10,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from driver.analysis.metrics import path_errors
-from driver.control.controller import Case
+from driver.control.cases import Case
 from driver.control.scheduler import RunStatus
 from driver.motion.trajectory import circle_test
 from machine.errors import MachineError, MotionCardError

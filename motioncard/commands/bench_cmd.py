@@ -60,7 +60,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from driver.control.controller import Case
+    from driver.control.cases import Case
     from machine.errors import MotionCardError
     from motioncard.bench import run_bench
 
@@ -128,7 +128,7 @@ def _prepare(args: argparse.Namespace, name: str):
 
 
 def _live(args: argparse.Namespace) -> int:
-    from driver.control.controller import Case
+    from driver.control.cases import Case
     from machine.errors import MotionCardError
     from motioncard.bench_live import STALL_S, VARIANTS, live_bench
 

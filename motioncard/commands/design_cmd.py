@@ -30,6 +30,9 @@ def add_parser(sub) -> None:
     p.add_argument("--dpf-order", type=int, metavar="N", help="order N of the optimal digital pre-filter (eq. 5-13)")
     p.add_argument("--dpf-band-hz", type=float_pair, metavar="LO,HI",
                    help="band over which the DPF minimises |1 - R|, Hz")
+    p.add_argument("--case", action="append", default=[], metavar="NAME",
+                   help="design a case plug-in's own blocks too (the document's cases.NAME; repeatable; "
+                        "motioncard cases lists them)")
     p.add_argument("--json", action="store_true", help="print the design document as JSON")
     p.add_argument("-o", "--output", metavar="FILE", help="write the output to FILE instead of stdout")
     p.add_argument("--plot", metavar="DIR", help="write PNG figures (R_i, T_i, Q N_n, DPF) to DIR")
@@ -50,16 +53,38 @@ def machine_from_args(machine, args: argparse.Namespace):
     return machine
 
 
+def _case_summary(doc: dict, case) -> str:
+    """A plug-in case's part of the text summary: where it comes from, each axis's feedforward."""
+    record = doc["cases"][case.name]
+    plugin = record["plugin"]
+    lines = ["", f"case {case.name}: {case.summary} (plug-in {plugin['distribution']} {plugin['version']})"]
+    for name, blocks in record["axes"].items():
+        ff = blocks["feedforward"]
+        lines.append(f"  {name}: feedforward of {len(ff['num'])} numerator / {len(ff['den'])} denominator "
+                     f"coefficients, {ff['preview']} samples of preview")
+    return "\n".join(lines)
+
+
 def run(args: argparse.Namespace) -> int:
     from design import document, report
     from design.machine_design import design_machine
 
+    from driver.control.cases import Case, case_document
+
     machine = machine_from_args(load_machine_arg(args), args)
     d = design_machine(machine)
+    doc = document.build_document(d)
+    cases = [Case(name) for name in args.case]
+    for case in cases:
+        if case.design is None:
+            from machine.errors import MotionCardError
+            raise MotionCardError(f"--case {case.name}: a built-in case; its blocks are in the document already "
+                                  "(--case is for a case plug-in's own design)")
+        doc = case_document(machine, doc, case)
     if args.json:
-        write_text_output(document.dumps(document.build_document(d)), args.output)
+        write_text_output(document.dumps(doc), args.output)
     else:
-        write_text_output(report.summary(d) + "\n", args.output)
+        write_text_output(report.summary(d) + "".join(_case_summary(doc, c) for c in cases) + "\n", args.output)
     if args.plot:
         import sys
 

@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _home(args: argparse.Namespace, stop) -> int:
-    from driver.control.controller import Case
+    from driver.control.cases import Case
     from driver.control.homing import drive_homing_timeout_s, homing_order
     from driver.control.scheduler import Mode, RunStatus
     from motioncard.runner import RunSpec, exit_code_for, run_case

@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _jog(args: argparse.Namespace, stop) -> int:
-    from driver.control.controller import Case
+    from driver.control.cases import Case
     from driver.control.scheduler import Mode, RunStatus
     from driver.motion.jog import jog_trajectory
     from motioncard.runner import RunSpec, exit_code_for, run_case

@@ -55,7 +55,8 @@ def add_parser(sub) -> None:
     p = sub.add_parser("run", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--case", default="C", help="A (position control), B (A + DOB), C (B + matched ZPETC); beyond the "
-                   "paper: CCC (C + cross-coupled control), CFF (C + friction feedforward), CCF (both); default C")
+                   "paper: CCC (C + cross-coupled control), CFF (C + friction feedforward), CCF (both), CCFT; "
+                   "an installed case plug-in by its name (motioncard cases lists them); default C")
     p.add_argument("--feed", type=float, default=5000.0, metavar="MM_PER_MIN", help="circle feed (default 5000)")
     p.add_argument("--gcode", metavar="FILE", help="run this G-code program instead of a circle (planned as "
                    "`motioncard plan` plans it)")
@@ -81,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, stop) -> int:
-    from driver.control.controller import Case
+    from driver.control.cases import Case
     from driver.control.scheduler import Mode, RunStatus
     from driver.motion.gcode import gcode_text_trajectory, uses_machine_coordinates
     from machine.errors import MotionCardError

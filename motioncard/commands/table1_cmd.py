@@ -59,7 +59,8 @@ def add_parser(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--cases", default="A,B,C", metavar="LIST",
                    help="the cases to run, comma-separated (default A,B,C, the paper's; beyond it CCC, CFF, CCF, "
-                        "CCFT, which need their settings in the machine file; all: every case the machine can run)")
+                        "CCFT, which need their settings in the machine file, and installed case plug-ins (motioncard cases); "
+                        "all: every case the machine can run)")
     p.add_argument("--stall-retries", type=int, default=4, metavar="N",
                    help="run a case again when a host stall tripped the nodes' SYNC timeout, up to N times (default 4)")
     add_run_args(p)
@@ -77,9 +78,12 @@ def run(args: argparse.Namespace) -> int:
 
     if not 0 <= args.stall_retries <= 10:
         raise MotionCardError(f"--stall-retries {args.stall_retries}: must be in [0, 10]")
-    from driver.control.controller import Case
+    from driver.control.cases import Case
     every = args.cases.strip().lower() == "all"
     cases = Case.parse_list(args.cases)
+    if every:
+        for line in Case.problems():                  # a broken plug-in is left out of "all": say so
+            print(f"motioncard: warning: {line}", file=sys.stderr)
     machine = load_machine_arg(args)
     mode = Mode.parse(args.mode)
     doc = load_design(machine, args.design)
@@ -134,7 +138,7 @@ def _return_to(args, machine, doc, mode, choice, home, log_dir, case_name, feed,
     table started (a circle ends away from its start, and the next would start there), as a straight
     rest-to-rest move at half the velocity limits, logged as return-<case>-<feed>.mcap (after the
     last: return-end-0.mcap). True when they are there."""
-    from driver.control.controller import Case
+    from driver.control.cases import Case
     from driver.motion.jog import linear_move
     from motioncard.runner import RunSpec, run_case
     here = positions_by_sdo(choice, machine)
@@ -174,7 +178,7 @@ def _run_retrying_stalls(args, machine, doc, mode, base_choice, traj, case_name:
                          realtime, emulator_cpu, stop, live=None):
     """Run one case; run it again (up to --stall-retries times) while a host stall tripped the nodes'
     SYNC timeout, keeping each stalled log under stalled/. Returns (outcome, retries made)."""
-    from driver.control.controller import Case
+    from driver.control.cases import Case
     from motioncard.runner import RunSpec, private_channel, retry_host_stalls, run_case
 
     def once():

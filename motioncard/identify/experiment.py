@@ -13,7 +13,7 @@ from typing import Callable
 from design.identification.excitation import ExcitationPlan, plan_excitation
 from driver.bus.config import BusChoice
 from driver.card.realtime import RealtimeSettings
-from driver.control.controller import Case
+from driver.control.cases import Case
 from driver.control.identification import DEFAULT_LOOP_HZ, IdentificationController
 from driver.control.scheduler import Mode
 from driver.motion.identification import identification_trajectory

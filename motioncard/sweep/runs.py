@@ -18,7 +18,8 @@ from design.document import build_document
 from design.machine_design import design_machine
 from driver.analysis import circletest
 from driver.analysis.metrics import path_errors
-from driver.control.controller import Case, axis_document
+from driver.control.cases import Case, case_document
+from driver.control.controller import axis_document
 from driver.motion.trajectory import circle_test
 from machine.errors import MachineError, MotionCardError
 from machine.model import Machine
@@ -92,7 +93,7 @@ def run_batch(base: Machine, runs: Sequence[Run]) -> dict[str, Any]:
             rows[run.index] = _row(run, "invalid", str(exc))
             continue
         try:
-            doc = design_document(m)
+            doc = case_document(m, design_document(m), case)          # a plug-in case's own design too
         except MotionCardError as exc:
             rows[run.index] = _row(run, "design_failed", str(exc))
             continue

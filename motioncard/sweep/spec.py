@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from driver.control.controller import Case
+from driver.control.cases import Case
 from machine.errors import MachineError, MotionCardError
 from machine.files import read_text
 from machine.model import Machine
@@ -57,9 +57,12 @@ def check_run_setting(key: str, value: Any, where: str) -> Any:
             raise SpecError(f"{where}: {key} = {value!r}: must be a number in {rng}")
         return float(value)
     if key == "case":
-        if not isinstance(value, str) or value.upper() not in {c.value for c in Case}:
-            raise SpecError(f"{where}: case = {value!r}: must be one of {', '.join(c.value for c in Case)}")
-        return value.upper()
+        if isinstance(value, str):
+            try:
+                return Case(value).name                   # a registered case, plug-ins too
+            except MotionCardError:
+                pass
+        raise SpecError(f"{where}: case = {value!r}: must be one of {', '.join(Case.names())}")
     if key == "direction":
         if value not in ("ccw", "cw"):
             raise SpecError(f"{where}: direction = {value!r}: must be 'ccw' or 'cw'")

@@ -6,7 +6,8 @@ import pytest
 from design.document import build_document
 from design.machine_design import design_machine
 from driver.control.blocks import DisturbanceObserver, Feedforward
-from driver.control.controller import AxisController, Case, Controller
+from driver.control.cases import Case
+from driver.control.controller import AxisController, Controller
 from driver.control.pid import Pid, PidGains
 from machine.errors import DesignError, MotionCardError
 from machine.model import load_machine
@@ -109,7 +110,7 @@ def test_controller_checks_the_design_document(doc):
 
 
 def test_case_lists_for_table1_cases():
-    from driver.control.controller import Case
+    from driver.control.cases import Case
     assert Case.parse_list("c, a") == [Case.C, Case.A] and Case.parse_list("all") == list(Case)
     for bad, why in (("A,Q", "case 'Q': must be one of A, B, C"), ("A,a", "named twice"), (" , ", "at least one")):
         with pytest.raises(MotionCardError, match=why):

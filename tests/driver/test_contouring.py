@@ -16,7 +16,8 @@ from driver.control.contouring import (
     path_frame,
     reference_velocity_mm_s,
 )
-from driver.control.controller import Case, Controller
+from driver.control.cases import Case
+from driver.control.controller import Controller
 from driver.motion.trajectory import circle_test
 from emulator.plant import AxisPlant
 from machine.errors import MotionCardError

@@ -10,7 +10,8 @@ import pytest
 
 from design.document import build_document
 from design.machine_design import design_machine
-from driver.control.controller import Case, Controller
+from driver.control.cases import Case
+from driver.control.controller import Controller
 from driver.control.homing import CardHoming, apply_card_homes, homing_order, read_homed, search_move
 from driver.control.scheduler import Mode, RunStatus, Scheduler, SchedulerConfig
 from driver.motion.jog import linear_move

@@ -9,7 +9,8 @@ from design.document import build_document, validate_document
 from design.machine_design import design_machine
 from design.report import summary
 from design.stability import margins
-from driver.control.controller import Case, Controller
+from driver.control.cases import Case
+from driver.control.controller import Controller
 from driver.motion.trajectory import circle_test
 from machine.errors import DesignError, MachineError, MotionCardError
 from machine.model import load_machine

@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 
+from driver.control.cases import Case
 from driver.recording.reader import read_log
 
 pytestmark = [pytest.mark.integration]
@@ -67,6 +68,7 @@ def test_table1_checks_its_cases_before_the_first_run(env, tmp_path):
     p = cli(env, "table1", "-i", "local", "--cases", "all", "--mode", "lockstep", "--turns", "0.02",
             "--log-dir", str(tmp_path / "all"), "--json")
     assert p.returncode == 0, p.stderr
-    assert sorted({r["case"] for r in json.loads(p.stdout)["results"]}) == ["A", "B", "C"]
+    plugins = [c.name for c in Case if c.plugin is not None]             # installed case plug-ins run too
+    assert sorted({r["case"] for r in json.loads(p.stdout)["results"]}) == sorted(["A", "B", "C", *plugins])
     for case in ("CCC", "CFF", "CCF", "CCFT"):
         assert f"--cases all: leaving out case {case}:" in p.stderr
