@@ -204,7 +204,7 @@ def run_metadata(spec: RunSpec, machine: Machine, design_doc: dict[str, Any], ch
 def _case_plugin(case) -> dict[str, str]:
     """A plug-in case's origin, as the run metadata records it (``case_plugin``: distribution and
     version, ``case_entry_point``: module:attribute)."""
-    plugin = getattr(case, "plugin", None)
+    plugin = case.plugin
     if plugin is None:
         return {}
     return {"case_plugin": f"{plugin.distribution} {plugin.version}", "case_entry_point": plugin.target}

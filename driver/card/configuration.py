@@ -29,6 +29,11 @@ def u32(data: bytes | None) -> int | None:
     return None if data is None else int.from_bytes(data[:4].ljust(4, b"\0"), "little")
 
 
+def i32(data: bytes) -> int:
+    """An SDO upload's bytes as the INTEGER32 they hold (shorter answers zero-padded)."""
+    return int.from_bytes(data[:4].ljust(4, b"\0"), "little", signed=True)
+
+
 def profile_of(device_type: int, product: int | None) -> str | None:
     """"cia402" for a CiA 402 device, "card" for motioncard's card node, None for anything else."""
     if device_type & 0xFFFF == cia402.PROFILE_NUMBER:
@@ -206,4 +211,4 @@ def read_position_counts(backend, axis: int, profile: str, timeout_s: float = 0.
     if data is None:
         raise MotionCardError(f"node {backend.node_ids[axis]} does not answer SDO (its position 0x{index:04X}): "
                               "is it on the bus?")
-    return int.from_bytes(data[:4].ljust(4, b"\0"), "little", signed=True)
+    return i32(data)

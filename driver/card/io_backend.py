@@ -37,7 +37,7 @@ import can
 
 from driver.card.backend import NodeInfo
 from driver.card.cia402_backend import Cia402Backend
-from driver.card.configuration import OPTIONAL_ABORTS, _map_pdo, _write, read_identity, u32
+from driver.card.configuration import OPTIONAL_ABORTS, _map_pdo, _write, i32, read_identity, u32
 from driver.protocol import ids
 from driver.protocol.codec import FrameKind, wrap_int32
 from driver.protocol.ids import CW_ENABLE, NmtCommand
@@ -60,10 +60,6 @@ from machine.model import IO_SWITCH_INPUTS, Machine
 ANALOG = struct.Struct(f"<{ANALOG_OUTPUTS}h")
 POSITION = struct.Struct("<I")
 SWITCH_STATUS = tuple(zip(IO_SWITCH_INPUTS, (ids.SW_NEGATIVE_LIMIT, ids.SW_POSITIVE_LIMIT, ids.SW_HOME_SWITCH)))
-
-
-def _i32(data: bytes) -> int:
-    return int.from_bytes(data[:4].ljust(4, b"\0"), "little", signed=True)
 
 
 def switch_masks(machine: Machine) -> list[tuple[tuple[int, int], ...]]:
@@ -274,7 +270,7 @@ class IoBackend(Cia402Backend):
         if unit is None:
             raise MotionCardError(f"{where}: states a scaling (0x{OUTPUT_SCALING:04X}:{k}) but no SI unit "
                                   f"(0x{OUTPUT_SI_UNIT:04X}:{k})")
-        scaling_i, offset_i = _i32(scaling), _i32(offset) if offset is not None else 0
+        scaling_i, offset_i = i32(scaling), i32(offset) if offset is not None else 0
         stated = output_range_v(scaling_i, offset_i, u32(unit))
         if stated is None:
             raise MotionCardError(f"{where}: SI unit 0x{u32(unit):08X} (0x{OUTPUT_SI_UNIT:04X}:{k}) is not a "

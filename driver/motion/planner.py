@@ -80,6 +80,10 @@ class Plan:
         return self.ref_mm.shape[0]
 
 
+class NoPlanError(MotionCardError):
+    """The repairs found no plan within the limits after ``MAX_PASSES`` passes."""
+
+
 WINDOW_REACH = 1         # the repairs look this many ticks before a failing tick's filter window ...
 WIDE_REACH = 3           # ... and this many when that finds no plan (the jerk's third difference)
 
@@ -107,9 +111,7 @@ class _Planner:
         """The plan; where the repairs find none, once more with the repairs' wider reach (``_repairs``)."""
         try:
             return self._plan(program, reach=WINDOW_REACH)
-        except MotionCardError as first:
-            if "no plan within the limits" not in str(first):
-                raise
+        except NoPlanError:
             return self._plan(program, reach=WIDE_REACH)
 
     def _plan(self, program: Program, reach: int) -> Plan:
@@ -145,7 +147,7 @@ class _Planner:
             if reach == WIDE_REACH:              # a jerk where one block's ramp meets the next's: gentler ramps
                 acc_scale[blocks | junctions | np.concatenate([[False], junctions[:-1]])] *= 0.8
         else:
-            raise MotionCardError(f"{program.source}: no plan within the limits after {MAX_PASSES} passes "
+            raise NoPlanError(f"{program.source}: no plan within the limits after {MAX_PASSES} passes "
                                   f"(the checks still fail at {int(bad.sum())} ticks)")
         limited = [w if s == 1.0 else f"{w} (slowed x{s:.2f} by the per-tick checks)" for w, s in zip(why, scale)]
         corners = np.minimum(v_out, corner * corner_scale)

@@ -31,9 +31,10 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from driver.control.cases import Case
+    from machine.version import __version__
     rows = []
     for c in Case:
-        origin = c.plugin.metadata() if c.plugin else {"distribution": "motioncard", "version": _version()}
+        origin = c.plugin.metadata() if c.plugin else {"distribution": "motioncard", "version": __version__}
         rows.append({"name": c.name, "kind": "plug-in" if c.plugin else "built-in", "summary": c.summary,
                      "paper": c.paper, **c.laws(), **origin})
     for line in Case.problems():
@@ -44,8 +45,3 @@ def run(args: argparse.Namespace) -> int:
     for r in rows:
         print(f"{r['name']:8} {r['kind']:9} {r['summary']}  ({r['distribution']} {r['version']})")
     return 0
-
-
-def _version() -> str:
-    from machine.version import __version__
-    return __version__

@@ -4,7 +4,6 @@ runs over the local bus exactly as on card nodes, configured by SDO, six frames 
 that is not what the machine file says is refused with one line before anything moves."""
 
 import json
-from pathlib import Path
 
 import pytest
 
@@ -44,47 +43,6 @@ def test_case_c_on_cia401_406_io_is_the_card_profiles_run_and_replays(tmp_path):
     assert eds.returncode == 0 and "CiA 401 analog output module" in eds.stdout
 
 
-def test_a_card_node_where_the_machine_file_has_an_encoder_is_refused_before_anything_moves(tmp_path, monkeypatch):
-    env = localbus_env(tmp_path)
-    monkeypatch.setenv("MOTIONCARD_LOCALBUS_DIR", env["MOTIONCARD_LOCALBUS_DIR"])
-    # on the bus: the module and x's encoder, but y is still a card node
-    wrong = IO_TEXT.replace('[axes.y]\nprofile = "cia406"', '[axes.y]\nprofile = "card"', 1)
-    wrong = wrong[:wrong.index("[axes.y.io]")] + wrong[wrong.index("[axes.y.dac]"):]
-    path = Path(tmp_path / "wrong.toml")
-    path.write_text(wrong)
-    bus = {"interface": "local", "channel": "iow" + tmp_path.name[-5:]}
-    emulator = EmulatorProcess(bus, machine=str(path))
-    try:
-        p = motioncard_cli(env, "run", "--attach", "-i", "local", "-c", bus["channel"], "--machine", "dyna1007-io",
-                           "--mode", "lockstep", "--turns", "0.1", "--log", str(tmp_path / "refused.mcap"))
-    finally:
-        emulator.terminate()
-    errors = [ln for ln in p.stderr.splitlines() if ln.startswith("motioncard: error:")]
-    assert p.returncode == 2 and len(errors) == 1, p.stderr
-    assert "node 2 (axis y): device type 0x00000000 is not a CiA 406 encoder" in errors[0]
-
-
-def test_a_module_whose_output_range_differs_from_the_file_is_refused_before_anything_moves(tmp_path, monkeypatch):
-    env = localbus_env(tmp_path)
-    monkeypatch.setenv("MOTIONCARD_LOCALBUS_DIR", env["MOTIONCARD_LOCALBUS_DIR"])
-    # on the bus: a module whose output 1 is +-9 V (its 0x6447:1 says 9000 mV); the file says +-10 V
-    start = IO_TEXT.index("[axes.x.dac]")
-    nine = IO_TEXT[:start] + IO_TEXT[start:].replace("range_v = 10.0", "range_v = 9.0", 1)
-    path = Path(tmp_path / "nine.toml")
-    path.write_text(nine)
-    bus = {"interface": "local", "channel": "ior" + tmp_path.name[-5:]}
-    emulator = EmulatorProcess(bus, machine=str(path))
-    try:
-        p = motioncard_cli(env, "run", "--attach", "-i", "local", "-c", bus["channel"], "--machine", "dyna1007-io",
-                           "--mode", "lockstep", "--turns", "0.1", "--log", str(tmp_path / "refused.mcap"))
-    finally:
-        emulator.terminate()
-    errors = [ln for ln in p.stderr.splitlines() if ln.startswith("motioncard: error:")]
-    assert p.returncode == 2 and len(errors) == 1, p.stderr
-    assert errors[0].endswith("node 10 ([io] module_node_id): analog output 1 (axis x): the module's range is +-9 V "
-                              "(0x6447:1 = 9000), the machine file's axes.x.dac.range_v is 10 V"), errors[0]
-
-
 def _mixed(tmp_path, y_profile: str) -> str:
     """dyna1007-io with y moved off the module onto a node of ``y_profile`` (x stays on the module)."""
     text = IO_TEXT.replace('[axes.y]\nprofile = "cia406"', f'[axes.y]\nprofile = "{y_profile}"', 1)
@@ -92,6 +50,39 @@ def _mixed(tmp_path, y_profile: str) -> str:
     path = tmp_path / f"io-{y_profile}.toml"
     path.write_text(text)
     return str(path)
+
+
+def _refused(tmp_path, monkeypatch, emulated: str) -> str:
+    """`motioncard run --attach` with dyna1007-io against an emulator of the machine file ``emulated``:
+    the one error line it must stop with (exit 2)."""
+    env = localbus_env(tmp_path)
+    monkeypatch.setenv("MOTIONCARD_LOCALBUS_DIR", env["MOTIONCARD_LOCALBUS_DIR"])
+    bus = {"interface": "local", "channel": "iow" + tmp_path.name[-5:]}
+    emulator = EmulatorProcess(bus, machine=emulated)
+    try:
+        p = motioncard_cli(env, "run", "--attach", "-i", "local", "-c", bus["channel"], "--machine", "dyna1007-io",
+                           "--mode", "lockstep", "--turns", "0.1", "--log", str(tmp_path / "refused.mcap"))
+    finally:
+        emulator.terminate()
+    errors = [ln for ln in p.stderr.splitlines() if ln.startswith("motioncard: error:")]
+    assert p.returncode == 2 and len(errors) == 1, p.stderr
+    return errors[0]
+
+
+def test_a_card_node_where_the_machine_file_has_an_encoder_is_refused_before_anything_moves(tmp_path, monkeypatch):
+    # on the bus: the module and x's encoder, but y is still a card node
+    error = _refused(tmp_path, monkeypatch, _mixed(tmp_path, "card"))
+    assert "node 2 (axis y): device type 0x00000000 is not a CiA 406 encoder" in error
+
+
+def test_a_module_whose_output_range_differs_from_the_file_is_refused_before_anything_moves(tmp_path, monkeypatch):
+    # on the bus: a module whose output 1 is +-9 V (its 0x6447:1 says 9000 mV); the file says +-10 V
+    start = IO_TEXT.index("[axes.x.dac]")
+    path = tmp_path / "nine.toml"
+    path.write_text(IO_TEXT[:start] + IO_TEXT[start:].replace("range_v = 10.0", "range_v = 9.0", 1))
+    error = _refused(tmp_path, monkeypatch, str(path))
+    assert error.endswith("node 10 ([io] module_node_id): analog output 1 (axis x): the module's range is +-9 V "
+                          "(0x6447:1 = 9000), the machine file's axes.x.dac.range_v is 10 V"), error
 
 
 @pytest.mark.parametrize("y_profile", ["card", "cia402"])
