@@ -6,6 +6,7 @@ import argparse
 import importlib
 import sys
 
+from design import jit
 from machine.errors import MotionCardError
 
 from . import __version__
@@ -57,6 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        jit.check()
         return int(args.func(args) or 0)
     except MotionCardError as exc:
         print(f"motioncard: error: {exc}", file=sys.stderr)

@@ -7,7 +7,26 @@ from __future__ import annotations
 
 import math
 
+from design.jit import kernel
 from machine.model import CommandSpec, DacSpec
+
+
+@kernel
+def dac_code(volts: float, range_v: float, lsb_v: float, min_code: float, max_code: float) -> tuple[float, bool]:
+    """(code, clamped): ``volts`` clamped to +-range_v (NaN is 0 V; both count as clamped), rounded to the
+    nearest code (half to even, as Python's ``round``), saturated at the code limits. The one definition
+    of the D/A: ``DacConverter`` and the controller's tick kernel call it. The code is a float holding an
+    integer (exact below 2^53)."""
+    clamped = False
+    if not volts <= range_v or not volts >= -range_v:    # also catches NaN
+        clamped = True
+        volts = 0.0 if volts != volts else math.copysign(range_v, volts)
+    code = float(round(volts / lsb_v))
+    if code > max_code:
+        return max_code, clamped
+    if code < min_code:
+        return min_code, clamped
+    return code, clamped
 
 
 class DacConverter:
@@ -22,13 +41,7 @@ class DacConverter:
         self.clamped = 0
 
     def code(self, volts: float) -> int:
-        r = self.range_v
-        if not volts <= r or not volts >= -r:            # also catches NaN
+        code, clamped = dac_code(float(volts), self.range_v, self.lsb_v, float(self.min_code), float(self.max_code))
+        if clamped:
             self.clamped += 1
-            volts = 0.0 if volts != volts else math.copysign(r, volts)
-        code = round(volts / self.lsb_v)
-        if code > self.max_code:
-            return self.max_code
-        if code < self.min_code:
-            return self.min_code
-        return code
+        return int(code)

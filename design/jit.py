@@ -1,0 +1,78 @@
+"""The compiler of the per-tick kernels: numba, or the same functions interpreted.
+
+Every per-tick law (the controller's blocks in ``driver.control.kernels``, the D/A in
+``driver.card.dac``, the plant in ``emulator.plant_kernel``) is written once, as a plain Python
+function over float64 arrays and scalars, and decorated with ``kernel``. With numba installed
+(a project dependency) ``kernel`` is ``numba.njit(cache=True)``: compiled on first call, the machine
+code cached in ``__pycache__`` for the next process. No ``fastmath``: the compiled code does the
+same IEEE 754 double operations in the same order as the interpreter, so a kernel's results are
+the same bits either way (``tests/driver/test_kernels.py`` checks it).
+
+Without numba (or with ``MOTIONCARD_KERNELS=interpreted``, to debug a kernel with pdb) the
+decorator returns the function unchanged: the same law, slower. ``KERNELS`` says which, and the
+runner prints it at start-up (``describe()``).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Callable, TypeVar
+
+from machine.errors import MotionCardError
+
+F = TypeVar("F", bound=Callable)
+
+ENV = "MOTIONCARD_KERNELS"
+COMPILED, INTERPRETED = "compiled", "interpreted"
+
+
+def _choose() -> tuple[str, str, Callable | None, str]:
+    """(how, the start-up line, the decorator or None, a problem with the environment or '')."""
+    raw = os.environ.get(ENV, "")
+    wanted = raw.strip().lower() or COMPILED
+    problem = ""
+    if wanted not in (COMPILED, INTERPRETED):
+        problem = f"{ENV}={raw!r}: known are {COMPILED!r} and {INTERPRETED!r}"
+        wanted = COMPILED
+    if wanted == INTERPRETED:
+        return INTERPRETED, f"interpreted ({ENV}={INTERPRETED})", None, problem
+    try:
+        import numba
+    except Exception as exc:                     # not installed, or its llvmlite does not load here
+        return INTERPRETED, f"interpreted (numba unavailable: {type(exc).__name__}: {exc})", None, problem
+    return (COMPILED, f"compiled (numba {numba.__version__}, cached in __pycache__)",
+            numba.njit(cache=True, nogil=True), problem)
+
+
+KERNELS, _DESCRIPTION, _njit, _PROBLEM = _choose()
+
+
+def kernel(fn: F) -> F:
+    """The decorator of a per-tick kernel (see the module docstring)."""
+    return fn if _njit is None else _njit(fn)
+
+
+def check() -> None:
+    """Raise ``MotionCardError`` (one line) when ``MOTIONCARD_KERNELS`` names no known way (the CLI
+    calls it first; the kernels were decorated compiled meanwhile)."""
+    if _PROBLEM:
+        raise MotionCardError(_PROBLEM)
+
+
+def first_call(what: str, call: Callable[[], object]) -> None:
+    """Run ``call`` (a kernel's first call, which compiles it or loads it from the cache) before a run
+    needs it, so that no tick pays for it; a compiler that fails here is one line naming ``what``, the
+    error and the way out, not a traceback."""
+    try:
+        call()
+    except Exception as exc:
+        if KERNELS != COMPILED:
+            raise
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise MotionCardError(f"{what}: numba could not compile the kernels ({type(exc).__name__}: {first}); "
+                              f"{ENV}={INTERPRETED} runs them as Python") from exc
+
+
+def describe() -> str:
+    """One line for the start-up banner: how the kernels run."""
+    return f"kernels: {_DESCRIPTION}"
