@@ -36,19 +36,7 @@ class Filter:
 
     def reset(self, value: float = 0.0) -> None:
         """Zero state, or the steady state for a constant input ``value`` (DC gain must exist)."""
-        z = self.z
-        for i in range(self.n):
-            z[i] = 0.0
-        if value:
-            a_sum = sum(self.a)
-            if a_sum == 0.0:
-                raise DesignError("filter has a pole at z = 1: no steady state")
-            y = value * sum(self.b) / a_sum
-            # transposed DF-II steady state: z_i = sum_{k>i} (b_k x - a_k y)
-            acc = 0.0
-            for i in range(self.n - 1, -1, -1):
-                acc += self.b[i + 1] * value - self.a[i + 1] * y
-                z[i] = acc
+        self.z[:] = steady_state(self, value) if value else [0.0] * self.n
 
     def _step_loop(self, x: float) -> float:
         z = self.z
@@ -74,3 +62,18 @@ def _fir_step(b: list[float], z: list[float]):
     namespace = {"z": z}
     exec("\n".join(lines), namespace)          # coefficients are floats: repr() is exact
     return namespace["step"]
+
+
+def steady_state(f: Filter, value: float) -> list[float]:
+    """The transposed DF-II state of ``f`` held at the constant input ``value``: z_i = sum_{k>i} (b_k x -
+    a_k y), y = x sum(b) / sum(a) (the DC gain must exist)."""
+    a_sum = sum(f.a)
+    if a_sum == 0.0:
+        raise DesignError("filter has a pole at z = 1: no steady state")
+    y = value * sum(f.b) / a_sum
+    z = [0.0] * f.n
+    acc = 0.0
+    for i in range(f.n - 1, -1, -1):
+        acc += f.b[i + 1] * value - f.a[i + 1] * y
+        z[i] = acc
+    return z

@@ -16,11 +16,11 @@ from typing import Any, Callable, Iterable
 import can
 import numpy as np
 
-from driver.card.dac import DacConverter
 from driver.card.realtime import wait_until
 from driver.control.cases import Case
 from driver.control.controller import Controller, FeedbackGap
 from driver.control.identification import DEFAULT_LOOP_HZ, IdentificationController
+from driver.control.kernels import G_AHEAD, G_CODE, G_FRESH, G_MEASURED, G_REFERENCE, G_VOLTS
 from driver.control.scheduler import START_POSITION_EVENT
 from driver.recording.frames import frame_message
 from driver.recording.reader import LogContents
@@ -64,7 +64,6 @@ def _controller(log: RunLog, design: dict[str, Any] | None):
 
 
 def check(log: RunLog, design: dict[str, Any] | None = None) -> CheckResult:
-    machine = log.machine
     ctl = _controller(log, design)
     traj = log.trajectory
     axes = log.axes
@@ -83,23 +82,24 @@ def check(log: RunLog, design: dict[str, Any] | None = None) -> CheckResult:
         p0 = ref[0]                                                   # the scheduler makes ref[0] = p0
     ctl.reset(p0)
     ctl.prepare(ref)
-    extended = ctl.extended
-    dacs = [DacConverter(a.command) for a in machine.axes]
     last = ref.shape[0] - 1
     preview = ctl.preview
-    for k in range(n):
+    sig = ctl.sig
+    measured = np.stack([np.asarray(rec.position_mm[:n], float) for rec in axes], axis=1)
+    fresh = np.stack([np.asarray(rec.fresh[:n], bool) for rec in axes], axis=1).astype(float)
+    codes = np.stack([np.asarray(rec.dac_code[:n]) for rec in axes], axis=1)
+    volts = np.stack([np.asarray(rec.dac_v[:n], float) for rec in axes], axis=1)
+    for k in range(n):                                                # the scheduler's tick, from the record
         k_ahead = k + preview if k + preview < last else last
-        for i, (a, rec) in enumerate(zip(ctl.axes, axes)):
-            a.update(ref[k, i], ref[k_ahead, i], float(rec.position_mm[k]), bool(rec.fresh[k]))
-        if extended:                                                  # as the scheduler: all axes first
-            ctl.add(k)
-        for i, (a, rec) in enumerate(zip(ctl.axes, axes)):
-            volts = a.volts
-            code = dacs[i].code(volts)
-            a.commit(code)
-            if code != rec.dac_code[k] or volts != rec.dac_v[k]:
-                return CheckResult(k + 1, Divergence(k, rec.name, int(rec.dac_code[k]), code,
-                                                     float(rec.dac_v[k]), volts))
+        sig[:, G_REFERENCE] = ref[k]
+        sig[:, G_AHEAD] = ref[k_ahead]
+        sig[:, G_MEASURED] = measured[k]
+        sig[:, G_FRESH] = fresh[k]
+        ctl.step(k)
+        for i, rec in enumerate(axes):
+            code, v = int(sig[i, G_CODE]), float(sig[i, G_VOLTS])
+            if code != codes[k, i] or v != volts[k, i]:
+                return CheckResult(k + 1, Divergence(k, rec.name, int(codes[k, i]), code, float(volts[k, i]), v))
     return CheckResult(n, None)
 
 

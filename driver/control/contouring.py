@@ -22,17 +22,18 @@ de Wit, "A survey of models, analysis tools and compensation methods for the con
 with friction", Automatica 30(7), 1083-1138, 1994 (sec. 5.1, feedforward from the desired
 velocity): the friction the model predicts at the reference velocity ``lead`` ticks ahead (to cover
 the loop's delay) is added to the command. With the observer of case B in the loop it is added
-outside the observer's nominal input (``blocks.DisturbanceObserver.commit`` gets the command without
-it): the observer still removes what the model misses below its bandwidth, the feedforward acts at
+outside the observer's nominal input (``kernels.commit`` gives the observer the command without it): the observer still removes what the model misses below its bandwidth, the feedforward acts at
 the reversals, where the observer is too slow (the two are complementary, 1 - Q and Q).
 
-Pure numerics on arrays: the scalar controller and the batch simulator call the same functions.
+Pure numerics: ``path_frame`` and the friction feedforward are computed for the whole reference
+before a run (``Controller.prepare``), the correction per tick by the tick kernel.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from design.jit import kernel
 from machine.model import FrictionModel
 
 MOVING_MM_S = 1e-3          # below this reference speed there is no path direction: no coupling
@@ -59,8 +60,10 @@ def path_frame(ref_mm: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray,
     return tangent, normal, curvature
 
 
+@kernel
 def contour_estimate(dx, dy, tx, ty, nx, ny, kappa):
-    """(eps, C_x, C_y) for the deviation d = p - r (see the module docstring); scalars or arrays."""
+    """(eps, C_x, C_y) for the deviation d = p - r (see the module docstring); scalars or arrays (the
+    tick kernel's CCC, ``kernels.extend``, calls it per tick)."""
     along = dx * tx + dy * ty
     half = 0.5 * kappa * along
     cx = nx - half * tx
@@ -86,34 +89,3 @@ def reference_velocity_mm_s(ref_mm: np.ndarray, dt_s: float, lead_ticks: int) ->
     v = np.gradient(r, dt_s, axis=0) if r.shape[0] >= 2 else np.zeros_like(r)
     idx = np.minimum(np.arange(r.shape[0]) + lead_ticks, r.shape[0] - 1)
     return v[idx]
-
-
-class CrossCoupling:
-    """The CCC of two axes (indices 0 and 1), per tick: ``correction(k, p_x, p_y, r_x, r_y)`` returns the
-    velocity commands to add to each axis (mm/s) and keeps eps and u_c for the log. Arrays are the
-    trajectory's frame, computed once by ``prepare``; the tick allocates nothing."""
-    __slots__ = ("gain", "integral", "dt", "tx", "ty", "nx", "ny", "kappa", "sum", "eps", "u", "du_x", "du_y")
-
-    def __init__(self, gain_per_s: float, integral_per_s: float, dt_s: float):
-        self.gain, self.integral, self.dt = float(gain_per_s), float(integral_per_s), float(dt_s)
-        self.tx = self.ty = self.nx = self.ny = self.kappa = []
-        self.reset()
-
-    def reset(self) -> None:
-        self.sum = self.eps = self.u = self.du_x = self.du_y = 0.0
-
-    def prepare(self, ref_mm: np.ndarray) -> None:
-        t, n, kappa = path_frame(ref_mm, self.dt)
-        self.tx, self.ty = t[:, 0].tolist(), t[:, 1].tolist()
-        self.nx, self.ny = n[:, 0].tolist(), n[:, 1].tolist()
-        self.kappa = kappa.tolist()
-        self.reset()
-
-    def correction(self, k: int, p_x: float, p_y: float, r_x: float, r_y: float) -> tuple[float, float]:
-        eps, cx, cy = contour_estimate(p_x - r_x, p_y - r_y, self.tx[k], self.ty[k], self.nx[k], self.ny[k],
-                                       self.kappa[k])
-        self.sum += eps * self.dt
-        u = self.gain * (eps + self.integral * self.sum)
-        self.eps, self.u = eps, u
-        self.du_x, self.du_y = -cx * u, -cy * u
-        return self.du_x, self.du_y

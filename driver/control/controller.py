@@ -20,16 +20,19 @@ into an excursion of millimetres, the observer winding up on a velocity nobody m
 
 from __future__ import annotations
 
+import dataclasses
 from enum import Enum
 from typing import Any
 
 import numpy as np
 
+from design import jit
 from design.filters import Filter
-from driver.control.blocks import DisturbanceObserver, Feedforward
+from driver.control import kernels
 from driver.control.cases import ControlCase, case_document
-from driver.control.contouring import CrossCoupling, friction_feedforward_mm_s, reference_velocity_mm_s
-from driver.control.pid import Pid, PidGains
+from driver.control.contouring import friction_feedforward_mm_s, path_frame, reference_velocity_mm_s
+from driver.control.packing import AxisLaw, Lanes, observer_filters
+from driver.control.pid import PidGains
 from machine.errors import MotionCardError
 from machine.model import AxisSpec, Machine
 
@@ -50,117 +53,85 @@ class FeedbackGap(Enum):
                                   f"{', '.join(g.value for g in cls)}") from None
 
 
-class AxisController:
-    __slots__ = ("name", "case", "dt", "pid", "ff", "dob", "scale", "applied_per_code", "p_prev", "gap",
-                 "reference", "shaped", "position", "error", "velocity", "output", "disturbance",
-                 "volts", "applied", "friction_model", "friction_ff", "friction", "coupling",
-                 "gap_policy", "model", "model_velocity", "model_at_fresh", "v_fresh", "p_pred")
+def axis_law(spec: AxisSpec, doc_axis: dict[str, Any], case: ControlCase, dt_s: float,
+             gap_policy: FeedbackGap = FeedbackGap.MODEL) -> AxisLaw:
+    """Axis ``spec``'s laws under ``case``, from its part of the design document (``axis_document``)."""
+    # the velocity loop V(z), run every tick on what it was given; its numerator starts with z^-1,
+    # so a tick's model velocity comes from the commands of earlier ticks
+    if float(doc_axis["velocity_num"][0]) != 0.0:
+        raise MotionCardError(f"axis {spec.name}: the velocity model's numerator must start with z^-1 "
+                              f"(velocity_num[0] = 0, it is {doc_axis['velocity_num'][0]!r})")
+    p = spec.pid
+    gains = PidGains(pgain=float(doc_axis["position_gain"]), igain=p.igain, dgain=p.dgain, bias=p.bias, ff0=p.ff0,
+                     ff1=p.ff1, ff2=p.ff2, deadband_mm=p.deadband_mm, maxerror_mm=p.maxerror_mm,
+                     maxoutput_mm_s=p.maxoutput_mm_s)
+    ff = doc_axis["feedforward"]
+    dob = doc_axis["dob"]
+    q, dn, nn = (observer_filters(dob["q_num"], dob["q_den"], doc_axis["velocity_num"], doc_axis["velocity_den"])
+                 if case.observer else (None, None, None))
+    return AxisLaw(name=spec.name, dt_s=dt_s, gains=gains, model=Filter(doc_axis["velocity_num"], doc_axis["velocity_den"]),
+                   dac=spec.command, scale_mm_s_per_v=spec.velocity_scale_mm_s_per_v,
+                   applied_per_code_mm_s=spec.command.lsb_v * spec.velocity_scale_mm_s_per_v,
+                   feedforward=Filter(ff["num"], ff["den"]) if case.feedforward else None,
+                   preview=int(ff["preview"]) if case.feedforward else 0, q=q, dn=dn, nn=nn,
+                   hold_velocity=gap_policy is FeedbackGap.HOLD_VELOCITY)
 
-    def __init__(self, spec: AxisSpec, doc_axis: dict[str, Any], case: ControlCase, dt_s: float,
-                 gap_policy: FeedbackGap = FeedbackGap.MODEL):
-        self.name = spec.name
-        self.case = case
-        self.dt = dt_s
-        self.gap_policy = gap_policy
-        # the velocity loop V(z), run every tick on what it was given; its numerator starts with z^-1,
-        # so a tick's model velocity comes from the commands of earlier ticks
-        if float(doc_axis["velocity_num"][0]) != 0.0:
-            raise MotionCardError(f"axis {spec.name}: the velocity model's numerator must start with z^-1 "
-                                  f"(velocity_num[0] = 0, it is {doc_axis['velocity_num'][0]!r})")
-        self.model = Filter(doc_axis["velocity_num"], doc_axis["velocity_den"])
-        p = spec.pid
-        self.pid = Pid(PidGains(pgain=float(doc_axis["position_gain"]), igain=p.igain, dgain=p.dgain, bias=p.bias,
-                                ff0=p.ff0, ff1=p.ff1, ff2=p.ff2, deadband_mm=p.deadband_mm,
-                                maxerror_mm=p.maxerror_mm, maxoutput_mm_s=p.maxoutput_mm_s), dt_s)
-        ff = doc_axis["feedforward"]
-        self.ff = Feedforward(ff["num"], ff["den"], ff["preview"]) if case.feedforward else None
-        dob = doc_axis["dob"]
-        self.dob = (DisturbanceObserver(dob["q_num"], dob["q_den"], doc_axis["velocity_num"], doc_axis["velocity_den"])
-                    if case.observer else None)
-        self.friction_model = spec.friction_model
-        self.friction_ff: list[float] = []        # per tick, from prepare(): the friction feedforward (mm/s)
-        self.scale = spec.velocity_scale_mm_s_per_v
-        self.applied_per_code = spec.command.lsb_v * spec.velocity_scale_mm_s_per_v
-        self.reset(0.0)
+
+class AxisController:
+    """Axis ``lane`` of packed lanes (``driver.control.packing``): its signals, read from the lanes after
+    a tick (reference, shaped, position, error, velocity, output, disturbance, applied, volts, friction,
+    coupling, model_velocity; mm, mm/s, V), and its own steps for a caller that runs one axis:
+    ``update(r_now, r_ahead, p, fresh)`` (the volts), then ``commit(code)``."""
+    __slots__ = ("core", "lane", "law", "name", "_sig")
+
+    def __init__(self, core: Lanes, lane: int):
+        self.core, self.lane = core, lane
+        self.law = core.laws[lane]
+        self.name = self.law.name
+        self._sig = core.sig[lane]
+
+    @classmethod
+    def single(cls, spec: AxisSpec, doc_axis: dict[str, Any], case: ControlCase, dt_s: float,
+               gap_policy: FeedbackGap = FeedbackGap.MODEL) -> "AxisController":
+        """One axis on lanes of its own (no CCC or friction feedforward: those take a ``Controller``)."""
+        return cls(Lanes([axis_law(spec, doc_axis, case, dt_s, gap_policy)], 1), 0)
 
     @property
     def preview(self) -> int:
-        return self.ff.preview if self.ff is not None else 0
+        return self.law.preview
 
     def reset(self, position_mm: float) -> None:
-        self.pid.reset(position_mm)
-        if self.ff is not None:
-            self.ff.reset(position_mm)
-        if self.dob is not None:
-            self.dob.reset()
-        self.p_prev = position_mm                 # last measured position
-        self.gap = 0                              # ticks since it was measured
-        self.model.reset()
-        self.model_velocity = self.model_at_fresh = 0.0   # mm/s
-        self.v_fresh = 0.0                        # the last measured velocity (mm/s)
-        self.p_pred = position_mm                 # the predicted position in a gap (mm)
-        self.reference = self.shaped = self.position = position_mm
-        self.error = self.velocity = self.output = self.disturbance = self.volts = self.applied = 0.0
-        self.friction = self.coupling = 0.0       # this tick's friction feedforward and CCC correction (mm/s)
-
-    def prepare(self, ref_mm: np.ndarray, lead_ticks: int) -> None:
-        """Before a run, for the reference it will follow (ticks,): the friction feedforward of every tick."""
-        if self.case.friction_feedforward:
-            v = reference_velocity_mm_s(np.asarray(ref_mm, float)[:, None], self.dt, lead_ticks)[:, 0]
-            self.friction_ff = friction_feedforward_mm_s(v, self.friction_model).tolist()
+        self.core.reset_lane(self.lane, position_mm)
 
     def update(self, r_now: float, r_ahead: float, p: float, fresh: bool) -> float:
-        self.reference = r_now
-        shaped = self.ff.step(r_ahead) if self.ff is not None else r_now
-        self.shaped = shaped
-        model = self.model                        # V(z) on the commands up to the last tick (num[0] = 0)
-        vm = model.z[0] if model.n else 0.0
-        self.model_velocity = vm
-        if fresh:
-            v = (p - self.p_prev) / (self.dt * (self.gap + 1))
-            self.p_prev = self.p_pred = p
-            self.gap = 0
-            self.v_fresh = v
-            self.model_at_fresh = vm
-        elif self.gap_policy is FeedbackGap.MODEL:  # no measurement: the model's change since the last one
-            self.gap += 1
-            v = self.v_fresh + (vm - self.model_at_fresh)
-            p = self.p_pred = self.p_pred + v * self.dt
-        else:                                     # no measurement: hold the last velocity (logs of before)
-            self.gap += 1
-            v = self.velocity
-            p = self.p_prev + v * self.dt * self.gap
-        self.position = p
-        self.velocity = v
-        u = self.pid.update(shaped, p)
-        self.error = self.pid.error
-        self.output = u
-        if self.dob is not None:
-            d = self.dob.estimate_disturbance(v)
-            self.disturbance = d
-            u = u - d
-        volts = u / self.scale
-        self.volts = volts
-        return volts
-
-    def add(self, k: int, coupling_mm_s: float) -> float:
-        """Cases beyond the paper, after ``update``: add the friction feedforward of tick k and the CCC's
-        correction to the command; the volts to send."""
-        f = self.friction_ff[k] if self.friction_ff else 0.0
-        self.friction, self.coupling = f, coupling_mm_s
-        self.output += coupling_mm_s
-        volts = self.volts + (coupling_mm_s + f) / self.scale
-        self.volts = volts
-        return volts
+        c, j, s = self.core, self.lane, self._sig
+        s[kernels.G_REFERENCE], s[kernels.G_AHEAD], s[kernels.G_MEASURED], s[kernels.G_FRESH] = r_now, r_ahead, p, fresh
+        kernels.update(c.lay, c.coef, c.state, c.sig, j)
+        return float(s[kernels.G_VOLTS])
 
     def commit(self, code: int) -> None:
-        applied = code * self.applied_per_code
-        self.applied = applied
-        # what drove the velocity loop, in the observer's terms (v = V (eps + d_hat), eps without the
-        # friction feedforward): its model velocity next tick
-        self.model.step(applied - self.friction + self.disturbance)
-        if self.dob is not None:
-            self.dob.commit(applied - self.friction)      # the observer's nominal input leaves the feedforward out
+        c = self.core
+        kernels.commit(c.lay, c.coef, c.state, c.sig, self.lane, float(code))
+
+
+def _signal(index: int, doc: str) -> property:
+    return property(lambda self: float(self._sig[index]), doc=doc)
+
+
+for _name, _index, _doc in (("reference", kernels.G_REFERENCE, "this tick's reference r_k (mm)"),
+                            ("shaped", kernels.G_SHAPED, "the feedforward's output r^s_k (mm; r_k without it)"),
+                            ("position", kernels.G_POSITION, "the position the loop used (mm; predicted in a gap)"),
+                            ("error", kernels.G_ERROR, "the PID's error (mm)"),
+                            ("velocity", kernels.G_VELOCITY, "the measured velocity (mm/s)"),
+                            ("output", kernels.G_OUTPUT, "the PID's output plus the CCC's correction (mm/s)"),
+                            ("disturbance", kernels.G_DISTURBANCE, "the observer's estimate d_hat (mm/s)"),
+                            ("applied", kernels.G_APPLIED, "the command applied, after the D/A (mm/s)"),
+                            ("volts", kernels.G_VOLTS, "the D/A voltage asked for (V)"),
+                            ("friction", kernels.G_FRICTION, "this tick's friction feedforward (mm/s)"),
+                            ("coupling", kernels.G_COUPLING, "this tick's CCC correction (mm/s)"),
+                            ("model_velocity", kernels.G_MODEL_VELOCITY, "V(z) on the applied commands (mm/s)"),
+                            ("code", kernels.G_CODE, "this tick's D/A code")):
+    setattr(AxisController, _name, _signal(_index, _doc))
 
 
 def axis_document(design_doc: dict[str, Any], name: str, case: ControlCase) -> dict[str, Any]:
@@ -183,7 +154,10 @@ def axis_document(design_doc: dict[str, Any], name: str, case: ControlCase) -> d
 
 
 class Controller:
-    """Every axis of a machine, for one case (``Case``: driver/control/cases.py)."""
+    """Every axis of a machine, for one case (``Case``: driver/control/cases.py), on lanes of its own:
+    ``step(k)`` runs one tick of every axis in one kernel call (``kernels.tick``), from the inputs in
+    ``sig`` (G_REFERENCE, G_AHEAD, G_MEASURED, G_FRESH per axis) to the D/A codes in ``sig[:, G_CODE]``;
+    ``axes`` read the signals."""
 
     def __init__(self, machine: Machine, design_doc: dict[str, Any], case: ControlCase,
                  feedback_gap: FeedbackGap = FeedbackGap.MODEL):
@@ -198,9 +172,7 @@ class Controller:
         self.design_doc = design_doc              # with the case's own design (a plug-in's): what a log records
         self.case = case
         self.feedback_gap = feedback_gap
-        self.axes = [AxisController(spec, axis_document(design_doc, spec.name, case), case, machine.period_s,
-                                    feedback_gap) for spec in machine.axes]
-        self.preview = max(a.preview for a in self.axes)
+        self.dt = machine.period_s
         d = machine.design
         if case.friction_feedforward:
             missing = [a.name for a in machine.axes if not a.friction_model.present]
@@ -213,34 +185,61 @@ class Controller:
             if d.ccc_gain_per_s <= 0.0:
                 raise MotionCardError(f"case {case.value} needs design.contouring.ccc_gain_per_s > 0 "
                                       f"(it is {d.ccc_gain_per_s:g})")
-        self.coupling = (CrossCoupling(d.ccc_gain_per_s, d.ccc_integral_per_s, machine.period_s)
-                         if case.coupled else None)
-        self.friction_lead = d.friction_lead_ticks
-        self.extended = case.coupled or case.friction_feedforward    # the scheduler calls add() per tick
+        self.extended = bool(case.coupled or case.friction_feedforward)   # kernels.extend runs every tick
+        laws = [dataclasses.replace(axis_law(spec, axis_document(design_doc, spec.name, case), case, machine.period_s,
+                                             feedback_gap),
+                                    friction_column=kernels.N_FRAME + i if case.friction_feedforward else -1,
+                                    coupled=bool(case.coupled), ccc_gain_per_s=d.ccc_gain_per_s,
+                                    ccc_integral_per_s=d.ccc_integral_per_s, extended=self.extended)
+                for i, spec in enumerate(machine.axes)]
+        self._setup(laws, d.friction_lead_ticks, [a.friction_model for a in machine.axes])
+
+    def _setup(self, laws: list[AxisLaw], friction_lead: int, friction_models) -> None:
+        self.lanes = Lanes(laws, len(laws))
+        c = self.lanes
+        self.lay, self.coef, self.state, self.sig = c.lay, c.coef, c.state, c.sig
+        self.axes = [AxisController(c, j) for j in range(len(laws))]
+        self.preview = max(a.preview for a in self.axes)
+        self.friction_lead = friction_lead
+        self.friction_models = friction_models
+        self.table = kernels.empty_table()
+        # the first call compiles the tick (or loads it from numba's cache): here, not at the first SYNC
+        jit.first_call("controller", lambda: kernels.tick(c.lay.copy(), c.coef.copy(), c.state.copy(), c.sig.copy(),
+                                                          np.zeros((1, kernels.N_FRAME + c.lanes)), 0, c.n_axes))
 
     def prepare(self, ref_mm: np.ndarray) -> None:
         """Before a run, for the reference (ticks, axes) it will follow: what the cases beyond the paper
-        precompute (the path's frame, the friction feedforward)."""
+        precompute, into ``table`` (the path's frame for the CCC, each axis's friction feedforward)."""
+        if not self.extended:
+            self.table = kernels.empty_table()
+            return
         ref_mm = np.asarray(ref_mm, float)
-        for i, a in enumerate(self.axes):
-            a.prepare(ref_mm[:, i], self.friction_lead)
-        if self.coupling is not None:
-            self.coupling.prepare(ref_mm)
+        table = np.zeros((max(ref_mm.shape[0], 1), kernels.N_FRAME + len(self.axes)))
+        if self.case.coupled:
+            t, n, kappa = path_frame(ref_mm, self.dt)
+            table[:, kernels.T_TX], table[:, kernels.T_TY] = t[:, 0], t[:, 1]
+            table[:, kernels.T_NX], table[:, kernels.T_NY] = n[:, 0], n[:, 1]
+            table[:, kernels.T_KAPPA] = kappa
+            self.state[0, kernels.S_CCC_SUM] = 0.0
+        if self.case.friction_feedforward:
+            for i, model in enumerate(self.friction_models):
+                v = reference_velocity_mm_s(ref_mm[:, i:i + 1], self.dt, self.friction_lead)[:, 0]
+                table[:, kernels.N_FRAME + i] = friction_feedforward_mm_s(v, model)
+        self.table = table
+
+    def step(self, k: int) -> None:
+        """One tick of every axis (the trajectory's tick ``k`` for the tables of ``prepare``)."""
+        kernels.tick(self.lay, self.coef, self.state, self.sig, self.table, k, self.lanes.n_axes)
 
     def add(self, k: int) -> None:
-        """After every axis's ``update`` of tick k (cases beyond the paper): the CCC's correction from the
-        first two axes' positions and references, and each axis's friction feedforward."""
-        axes = self.axes
-        du_x = du_y = 0.0
-        c = self.coupling
-        if c is not None:
-            x, y = axes[0], axes[1]
-            du_x, du_y = c.correction(k, x.position, y.position, x.reference, y.reference)
-        for i, a in enumerate(axes):
-            a.add(k, du_x if i == 0 else du_y if i == 1 else 0.0)
+        """After every axis's ``update`` of tick k (cases beyond the paper, for callers that step axes one
+        by one): the CCC's correction and each axis's friction feedforward."""
+        kernels.extend(self.lay, self.coef, self.state, self.sig, self.table, k, 0, self.lanes.n_axes)
+
+    @property
+    def clamped(self) -> list[int]:
+        """D/A writes clamped to the converter's range by ``step``, per axis, since the lanes were made."""
+        return [int(v) for v in self.state[:, kernels.S_CLAMPED]]
 
     def reset(self, positions_mm) -> None:
-        for a, p in zip(self.axes, positions_mm):
-            a.reset(p)
-        if self.coupling is not None:
-            self.coupling.reset()
+        self.lanes.reset(positions_mm)

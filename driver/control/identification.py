@@ -10,7 +10,7 @@ integrates every offset into drift, so the axis would wander out of its travel; 
 leaves the excitation band (about 1 Hz to the PRBS's upper edge) to the feedforward, and its
 correction is part of the measured command u that the estimator uses, so it biases nothing but the
 noise it feeds back (encoder quantisation). It is the paper's case A structure (the scheduler's
-``AxisController``: PID with FF1, the F = 1 "feedforward" with one tick of preview), only slow.
+``Controller``: PID with FF1, the F = 1 "feedforward" with one tick of preview), only slow.
 """
 
 from __future__ import annotations
@@ -19,45 +19,34 @@ import math
 
 from design.filters import Filter
 from design.tf import DiscreteTF
-from driver.control.blocks import Feedforward
-from driver.control.controller import AxisController, FeedbackGap
-from driver.control.pid import Pid, PidGains
+from driver.control.controller import Controller, FeedbackGap
+from driver.control.packing import AxisLaw
+from driver.control.pid import PidGains
 from machine.errors import MotionCardError
 from machine.model import AxisSpec, Machine
 
 DEFAULT_LOOP_HZ = 1.0
 
 
-class IdentificationAxis(AxisController):
-    """``AxisController`` with K_p, FF1 and a unit feedforward of one tick preview (module docstring)."""
-    __slots__ = ()
-
-    def __init__(self, spec: AxisSpec, dt_s: float, loop_hz: float):
-        gain = DiscreteTF(spec.velocity_num, spec.velocity_den, dt_s).dc_gain()
-        if not gain > 0:
-            raise MotionCardError(f"axis {spec.name}: nominal velocity loop DC gain {gain:g} must be > 0 to "
-                                  "scale the identification feedforward")
-        self.name = spec.name
-        self.case = None
-        self.dt = dt_s
-        self.pid = Pid(PidGains(pgain=2 * math.pi * loop_hz / gain, ff1=1.0 / gain), dt_s)
-        self.ff = Feedforward([1.0], [1.0], 1)
-        self.dob = None
-        self.friction_model = spec.friction_model
-        self.friction_ff = []
-        self.scale = spec.velocity_scale_mm_s_per_v
-        self.applied_per_code = spec.command.lsb_v * spec.velocity_scale_mm_s_per_v
-        # a gap holds the last velocity: the model it would predict with is the one being identified
-        self.gap_policy = FeedbackGap.HOLD_VELOCITY
-        self.model = Filter(spec.velocity_num, spec.velocity_den)
-        self.reset(0.0)
+def identification_law(spec: AxisSpec, dt_s: float, loop_hz: float) -> AxisLaw:
+    """Axis ``spec``'s law for identification: K_p, FF1 and a unit feedforward of one tick preview
+    (module docstring); a gap holds the last velocity (the model it would predict with is the one
+    being identified)."""
+    gain = DiscreteTF(spec.velocity_num, spec.velocity_den, dt_s).dc_gain()
+    if not gain > 0:
+        raise MotionCardError(f"axis {spec.name}: nominal velocity loop DC gain {gain:g} must be > 0 to "
+                              "scale the identification feedforward")
+    return AxisLaw(name=spec.name, dt_s=dt_s, gains=PidGains(pgain=2 * math.pi * loop_hz / gain, ff1=1.0 / gain),
+                   model=Filter(spec.velocity_num, spec.velocity_den), dac=spec.command,
+                   scale_mm_s_per_v=spec.velocity_scale_mm_s_per_v,
+                   applied_per_code_mm_s=spec.command.lsb_v * spec.velocity_scale_mm_s_per_v,
+                   feedforward=Filter([1.0], [1.0]), preview=1, hold_velocity=True)
 
 
-class IdentificationController:
-    """Every axis of ``machine`` under ``IdentificationAxis``; the interface of ``Controller``."""
+class IdentificationController(Controller):
+    """Every axis of ``machine`` under ``identification_law``; a ``Controller`` without a case."""
 
     case = None
-    extended = False                              # no per-tick add(): nothing beyond each axis's own loop
     feedback_gap = FeedbackGap.HOLD_VELOCITY
 
     def __init__(self, machine: Machine, loop_hz: float = DEFAULT_LOOP_HZ):
@@ -65,12 +54,7 @@ class IdentificationController:
         if not 0.0 < loop_hz <= 0.05 * nyquist:
             raise MotionCardError(f"identify loop {loop_hz:g} Hz: must be in (0, {0.05 * nyquist:g}] Hz")
         self.loop_hz = loop_hz
-        self.axes = [IdentificationAxis(spec, machine.period_s, loop_hz) for spec in machine.axes]
-        self.preview = 1
-
-    def prepare(self, ref_mm) -> None:
-        """Nothing to precompute (``Controller.prepare``'s interface)."""
-
-    def reset(self, positions_mm) -> None:
-        for a, p in zip(self.axes, positions_mm):
-            a.reset(p)
+        self.dt = machine.period_s
+        self.extended = False                     # nothing beyond each axis's own loop
+        self._setup([identification_law(spec, machine.period_s, loop_hz) for spec in machine.axes], 0,
+                    [a.friction_model for a in machine.axes])

@@ -31,6 +31,7 @@ import numpy as np
 from driver.card.motion_card import FeedbackStatus, MotionCard
 from driver.card.realtime import wait_until
 from driver.control.controller import Controller
+from driver.control.kernels import G_AHEAD, G_CODE, G_FRESH, G_MEASURED, G_REFERENCE
 from driver.control.log_level import LogLevel
 from driver.control.tick_record import TickRecord
 from driver.motion.soft_limits import soft_limit_violation
@@ -353,10 +354,13 @@ class Scheduler:
         if self.config.disable_gc:
             gc.disable()
         t_loop = self.clock()
+        clamped0 = self.controller.clamped
         try:
             status, message, k = self._loop(should_stop, k0)
         finally:
             self.loop_s += self.clock() - t_loop
+            for dac, now, before in zip(self.card.dacs, self.controller.clamped, clamped0):
+                dac.clamped += now - before               # the tick kernel's D/A clamps, counted on the card
             if gc_was:
                 gc.enable()
         self._emit(LogLevel.INFO if status.ok else LogLevel.ERROR, "run", f"{status.value}: {message}")
@@ -367,12 +371,12 @@ class Scheduler:
     def _loop(self, should_stop, k0: int = 0) -> tuple[RunStatus, str, int]:
         card, ctl = self.card, self.controller
         backend = card.backend
-        axes = ctl.axes
-        n_axes = len(axes)
+        n_axes = len(ctl.axes)
+        sig, step = ctl.sig, ctl.step
+        rows = [sig[i] for i in range(n_axes)]       # views, made once: the loop writes each axis's inputs
         ref, shift, source = self._ref_lists, self._ref_shift, self._source_ticks
         n_ticks = len(ref[0]) if ref else self.ref.shape[0]
         preview = ctl.preview
-        extended = ctl.extended
         last = n_ticks - 1
         T = self.period_s
         realtime = self.config.mode is Mode.REALTIME
@@ -380,7 +384,7 @@ class Scheduler:
         lockstep_timeout = self.config.lockstep_timeout_s
         expect_losses = self.config.lockstep_expect_losses
         clock, sleep, spin_s = self.clock, self.sleep, self.config.spin_s
-        positions, fresh, limits, dacs = card.position_mm, card.fresh, self.limits, card.dacs
+        positions, fresh, limits, write_code = card.position_mm, card.fresh, self.limits, card.write_code
         low, high = self.soft_min, self.soft_max
         pos_rec, fresh_rec, late_rec = self._pos_rec, self._fresh_rec, self._late_rec
         compute_rec, rtt_rec, handoff_rec, delay_rec = self._compute_rec, self._rtt_rec, self._handoff_rec, self._delay_rec
@@ -433,7 +437,6 @@ class Scheduler:
             tripped = -1
             for i in axis_range:
                 p = positions[i]
-                a = axes[i]
                 r_i = ref[i]
                 s_i = shift[i]
                 r = r_i[k] + s_i
@@ -442,17 +445,17 @@ class Scheduler:
                     r, r_ahead = self._guard(i, r, r_ahead)              # clamp; a controlled stop follows
                     if stopping is None and begin is None:
                         begin = self._soft_limit_stop(i, k, r_ahead)
-                a.update(r, r_ahead, p, fresh[i])
+                row = rows[i]
+                row[G_REFERENCE] = r
+                row[G_AHEAD] = r_ahead
+                row[G_MEASURED] = p
+                row[G_FRESH] = fresh[i]
                 if abs(r - p) > limits[i]:
                     tripped = i
                 pos_rec[i][k] = p
-            if extended:                              # CCC couples the axes: all updated first
-                ctl.add(source[k])
+            step(source[k])                           # every axis's laws and D/A: one compiled call
             for i in axis_range:
-                a = axes[i]
-                code = dacs[i].code(a.volts)
-                a.commit(code)
-                card.write_code(i, code)
+                write_code(i, int(sig[i, G_CODE]))
             t_cmd = clock()
             fresh_all = fstatus is FRESH
             fresh_rec[k] = fresh_all

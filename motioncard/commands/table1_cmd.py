@@ -94,6 +94,9 @@ def run(args: argparse.Namespace) -> int:
     base_choice = None if plugin else choose_bus(args)
     if plugin and args.attach:
         run_bus(args)
+    if not args.json:
+        from design import jit
+        print(jit.describe(), file=sys.stderr)
     if not args.json and base_choice is not None:
         print(base_choice.describe(), file=sys.stderr)
     realtime, emulator_cpu = realtime_settings(args)

@@ -1,14 +1,17 @@
-"""Runtime control blocks: PID semantics, the feedforward's preview, the observer, stale feedback."""
+"""Runtime control blocks (the kernels of driver/control/kernels.py, one lane each): PID semantics, the
+feedforward's preview, the observer, stale feedback."""
 
 import numpy as np
 import pytest
 
 from design.document import build_document
 from design.machine_design import design_machine
-from driver.control.blocks import DisturbanceObserver, Feedforward
+from design.filters import Filter
+from driver.control import kernels as K
 from driver.control.cases import Case
 from driver.control.controller import AxisController, Controller
-from driver.control.pid import Pid, PidGains
+from driver.control.packing import AxisLaw, Lanes, observer_filters
+from driver.control.pid import PidGains
 from machine.errors import DesignError, MotionCardError
 from machine.model import load_machine
 
@@ -18,6 +21,32 @@ T = 1e-3
 @pytest.fixture(scope="module")
 def doc():
     return build_document(design_machine(load_machine()))
+
+
+def lane(gains=PidGains(pgain=0.0), **kw) -> Lanes:
+    """One lane of the given laws (a unit D/A and scale), reset at 0."""
+    m = load_machine()
+    return Lanes([AxisLaw(name="x", dt_s=T, gains=gains, model=Filter([0.0, 1.0], [1.0]), dac=m.axes[0].command,
+                          scale_mm_s_per_v=1.0, applied_per_code_mm_s=1.0, **kw)], 1)
+
+
+class Pid:
+    """The PID kernel of one lane, called as the controller calls it."""
+
+    def __init__(self, gains, dt):
+        assert dt == T
+        self.c = lane(gains)
+
+    def update(self, command, feedback):
+        return K.pid_update(self.c.coef, self.c.state, 0, command, feedback)[1]
+
+    @property
+    def saturated(self):
+        return bool(self.c.state[0, K.S_SATURATED])
+
+    @property
+    def error_i(self):
+        return float(self.c.state[0, K.S_ERROR_I])
 
 
 def test_pid_proportional_deadband_maxerror():
@@ -43,7 +72,6 @@ def test_pid_integrator_holds_while_saturated():
 
 def test_pid_feedforward_terms():
     pid = Pid(PidGains(pgain=0.0, ff0=2.0, ff1=0.5, ff2=0.1), T)
-    pid.reset(0.0)
     pid.update(0.0, 0.0)
     out = pid.update(1e-3, 0.0)                              # command ramp of 1 mm/s
     assert out == pytest.approx(2.0 * 1e-3 + 0.5 * 1.0 + 0.1 * (1.0 / T))
@@ -51,11 +79,10 @@ def test_pid_feedforward_terms():
 
 def test_feedforward_with_preview_has_no_lag_on_a_ramp(doc):
     ax = doc["axes"]["x"]
-    ff = Feedforward(ax["feedforward"]["num"], ax["feedforward"]["den"], ax["feedforward"]["preview"])
-    ff.reset(0.0)
-    L = ff.preview
+    L = ax["feedforward"]["preview"]
+    c = lane(feedforward=Filter(ax["feedforward"]["num"], ax["feedforward"]["den"]), preview=L)
     r = np.arange(2000) * 0.05                               # 50 mm/s ramp
-    out = [ff.step(r[min(k + L, len(r) - 1)]) for k in range(1500)]
+    out = [K.filter_step(c.lay, c.coef, c.state, 0, K.FF, r[min(k + L, len(r) - 1)]) for k in range(1500)]
     # R(1) = 1 and a zero-phase (symmetric) R: the shaped reference through T reproduces r without lag
     t_loop = ax["closed_loop"]
     from scipy import signal
@@ -66,28 +93,30 @@ def test_feedforward_with_preview_has_no_lag_on_a_ramp(doc):
 def test_observer_rejects_a_constant_input_disturbance(doc):
     """Case B: a constant disturbance at the plant input is estimated exactly (Q N_n(1) = 1)."""
     ax = doc["axes"]["x"]
-    dob = DisturbanceObserver(ax["dob"]["q_num"], ax["dob"]["q_den"], ax["velocity_num"], ax["velocity_den"])
-    from design.filters import Filter
+    q, dn, nn = observer_filters(ax["dob"]["q_num"], ax["dob"]["q_den"], ax["velocity_num"], ax["velocity_den"])
+    c = lane(q=q, dn=dn, nn=nn)
     plant = Filter(ax["velocity_num"][1:], ax["velocity_den"])
     v = 0.0
     eps = 0.0
     for _ in range(3000):
         v = plant.step(eps + 3.0)                            # disturbance d = 3 mm/s, command u = 0
-        d_hat = dob.estimate_disturbance(v)
+        c.sig[0, K.G_MEASURED], c.sig[0, K.G_FRESH] = c.sig[0, K.G_POSITION] + v * T, 1.0
+        K.update(c.lay, c.coef, c.state, c.sig, 0)           # P gain 0: the output is -d_hat
+        d_hat = c.sig[0, K.G_DISTURBANCE]
         eps = 0.0 - d_hat
-        dob.commit(eps)
+        K.filter_step(c.lay, c.coef, c.state, 0, K.NN, eps)  # the observer's input as applied
     assert d_hat == pytest.approx(3.0, rel=1e-6)
     assert abs(v) < 1e-6                                     # the disturbance no longer moves the axis
 
 
 def test_observer_needs_a_strictly_proper_nominal_plant():
     with pytest.raises(DesignError, match="z\\^-1"):
-        DisturbanceObserver([1.0], [1.0], [0.5, 0.1], [1.0, -0.5])
+        observer_filters([1.0], [1.0], [0.5, 0.1], [1.0, -0.5])
 
 
 def test_stale_tick_extrapolates_and_spreads_the_velocity(doc):
     m = load_machine()
-    a = AxisController(m.axes[0], doc["axes"]["x"], Case.B, T)
+    a = AxisController.single(m.axes[0], doc["axes"]["x"], Case.B, T)
     a.reset(0.0)
     a.update(0.0, 0.0, 0.0, True)
     a.update(0.01, 0.01, 0.01, True)                         # 10 mm/s

@@ -135,7 +135,7 @@ def test_a_logged_plugin_case_replays_from_its_document_without_the_plugin():
     case = Case.of_log("IDFF", doc)                                         # not registered here
     assert case.laws() == IDENTITY.laws() and case.plugin is not None
     ctl = Controller(MACHINE, doc, case)
-    assert ctl.axes[0].ff is not None and ctl.axes[0].preview == 0
+    assert ctl.axes[0].law.feedforward is not None and ctl.axes[0].preview == 0
     with pytest.raises(MotionCardError, match=r"case 'IDFF': must be one of"):
         Case.of_log("IDFF", DOC)                                            # neither installed nor recorded
     bad = {**doc, "cases": {"IDFF": {**doc["cases"]["IDFF"], "axes": {"x": {"feedforward": {"num": [1.0],

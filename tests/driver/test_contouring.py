@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from design.document import build_document
+from design.filters import Filter
 from design.machine_design import ccc_margins, design_machine
 from driver.analysis.metrics import path_errors
+from driver.control import kernels as K
 from driver.control.contouring import (
-    CrossCoupling,
     contour_estimate,
     friction_feedforward_mm_s,
     path_frame,
@@ -18,6 +19,8 @@ from driver.control.contouring import (
 )
 from driver.control.cases import Case
 from driver.control.controller import Controller
+from driver.control.packing import AxisLaw, Lanes
+from driver.control.pid import PidGains
 from driver.motion.trajectory import circle_test
 from emulator.plant import AxisPlant
 from machine.errors import MotionCardError
@@ -78,15 +81,35 @@ def test_the_path_frame_of_a_circle_test():
     assert not t.any() and not n.any() and not kappa.any()            # no direction at rest: no coupling
 
 
+class Coupling:
+    """The CCC of kernels.extend on two lanes of their own (everything else of the lanes zero)."""
+
+    def __init__(self, gain, integral, ref):
+        m = BASE
+        law = AxisLaw(name="x", dt_s=T, gains=PidGains(pgain=0.0), model=Filter([0.0, 1.0]), dac=m.axes[0].command,
+                      scale_mm_s_per_v=1.0, applied_per_code_mm_s=1.0, coupled=True, ccc_gain_per_s=gain,
+                      ccc_integral_per_s=integral, extended=True)
+        self.c = Lanes([law, law], 2)
+        t, n, kappa = path_frame(ref, T)
+        self.table = np.column_stack([t, n, kappa])
+
+    def correction(self, k, p_x, p_y, r_x, r_y):
+        sig = self.c.sig
+        sig[:, K.G_POSITION], sig[:, K.G_REFERENCE] = (p_x, p_y), (r_x, r_y)
+        K.extend(self.c.lay, self.c.coef, self.c.state, sig, self.table, k, 0, 2)
+        return sig[0, K.G_COUPLING], sig[1, K.G_COUPLING]
+
+    eps = property(lambda self: self.c.sig[0, K.G_CCC_EPS])
+    u = property(lambda self: self.c.sig[0, K.G_CCC_U])
+
+
 def test_the_ccc_correction_pushes_back_along_the_normal():
     ref = np.column_stack([np.arange(100) * 0.05, np.zeros(100)])    # +x at 50 mm/s
-    c = CrossCoupling(20.0, 0.0, T)
-    c.prepare(ref)
+    c = Coupling(20.0, 0.0, ref)
     du_x, du_y = c.correction(50, ref[50, 0], ref[50, 1] + 0.01, ref[50, 0], ref[50, 1])   # 10 um to the left
     assert c.eps == pytest.approx(0.01) and du_x == pytest.approx(0.0, abs=1e-12)
     assert du_y == pytest.approx(-20.0 * 0.01)                        # u_c = K_c eps, back to the right
-    c = CrossCoupling(20.0, 10.0, T)
-    c.prepare(ref)
+    c = Coupling(20.0, 10.0, ref)
     for k in range(10):
         c.correction(k, ref[k, 0], 0.01, ref[k, 0], 0.0)
     assert c.u == pytest.approx(20.0 * (0.01 + 10.0 * 10 * 0.01 * T))  # K_c (eps + K_i sum eps T)

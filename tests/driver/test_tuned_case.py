@@ -83,10 +83,10 @@ def test_case_ccft_takes_the_tuned_filters_and_refuses_a_design_without_them():
     ccf, ccft = Controller(m, doc, Case.CCF), Controller(m, doc, Case.CCFT)
     for name, a, t in zip(("x", "y"), ccf.axes, ccft.axes):
         paper, tuned = doc["axes"][name]["dob"]["q_den"], doc["tuned"]["axes"][name]["dob"]["q_den"]
-        assert a.dob.q.a[:len(paper)] == pytest.approx(paper, rel=1e-15) and not any(a.dob.q.a[len(paper):])
-        assert t.dob.q.a[:len(tuned)] == pytest.approx(tuned, rel=1e-15) and not any(t.dob.q.a[len(tuned):])
+        assert a.law.q.a[:len(paper)] == pytest.approx(paper, rel=1e-15) and not any(a.law.q.a[len(paper):])
+        assert t.law.q.a[:len(tuned)] == pytest.approx(tuned, rel=1e-15) and not any(t.law.q.a[len(tuned):])
         assert len(tuned) != len(paper)                          # order 3 against the paper's 5
-        assert t.pid.g.pgain == a.pid.g.pgain
+        assert t.law.gains.pgain == a.law.gains.pgain
     assert Case.parse("ccft") is Case.CCFT and Case.CCFT.tuned and Case.CCFT.coupled and Case.CCFT.friction_feedforward
     assert not Case.CCFT.paper and not Case.CCF.tuned
     plain = with_overrides(BASE, LAWS)
