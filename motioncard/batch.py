@@ -1,38 +1,38 @@
-"""The batch simulator: many lockstep runs of the pure simulation at once, one tick per numpy step.
+"""The batch simulator: many lockstep runs of the pure simulation at once, one tick per step of all.
 
 A batch is a list of members (a machine, its design document) that share the case, the trajectory
 and the sampling period; everything else may differ: plant, mismatch, friction, offsets, noise,
 D/A and encoder, gains, feedforward and DOB filters. Each member is configured by the code the
 scalar path runs, not by a second reading of the paper: the emulator's ``AxisPlant`` (mismatch,
-friction levels, offset, noise seed), the driver's ``Controller`` (PID gains, feedforward F_i of
-eq. (4), DOB Q, N_n, D_n of eqs. (17)-(20)) and the DacSpec ``DacConverter`` reads; the batch steps the same
-difference equations for all members together, the state as arrays over the flattened
-(member, axis) index. It follows the scalar lockstep run over ``SteppedBackend(DirectAxes)`` step
-for step: one priming cycle with the drives disabled, the start offset taken from the position it
-reads, then per tick the plant step with the previous tick's D/A codes (the timing contract),
-feedback, feedforward, PID, DOB, D/A; so every recorded position equals the scalar run's to
-rounding (``tests/test_batch.py`` checks 1e-9 mm over random settings).
+friction levels, offset, noise seed) and the driver's ``Controller``, whose laws (``AxisLaw``) become
+the member's lanes. The controller is not restated here: every tick, one call of the same compiled
+kernel the real-time scheduler runs (``driver.control.kernels.tick``) steps every member's
+feedforward F_i of eq. (4), PID, DOB of eqs. (17)-(20), CCC, friction feedforward and D/A, over the
+lanes (member, axis); the plant is stepped for all lanes as arrays. It follows the scalar lockstep
+run over ``SteppedBackend(DirectAxes)`` step for step: one priming cycle with the drives disabled,
+the start offset taken from the position it reads, then per tick the plant step with the previous
+tick's D/A codes (the timing contract), feedback, the controller's tick; so every recorded position
+equals the scalar run's to rounding (``tests/test_batch.py`` checks 1e-9 mm over random settings).
 
-Two differences are by construction, not by accident: the feedforward's shaped reference depends
-only on the trajectory, so it is computed for the whole run before the loop (``scipy.signal.lfilter``,
-the same transposed direct form II as ``design.filters.Filter``); and a member that trips its
-following-error limit is marked at that tick (status, ticks) while the batch steps on, its later
-values ignored. Not supported, and refused by name: ``stiction = true`` (Karnopp stick-slip is a
-per-sample branch the scalar path keeps) and trajectories whose axes leave the int32 encoder range.
-"""
+A member that trips its following-error limit is marked at that tick (status, ticks) while the batch
+steps on, its later values ignored. Not supported, and refused by name: ``stiction = true`` (Karnopp
+stick-slip is a per-sample branch the scalar path keeps) and trajectories whose axes leave the int32
+encoder range."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Sequence
 
 import numpy as np
-from scipy import signal
 
 from design.filters import Filter
-from driver.control.contouring import contour_estimate, friction_feedforward_mm_s, path_frame, reference_velocity_mm_s
 from driver.control.cases import Case
+from driver.control.contouring import friction_feedforward_mm_s, path_frame, reference_velocity_mm_s
 from driver.control.controller import Controller
+from driver.control.kernels import (G_AHEAD, G_CODE, G_FRESH, G_MEASURED, G_REFERENCE, N_FRAME, N_SIG, S_CLAMPED,
+                                    T_KAPPA, T_NX, T_NY, T_TX, T_TY, empty_table, tick)
+from driver.control.packing import Lanes
 from driver.control.scheduler import RunStatus
 from driver.motion.trajectory import Trajectory
 from emulator.plant import AxisPlant, axis_seed
@@ -156,23 +156,37 @@ class BatchSimulator:
         self.noise_sd = _lanes([p.noise_sd for p in plants])
 
     def _setup_control(self, members) -> None:
-        axes = [a for c in self.controllers for a in c.axes]
-        g = [a.pid.g for a in axes]
-        self.pgain, self.igain, self.dgain = _lanes([x.pgain for x in g]), _lanes([x.igain for x in g]), _lanes([x.dgain for x in g])
-        self.bias, self.ff0, self.ff1, self.ff2 = (_lanes([x.bias for x in g]), _lanes([x.ff0 for x in g]),
-                                                   _lanes([x.ff1 for x in g]), _lanes([x.ff2 for x in g]))
-        self.deadband, self.maxerror = _lanes([x.deadband_mm for x in g]), _lanes([x.maxerror_mm for x in g])
-        self.maxoutput = _lanes([x.maxoutput_mm_s for x in g])
-        self.pid_full = not all(a.pid.p_only for a in axes)
-        self.ctl_scale = _lanes([a.scale for a in axes])
-        self.applied_per_code = _lanes([a.applied_per_code for a in axes])
-        # DacConverter's range; its LSB and code limits are the plant's (the same DacSpec): self.lsb_v, ...
-        self.range_v = _lanes([a.dac.range_v for m, _ in members for a in m.axes])
+        """Every member's controller as lanes of one ``Lanes`` (n_axes each), the laws those of its
+        ``Controller``; the friction feedforward columns shared by members with the same model and lead."""
+        friction = bool(self.case.friction_feedforward)
+        self.friction_columns: dict[tuple, int] = {}      # (axis, lead, model) -> its column in the table
+        laws = []
+        for (m, _), ctl in zip(members, self.controllers):
+            for j, law in enumerate(ctl.lanes.laws):
+                col = -1
+                if friction:
+                    key = (j, m.design.friction_lead_ticks, m.axes[j].friction_model)
+                    col = self.friction_columns.setdefault(key, N_FRAME + len(self.friction_columns))
+                laws.append(replace(law, friction_column=col))
+        self.lanes = Lanes(laws, self.n_axes)
+        self.preview = np.array([c.preview for c in self.controllers])
         self.limits = _lanes([a.limits.following_error_mm for m, _ in members for a in m.axes])
-        if self.case.observer:
-            self.q = _Filters([a.dob.q for a in axes])
-            self.dn = _Filters([a.dob.dn for a in axes])
-            self.nn = _Filters([a.dob.nn for a in axes])
+
+    def _table(self) -> np.ndarray:
+        """The tick kernel's table for the trajectory (``Controller.prepare``): the CCC's path frame and
+        the friction feedforward columns; the reference velocity does not depend on the start offset."""
+        ref = self.trajectory.ref_mm
+        if not (self.case.coupled or self.case.friction_feedforward):
+            return empty_table()
+        table = np.zeros((ref.shape[0], N_FRAME + len(self.friction_columns)))
+        if self.case.coupled:
+            t, n, kappa = path_frame(ref, self.dt)
+            table[:, T_TX], table[:, T_TY], table[:, T_NX], table[:, T_NY], table[:, T_KAPPA] = (
+                t[:, 0], t[:, 1], n[:, 0], n[:, 1], kappa)
+        for (j, lead, model), col in self.friction_columns.items():
+            v = reference_velocity_mm_s(ref[:, j:j + 1], self.dt, lead)[:, 0]
+            table[:, col] = friction_feedforward_mm_s(v, model)
+        return table
 
     # -- the run ------------------------------------------------------------------------------------
     def _noise(self, n_steps: int) -> np.ndarray | None:
@@ -237,142 +251,34 @@ class BatchSimulator:
 
         p = plant_step(0)                                   # the priming cycle: drives disabled
         shift = p.reshape(-1, A) - traj.ref_mm[0]           # (members, axes): the trajectory starts there
-        shaped_of = self._shaped_reference(shift) if self.case.feedforward else None
-        friction_ff = self._friction_feedforward() if self.case.friction_feedforward else None
-        coupling = self._coupling() if self.case.coupled else None
-        extended = friction_ff is not None or coupling is not None
-        if coupling is not None:
-            tx, ty, nx, ny, kappa, kc, ki = coupling
-            ccc_sum = np.zeros(self.n_members)
-            du = np.zeros((self.n_members, A))
+        c = self.lanes
+        c.reset(p)                                          # every controller at rest where its axes are
+        lay, coef, state, sig, table = c.lay, c.coef, c.state, c.sig, self._table()
+        per_axis = sig.reshape(self.n_members, A, N_SIG)    # views of the inputs, (members, axes)
+        reference, ahead, measured = per_axis[:, :, G_REFERENCE], per_axis[:, :, G_AHEAD], per_axis[:, :, G_MEASURED]
+        sig[:, G_FRESH] = 1.0                               # the pure simulation: every tick's feedback is fresh
         traj_ref = traj.ref_mm
-        shift_flat = shift.ravel()
-
-        def cmd_ref(k: int) -> np.ndarray:
-            return np.tile(traj_ref[k], self.n_members) + shift_flat
-        p_prev = p.copy()
-        error_i = np.zeros(lanes)
-        prev_error = np.zeros(lanes)
-        prev_cmd = p.copy()                                  # Pid.reset(position) at the start
-        prev_cmd_d = np.zeros(lanes)
-        saturated = np.zeros(lanes, bool)
+        last = n_ticks - 1
+        preview = self.preview
+        one_preview = bool((preview == preview[0]).all())
         positions = np.empty((n_ticks, lanes))
-        clamped = np.zeros(lanes)
-        pgain, ctl_scale, dac_lsb = self.pgain, self.ctl_scale, self.lsb_v
-        range_v = _uniform(self.range_v)
-        code_lo, code_hi = _uniform(self.min_code), _uniform(self.max_code)
-        dob = self.case.observer
-        if dob:
-            q, dn, nn, applied_per_code = self.q, self.dn, self.nn, self.applied_per_code
+        clamped0 = state[:, S_CLAMPED].copy()
         for k in range(n_ticks):                             # tick 0 steps with the priming commands (off)
             p = plant_step(k + 1)
             positions[k] = p
-            cmd = (traj_ref[k] + shift).ravel() if shaped_of is None else shaped_of(k)
-            velocity = (p - p_prev) / dt
-            p_prev = p
-            e = cmd - p
-            if self.pid_full:
-                u, error_i, prev_error, prev_cmd, prev_cmd_d, saturated = self._pid_full(
-                    cmd, e, error_i, prev_error, prev_cmd, prev_cmd_d, saturated)
+            np.add(traj_ref[k], shift, out=reference)
+            if one_preview:
+                np.add(traj_ref[min(k + int(preview[0]), last)], shift, out=ahead)
             else:
-                u = pgain * e                               # Pid's P-only path
-            if dob:
-                u = u - q.step(dn.step(velocity) - (nn.z[0] if nn.n else 0.0))
-            volts = u / ctl_scale
-            if extended:                                    # Controller.add: CCC and friction feedforward
-                add = np.zeros(lanes) if friction_ff is None else friction_ff[k]
-                if coupling is not None:
-                    d = (p - cmd_ref(k)).reshape(-1, A)       # p - r at the reference point (not the shaped one)
-                    eps, cx, cy = contour_estimate(d[:, 0], d[:, 1], tx[k], ty[k], nx[k], ny[k], kappa[k])
-                    ccc_sum += eps * dt
-                    uc = kc * (eps + ki * ccc_sum)
-                    du[:, 0] = -cx * uc
-                    du[:, 1] = -cy * uc
-                    add = du.ravel() + add
-                volts = volts + add / ctl_scale
-            limited = np.clip(volts, -range_v, range_v)     # DacConverter: clamp and count (NaN too) ...
-            hit = limited != volts
-            if hit.any():
-                clamped += hit
-                limited = np.nan_to_num(limited, nan=0.0)   # ... and NaN is 0 V
-            codes = np.clip(np.rint(limited / dac_lsb), code_lo, code_hi)
-            if dob:
-                nn.step(codes * applied_per_code if friction_ff is None else codes * applied_per_code - friction_ff[k])
+                np.add(traj_ref[np.minimum(k + preview, last)], shift, out=ahead)
+            measured[:] = p.reshape(-1, A)
+            tick(lay, coef, state, sig, table, k, A)         # the controller's laws, compiled, every lane
+            codes = sig[:, G_CODE].copy()
             on = True
+        clamped = state[:, S_CLAMPED] - clamped0
         if not exact_all and np.abs(positions).max(initial=0.0) * cpm.max() > 2**31 - 1:
             raise MotionCardError("batch: an encoder count left the int32 range (use the scalar simulation)")
         return self._result(positions, shift, clamped, self._trip_ticks(positions, shift))
-
-    def _pid_full(self, cmd, e, error_i, prev_error, prev_cmd, prev_cmd_d, saturated):
-        """LinuxCNC pid (driver/control/pid.py) over every lane: error limit, deadband, integrator hold,
-        derivative, feedforward terms, output limit."""
-        dt = self.dt
-        e = np.where(self.maxerror > 0.0, np.clip(e, -self.maxerror, self.maxerror), e)
-        db = self.deadband
-        e = np.where(db > 0.0, np.where(e > db, e - db, np.where(e < -db, e + db, 0.0)), e)
-        error_i = np.where(saturated, error_i, error_i + e * dt)
-        error_d = (e - prev_error) / dt
-        cmd_d = (cmd - prev_cmd) / dt
-        cmd_dd = (cmd_d - prev_cmd_d) / dt
-        u = (self.bias + self.pgain * e + self.igain * error_i + self.dgain * error_d
-             + self.ff0 * cmd + self.ff1 * cmd_d + self.ff2 * cmd_dd)
-        m = self.maxoutput
-        saturated = (m > 0.0) & ((u > m) | (u < -m))
-        u = np.where(saturated, np.clip(u, -m, m), u)
-        return u, error_i, e, cmd, cmd_d, saturated
-
-    def _friction_feedforward(self) -> np.ndarray:
-        """(ticks, lanes): each lane's friction feedforward (``AxisController.prepare``), from its axis's
-        friction model and the design's lead; the reference velocity does not depend on the start offset."""
-        traj = self.trajectory.ref_mm
-        out = np.zeros((traj.shape[0], len(self.plants)))
-        for i, (m, _) in enumerate(self.members):
-            v = reference_velocity_mm_s(traj, self.dt, m.design.friction_lead_ticks)
-            for j, a in enumerate(m.axes):
-                out[:, i * self.n_axes + j] = friction_feedforward_mm_s(v[:, j], a.friction_model)
-        return out
-
-    def _coupling(self):
-        """The CCC's frame of the trajectory (``CrossCoupling.prepare``) and each member's gains."""
-        t, n, kappa = path_frame(self.trajectory.ref_mm, self.dt)
-        kc = _lanes([m.design.ccc_gain_per_s for m, _ in self.members])
-        ki = _lanes([m.design.ccc_integral_per_s for m, _ in self.members])
-        return t[:, 0], t[:, 1], n[:, 0], n[:, 1], kappa, kc, ki
-
-    def _shaped_reference(self, shift: np.ndarray):
-        """Case C: a function of the tick giving every lane's feedforward output F_i(r_{k+preview})
-        (eq. 4), from the steady state at the start position, as ``Feedforward.step`` produces it. F_i
-        is linear and starts in steady state, so a member's output is that of the trajectory itself
-        plus F_i(1) times its start offset: one ``lfilter`` per distinct controller and axis."""
-        traj = self.trajectory.ref_mm
-        n_ticks, A = traj.shape
-        groups: dict[int, list[int]] = {}
-        for i, ctl in enumerate(self.controllers):
-            groups.setdefault(id(ctl), []).append(i)
-        bases, offsets = [], np.empty_like(shift)
-        for idx in groups.values():
-            ctl = self.controllers[idx[0]]
-            ahead = np.minimum(np.arange(n_ticks) + ctl.preview, n_ticks - 1)
-            base = np.empty((n_ticks, A))
-            for j, a in enumerate(ctl.axes):
-                f = a.ff.filter
-                x = traj[ahead, j]
-                if f.n:
-                    f.reset(traj[0, j])                          # Feedforward.reset(position)
-                    base[:, j] = signal.lfilter(f.b, f.a, x, zi=np.array(f.z))[0]
-                else:
-                    base[:, j] = f.b[0] * x
-                offsets[idx, j] = float(np.sum(f.b) / np.sum(f.a)) * shift[idx, j]
-            bases.append((idx, base))
-        if len(bases) == 1:                                      # one design: a row plus the offsets
-            base = bases[0][1]
-            return lambda k: (base[k] + offsets).ravel()
-        full = np.empty((n_ticks, self.n_members, A))
-        for idx, base in bases:
-            full[:, idx, :] = base[:, None, :]
-        full += offsets[None, :, :]
-        full = full.reshape(n_ticks, -1)
-        return lambda k: full[k]
 
     def _trip_ticks(self, positions: np.ndarray, shift: np.ndarray) -> np.ndarray:
         """Per lane, the first tick whose following error |r - p| exceeds the axis limit (the scalar
