@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
+from design.jit import kernel
 from machine.errors import DesignError
 
 
@@ -77,3 +78,24 @@ def steady_state(f: Filter, value: float) -> list[float]:
         acc += f.b[i + 1] * value - f.a[i + 1] * y
         z[i] = acc
     return z
+
+
+@kernel
+def tdf2_step(c, ob: int, n: int, fir: bool, z, oz: int, x: float) -> float:
+    """One step of the filter whose b_0..b_n are ``c[ob:ob + n + 1]`` and a_0..a_n follow (normalised:
+    a_0 = 1), state z_0..z_{n-1} at ``z[oz:oz + n]``: transposed direct form II, the operations of
+    ``Filter.step`` in its order, y = b0 x + z0, z_i = z_{i+1} + b_{i+1} x - a_{i+1} y (an FIR leaves
+    the a-terms out). The per-tick kernels of the controller and the plant step their filters with it."""
+    if n == 0:
+        return c[ob] * x + 0.0
+    y = c[ob] * x + z[oz]
+    if fir:
+        for i in range(n - 1):
+            z[oz + i] = z[oz + i + 1] + c[ob + i + 1] * x
+        z[oz + n - 1] = c[ob + n] * x
+    else:
+        oa = ob + n + 1
+        for i in range(n - 1):
+            z[oz + i] = z[oz + i + 1] + c[ob + i + 1] * x - c[oa + i + 1] * y
+        z[oz + n - 1] = c[ob + n] * x - c[oa + n] * y
+    return y

@@ -32,7 +32,7 @@ import numpy as np
 
 from design import poly
 from design.filters import Filter
-from driver.protocol.codec import INT32_MAX, INT32_MIN, wrap_int32
+from emulator import plant_kernel as K
 from machine.model import AxisSpec, EmulatorSettings
 
 
@@ -63,10 +63,11 @@ def axis_seed(seed: int, axis_index: int) -> int:
 
 
 class AxisPlant:
-    __slots__ = ("dt", "lsb_v", "min_code", "max_code", "scale", "cpm", "quantize", "loop",
-                 "position_mm", "measured_mm", "velocity_mm_s", "time_s", "count", "saturated", "command_mm_s",
-                 "fc", "fs", "fs_minus_fc", "vs", "veps", "viscous", "stiction", "stuck", "step_amp", "step_t", "sine_amp",
-                 "sine_w", "offset_mm_s", "noise_sd", "rng", "friction_on", "disturbance_on")
+    """One emulated axis (the module docstring): its parameters and state as a lane of the compiled
+    plant kernel (``emulator.plant_kernel``), read through the attributes below."""
+    __slots__ = ("dt", "lsb_v", "min_code", "max_code", "scale", "cpm", "quantize", "loop", "par", "st",
+                 "fc", "fs", "fs_minus_fc", "vs", "veps", "viscous", "stiction", "step_amp", "step_t", "sine_amp",
+                 "sine_w", "offset_mm_s", "noise_sd", "rng", "friction_on", "disturbance_on", "_gauss")
 
     def __init__(self, spec: AxisSpec, settings: EmulatorSettings, period_s: float, seed: int):
         em = spec.emulation
@@ -98,92 +99,66 @@ class AxisPlant:
         self.sine_w = 2.0 * math.pi * em.disturbance_sine_hz
         self.noise_sd = em.encoder_noise_mm if settings.noise else 0.0
         self.rng = random.Random(seed)
+        self._gauss = self.rng.gauss
+        self.par = self._parameters()
+        self.st = np.zeros(K.N_ST + self.loop.n)
         self.reset()
+
+    def _parameters(self) -> np.ndarray:
+        """This axis's row of the plant kernel's parameters."""
+        loop = self.loop
+        par = np.zeros(K.N_PAR + 2 * (loop.n + 1))
+        par[:K.N_PAR] = (self.dt, self.lsb_v, self.min_code, self.max_code, self.scale, self.cpm, self.offset_mm_s,
+                         self.friction_on, self.stiction, self.fc, self.fs, self.fs_minus_fc, self.vs, self.veps,
+                         self.viscous, self.disturbance_on, self.step_amp, self.step_t, self.sine_amp, self.sine_w,
+                         bool(self.noise_sd), loop.n, not any(loop.a[1:]), self.quantize)
+        par[K.N_PAR:K.N_PAR + loop.n + 1] = loop.b
+        par[K.N_PAR + loop.n + 1:] = loop.a
+        return par
 
     def reset(self) -> None:
         """Power-on state: at rest at the origin."""
-        self.loop.reset()
-        self.position_mm = 0.0
-        self.measured_mm = 0.0
-        self.velocity_mm_s = 0.0
-        self.time_s = 0.0
-        self.count = 0
-        self.saturated = False
-        self.command_mm_s = 0.0
-        self.stuck = self.friction_on and self.stiction    # at rest against static friction
+        self.st[:] = 0.0
+        self.st[K.X_STUCK] = self.friction_on and self.stiction    # at rest against static friction
+
+    def noise_mm(self) -> float:
+        """The next sample's encoder noise (mm), from this axis's generator (0 without noise)."""
+        return self._gauss(0.0, self.noise_sd) if self.noise_sd else 0.0
+
+    def _get(index: int, doc: str, cast=float):
+        return property(lambda self: cast(self.st[index]), doc=doc)
+
+    def _settable(index: int, doc: str):
+        def put(self, value: float) -> None:
+            self.st[index] = value
+        return property(lambda self: float(self.st[index]), put, doc=doc)
+
+    position_mm = _settable(K.X_POSITION, "the axis's true position (mm)")
+    measured_mm = _settable(K.X_MEASURED, "what an exact encoder reads (mm; sent as TPDO2 when unquantized)")
+    velocity_mm_s = _get(K.X_VELOCITY, "velocity of the last sample (mm/s)")
+    time_s = _get(K.X_TIME, "time since power-on (s)")
+    count = _get(K.X_COUNT, "the encoder count (int32, wrapped)", int)
+    saturated = _get(K.X_SATURATED, "the last enabled D/A code was beyond the code limits", bool)
+    command_mm_s = _get(K.X_COMMAND, "the velocity command of the last sample (mm/s)")
+    stuck = _get(K.X_STUCK, "at rest against static friction (stiction)", bool)
+    del _get, _settable
 
     def dac_command_mm_s(self, code: int) -> float:
         """D/A code -> volts (saturated to the converter's range) -> velocity command in mm/s."""
-        if code > self.max_code:
-            code = self.max_code
-            self.saturated = True
-        elif code < self.min_code:
-            code = self.min_code
-            self.saturated = True
-        else:
-            self.saturated = False
-        return code * self.lsb_v * self.scale
+        return min(max(code, self.min_code), self.max_code) * self.lsb_v * self.scale
 
     def friction_mm_s(self, v: float) -> float:
         """Stribeck friction as equivalent velocity command in mm/s (zero at v = 0)."""
-        if v == 0.0:
-            return 0.0
-        r = v / self.vs
-        level = self.fc + self.fs_minus_fc * math.exp(-r * r)
-        if self.stiction:
-            return math.copysign(level, v) + self.viscous * v
-        return level * math.tanh(v / self.veps) + self.viscous * v
+        return K.friction(self.par, float(v))
 
     def disturbance_mm_s(self, t: float) -> float:
-        d = self.step_amp if t >= self.step_t else 0.0
-        if self.sine_amp:
-            d += self.sine_amp * math.sin(self.sine_w * t)
-        return d
+        return K.disturbance(self.par, float(t))
 
     def step_velocity_command(self, w_mm_s: float, enabled: bool = True) -> None:
         """Advance one sample with velocity command w (mm/s) held from the previous cycle.
 
         ``enabled``: the servo amplifier is on (its input offset acts); off, w must be 0."""
-        self.command_mm_s = w_mm_s
-        if enabled:
-            w_mm_s += self.offset_mm_s
-        if self.disturbance_on:
-            w_mm_s += self.disturbance_mm_s(self.time_s)
-        if self.friction_on and self.stiction:
-            v = self._step_with_stiction(w_mm_s)
-        elif self.friction_on:                       # friction_mm_s(), inlined: this runs every cycle
-            v = self.velocity_mm_s
-            if v != 0.0:
-                r = v / self.vs
-                w_mm_s -= ((self.fc + self.fs_minus_fc * math.exp(-r * r)) * math.tanh(v / self.veps)
-                           + self.viscous * v)
-            v = self.loop.step(w_mm_s)
-        else:
-            v = self.loop.step(w_mm_s)
-        self.velocity_mm_s = v
-        self.position_mm += self.dt * v
-        self.time_s += self.dt
-        measured = self.position_mm
-        if self.noise_sd:
-            measured += self.rng.gauss(0.0, self.noise_sd)
-        self.measured_mm = measured          # what an exact encoder reads (sent as TPDO2 when unquantized)
-        count = round(measured * self.cpm)
-        self.count = count if INT32_MIN <= count <= INT32_MAX else wrap_int32(count)
-
-    def _step_with_stiction(self, w: float) -> float:
-        fs = self.fs
-        if self.stuck:
-            if -fs <= w <= fs:
-                return 0.0                                   # held by static friction
-            self.stuck = False                               # break away against Fs
-            return self.loop.step(w - math.copysign(fs, w))
-        v_prev = self.velocity_mm_s
-        v = self.loop.step(w - (self.friction_mm_s(v_prev) if v_prev else math.copysign(fs, w)))
-        if v * v_prev < 0.0 and -fs <= w <= fs:              # reversal below the static level: stick
-            self.stuck = True
-            self.loop.reset()
-            return 0.0
-        return v
+        K.velocity_step(self.par, self.st, float(w_mm_s), bool(enabled), self.noise_mm())
 
     def step(self, code: int, enabled: bool) -> None:
-        self.step_velocity_command(self.dac_command_mm_s(code) if enabled else 0.0, enabled)
+        K.code_step(self.par, self.st, float(code), bool(enabled), self.noise_mm())

@@ -8,16 +8,16 @@ friction levels, offset, noise seed) and the driver's ``Controller``, whose laws
 the member's lanes. The controller is not restated here: every tick, one call of the same compiled
 kernel the real-time scheduler runs (``driver.control.kernels.tick``) steps every member's
 feedforward F_i of eq. (4), PID, DOB of eqs. (17)-(20), CCC, friction feedforward and D/A, over the
-lanes (member, axis); the plant is stepped for all lanes as arrays. It follows the scalar lockstep
+lanes (member, axis). It follows the scalar lockstep
 run over ``SteppedBackend(DirectAxes)`` step for step: one priming cycle with the drives disabled,
 the start offset taken from the position it reads, then per tick the plant step with the previous
 tick's D/A codes (the timing contract), feedback, the controller's tick; so every recorded position
 equals the scalar run's to rounding (``tests/test_batch.py`` checks 1e-9 mm over random settings).
 
-A member that trips its following-error limit is marked at that tick (status, ticks) while the batch
-steps on, its later values ignored. Not supported, and refused by name: ``stiction = true`` (Karnopp
-stick-slip is a per-sample branch the scalar path keeps) and trajectories whose axes leave the int32
-encoder range."""
+The plant is the emulator's own compiled law too (``emulator.plant_kernel.tick`` over the lanes,
+Karnopp stiction included). A member that trips its following-error limit is marked at that tick
+(status, ticks) while the batch steps on, its later values ignored. Not supported, and refused by
+name: trajectories whose axes leave the int32 encoder range."""
 
 from __future__ import annotations
 
@@ -26,7 +26,6 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from design.filters import Filter
 from driver.control.cases import Case
 from driver.control.contouring import friction_feedforward_mm_s, path_frame, reference_velocity_mm_s
 from driver.control.controller import Controller
@@ -36,6 +35,7 @@ from driver.control.packing import Lanes
 from driver.control.scheduler import RunStatus
 from driver.motion.trajectory import Trajectory
 from emulator.plant import AxisPlant, axis_seed
+from emulator.plant_kernel import tick as plant_tick
 from machine.errors import MotionCardError
 from machine.model import Machine
 
@@ -56,48 +56,8 @@ class BatchResult:
         return self.trajectory.ref_mm + self.shift_mm[member]
 
 
-class _Filters:
-    """Transposed direct form II of one filter per lane (lane = member x axis), coefficients padded with
-    zeros to a common order (which changes no value); the same operations in the same order as
-    ``design.filters.Filter``, into buffers allocated once."""
-
-    def __init__(self, filters: Sequence[Filter]):
-        n = max(f.n for f in filters)
-        lanes = len(filters)
-        self.b = np.zeros((n + 1, lanes))
-        self.a = np.zeros((n + 1, lanes))
-        for j, f in enumerate(filters):
-            self.b[: f.n + 1, j] = f.b
-            self.a[: f.n + 1, j] = f.a
-        self.n = n
-        self.fir = not self.a[1:].any()                 # no feedback terms: skip them (they add zeros)
-        self.z = np.zeros((max(n, 1), lanes))
-        self._bx = np.zeros((max(n, 1), lanes))
-        self._ay = np.zeros((max(n, 1), lanes))
-
-    def step(self, x: np.ndarray) -> np.ndarray:
-        z, n = self.z, self.n
-        y = self.b[0] * x
-        if not n:
-            return y
-        y += z[0]
-        bx = self._bx
-        np.multiply(self.b[1:], x, out=bx)               # b_{i+1} x
-        bx[:-1] += z[1:]                                 # z_{i+1} + b_{i+1} x (z_{n} = 0)
-        if not self.fir:
-            np.multiply(self.a[1:], y, out=self._ay)
-            bx -= self._ay                               # ... - a_{i+1} y
-        self.z, self._bx = bx, z                         # the new state; the old buffer is reused next step
-        return y
-
-
 def _lanes(values) -> np.ndarray:
     return np.asarray(values, dtype=float)
-
-
-def _uniform(values: np.ndarray):
-    """The one value every lane has (a scalar is cheaper in numpy's clip), else the array."""
-    return float(values[0]) if values.size and (values == values[0]).all() else values
 
 
 class BatchSimulator:
@@ -113,10 +73,6 @@ class BatchSimulator:
             if len(m.axes) != self.n_axes or abs(m.period_s - m0.period_s) > 1e-15:
                 raise MotionCardError(f"batch member {i}: {len(m.axes)} axes at {m.period_s} s, the batch has "
                                       f"{self.n_axes} axes at {m0.period_s} s")
-            bad = [a.name for a in m.axes if a.emulation.stiction and m.emulator.friction]
-            if bad:
-                raise MotionCardError(f"batch member {i}: axis {bad[0]} has stiction = true, which the batch "
-                                      "simulator does not model (use the scalar simulation)")
         if trajectory.ref_mm.shape[1] != self.n_axes:
             raise MotionCardError(f"trajectory has {trajectory.ref_mm.shape[1]} axes, the batch {self.n_axes}")
         self.case, self.trajectory, self.dt = case, trajectory, m0.period_s
@@ -132,28 +88,21 @@ class BatchSimulator:
             if key not in shared:
                 shared[key] = Controller(m, doc, case)
             self.controllers.append(shared[key])
-        self.exact = np.repeat([not m.emulator.encoder_quantization for m, _ in members], self.n_axes)
         self.plants = plants
         self._setup_plant(plants)
         self._setup_control(members)
 
     # -- configuration, from the scalar objects -----------------------------------------------------
     def _setup_plant(self, plants: list[AxisPlant]) -> None:
-        self.loop = _Filters([p.loop for p in plants])
-        self.min_code = _lanes([p.min_code for p in plants])
-        self.max_code = _lanes([p.max_code for p in plants])
-        self.lsb_v = _lanes([p.lsb_v for p in plants])
-        self.scale = _lanes([p.scale for p in plants])
-        self.cpm = _lanes([p.cpm for p in plants])
-        self.offset = _lanes([p.offset_mm_s for p in plants])
-        self.friction_on = np.array([p.friction_on for p in plants])
-        self.fc, self.fs_minus_fc = _lanes([p.fc for p in plants]), _lanes([p.fs_minus_fc for p in plants])
-        self.vs, self.veps, self.viscous = (_lanes([p.vs for p in plants]), _lanes([p.veps for p in plants]),
-                                            _lanes([p.viscous for p in plants]))
-        self.disturbance_on = np.array([p.disturbance_on for p in plants])
-        self.step_amp, self.step_t = _lanes([p.step_amp for p in plants]), _lanes([p.step_t for p in plants])
-        self.sine_amp, self.sine_w = _lanes([p.sine_amp for p in plants]), _lanes([p.sine_w for p in plants])
+        """Every plant's row of the plant kernel's parameters and state (padded to the longest loop)."""
+        self.plant_par = np.zeros((len(plants), max(p.par.size for p in plants)))
+        self.plant_state = np.zeros((len(plants), max(p.st.size for p in plants)))
+        for j, p in enumerate(plants):
+            self.plant_par[j, :p.par.size] = p.par
+            self.plant_state[j, :p.st.size] = p.st
         self.noise_sd = _lanes([p.noise_sd for p in plants])
+        self.cpm = _lanes([p.cpm for p in plants])
+        self.quantized = any(p.quantize for p in plants)
 
     def _setup_control(self, members) -> None:
         """Every member's controller as lanes of one ``Lanes`` (n_axes each), the laws those of its
@@ -206,50 +155,18 @@ class BatchSimulator:
         n_ticks = traj.ticks
         lanes = len(self.plants)
         A = self.n_axes
-        dt = self.dt
         noise = self._noise(n_ticks + 1)
-        # plant state; effects a lane does not have are zero coefficients, which add exactly nothing
-        vel = np.zeros(lanes)
-        pos = np.zeros(lanes)
-        t = 0.0
+        par, st = self.plant_par, self.plant_state.copy()   # the plants at power-on (a run may be repeated)
         codes = np.zeros(lanes)
-        on = False                                          # drives enabled (all at once, as card.enable)
-        loop = self.loop
-        lsb_v, scale, offset, cpm = self.lsb_v, self.scale, self.offset, self.cpm
-        fr = self.friction_on
-        fc, fs_minus_fc = np.where(fr, self.fc, 0.0), np.where(fr, self.fs_minus_fc, 0.0)
-        viscous, vs, veps = np.where(fr, self.viscous, 0.0), self.vs, self.veps
-        friction = bool(fr.any())
-        dist = self.disturbance_on
-        step_amp, sine_amp = np.where(dist, self.step_amp, 0.0), np.where(dist, self.sine_amp, 0.0)
-        step_t, sine_w = self.step_t, self.sine_w
-        disturbance, sine = bool(dist.any()), bool(sine_amp.any())
-        exact_all, exact_none = bool(self.exact.all()), not self.exact.any()
+        no_noise = np.zeros(lanes)
+        measured_buf = np.empty(lanes)
 
-        def plant_step(step: int) -> np.ndarray:
-            nonlocal t, vel, pos
-            if on:                                          # codes are within the D/A's limits already (below)
-                w = codes * lsb_v * scale + offset
-            else:
-                w = np.zeros(lanes)
-            if disturbance:
-                d = np.where(t >= step_t, step_amp, 0.0)
-                if sine:
-                    d += sine_amp * np.sin(sine_w * t)
-                w += d
-            if friction:
-                r = vel / vs
-                w -= (fc + fs_minus_fc * np.exp(-r * r)) * np.tanh(vel / veps) + viscous * vel
-            vel = loop.step(w)
-            pos = pos + dt * vel
-            t += dt
-            measured = pos if noise is None else pos + noise[step]
-            if exact_all:
-                return measured
-            counts = np.rint(measured * cpm) / cpm
-            return counts if exact_none else np.where(self.exact, measured, counts)
+        def plant_step(step: int, on: bool) -> np.ndarray:
+            """Every lane's plant one sample (``emulator.plant_kernel.tick``): what the encoders read."""
+            plant_tick(par, st, codes, on, no_noise if noise is None else noise[step], measured_buf)
+            return measured_buf
 
-        p = plant_step(0)                                   # the priming cycle: drives disabled
+        p = plant_step(0, False).copy()                     # the priming cycle: drives disabled
         shift = p.reshape(-1, A) - traj.ref_mm[0]           # (members, axes): the trajectory starts there
         c = self.lanes
         c.reset(p)                                          # every controller at rest where its axes are
@@ -264,7 +181,7 @@ class BatchSimulator:
         positions = np.empty((n_ticks, lanes))
         clamped0 = state[:, S_CLAMPED].copy()
         for k in range(n_ticks):                             # tick 0 steps with the priming commands (off)
-            p = plant_step(k + 1)
+            p = plant_step(k + 1, k > 0)                   # tick 0: the priming cycle's commands (off)
             positions[k] = p
             np.add(traj_ref[k], shift, out=reference)
             if one_preview:
@@ -273,10 +190,9 @@ class BatchSimulator:
                 np.add(traj_ref[np.minimum(k + preview, last)], shift, out=ahead)
             measured[:] = p.reshape(-1, A)
             tick(lay, coef, state, sig, table, k, A)         # the controller's laws, compiled, every lane
-            codes = sig[:, G_CODE].copy()
-            on = True
+            codes[:] = sig[:, G_CODE]
         clamped = state[:, S_CLAMPED] - clamped0
-        if not exact_all and np.abs(positions).max(initial=0.0) * cpm.max() > 2**31 - 1:
+        if self.quantized and np.abs(positions).max(initial=0.0) * self.cpm.max() > 2**31 - 1:
             raise MotionCardError("batch: an encoder count left the int32 range (use the scalar simulation)")
         return self._result(positions, shift, clamped, self._trip_ticks(positions, shift))
 

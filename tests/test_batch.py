@@ -1,5 +1,6 @@
 """The batch simulator equals the scalar lockstep simulation, member by member, to 1e-9 mm."""
 
+import dataclasses
 import time
 
 import numpy as np
@@ -93,14 +94,20 @@ def test_a_following_error_trip_is_the_members_status_at_the_scalar_tick():
     assert "following error on axis x" in batch.messages[1]
 
 
-def test_members_must_agree_and_stiction_is_refused():
+def test_members_must_agree_and_stiction_runs_as_the_scalar_plant():
     doc = build_document(design_machine(BASE))
     traj = circle_test(BASE, 20.0, 5000.0, turns=0.05)
     with pytest.raises(MotionCardError, match="no members"):
         BatchSimulator([], Case.C, traj)
-    sticky = with_overrides(BASE, {"axes.y.emulator.stiction": True, "axes.y.emulator.friction_smoothing_mm_s": 0.1})
-    with pytest.raises(MotionCardError, match="axis y has stiction = true"):
-        BatchSimulator([(BASE, doc), (sticky, doc)], Case.C, traj)
+    with pytest.raises(MotionCardError, match="trajectory has 3 axes, the batch 2"):
+        BatchSimulator([(BASE, doc)], Case.C, dataclasses.replace(traj, ref_mm=np.zeros((10, 3))))
+    # Karnopp stiction is the plant kernel's branch, in the batch as behind every emulated node
+    sticky = with_overrides(BASE, {"axes.y.emulator.stiction": True, "axes.y.emulator.friction_smoothing_mm_s": 0.1,
+                                   "axes.y.emulator.static_friction_mm_s": 2.0})
+    batch = BatchSimulator([(BASE, doc), (sticky, doc)], Case.C, traj).run()
+    for i, m in enumerate((BASE, sticky)):
+        np.testing.assert_array_equal(batch.positions_mm[i], scalar_run(m, doc, Case.C, traj).positions_mm)
+    assert np.abs(batch.positions_mm[1] - batch.positions_mm[0]).max() > 1e-4     # it stuck somewhere
 
 
 @pytest.mark.parametrize("case", [c for c in Case if not c.paper])

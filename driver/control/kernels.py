@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from design.filters import tdf2_step
 from design.jit import kernel
 from driver.card.dac import dac_code
 from driver.control.contouring import contour_estimate
@@ -74,24 +75,8 @@ N_FRAME = 5                                            # friction feedforward co
 
 @kernel
 def filter_step(lay, coef, state, j, f, x):
-    """y = F(x) for filter ``f`` of lane ``j``: transposed direct form II (``design.filters.Filter``),
-    y = b0 x + z0, z_i = z_{i+1} + b_{i+1} x - a_{i+1} y; an FIR leaves the a-terms out."""
-    n = lay[j, L_N + f]
-    ob = lay[j, L_B + f]
-    oz = lay[j, L_Z + f]
-    if n == 0:
-        return coef[j, ob] * x + 0.0
-    y = coef[j, ob] * x + state[j, oz]
-    if lay[j, L_FIR + f]:
-        for i in range(n - 1):
-            state[j, oz + i] = state[j, oz + i + 1] + coef[j, ob + i + 1] * x
-        state[j, oz + n - 1] = coef[j, ob + n] * x
-    else:
-        oa = ob + n + 1
-        for i in range(n - 1):
-            state[j, oz + i] = state[j, oz + i + 1] + coef[j, ob + i + 1] * x - coef[j, oa + i + 1] * y
-        state[j, oz + n - 1] = coef[j, ob + n] * x - coef[j, oa + n] * y
-    return y
+    """y = F(x) for filter ``f`` of lane ``j`` (``design.filters.tdf2_step``)."""
+    return tdf2_step(coef[j], lay[j, L_B + f], lay[j, L_N + f], lay[j, L_FIR + f] != 0, state[j], lay[j, L_Z + f], x)
 
 
 @kernel
