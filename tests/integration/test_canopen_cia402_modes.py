@@ -249,7 +249,7 @@ def test_base_node_402_homes_positions_jogs_and_interpolates_the_emulated_drives
     for k in range(1, 41):
         x.sdo[0x60C1][1].raw = here + 25 * k
         demands.append(x.sdo[0x6062].raw)
-    settle(100)                                                            # 100 ms of plant time: the loop settles
+    settle(300)                                                            # 300 ms of plant time: settled, friction creep too
     assert demands == sorted(demands) and x.sdo[0x6062].raw == here + 1000
     assert abs(x.sdo[0x6064].raw - (here + 1000)) <= STATIC_COUNTS + 10
     x.controlword = 0x0F
