@@ -45,11 +45,26 @@ def _choose() -> tuple[str, str, Callable | None, str]:
 
 
 KERNELS, _DESCRIPTION, _njit, _PROBLEM = _choose()
+_uncached = None if _njit is None else __import__("numba").njit(nogil=True)
 
 
 def kernel(fn: F) -> F:
     """The decorator of a per-tick kernel (see the module docstring)."""
     return fn if _njit is None else _njit(fn)
+
+
+def kernel_uncached(fn: F) -> F:
+    """``kernel`` without the cache: for a function built at run time (a closure over a plug-in's law),
+    which numba cannot cache."""
+    return fn if _njit is None else _uncached(fn)
+
+
+def compile_law(fn: Callable) -> Callable:
+    """A plug-in's in-loop law as the compiled tick calls it: already a numba function, or compiled here
+    (interpreted kernels take it as it is)."""
+    if _njit is None or hasattr(fn, "py_func"):
+        return fn
+    return _uncached(fn)
 
 
 def check() -> None:

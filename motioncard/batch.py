@@ -30,7 +30,7 @@ from driver.control.cases import Case
 from driver.control.contouring import friction_feedforward_mm_s, path_frame, reference_velocity_mm_s
 from driver.control.controller import Controller
 from driver.control.kernels import (G_AHEAD, G_CODE, G_FRESH, G_MEASURED, G_REFERENCE, N_FRAME, N_SIG, S_CLAMPED,
-                                    T_KAPPA, T_NX, T_NY, T_TX, T_TY, empty_table, tick)
+                                    T_KAPPA, T_NX, T_NY, T_TX, T_TY, empty_table)
 from driver.control.packing import Lanes
 from driver.control.scheduler import RunStatus
 from driver.motion.trajectory import Trajectory
@@ -171,6 +171,7 @@ class BatchSimulator:
         c = self.lanes
         c.reset(p)                                          # every controller at rest where its axes are
         lay, coef, state, sig, table = c.lay, c.coef, c.state, c.sig, self._table()
+        tick = self.controllers[0].tick                     # kernels.tick, or the case's with its in-loop law
         per_axis = sig.reshape(self.n_members, A, N_SIG)    # views of the inputs, (members, axes)
         reference, ahead, measured = per_axis[:, :, G_REFERENCE], per_axis[:, :, G_AHEAD], per_axis[:, :, G_MEASURED]
         sig[:, G_FRESH] = 1.0                               # the pure simulation: every tick's feedback is fresh

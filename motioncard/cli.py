@@ -6,7 +6,6 @@ import argparse
 import importlib
 import sys
 
-from design import jit
 from machine.errors import MotionCardError
 
 from . import __version__
@@ -58,6 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        from design import jit                   # here, not at the top: building the parser imports no numerics
         jit.check()
         return int(args.func(args) or 0)
     except MotionCardError as exc:

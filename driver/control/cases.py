@@ -22,6 +22,14 @@ writes one::
 
 (num from z^preview downwards, den causal in z^-1 and monic, preview in samples; an axis left out
 keeps case C's).
+
+A plug-in may also run a law of its own in the loop: ``law``, a function ``law(params, state,
+signals) -> mm/s`` (float arrays: the axis's parameters and state, its row of the tick's signals,
+``driver.control.kernels.G_*``), called every tick after the position controller and the observer,
+its result added to the velocity command; its design sizes it per axis as ``{"law": {"params":
+[...], "state": N}}``. It is compiled into the tick (``kernels.tick_with_law``); a law whose
+signature is not (params, state, signals) is refused at registration, one that does not compile
+when the controller is built, each in one line naming the plug-in.
 ``case_document`` runs it once and keeps the result, with the plug-in's name and version, in the
 design document under ``cases`` (so a run's log replays without the plug-in); every path that runs
 a case (the scheduler, lockstep, the pure and batch simulations, replay --check, sweeps) reads it
@@ -32,6 +40,7 @@ cases are not affected.
 
 from __future__ import annotations
 
+import inspect
 import math
 from dataclasses import dataclass, field, replace
 from importlib import metadata
@@ -42,7 +51,8 @@ import numpy as np
 from machine.errors import MotionCardError
 
 GROUP = "motioncard.cases"
-DESIGN_KEYS = {"feedforward": ("num", "den", "preview")}   # what a plug-in designs, per axis
+DESIGN_KEYS = {"feedforward": ("num", "den", "preview"),   # what a plug-in designs, per axis
+               "law": ("params", "state")}
 
 
 @dataclass(frozen=True)
@@ -75,6 +85,7 @@ class ControlCase:
     paper: bool = False             # one of the paper's cases (Table I has figures for it)
     design: Callable[[Any, dict], dict] | None = None   # a plug-in's feedforward per axis (module docstring)
     plugin: CasePlugin | None = field(default=None, compare=False)
+    law: Callable | None = None     # a plug-in's in-loop law(params, state, signals) -> mm/s (module docstring)
 
     @property
     def value(self) -> str:
@@ -85,7 +96,7 @@ class ControlCase:
 
     def laws(self) -> dict[str, bool]:
         return {"observer": self.observer, "feedforward": self.feedforward, "coupled": self.coupled,
-                "friction_feedforward": self.friction_feedforward}
+                "friction_feedforward": self.friction_feedforward, "law": self.law is not None}
 
 
 BUILT_IN = (
@@ -184,11 +195,34 @@ class CaseRegistry:
                                 info.get("distribution", "?"), info.get("version", "?"))
             return ControlCase(name, record.get("summary", ""), observer=bool(laws["observer"]),
                                feedforward=bool(laws["feedforward"]), coupled=bool(laws["coupled"]),
-                               friction_feedforward=bool(laws["friction_feedforward"]), design=_recorded, plugin=plugin)
+                               friction_feedforward=bool(laws["friction_feedforward"]), design=_recorded, plugin=plugin,
+                               law=MISSING_LAW if laws.get("law") else None)
 
 
 def _recorded(machine, design_doc):                   # a logged plug-in case: its design is in the document
     raise MotionCardError("the case's plug-in is not installed and its design document has no design of it")
+
+
+def MISSING_LAW(params, state, signals):              # a logged plug-in case's in-loop law: code, not in the log
+    raise MotionCardError("the case's in-loop law is its plug-in's code, which is not installed here")
+
+
+LAW_PARAMETERS = ("params", "state", "signals")
+
+
+def law_signature_problem(law: Any) -> str:
+    """'' when ``law`` can be an in-loop law (a function of exactly (params, state, signals)), else why not."""
+    if not callable(law):
+        return f"law is a {type(law).__name__}, not a function (params, state, signals) -> mm/s"
+    try:
+        sig = inspect.signature(getattr(law, "py_func", law))
+    except (TypeError, ValueError):
+        return "law has no signature to check: it must be a function (params, state, signals) -> mm/s"
+    kinds = [p.kind for p in sig.parameters.values()]
+    positional = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    if len(kinds) != 3 or any(k not in positional for k in kinds):
+        return f"law{sig} must take exactly (params, state, signals) and return the mm/s to add"
+    return ""
 
 
 def _load_plugin(ep, built_in: dict[str, ControlCase], taken: dict[str, ControlCase]):
@@ -213,6 +247,10 @@ def _load_plugin(ep, built_in: dict[str, ControlCase], taken: dict[str, ControlC
         return None, f"{where}: tuned = true is case CCFT's; a plug-in brings its own design instead"
     if obj.design is not None and not callable(obj.design):
         return None, f"{where}: design is a {type(obj.design).__name__}, not a function (machine, design_doc)"
+    if obj.law is not None:
+        problem = law_signature_problem(obj.law)
+        if problem:
+            return None, f"{where}: {problem}"
     return replace(obj, plugin=plugin), None
 
 
@@ -259,7 +297,7 @@ def _validated(blocks: Any, names: list[str], case: ControlCase, who: str) -> di
             if block not in DESIGN_KEYS:
                 raise MotionCardError(f"{who}: axis {name}: block {block!r} is not one a plug-in designs "
                                       f"({', '.join(DESIGN_KEYS)})")
-            if not case.feedforward:
+            if block == "feedforward" and not case.feedforward or block == "law" and case.law is None:
                 raise MotionCardError(f"{who}: axis {name}: designs a {block} but the case does not run one")
             axis[block] = _block(value, block, f"{who}: axis {name}: {block}")
         out[name] = axis
@@ -271,6 +309,8 @@ def _block(value: Any, block: str, where: str) -> dict[str, Any]:
     if not isinstance(value, dict) or set(value) != set(keys):
         got = sorted(value) if isinstance(value, dict) else type(value).__name__
         raise MotionCardError(f"{where}: must have exactly {', '.join(keys)} (it has {got})")
+    if block == "law":
+        return _law_block(value, where)
     out = {}
     for key in keys:
         if key == "preview":
@@ -293,3 +333,17 @@ def _block(value: Any, block: str, where: str) -> dict[str, Any]:
     if radius >= 1.0:
         raise MotionCardError(f"{where}: unstable: a pole of radius {radius:.6g} (all must lie inside the unit circle)")
     return out
+
+
+def _law_block(value: dict[str, Any], where: str) -> dict[str, Any]:
+    """An in-loop law's design: its parameters (finite numbers, up to 256) and its state size (0-256)."""
+    try:
+        params = [float(c) for c in value["params"]]
+    except (TypeError, ValueError):
+        raise MotionCardError(f"{where}: params must be a list of numbers") from None
+    if len(params) > 256 or not all(math.isfinite(c) for c in params):
+        raise MotionCardError(f"{where}: params must be at most 256 finite numbers (it has {len(params)})")
+    n = value["state"]
+    if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= 256:
+        raise MotionCardError(f"{where}: state = {n!r}: must be an integer 0-256 (the law's state values)")
+    return {"params": params, "state": n}

@@ -29,7 +29,7 @@ import numpy as np
 from design import jit
 from design.filters import Filter
 from driver.control import kernels
-from driver.control.cases import ControlCase, case_document
+from driver.control.cases import MISSING_LAW, ControlCase, case_document
 from driver.control.contouring import friction_feedforward_mm_s, path_frame, reference_velocity_mm_s
 from driver.control.packing import AxisLaw, Lanes, observer_filters
 from driver.control.pid import PidGains
@@ -134,6 +134,17 @@ for _name, _index, _doc in (("reference", kernels.G_REFERENCE, "this tick's refe
     setattr(AxisController, _name, _signal(_index, _doc))
 
 
+_LAW_TICKS: dict[int, tuple[Any, Any]] = {}
+
+
+def law_tick(case: ControlCase):
+    """The tick kernel of a case with an in-loop law (``kernels.tick_with_law``), built once per law."""
+    entry = _LAW_TICKS.get(id(case.law))
+    if entry is None or entry[0] is not case.law:
+        entry = _LAW_TICKS[id(case.law)] = (case.law, kernels.tick_with_law(case.law))
+    return entry[1]
+
+
 def axis_document(design_doc: dict[str, Any], name: str, case: ControlCase) -> dict[str, Any]:
     """Axis ``name``'s part of the design document as ``case`` uses it: for case CCFT the observer and
     feedforward (and the CCC's margins) of the document's ``tuned`` design, for a plug-in case the
@@ -186,15 +197,23 @@ class Controller:
                 raise MotionCardError(f"case {case.value} needs design.contouring.ccc_gain_per_s > 0 "
                                       f"(it is {d.ccc_gain_per_s:g})")
         self.extended = bool(case.coupled or case.friction_feedforward)   # kernels.extend runs every tick
-        laws = [dataclasses.replace(axis_law(spec, axis_document(design_doc, spec.name, case), case, machine.period_s,
-                                             feedback_gap),
-                                    friction_column=kernels.N_FRAME + i if case.friction_feedforward else -1,
-                                    coupled=bool(case.coupled), ccc_gain_per_s=d.ccc_gain_per_s,
-                                    ccc_integral_per_s=d.ccc_integral_per_s, extended=self.extended)
-                for i, spec in enumerate(machine.axes)]
-        self._setup(laws, d.friction_lead_ticks, [a.friction_model for a in machine.axes])
+        if case.law is MISSING_LAW:
+            raise MotionCardError(f"case {case.name}: its in-loop law is the code of plug-in {case.plugin.label}, "
+                                  "which is not installed here: install it to run or replay this case")
+        laws = []
+        for i, spec in enumerate(machine.axes):
+            doc_axis = axis_document(design_doc, spec.name, case)
+            law = doc_axis.get("law") if case.law is not None else None
+            laws.append(dataclasses.replace(
+                axis_law(spec, doc_axis, case, machine.period_s, feedback_gap),
+                friction_column=kernels.N_FRAME + i if case.friction_feedforward else -1, coupled=bool(case.coupled),
+                ccc_gain_per_s=d.ccc_gain_per_s, ccc_integral_per_s=d.ccc_integral_per_s, extended=self.extended,
+                law=law is not None, law_params=tuple(law["params"]) if law else (),
+                law_state=int(law["state"]) if law else 0))
+        self._setup(laws, d.friction_lead_ticks, [a.friction_model for a in machine.axes], case)
 
-    def _setup(self, laws: list[AxisLaw], friction_lead: int, friction_models) -> None:
+    def _setup(self, laws: list[AxisLaw], friction_lead: int, friction_models, case: ControlCase | None = None) -> None:
+        self.tick = law_tick(case) if case is not None and case.law is not None else kernels.tick
         self.lanes = Lanes(laws, len(laws))
         c = self.lanes
         self.lay, self.coef, self.state, self.sig = c.lay, c.coef, c.state, c.sig
@@ -204,7 +223,8 @@ class Controller:
         self.friction_models = friction_models
         self.table = kernels.empty_table()
         # the first call compiles the tick (or loads it from numba's cache): here, not at the first SYNC
-        jit.first_call("controller", lambda: kernels.tick(c.lay.copy(), c.coef.copy(), c.state.copy(), c.sig.copy(),
+        who = f"case {case.name} (plug-in {case.plugin.label})" if case is not None and case.plugin else "controller"
+        jit.first_call(who, lambda: self.tick(c.lay.copy(), c.coef.copy(), c.state.copy(), c.sig.copy(),
                                                           np.zeros((1, kernels.N_FRAME + c.lanes)), 0, c.n_axes))
 
     def prepare(self, ref_mm: np.ndarray) -> None:
@@ -229,7 +249,7 @@ class Controller:
 
     def step(self, k: int) -> None:
         """One tick of every axis (the trajectory's tick ``k`` for the tables of ``prepare``)."""
-        kernels.tick(self.lay, self.coef, self.state, self.sig, self.table, k, self.lanes.n_axes)
+        self.tick(self.lay, self.coef, self.state, self.sig, self.table, k, self.lanes.n_axes)
 
     def add(self, k: int) -> None:
         """After every axis's ``update`` of tick k (cases beyond the paper, for callers that step axes one

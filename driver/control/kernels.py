@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 
 from design.filters import tdf2_step
-from design.jit import kernel
+from design.jit import compile_law, kernel, kernel_uncached
 from driver.card.dac import dac_code
 from driver.control.contouring import contour_estimate
 
@@ -50,7 +50,9 @@ L_N = 7                                                # + filter: its order
 L_FIR = L_N + N_FILTERS                                # + filter: 1 if it has no feedback terms
 L_B = L_FIR + N_FILTERS                                # + filter: offset of b_0 in coef (a_0 follows b_n)
 L_Z = L_B + N_FILTERS                                  # + filter: offset of z_0 in state
-N_LAY = L_Z + N_FILTERS
+L_LAW = L_Z + N_FILTERS                                # a plug-in's in-loop law (1) or none (0) ...
+L_LAW_P, L_LAW_NP, L_LAW_S, L_LAW_NS = L_LAW + 1, L_LAW + 2, L_LAW + 3, L_LAW + 4   # ... its params and state
+N_LAY = L_LAW + 5
 
 # -- coef: float64 per lane ---------------------------------------------------------------------------
 (C_DT, C_PGAIN, C_IGAIN, C_DGAIN, C_BIAS, C_FF0, C_FF1, C_FF2, C_DEADBAND, C_MAXERROR, C_MAXOUTPUT,
@@ -220,17 +222,50 @@ def commit(lay, coef, state, sig, j, code):
 
 
 @kernel
-def tick(lay, coef, state, sig, table, k, n_axes):
-    """One tick of every lane (the module docstring): per controller of ``n_axes`` lanes, update, the
-    cases beyond the paper, the D/A and commit."""
+def update_all(lay, coef, state, sig):
+    """The first phase of a tick: ``update`` of every lane."""
+    for j in range(lay.shape[0]):
+        update(lay, coef, state, sig, j)
+
+
+@kernel
+def finish_all(lay, coef, state, sig, table, k, n_axes):
+    """The second phase of a tick, per controller of ``n_axes`` lanes: the cases beyond the paper
+    (``extend``, once every axis is updated: CCC couples them), then the D/A and commit of each lane."""
     lanes = lay.shape[0]
     for j0 in range(0, lanes, n_axes):
-        for j in range(j0, j0 + n_axes):
-            update(lay, coef, state, sig, j)
-        if lay[j0, L_EXTENDED]:                        # CCC couples the axes: all updated first
+        if lay[j0, L_EXTENDED]:
             extend(lay, coef, state, sig, table, k, j0, n_axes)
         for j in range(j0, j0 + n_axes):
             commit(lay, coef, state, sig, j, convert(coef, state, sig, j))
+
+
+@kernel
+def tick(lay, coef, state, sig, table, k, n_axes):
+    """One tick of every lane (the module docstring): update, the cases beyond the paper, the D/A and
+    commit."""
+    update_all(lay, coef, state, sig)
+    finish_all(lay, coef, state, sig, table, k, n_axes)
+
+
+def tick_with_law(law):
+    """The tick of a case with a plug-in's in-loop law ``law(params, state, signals) -> mm/s``: after
+    each lane's update, the law's velocity command is added to G_OUTPUT and G_VOLTS (the observer then
+    sees it as part of what was applied). ``params``, ``state`` are the lane's slices (L_LAW_P ...),
+    ``signals`` its row of ``sig`` (read G_*; write only its own state). Compiled for this law when
+    first called (numba caches no closure: about a second, paid when the controller is built)."""
+    law = compile_law(law)
+
+    def tick_law(lay, coef, state, sig, table, k, n_axes):
+        update_all(lay, coef, state, sig)
+        for j in range(lay.shape[0]):
+            if lay[j, L_LAW]:
+                op, oq = lay[j, L_LAW_P], lay[j, L_LAW_S]
+                du = law(coef[j, op:op + lay[j, L_LAW_NP]], state[j, oq:oq + lay[j, L_LAW_NS]], sig[j])
+                sig[j, G_OUTPUT] += du
+                sig[j, G_VOLTS] = sig[j, G_VOLTS] + du / coef[j, C_SCALE]
+        finish_all(lay, coef, state, sig, table, k, n_axes)
+    return kernel_uncached(tick_law)
 
 
 def empty_table(ticks: int = 1) -> np.ndarray:

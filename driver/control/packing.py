@@ -44,6 +44,9 @@ class AxisLaw:
     ccc_gain_per_s: float = 0.0
     ccc_integral_per_s: float = 0.0
     extended: bool = False             # its controller runs ``kernels.extend`` (CCC or friction feedforward)
+    law: bool = False                  # a plug-in's in-loop law (``kernels.tick_with_law``) ...
+    law_params: tuple[float, ...] = () # ... its parameters, as its case designed them
+    law_state: int = 0                 # ... and the size of its state (zero at reset)
 
     @property
     def p_only(self) -> bool:
@@ -79,8 +82,8 @@ class Lanes:
             raise DesignError(f"lanes: {len(laws)} laws do not make controllers of {n_axes} axes")
         self.laws = laws
         self.n_axes = n_axes
-        n_coef = K.N_COEF + max(sum(2 * (f.n + 1) for f in _filters(a)) for a in laws)
-        n_state = K.N_STATE + max(sum(f.n for f in _filters(a)) for a in laws)
+        n_coef = K.N_COEF + max(sum(2 * (f.n + 1) for f in _filters(a)) + len(a.law_params) for a in laws)
+        n_state = K.N_STATE + max(sum(f.n for f in _filters(a)) + a.law_state for a in laws)
         lanes = len(laws)
         self.lay = np.zeros((lanes, K.N_LAY), np.int64)
         self.coef = np.zeros((lanes, n_coef))
@@ -115,6 +118,9 @@ class Lanes:
             c[ob + n + 1:ob + 2 * n + 2] = filt.a
             ob += 2 * n + 2
             oz += n
+        lay[K.L_LAW], lay[K.L_LAW_P], lay[K.L_LAW_NP], lay[K.L_LAW_S], lay[K.L_LAW_NS] = (
+            law.law, ob, len(law.law_params), oz, law.law_state)
+        c[ob:ob + len(law.law_params)] = law.law_params
 
     @property
     def lanes(self) -> int:

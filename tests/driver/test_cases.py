@@ -96,7 +96,7 @@ def test_a_plugins_design_is_checked_and_each_fault_names_it(plugins):
 
 @pytest.mark.parametrize("blocks, message", [
     ({"z": {}}, r"its design has an axis 'z'; the machine has x, y"),
-    ({"x": {"dob": {}}}, r"axis x: block 'dob' is not one a plug-in designs \(feedforward\)"),
+    ({"x": {"dob": {}}}, r"axis x: block 'dob' is not one a plug-in designs \(feedforward, law\)"),
     ({"x": {"feedforward": {"num": [1.0], "den": [1.0]}}}, r"must have exactly num, den, preview"),
     ({"x": {"feedforward": {"num": [1.0], "den": [2.0], "preview": 0}}}, r"the denominator must be monic"),
     ({"x": {"feedforward": {"num": [float("nan")], "den": [1.0], "preview": 0}}}, r"non-empty list of finite"),
@@ -114,7 +114,7 @@ def test_an_identity_feedforward_plugin_runs_exactly_as_case_b():
     built from it gives case B's volts tick for tick: the feedforward is the plug-in's, the rest shared."""
     doc = case_document(MACHINE, DOC, IDENTITY)
     assert doc["cases"]["IDFF"]["laws"] == {"observer": True, "feedforward": True, "coupled": False,
-                                            "friction_feedforward": False}
+                                            "friction_feedforward": False, "law": False}
     assert "cases" not in DOC and case_document(MACHINE, doc, IDENTITY) is doc      # not designed twice
     ours, b = Controller(MACHINE, DOC, IDENTITY), Controller(MACHINE, DOC, Case.B)
     assert ours.design_doc["cases"]["IDFF"]["axes"]["x"]["feedforward"]["num"] == [1.0]

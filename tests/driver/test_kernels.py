@@ -103,7 +103,7 @@ def docs():
     return {"twin": (TWIN, build_document(design_machine(TWIN))), "full": (full, build_document(design_machine(full)))}
 
 
-@pytest.mark.parametrize("case", [c for c in Case], ids=lambda c: c.value)
+@pytest.mark.parametrize("case", [c for c in Case if c.plugin is None], ids=lambda c: c.value)
 def test_every_case_is_the_controller_of_before_bit_for_bit(docs, case):
     machine, doc = docs["twin"]
     ctl = Controller(machine, doc, case)
