@@ -30,7 +30,7 @@ import random
 
 import numpy as np
 
-from design import poly
+from design import jit, poly
 from design.filters import Filter
 from emulator import plant_kernel as K
 from machine.model import AxisSpec, EmulatorSettings
@@ -103,6 +103,10 @@ class AxisPlant:
         self.par = self._parameters()
         self.st = np.zeros(K.N_ST + self.loop.n)
         self.reset()
+        # the kernels' first calls compile them or load them from numba's cache (a quarter of a second):
+        # here, on scratch state, not on the node's first SYNC, where it would trip the watchdog
+        jit.first_call("emulator plant", lambda: (K.code_step(self.par, self.st.copy(), 0.0, False, 0.0),
+                                                  K.velocity_step(self.par, self.st.copy(), 0.0, False, 0.0)))
 
     def _parameters(self) -> np.ndarray:
         """This axis's row of the plant kernel's parameters."""

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+from design import jit
 from design.jit import kernel
 from machine.model import CommandSpec, DacSpec
 
@@ -39,6 +40,7 @@ class DacConverter:
         self.min_code = dac.min_code
         self.max_code = dac.max_code
         self.clamped = 0
+        jit.first_call("D/A", lambda: dac_code(0.0, 1.0, 1.0, -1.0, 1.0))   # compiled (or loaded) now, not mid-run
 
     def code(self, volts: float) -> int:
         code, clamped = dac_code(float(volts), self.range_v, self.lsb_v, float(self.min_code), float(self.max_code))

@@ -71,7 +71,7 @@ def run_kernels(ctl: Controller, ref, measured, fresh) -> np.ndarray:
     return out
 
 
-def run_legacy(ctl: Controller, machine, ref, measured, fresh) -> np.ndarray:
+def run_legacy(ctl: Controller, machine, ref, measured, fresh) -> tuple[np.ndarray, list[int]]:
     legacy = LegacyController(ctl, machine)
     ticks, n = measured.shape
     legacy.reset(ref[0])
