@@ -1,12 +1,13 @@
 """Instructions per control tick (valgrind callgrind): the scheduler over the pure simulation, lockstep.
 
 Counts instructions, not seconds, so the figure does not depend on what else the host is doing. Two
-trajectory lengths are run and differenced, which cancels start-up (imports, design). With
+trajectory lengths are run and differenced, which cancels start-up (imports, design); a first,
+shorter run before them fills numba's cache, so neither of the two compiles the kernels. With
 ``--baseline-tree DIR`` the same is measured for an older checkout of this repository (for example
 ``git worktree add /tmp/base <commit>``, which must have the same layout) and the two are printed
 side by side. Needs valgrind.
 
-    .venv/bin/python bench/tick_instructions.py
+    .venv/bin/python bench/tick_instructions.py [--machine dyna1007-xyz]
     git worktree add /tmp/base ebc7ab9
     .venv/bin/python bench/tick_instructions.py --baseline-tree /tmp/base --flat-layout
 """
@@ -39,7 +40,7 @@ class NullSink:
     def event(self, *args): pass
 
 
-m = load_machine()
+m = load_machine(sys.argv[3])
 doc = build_document(design_machine(m))
 axes = DirectAxes(m)
 card = MotionCard(SteppedBackend(axes, axes.node_ids, time.perf_counter), m)
@@ -80,17 +81,18 @@ print("TICKS", r.ticks)
 '''
 
 
-def count(tree: Path, turns: float, script: str = SCRIPT) -> tuple[int, int]:
+def count(tree: Path, turns: float, script: str = SCRIPT, machine: str = "dyna1007") -> tuple[int, int]:
     out = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", sys.executable, "-c",
-                          script, str(turns), str(tree)], capture_output=True, text=True, cwd="/tmp")
+                          script, str(turns), str(tree), machine], capture_output=True, text=True, cwd="/tmp")
     if out.returncode:
         raise SystemExit(out.stderr[-2000:])
     return int(re.search(r"TICKS (\d+)", out.stdout).group(1)), int(re.search(r"Collected : (\d+)", out.stderr).group(1))
 
 
-def per_tick(tree: Path, script: str = SCRIPT) -> float:
-    t1, i1 = count(tree, 0.1, script)
-    t2, i2 = count(tree, 0.3, script)
+def per_tick(tree: Path, script: str = SCRIPT, machine: str = "dyna1007") -> float:
+    count(tree, 0.05, script, machine)      # compiles the kernels for valgrind's CPU into numba's cache: not counted
+    t1, i1 = count(tree, 0.1, script, machine)
+    t2, i2 = count(tree, 0.3, script, machine)
     return (i2 - i1) / (t2 - t1)
 
 
@@ -99,12 +101,14 @@ def main() -> None:
     p.add_argument("--baseline-tree", type=Path, help="an older checkout to measure the same way")
     p.add_argument("--flat-layout", action="store_true",
                    help="the baseline has the flat layout from before the layered packages (ebc7ab9 and older)")
+    p.add_argument("--machine", default="dyna1007",
+                   help="packaged machine to run (dyna1007: 2 axes, the default; dyna1007-xyz: 3 axes)")
     args = p.parse_args()
     here = Path(__file__).resolve().parents[1]
-    print(f"this tree: {per_tick(here):.0f} instructions per tick")
+    print(f"this tree: {per_tick(here, machine=args.machine):.0f} instructions per tick ({args.machine})")
     if args.baseline_tree:
         script = FLAT_LAYOUT_SCRIPT if args.flat_layout else SCRIPT
-        print(f"baseline:  {per_tick(args.baseline_tree, script):.0f} instructions per tick")
+        print(f"baseline:  {per_tick(args.baseline_tree, script, args.machine):.0f} instructions per tick")
 
 
 if __name__ == "__main__":
