@@ -251,11 +251,6 @@ class Controller:
         """One tick of every axis (the trajectory's tick ``k`` for the tables of ``prepare``)."""
         self.tick(self.lay, self.coef, self.state, self.sig, self.table, k, self.lanes.n_axes)
 
-    def add(self, k: int) -> None:
-        """After every axis's ``update`` of tick k (cases beyond the paper, for callers that step axes one
-        by one): the CCC's correction and each axis's friction feedforward."""
-        kernels.extend(self.lay, self.coef, self.state, self.sig, self.table, k, 0, self.lanes.n_axes)
-
     @property
     def clamped(self) -> list[int]:
         """D/A writes clamped to the converter's range by ``step``, per axis, since the lanes were made."""

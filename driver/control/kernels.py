@@ -14,9 +14,10 @@ CCC's path frame (tangent, normal, curvature) and the friction feedforward colum
 
 ``tick(lay, coef, state, sig, table, k, n_axes)`` runs one tick of every lane, controller by
 controller (``n_axes`` lanes each): ``update`` per lane, then the CCC of its first two axes and the
-friction feedforward (``extend``), then the D/A and ``commit``. The real-time scheduler, lockstep,
-``replay --check`` and the batch simulator (over the lanes of many members) call this one
-function; ``AxisController`` calls the per-lane parts for a single axis. The laws, with the paper's
+friction feedforward (``extend``), then the D/A and ``commit``. The real-time scheduler, lockstep and
+``replay --check`` call this one function, the batch simulator's kernel path calls it over the lanes
+of many members (``motioncard.batch``: its default path steps the same laws as arrays);
+``AxisController`` calls the per-lane parts for a single axis. The laws, with the paper's
 equations:
 
 * feedforward F_i of eq. (4): its numerator on r_{k+preview}, through the causal denominator;
