@@ -26,8 +26,9 @@ ENV = "MOTIONCARD_KERNELS"
 COMPILED, INTERPRETED = "compiled", "interpreted"
 
 
-def _choose() -> tuple[str, str, Callable | None, str]:
-    """(how, the start-up line, the decorator or None, a problem with the environment or '')."""
+def _choose() -> tuple[str, str, Callable | None, Callable | None, str]:
+    """(how, the start-up line, the decorator and its uncached twin or None, a problem with the
+    environment or '')."""
     raw = os.environ.get(ENV, "")
     wanted = raw.strip().lower() or COMPILED
     problem = ""
@@ -35,17 +36,16 @@ def _choose() -> tuple[str, str, Callable | None, str]:
         problem = f"{ENV}={raw!r}: known are {COMPILED!r} and {INTERPRETED!r}"
         wanted = COMPILED
     if wanted == INTERPRETED:
-        return INTERPRETED, f"interpreted ({ENV}={INTERPRETED})", None, problem
+        return INTERPRETED, f"interpreted ({ENV}={INTERPRETED})", None, None, problem
     try:
         import numba
     except Exception as exc:                     # not installed, or its llvmlite does not load here
-        return INTERPRETED, f"interpreted (numba unavailable: {type(exc).__name__}: {exc})", None, problem
+        return INTERPRETED, f"interpreted (numba unavailable: {type(exc).__name__}: {exc})", None, None, problem
     return (COMPILED, f"compiled (numba {numba.__version__}, cached in __pycache__)",
-            numba.njit(cache=True, nogil=True), problem)
+            numba.njit(cache=True, nogil=True), numba.njit(nogil=True), problem)
 
 
-KERNELS, _DESCRIPTION, _njit, _PROBLEM = _choose()
-_uncached = None if _njit is None else __import__("numba").njit(nogil=True)
+KERNELS, _DESCRIPTION, _njit, _uncached, _PROBLEM = _choose()
 
 
 def kernel(fn: F) -> F:

@@ -147,16 +147,9 @@ class AxisPlant:
     stuck = _get(K.X_STUCK, "at rest against static friction (stiction)", bool)
     del _get, _settable
 
-    def dac_command_mm_s(self, code: int) -> float:
-        """D/A code -> volts (saturated to the converter's range) -> velocity command in mm/s."""
-        return min(max(code, self.min_code), self.max_code) * self.lsb_v * self.scale
-
     def friction_mm_s(self, v: float) -> float:
         """Stribeck friction as equivalent velocity command in mm/s (zero at v = 0)."""
         return K.friction(self.par, float(v))
-
-    def disturbance_mm_s(self, t: float) -> float:
-        return K.disturbance(self.par, float(t))
 
     def step_velocity_command(self, w_mm_s: float, enabled: bool = True) -> None:
         """Advance one sample with velocity command w (mm/s) held from the previous cycle.

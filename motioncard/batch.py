@@ -42,9 +42,8 @@ from design.filters import Filter, steady_state
 from driver.control.contouring import contour_estimate, friction_feedforward_mm_s, path_frame, reference_velocity_mm_s
 from driver.control.cases import Case
 from driver.control.controller import Controller
-from driver.control.kernels import (G_AHEAD, G_CODE, G_FRESH, G_MEASURED, G_REFERENCE, N_FRAME, N_SIG, S_CLAMPED,
-                                    T_KAPPA, T_NX, T_NY, T_TX, T_TY, empty_table)
-from driver.control.packing import Lanes
+from driver.control.kernels import G_AHEAD, G_CODE, G_FRESH, G_MEASURED, G_REFERENCE, N_FRAME, N_SIG, S_CLAMPED
+from driver.control.packing import Lanes, trajectory_table
 from driver.control.scheduler import RunStatus
 from driver.motion.trajectory import Trajectory
 from emulator.plant import AxisPlant, axis_seed
@@ -217,20 +216,10 @@ class BatchSimulator:
         self.lanes = Lanes(laws, self.n_axes)
 
     def _table(self) -> np.ndarray:
-        """The tick kernel's table for the trajectory (``Controller.prepare``): the CCC's path frame and
-        the friction feedforward columns; the reference velocity does not depend on the start offset."""
-        ref = self.trajectory.ref_mm
-        if not (self.case.coupled or self.case.friction_feedforward):
-            return empty_table()
-        table = np.zeros((ref.shape[0], N_FRAME + len(self.friction_columns)))
-        if self.case.coupled:
-            t, n, kappa = path_frame(ref, self.dt)
-            table[:, T_TX], table[:, T_TY], table[:, T_NX], table[:, T_NY], table[:, T_KAPPA] = (
-                t[:, 0], t[:, 1], n[:, 0], n[:, 1], kappa)
-        for (j, lead, model), col in self.friction_columns.items():
-            v = reference_velocity_mm_s(ref[:, j:j + 1], self.dt, lead)[:, 0]
-            table[:, col] = friction_feedforward_mm_s(v, model)
-        return table
+        """The tick kernel's table for the trajectory (``Controller.prepare``); the reference velocity does
+        not depend on the start offset."""
+        return trajectory_table(self.trajectory.ref_mm, self.dt, bool(self.case.coupled),
+                                [(col, j, lead, model) for (j, lead, model), col in self.friction_columns.items()])
 
     # -- the run ------------------------------------------------------------------------------------
     def _noise(self, n_steps: int) -> np.ndarray | None:

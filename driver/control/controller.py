@@ -30,8 +30,7 @@ from design import jit
 from design.filters import Filter
 from driver.control import kernels
 from driver.control.cases import MISSING_LAW, ControlCase, case_document
-from driver.control.contouring import friction_feedforward_mm_s, path_frame, reference_velocity_mm_s
-from driver.control.packing import AxisLaw, Lanes, observer_filters
+from driver.control.packing import AxisLaw, Lanes, observer_filters, trajectory_table
 from driver.control.pid import PidGains
 from machine.errors import MotionCardError
 from machine.model import AxisSpec, Machine
@@ -230,22 +229,12 @@ class Controller:
     def prepare(self, ref_mm: np.ndarray) -> None:
         """Before a run, for the reference (ticks, axes) it will follow: what the cases beyond the paper
         precompute, into ``table`` (the path's frame for the CCC, each axis's friction feedforward)."""
-        if not self.extended:
-            self.table = kernels.empty_table()
-            return
-        ref_mm = np.asarray(ref_mm, float)
-        table = np.zeros((max(ref_mm.shape[0], 1), kernels.N_FRAME + len(self.axes)))
-        if self.case.coupled:
-            t, n, kappa = path_frame(ref_mm, self.dt)
-            table[:, kernels.T_TX], table[:, kernels.T_TY] = t[:, 0], t[:, 1]
-            table[:, kernels.T_NX], table[:, kernels.T_NY] = n[:, 0], n[:, 1]
-            table[:, kernels.T_KAPPA] = kappa
+        friction = ([(kernels.N_FRAME + i, i, self.friction_lead, model) for i, model in enumerate(self.friction_models)]
+                    if self.case is not None and self.case.friction_feedforward else [])
+        coupled = self.case is not None and bool(self.case.coupled)
+        self.table = trajectory_table(ref_mm, self.dt, coupled, friction)
+        if coupled:
             self.state[0, kernels.S_CCC_SUM] = 0.0
-        if self.case.friction_feedforward:
-            for i, model in enumerate(self.friction_models):
-                v = reference_velocity_mm_s(ref_mm[:, i:i + 1], self.dt, self.friction_lead)[:, 0]
-                table[:, kernels.N_FRAME + i] = friction_feedforward_mm_s(v, model)
-        self.table = table
 
     def step(self, k: int) -> None:
         """One tick of every axis (the trajectory's tick ``k`` for the tables of ``prepare``)."""

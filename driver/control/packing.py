@@ -18,9 +18,10 @@ import numpy as np
 
 from design.filters import Filter, steady_state
 from driver.control import kernels as K
+from driver.control.contouring import friction_feedforward_mm_s, path_frame, reference_velocity_mm_s
 from driver.control.pid import PidGains
 from machine.errors import DesignError
-from machine.model import DacSpec
+from machine.model import DacSpec, FrictionModel
 
 
 @dataclass(frozen=True)
@@ -146,3 +147,22 @@ class Lanes:
         sig[:] = 0.0
         sig[K.G_REFERENCE] = sig[K.G_SHAPED] = sig[K.G_POSITION] = position_mm
 
+
+def trajectory_table(ref_mm: np.ndarray, dt_s: float, coupled: bool,
+                     friction: Sequence[tuple[int, int, int, FrictionModel]] = ()) -> np.ndarray:
+    """The tick kernel's table for a reference (ticks, axes), computed before a run: the CCC's path frame
+    of its first two axes when ``coupled``, and for each (column, axis, lead ticks, model) in
+    ``friction`` the model's friction feedforward at the axis's reference velocity ``lead`` ticks
+    ahead (``driver.control.contouring``); a one-row table without either."""
+    ref_mm = np.asarray(ref_mm, float)
+    if not coupled and not friction:
+        return K.empty_table()
+    table = np.zeros((max(ref_mm.shape[0], 1), max([K.N_FRAME] + [col + 1 for col, *_ in friction])))
+    if coupled:
+        t, n, kappa = path_frame(ref_mm, dt_s)
+        table[:, K.T_TX], table[:, K.T_TY], table[:, K.T_NX], table[:, K.T_NY] = t[:, 0], t[:, 1], n[:, 0], n[:, 1]
+        table[:, K.T_KAPPA] = kappa
+    for col, axis, lead, model in friction:
+        v = reference_velocity_mm_s(ref_mm[:, axis:axis + 1], dt_s, lead)[:, 0]
+        table[:, col] = friction_feedforward_mm_s(v, model)
+    return table
