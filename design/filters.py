@@ -81,21 +81,22 @@ def steady_state(f: Filter, value: float) -> list[float]:
 
 
 @kernel
-def tdf2_step(c, ob: int, n: int, fir: bool, z, oz: int, x: float) -> float:
-    """One step of the filter whose b_0..b_n are ``c[ob:ob + n + 1]`` and a_0..a_n follow (normalised:
-    a_0 = 1), state z_0..z_{n-1} at ``z[oz:oz + n]``: transposed direct form II, the operations of
-    ``Filter.step`` in its order, y = b0 x + z0, z_i = z_{i+1} + b_{i+1} x - a_{i+1} y (an FIR leaves
-    the a-terms out). The per-tick kernels of the controller and the plant step their filters with it."""
+def tdf2_step(c, j: int, ob: int, n: int, fir: bool, z, oz: int, x: float) -> float:
+    """One step of the filter of lane (row) ``j`` whose b_0..b_n are ``c[j, ob:ob + n + 1]`` and a_0..a_n
+    follow (normalised: a_0 = 1), state z_0..z_{n-1} at ``z[j, oz:oz + n]``: transposed direct form II,
+    the operations of ``Filter.step`` in its order, y = b0 x + z0, z_i = z_{i+1} + b_{i+1} x - a_{i+1} y
+    (an FIR leaves the a-terms out). The per-tick kernels of the controller and the plant step their
+    filters with it; it indexes the 2-D arrays itself (a row view costs a compiled kernel about 15 ns)."""
     if n == 0:
-        return c[ob] * x + 0.0
-    y = c[ob] * x + z[oz]
+        return c[j, ob] * x + 0.0
+    y = c[j, ob] * x + z[j, oz]
     if fir:
         for i in range(n - 1):
-            z[oz + i] = z[oz + i + 1] + c[ob + i + 1] * x
-        z[oz + n - 1] = c[ob + n] * x
+            z[j, oz + i] = z[j, oz + i + 1] + c[j, ob + i + 1] * x
+        z[j, oz + n - 1] = c[j, ob + n] * x
     else:
         oa = ob + n + 1
         for i in range(n - 1):
-            z[oz + i] = z[oz + i + 1] + c[ob + i + 1] * x - c[oa + i + 1] * y
-        z[oz + n - 1] = c[ob + n] * x - c[oa + n] * y
+            z[j, oz + i] = z[j, oz + i + 1] + c[j, ob + i + 1] * x - c[j, oa + i + 1] * y
+        z[j, oz + n - 1] = c[j, ob + n] * x - c[j, oa + n] * y
     return y

@@ -8,6 +8,14 @@ code cached in ``__pycache__`` for the next process. No ``fastmath``: the compil
 same IEEE 754 double operations in the same order as the interpreter, so a kernel's results are
 the same bits either way (``tests/driver/test_kernels.py`` checks it).
 
+Kernels are compiled without numba's runtime (``_nrt=False``): they allocate nothing (the arrays
+are their caller's), so they need no reference counts, and those counts were most of their cost.
+Every array a kernel passes to the kernel it calls got an atomic increment and decrement: about 18
+ns per call, more than the law itself (a lane of the tick was 207 ns with them, 80 ns without). The
+option is numba's own but not a documented one; where a numba has it not, the kernels compile with
+the runtime, as before. A plug-in's in-loop law is compiled the same way, so it may not allocate
+either (an array made in a law fails to compile, and the case is refused in one line).
+
 Without numba (or with ``MOTIONCARD_KERNELS=interpreted``, to debug a kernel with pdb) the
 decorator returns the function unchanged: the same law, slower. ``KERNELS`` says which, and the
 runner prints it at start-up (``describe()``).
@@ -41,8 +49,11 @@ def _choose() -> tuple[str, str, Callable | None, Callable | None, str]:
         import numba
     except Exception as exc:                     # not installed, or its llvmlite does not load here
         return INTERPRETED, f"interpreted (numba unavailable: {type(exc).__name__}: {exc})", None, None, problem
+    flags = {"nogil": True}
+    if hasattr(getattr(numba.core.options, "DefaultOptions", None), "_nrt"):
+        flags["_nrt"] = False                    # no reference counts (the module docstring)
     return (COMPILED, f"compiled (numba {numba.__version__}, cached in __pycache__)",
-            numba.njit(cache=True, nogil=True), numba.njit(nogil=True), problem)
+            numba.njit(cache=True, **flags), numba.njit(**flags), problem)
 
 
 KERNELS, _DESCRIPTION, _njit, _uncached, _PROBLEM = _choose()

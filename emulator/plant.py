@@ -65,7 +65,7 @@ def axis_seed(seed: int, axis_index: int) -> int:
 class AxisPlant:
     """One emulated axis (the module docstring): its parameters and state as a lane of the compiled
     plant kernel (``emulator.plant_kernel``), read through the attributes below."""
-    __slots__ = ("dt", "lsb_v", "min_code", "max_code", "scale", "cpm", "quantize", "loop", "par", "st",
+    __slots__ = ("dt", "lsb_v", "min_code", "max_code", "scale", "cpm", "quantize", "loop", "par", "st", "_par2", "_st2",
                  "fc", "fs", "fs_minus_fc", "vs", "veps", "viscous", "stiction", "step_amp", "step_t", "sine_amp",
                  "sine_w", "offset_mm_s", "noise_sd", "rng", "friction_on", "disturbance_on", "_gauss")
 
@@ -102,11 +102,12 @@ class AxisPlant:
         self._gauss = self.rng.gauss
         self.par = self._parameters()
         self.st = np.zeros(K.N_ST + self.loop.n)
+        self._par2, self._st2 = self.par[None, :], self.st[None, :]    # the kernels' one-row lane (views)
         self.reset()
         # the kernels' first calls compile them or load them from numba's cache (a quarter of a second):
         # here, on scratch state, not on the node's first SYNC, where it would trip the watchdog
-        jit.first_call("emulator plant", lambda: (K.code_step(self.par, self.st.copy(), 0.0, False, 0.0),
-                                                  K.velocity_step(self.par, self.st.copy(), 0.0, False, 0.0)))
+        jit.first_call("emulator plant", lambda: (K.code_step(self._par2, self._st2.copy(), 0, 0.0, False, 0.0),
+                                                  K.velocity_step(self._par2, self._st2.copy(), 0, 0.0, False, 0.0)))
 
     def _parameters(self) -> np.ndarray:
         """This axis's row of the plant kernel's parameters."""
@@ -149,13 +150,13 @@ class AxisPlant:
 
     def friction_mm_s(self, v: float) -> float:
         """Stribeck friction as equivalent velocity command in mm/s (zero at v = 0)."""
-        return K.friction(self.par, float(v))
+        return K.friction(self._par2, 0, float(v))
 
     def step_velocity_command(self, w_mm_s: float, enabled: bool = True) -> None:
         """Advance one sample with velocity command w (mm/s) held from the previous cycle.
 
         ``enabled``: the servo amplifier is on (its input offset acts); off, w must be 0."""
-        K.velocity_step(self.par, self.st, float(w_mm_s), bool(enabled), self.noise_mm())
+        K.velocity_step(self._par2, self._st2, 0, float(w_mm_s), bool(enabled), self.noise_mm())
 
     def step(self, code: int, enabled: bool) -> None:
-        K.code_step(self.par, self.st, float(code), bool(enabled), self.noise_mm())
+        K.code_step(self._par2, self._st2, 0, float(code), bool(enabled), self.noise_mm())

@@ -1,4 +1,5 @@
-"""The batch simulator equals the scalar lockstep simulation, member by member, to 1e-9 mm."""
+"""The batch simulator equals the scalar lockstep simulation, member by member, bit for bit (it steps
+the same kernels)."""
 
 import dataclasses
 import time
@@ -78,7 +79,7 @@ def test_every_member_equals_the_scalar_lockstep_run(case, members, feed):
         ref = scalar_run(m, doc, case, traj)
         assert batch.status[i] is ref.status and batch.ticks[i] == ref.ticks
         n = ref.ticks
-        np.testing.assert_allclose(batch.positions_mm[i, :n], ref.positions_mm, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(batch.positions_mm[i, :n], ref.positions_mm)
 
 
 def test_a_following_error_trip_is_the_members_status_at_the_scalar_tick():
@@ -129,6 +130,6 @@ def test_the_cases_beyond_the_paper_equal_the_scalar_run(case):
     for i, (m, doc) in enumerate(zip(machines, docs)):
         ref = scalar_run(m, doc, case, traj)
         assert batch.status[i] is ref.status and batch.ticks[i] == ref.ticks
-        np.testing.assert_allclose(batch.positions_mm[i], ref.positions_mm, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(batch.positions_mm[i], ref.positions_mm)
     plain = scalar_run(machines[0], docs[0], Case.C, traj)
     assert np.abs(plain.positions_mm - batch.positions_mm[0]).max() > 1e-6     # the law changed the run

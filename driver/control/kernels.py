@@ -79,7 +79,7 @@ N_FRAME = 5                                            # friction feedforward co
 @kernel
 def filter_step(lay, coef, state, j, f, x):
     """y = F(x) for filter ``f`` of lane ``j`` (``design.filters.tdf2_step``)."""
-    return tdf2_step(coef[j], lay[j, L_B + f], lay[j, L_N + f], lay[j, L_FIR + f] != 0, state[j], lay[j, L_Z + f], x)
+    return tdf2_step(coef, j, lay[j, L_B + f], lay[j, L_N + f], lay[j, L_FIR + f] != 0, state, lay[j, L_Z + f], x)
 
 
 @kernel
