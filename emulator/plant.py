@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import random
+from typing import Sequence
 
 import numpy as np
 
@@ -126,6 +127,14 @@ class AxisPlant:
         self.st[:] = 0.0
         self.st[K.X_STUCK] = self.friction_on and self.stiction    # at rest against static friction
 
+    def adopt(self, par: np.ndarray, st: np.ndarray, j: int) -> None:
+        """Make row ``j`` of ``par`` and ``st`` (lanes of ``plant_lanes``, at least this plant's width)
+        this plant's parameters and state, with their present values: the plant and the lanes are then
+        one, whichever steps it."""
+        par[j, :self.par.size], st[j, :self.st.size] = self.par, self.st
+        self.par, self.st = par[j], st[j]
+        self._par2, self._st2 = par[j:j + 1], st[j:j + 1]
+
     def noise_mm(self) -> float:
         """The next sample's encoder noise (mm), from this axis's generator (0 without noise)."""
         return self._gauss(0.0, self.noise_sd) if self.noise_sd else 0.0
@@ -160,3 +169,13 @@ class AxisPlant:
 
     def step(self, code: int, enabled: bool) -> None:
         K.code_step(self._par2, self._st2, 0, float(code), bool(enabled), self.noise_mm())
+
+
+def plant_lanes(plants: Sequence[AxisPlant]) -> tuple[np.ndarray, np.ndarray]:
+    """(par, st): every plant a row (lane) of the plant kernel's arrays, padded to the longest loop, each
+    plant adopting its row (``AxisPlant.adopt``), so that ``plant_kernel.tick`` steps them all at once."""
+    par = np.zeros((len(plants), max(p.par.size for p in plants)))
+    st = np.zeros((len(plants), max(p.st.size for p in plants)))
+    for j, p in enumerate(plants):
+        p.adopt(par, st, j)
+    return par, st

@@ -140,8 +140,8 @@ def reported(par, st, j):
 
 @kernel
 def tick(par, st, codes, enabled, noise, out):
-    """Every lane one sample: lane j with D/A code codes[j] and noise noise[j]; what its encoder reports
-    (``reported``) into out[j]."""
+    """Every lane one sample: lane j with D/A code codes[j] while enabled[j] (non-zero), and encoder noise
+    noise[j]; what its encoder reports (``reported``) into out[j]."""
     for j in range(par.shape[0]):
-        code_step(par, st, j, codes[j], enabled, noise[j])
+        code_step(par, st, j, codes[j], enabled[j] != 0.0, noise[j])
         out[j] = reported(par, st, j)

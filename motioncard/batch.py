@@ -36,7 +36,7 @@ from driver.control.kernels import G_AHEAD, G_CODE, G_FRESH, G_MEASURED, G_REFER
 from driver.control.packing import Lanes, trajectory_table
 from driver.control.scheduler import RunStatus
 from driver.motion.trajectory import Trajectory
-from emulator.plant import AxisPlant, axis_seed
+from emulator.plant import AxisPlant, axis_seed, plant_lanes
 from emulator.plant_kernel import tick as plant_tick
 from machine.errors import MotionCardError
 from machine.model import Machine
@@ -64,10 +64,10 @@ def _lanes(values) -> np.ndarray:
 
 @kernel
 def _plant_then_inputs(par, st, codes, enabled, noise, measured, sig, ref, shift, preview, k, n_axes):
-    """Every lane's plant one sample with its D/A code of the last tick (``plant_kernel.tick``), then its
-    tick-k inputs (member i = lane // n_axes, axis a = lane % n_axes): the reference ref[k, a] + shift[lane],
-    the reference ``preview[lane]`` ticks ahead (held at the end), the measured position and fresh (the
-    pure simulation has no gaps)."""
+    """Every lane's plant one sample with its D/A code of the last tick while ``enabled`` (per lane;
+    ``plant_kernel.tick``), then its tick-k inputs (member i = lane // n_axes, axis a = lane % n_axes):
+    the reference ref[k, a] + shift[lane], the reference ``preview[lane]`` ticks ahead (held at the end),
+    the measured position and fresh (the pure simulation has no gaps)."""
     for j in range(sig.shape[0]):
         codes[j] = sig[j, G_CODE]
     plant_tick(par, st, codes, enabled, noise, measured)
@@ -117,12 +117,8 @@ class BatchSimulator:
 
     # -- configuration, from the scalar objects -----------------------------------------------------
     def _setup_plant_lanes(self, plants: list[AxisPlant]) -> None:
-        """Every plant's row of the plant kernel's parameters and state (padded to the longest loop)."""
-        self.plant_par = np.zeros((len(plants), max(p.par.size for p in plants)))
-        self.plant_state = np.zeros((len(plants), max(p.st.size for p in plants)))
-        for j, p in enumerate(plants):
-            self.plant_par[j, :p.par.size] = p.par
-            self.plant_state[j, :p.st.size] = p.st
+        """Every plant a row of the plant kernel's arrays (``plant_lanes``)."""
+        self.plant_par, self.plant_state = plant_lanes(plants)
         self.cpm = _lanes([p.cpm for p in plants])
         self.quantized = any(p.quantize for p in plants)
 
@@ -168,9 +164,9 @@ class BatchSimulator:
         noise = self._noise(n_ticks + 1)
         par, st = self.plant_par, self.plant_state.copy()   # the plants at power-on (a run may be repeated)
         codes = np.zeros(lanes)
-        zeros = np.zeros(lanes)
+        zeros, ones = np.zeros(lanes), np.ones(lanes)
         measured = np.empty(lanes)
-        plant_tick(par, st, codes, False, zeros if noise is None else noise[0], measured)  # priming: drives off
+        plant_tick(par, st, codes, zeros, zeros if noise is None else noise[0], measured)  # priming: drives off
         p = measured.copy()
         shift = p.reshape(-1, A) - traj.ref_mm[0]           # (members, axes): the trajectory starts there
         c = self.lanes
@@ -181,7 +177,7 @@ class BatchSimulator:
         positions = np.empty((n_ticks, lanes))
         clamped0 = state[:, S_CLAMPED].copy()
         for k in range(n_ticks):                             # tick 0 steps with the priming commands (off)
-            _plant_then_inputs(par, st, codes, k > 0, zeros if noise is None else noise[k + 1], measured, sig,
+            _plant_then_inputs(par, st, codes, ones if k > 0 else zeros, zeros if noise is None else noise[k + 1], measured, sig,
                                ref, shift_lanes, preview, k, A)
             positions[k] = measured
             tick(lay, coef, state, sig, table, k, A)         # the controller's laws, compiled, every lane
