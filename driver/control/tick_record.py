@@ -17,7 +17,7 @@ from driver.control.controller import AxisController, Controller
 class TickRecord:
     """One tick, as the scheduler hands it to its sink (see the module docstring)."""
     __slots__ = ("tick", "sync", "t_planned_s", "t_sync_s", "t_feedback_s", "t_commands_s", "handoff_s",
-                 "feedback", "missed_slots", "axes", "codes", "positions_mm", "fresh", "status")
+                 "feedback", "missed_slots", "axes", "signals", "codes", "positions_mm", "fresh", "status")
 
     def __init__(self, card: MotionCard, controller: Controller):
         self.tick = 0                       # tick index in the trajectory
@@ -30,6 +30,7 @@ class TickRecord:
         self.feedback = FeedbackStatus.TIMEOUT
         self.missed_slots = 0               # real-time grid slots skipped so far
         self.axes: Sequence[AxisController] = controller.axes   # reference, shaped, position, error, ...
+        self.signals = controller.sig       # the same signals as rows: (axes, kernels.N_SIG), columns G_*
         self.codes: Sequence[int] = card.codes                  # D/A codes written this tick
         self.positions_mm: Sequence[float] = card.position_mm   # measured positions, mm
         self.fresh: Sequence[bool] = card.fresh                 # per axis: the value belongs to this tick

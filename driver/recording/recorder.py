@@ -21,6 +21,8 @@ import can
 import numpy as np
 
 from driver.card.motion_card import FeedbackStatus
+from driver.control.kernels import (G_APPLIED, G_COUPLING, G_DISTURBANCE, G_ERROR, G_FRICTION, G_OUTPUT, G_POSITION,
+                                    G_REFERENCE, G_SHAPED, G_VELOCITY, G_VOLTS)
 from driver.control.log_level import LogLevel
 from driver.control.tick_record import TickRecord
 from driver.recording import layout
@@ -179,18 +181,18 @@ class Recorder:
         v[9] = record.missed_slots
         codes, status = record.codes, record.status
         j = N_TICK_VALUES
-        for i, a in enumerate(record.axes):
-            v[j] = a.reference
-            v[j + 1] = a.shaped
-            v[j + 2] = a.position
-            v[j + 3] = a.error
-            v[j + 4] = a.velocity
-            v[j + 5] = a.output
-            v[j + 6] = a.disturbance
-            v[j + 7] = a.applied
-            v[j + 8] = a.volts
-            v[j + 9] = a.friction
-            v[j + 10] = a.coupling
+        for i, a in enumerate(record.signals.tolist()):   # one list of every axis's signals (G_* columns)
+            v[j] = a[G_REFERENCE]
+            v[j + 1] = a[G_SHAPED]
+            v[j + 2] = a[G_POSITION]
+            v[j + 3] = a[G_ERROR]
+            v[j + 4] = a[G_VELOCITY]
+            v[j + 5] = a[G_OUTPUT]
+            v[j + 6] = a[G_DISTURBANCE]
+            v[j + 7] = a[G_APPLIED]
+            v[j + 8] = a[G_VOLTS]
+            v[j + 9] = a[G_FRICTION]
+            v[j + 10] = a[G_COUPLING]
             v[j + 11] = codes[i]
             v[j + 12] = fresh[i]
             v[j + 13] = status[i]
