@@ -94,9 +94,19 @@ def first_call(what: str, call: Callable[[], object]) -> None:
     except Exception as exc:
         if KERNELS != COMPILED:
             raise
-        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-        raise MotionCardError(f"{what}: numba could not compile the kernels ({type(exc).__name__}: {first}); "
+        raise MotionCardError(f"{what}: numba could not compile the kernels ({type(exc).__name__}: {_gist(exc)}); "
                               f"{ENV}={INTERPRETED} runs them as Python") from exc
+
+
+def _gist(exc: Exception) -> str:
+    """The line of a compiler error that says what failed (numba's first lines name only its pipeline
+    stage), and the first place in the source outside the installed packages (the law or kernel that
+    failed, not numba's own overloads), when it says so."""
+    lines = [ln.strip() for ln in str(exc).strip().splitlines() if ln.strip()]
+    what = next((ln for ln in lines if not ln.startswith("Failed in ")), lines[0] if lines else type(exc).__name__)
+    where = next((ln for ln in lines if ln.startswith('File "') and "site-packages" not in ln), "")
+    what = what.rstrip(":")
+    return f"{what}, at {where[5:].rstrip(':')}" if where else what
 
 
 def describe() -> str:

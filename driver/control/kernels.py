@@ -15,8 +15,8 @@ CCC's path frame (tangent, normal, curvature) and the friction feedforward colum
 ``tick(lay, coef, state, sig, table, k, n_axes)`` runs one tick of every lane, controller by
 controller (``n_axes`` lanes each): ``update`` per lane, then the CCC of its first two axes and the
 friction feedforward (``extend``), then the D/A and ``commit``. The real-time scheduler, lockstep and
-``replay --check`` call this one function, the batch simulator's kernel path calls it over the lanes
-of many members (``motioncard.batch``: its default path steps the same laws as arrays);
+``replay --check`` call this one function, the batch simulator calls it over the lanes of many
+members (``motioncard.batch``);
 ``AxisController`` calls the per-lane parts for a single axis. The laws, with the paper's
 equations:
 

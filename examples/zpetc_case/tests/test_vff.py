@@ -70,7 +70,7 @@ def test_the_scheduler_the_batch_and_a_sweep_run_it_alike_and_it_tracks():
     assert err(vff) < err(b) / 10, (err(vff), err(b))                  # the feedforward's point
     batch = BatchSimulator([(MACHINE, DOC), (MACHINE, DOC)], Case("VFF"), traj).run()
     for i in range(2):
-        np.testing.assert_allclose(batch.positions_mm[i], vff.positions_mm, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(batch.positions_mm[i], vff.positions_mm)
     spec = parse_spec('[run]\ncase = "vff"\nfeed = 5000\nradius = 20\nturns = 0.3\n'
                       '[grid]\n"design.dob.lpf_cutoff_hz" = [79.57747154594767]\n', MACHINE)
     rows = run_batch(MACHINE, list(spec.runs()))["rows"]
@@ -108,6 +108,20 @@ def test_a_law_that_does_not_compile_is_one_line_naming_the_plugin():
                                               r"\(\w+: .*\); MOTIONCARD_KERNELS=interpreted runs them as Python$"):
         Controller(MACHINE, DOC, case)
     assert Controller(MACHINE, DOC, Case.C).preview > 0                  # the built-in cases still work
+
+
+@pytest.mark.skipif(jit.KERNELS != jit.COMPILED, reason="the kernels are not compiled here")
+def test_a_law_that_allocates_is_refused_with_where_it_allocates():
+    """Laws compile without numba's runtime, as the kernels do: an array made in the loop is refused,
+    and the line points at the law, not at numba's own code."""
+    def allocating(params, state, signals):
+        return np.zeros(2)[0]
+    case = ControlCase("ALLOC", "a law that makes an array", observer=True, feedforward=False, design=CASE.design,
+                       law=allocating, plugin=Case("VFF").plugin)
+    with pytest.raises(MotionCardError, match=r"^case ALLOC \(plug-in vff .*\): numba could not compile the kernels "
+                                              r"\(TypingError: No implementation of function .*zeros.*, at "
+                                              r'".*test_vff\.py", line \d+\); MOTIONCARD_KERNELS='):
+        Controller(MACHINE, DOC, case)
 
 
 def _cli(*args, cwd):
