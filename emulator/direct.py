@@ -30,9 +30,7 @@ class DirectAxes:
         self.node_ids = [a.node_id for a in machine.axes]
         self.exact = not machine.emulator.encoder_quantization
         n = len(self.plants)
-        self._codes, self._enabled = np.zeros(n), np.zeros(n)
-        self._noise, self._reported = np.zeros(n), np.zeros(n)
-        self._noisy = [(i, p) for i, p in enumerate(self.plants) if p.noise_sd]
+        self._codes, self._enabled, self._reported = np.zeros(n), np.zeros(n), np.zeros(n)
         self.counts = [0] * n                         # int32 encoder counts after the latest step
         self.positions_mm = [0.0] * n                 # measured positions after the latest step, mm
 
@@ -40,9 +38,7 @@ class DirectAxes:
         """One sampling period for every axis: plant i driven by D/A code ``codes[i]`` when ``enabled[i]``."""
         self._codes[:] = codes
         self._enabled[:] = enabled
-        for i, p in self._noisy:                      # each axis's own generator, in the nodes' order
-            self._noise[i] = p.noise_mm()
-        tick(self.par, self.st, self._codes, self._enabled, self._noise, self._reported)
+        tick(self.par, self.st, self._codes, self._enabled, self._reported)
         self.counts = [int(c) for c in self.st[:, X_COUNT].tolist()]   # already wrapped to int32 by the encoder
         self.positions_mm = self.st[:, X_MEASURED].tolist()
 

@@ -26,7 +26,6 @@ against Fs when |w| exceeds it, and sticks again when its velocity would change 
 from __future__ import annotations
 
 import math
-import random
 from typing import Sequence
 
 import numpy as np
@@ -68,7 +67,7 @@ class AxisPlant:
     plant kernel (``emulator.plant_kernel``), read through the attributes below."""
     __slots__ = ("dt", "lsb_v", "min_code", "max_code", "scale", "cpm", "quantize", "loop", "par", "st", "_par2", "_st2",
                  "fc", "fs", "fs_minus_fc", "vs", "veps", "viscous", "stiction", "step_amp", "step_t", "sine_amp",
-                 "sine_w", "offset_mm_s", "noise_sd", "rng", "friction_on", "disturbance_on", "_gauss")
+                 "sine_w", "offset_mm_s", "noise_sd", "seed", "friction_on", "disturbance_on")
 
     def __init__(self, spec: AxisSpec, settings: EmulatorSettings, period_s: float, seed: int):
         em = spec.emulation
@@ -99,16 +98,17 @@ class AxisPlant:
         self.sine_amp = em.disturbance_sine_mm_s
         self.sine_w = 2.0 * math.pi * em.disturbance_sine_hz
         self.noise_sd = em.encoder_noise_mm if settings.noise else 0.0
-        self.rng = random.Random(seed)
-        self._gauss = self.rng.gauss
+        self.seed = seed
         self.par = self._parameters()
-        self.st = np.zeros(K.N_ST + self.loop.n)
+        self.st = np.zeros(K.N_ST + self.loop.n + (K.N_RNG if self.noise_sd else 0))
+        if self.noise_sd:                         # the generator continues across resets, as it always has
+            self.st[K.N_ST + self.loop.n:] = K.seed_state(seed)
         self._par2, self._st2 = self.par[None, :], self.st[None, :]    # the kernels' one-row lane (views)
         self.reset()
         # the kernels' first calls compile them or load them from numba's cache (a quarter of a second):
         # here, on scratch state, not on the node's first SYNC, where it would trip the watchdog
-        jit.first_call("emulator plant", lambda: (K.code_step(self._par2, self._st2.copy(), 0, 0.0, False, 0.0),
-                                                  K.velocity_step(self._par2, self._st2.copy(), 0, 0.0, False, 0.0)))
+        jit.first_call("emulator plant", lambda: (K.code_step(self._par2, self._st2.copy(), 0, 0.0, False),
+                                                  K.velocity_step(self._par2, self._st2.copy(), 0, 0.0, False)))
 
     def _parameters(self) -> np.ndarray:
         """This axis's row of the plant kernel's parameters."""
@@ -117,14 +117,15 @@ class AxisPlant:
         par[:K.N_PAR] = (self.dt, self.lsb_v, self.min_code, self.max_code, self.scale, self.cpm, self.offset_mm_s,
                          self.friction_on, self.stiction, self.fc, self.fs, self.fs_minus_fc, self.vs, self.veps,
                          self.viscous, self.disturbance_on, self.step_amp, self.step_t, self.sine_amp, self.sine_w,
-                         bool(self.noise_sd), loop.n, not any(loop.a[1:]), self.quantize)
+                         bool(self.noise_sd), loop.n, not any(loop.a[1:]), self.quantize, self.noise_sd,
+                         K.N_ST + loop.n)
         par[K.N_PAR:K.N_PAR + loop.n + 1] = loop.b
         par[K.N_PAR + loop.n + 1:] = loop.a
         return par
 
     def reset(self) -> None:
         """Power-on state: at rest at the origin."""
-        self.st[:] = 0.0
+        self.st[:K.N_ST + self.loop.n] = 0.0              # not the noise generator's state
         self.st[K.X_STUCK] = self.friction_on and self.stiction    # at rest against static friction
 
     def adopt(self, par: np.ndarray, st: np.ndarray, j: int) -> None:
@@ -134,10 +135,6 @@ class AxisPlant:
         par[j, :self.par.size], st[j, :self.st.size] = self.par, self.st
         self.par, self.st = par[j], st[j]
         self._par2, self._st2 = par[j:j + 1], st[j:j + 1]
-
-    def noise_mm(self) -> float:
-        """The next sample's encoder noise (mm), from this axis's generator (0 without noise)."""
-        return self._gauss(0.0, self.noise_sd) if self.noise_sd else 0.0
 
     def _get(index: int, doc: str, cast=float):
         return property(lambda self: cast(self.st[index]), doc=doc)
@@ -165,10 +162,10 @@ class AxisPlant:
         """Advance one sample with velocity command w (mm/s) held from the previous cycle.
 
         ``enabled``: the servo amplifier is on (its input offset acts); off, w must be 0."""
-        K.velocity_step(self._par2, self._st2, 0, float(w_mm_s), bool(enabled), self.noise_mm())
+        K.velocity_step(self._par2, self._st2, 0, float(w_mm_s), bool(enabled))
 
     def step(self, code: int, enabled: bool) -> None:
-        K.code_step(self._par2, self._st2, 0, float(code), bool(enabled), self.noise_mm())
+        K.code_step(self._par2, self._st2, 0, float(code), bool(enabled))
 
 
 def plant_lanes(plants: Sequence[AxisPlant]) -> tuple[np.ndarray, np.ndarray]:

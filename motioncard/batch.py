@@ -63,14 +63,14 @@ def _lanes(values) -> np.ndarray:
 
 
 @kernel
-def _plant_then_inputs(par, st, codes, enabled, noise, measured, sig, ref, shift, preview, k, n_axes):
+def _plant_then_inputs(par, st, codes, enabled, measured, sig, ref, shift, preview, k, n_axes):
     """Every lane's plant one sample with its D/A code of the last tick while ``enabled`` (per lane;
     ``plant_kernel.tick``), then its tick-k inputs (member i = lane // n_axes, axis a = lane % n_axes):
     the reference ref[k, a] + shift[lane], the reference ``preview[lane]`` ticks ahead (held at the end),
     the measured position and fresh (the pure simulation has no gaps)."""
     for j in range(sig.shape[0]):
         codes[j] = sig[j, G_CODE]
-    plant_tick(par, st, codes, enabled, noise, measured)
+    plant_tick(par, st, codes, enabled, measured)
     last = ref.shape[0] - 1
     for j in range(sig.shape[0]):
         a = j % n_axes
@@ -111,7 +111,6 @@ class BatchSimulator:
         self.plants = plants
         self.preview = np.repeat([c.preview for c in self.controllers], self.n_axes).astype(np.int64)
         self.limits = _lanes([a.limits.following_error_mm for m, _ in members for a in m.axes])
-        self.noise_sd = _lanes([p.noise_sd for p in plants])
         self._setup_plant_lanes(plants)
         self._setup_control_lanes(members)
 
@@ -144,29 +143,16 @@ class BatchSimulator:
                                 [(col, j, lead, model) for (j, lead, model), col in self.friction_columns.items()])
 
     # -- the run ------------------------------------------------------------------------------------
-    def _noise(self, n_steps: int) -> np.ndarray | None:
-        """Every lane's encoder noise for ``n_steps`` plant steps, drawn from the plant's own generator in
-        the order the scalar plant draws it."""
-        if not self.noise_sd.any():
-            return None
-        out = np.zeros((n_steps, len(self.plants)))
-        for j, p in enumerate(self.plants):
-            if p.noise_sd:
-                gauss, sd = p.rng.gauss, p.noise_sd
-                out[:, j] = [gauss(0.0, sd) for _ in range(n_steps)]
-        return out
-
     def run(self) -> BatchResult:
         traj = self.trajectory
         n_ticks = traj.ticks
         lanes = len(self.plants)
         A = self.n_axes
-        noise = self._noise(n_ticks + 1)
         par, st = self.plant_par, self.plant_state.copy()   # the plants at power-on (a run may be repeated)
         codes = np.zeros(lanes)
         zeros, ones = np.zeros(lanes), np.ones(lanes)
         measured = np.empty(lanes)
-        plant_tick(par, st, codes, zeros, zeros if noise is None else noise[0], measured)  # priming: drives off
+        plant_tick(par, st, codes, zeros, measured)        # the priming cycle: drives off
         p = measured.copy()
         shift = p.reshape(-1, A) - traj.ref_mm[0]           # (members, axes): the trajectory starts there
         c = self.lanes
@@ -177,8 +163,7 @@ class BatchSimulator:
         positions = np.empty((n_ticks, lanes))
         clamped0 = state[:, S_CLAMPED].copy()
         for k in range(n_ticks):                             # tick 0 steps with the priming commands (off)
-            _plant_then_inputs(par, st, codes, ones if k > 0 else zeros, zeros if noise is None else noise[k + 1], measured, sig,
-                               ref, shift_lanes, preview, k, A)
+            _plant_then_inputs(par, st, codes, ones if k > 0 else zeros, measured, sig, ref, shift_lanes, preview, k, A)
             positions[k] = measured
             tick(lay, coef, state, sig, table, k, A)         # the controller's laws, compiled, every lane
         clamped = state[:, S_CLAMPED] - clamped0

@@ -1,6 +1,7 @@
 """The pure axis model: timing contract, D/A, friction, encoder."""
 
 import dataclasses
+import random
 
 import numpy as np
 import pytest
@@ -168,6 +169,28 @@ def test_noise_is_deterministic_per_seed():
             out.append(p.measured_mm)
         runs.append(out)
     assert runs[0] == runs[1] and runs[0] != runs[2]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 7919, 2**40 + 3])
+def test_the_noise_kernel_is_cpythons_random_gauss_bit_for_bit(seed):
+    """Each lane's generator is CPython's random.Random written as a kernel: the same samples for the
+    same seed, through several refills of its 624 words and both halves of Box-Muller."""
+    m = load_machine()
+    axes = list(m.axes)
+    sd = 0.0013
+    axes[0] = dataclasses.replace(axes[0], emulation=dataclasses.replace(axes[0].emulation, encoder_noise_mm=sd))
+    m = dataclasses.replace(m, axes=tuple(axes))
+    p = _plant(m, seed=seed)
+    rng = random.Random(seed)
+    got, want = [], []
+    for _ in range(1500):                                   # 1500 samples: 3000 randoms, 6000 words
+        p.step(0, False)                                     # at rest at 0: what it reads is the noise
+        got.append(p.measured_mm)
+        want.append(0.0 + rng.gauss(0.0, sd))
+    assert got == want
+    p.reset()                                                # a reset keeps the generator going
+    p.step(0, False)
+    assert p.measured_mm == rng.gauss(0.0, sd)
 
 
 def test_mismatch_scales_gain_and_poles():
