@@ -1,8 +1,10 @@
 """Instructions per control tick (valgrind callgrind): the scheduler over the pure simulation, lockstep.
 
 Counts instructions, not seconds, so the figure does not depend on what else the host is doing. Two
-trajectory lengths are run and differenced, which cancels start-up (imports, design); a first,
-shorter run before them fills numba's cache, so neither of the two compiles the kernels. With
+trajectory lengths (0.1 and 1.5 turns) are run and differenced, which cancels start-up (imports,
+design; the same hash seed in both, and 15 000 ticks between them, so that what start-up scatters
+stays below a percent of the difference); a first, shorter run before them fills numba's cache,
+so neither of the two compiles the kernels. With
 ``--baseline-tree DIR`` the same is measured for an older checkout of this repository (for example
 ``git worktree add /tmp/base <commit>``, which must have the same layout) and the two are printed
 side by side. Needs valgrind.
@@ -15,6 +17,7 @@ side by side. Needs valgrind.
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import subprocess
 import sys
@@ -82,8 +85,9 @@ print("TICKS", r.ticks)
 
 
 def count(tree: Path, turns: float, script: str = SCRIPT, machine: str = "dyna1007") -> tuple[int, int]:
+    env = {**os.environ, "PYTHONHASHSEED": "0"}   # the same start-up in every run (set and dict orders)
     out = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", sys.executable, "-c",
-                          script, str(turns), str(tree), machine], capture_output=True, text=True, cwd="/tmp")
+                          script, str(turns), str(tree), machine], capture_output=True, text=True, cwd="/tmp", env=env)
     if out.returncode:
         raise SystemExit(out.stderr[-2000:])
     return int(re.search(r"TICKS (\d+)", out.stdout).group(1)), int(re.search(r"Collected : (\d+)", out.stderr).group(1))
@@ -92,7 +96,7 @@ def count(tree: Path, turns: float, script: str = SCRIPT, machine: str = "dyna10
 def per_tick(tree: Path, script: str = SCRIPT, machine: str = "dyna1007") -> float:
     count(tree, 0.05, script, machine)      # compiles the kernels for valgrind's CPU into numba's cache: not counted
     t1, i1 = count(tree, 0.1, script, machine)
-    t2, i2 = count(tree, 0.3, script, machine)
+    t2, i2 = count(tree, 1.5, script, machine)  # 15 000 ticks more: start-up's scatter (~1e8) is < 1 % of them
     return (i2 - i1) / (t2 - t1)
 
 
