@@ -67,7 +67,7 @@ class AxisPlant:
     plant kernel (``emulator.plant_kernel``), read through the attributes below."""
     __slots__ = ("dt", "lsb_v", "min_code", "max_code", "scale", "cpm", "quantize", "loop", "par", "st", "_par2", "_st2",
                  "fc", "fs", "fs_minus_fc", "vs", "veps", "viscous", "stiction", "step_amp", "step_t", "sine_amp",
-                 "sine_w", "offset_mm_s", "noise_sd", "seed", "friction_on", "disturbance_on")
+                 "sine_w", "offset_mm_s", "noise_sd", "friction_on", "disturbance_on")
 
     def __init__(self, spec: AxisSpec, settings: EmulatorSettings, period_s: float, seed: int):
         em = spec.emulation
@@ -98,7 +98,6 @@ class AxisPlant:
         self.sine_amp = em.disturbance_sine_mm_s
         self.sine_w = 2.0 * math.pi * em.disturbance_sine_hz
         self.noise_sd = em.encoder_noise_mm if settings.noise else 0.0
-        self.seed = seed
         self.par = self._parameters()
         self.st = np.zeros(K.N_ST + self.loop.n + (K.N_RNG if self.noise_sd else 0))
         if self.noise_sd:                         # the generator continues across resets, as it always has

@@ -153,12 +153,7 @@ def velocity_step(par, st, j, w, enabled):
     if par[j, P_FRICTION_ON] != 0.0 and par[j, P_STICTION] != 0.0:
         v = _with_stiction(par, st, j, w)
     elif par[j, P_FRICTION_ON] != 0.0:
-        v = st[j, X_VELOCITY]
-        if v != 0.0:
-            r = v / par[j, P_VS]
-            w -= ((par[j, P_FC] + par[j, P_FS_MINUS_FC] * math.exp(-r * r)) * math.tanh(v / par[j, P_VEPS])
-                  + par[j, P_VISCOUS] * v)
-        v = _loop(par, st, j, w)
+        v = _loop(par, st, j, w - friction(par, j, st[j, X_VELOCITY]))
     else:
         v = _loop(par, st, j, w)
     st[j, X_VELOCITY] = v

@@ -111,16 +111,12 @@ class BatchSimulator:
         self.plants = plants
         self.preview = np.repeat([c.preview for c in self.controllers], self.n_axes).astype(np.int64)
         self.limits = _lanes([a.limits.following_error_mm for m, _ in members for a in m.axes])
-        self._setup_plant_lanes(plants)
+        self.plant_par, self.plant_state = plant_lanes(plants)   # every plant a row of the plant kernel's arrays
+        self.cpm = _lanes([p.cpm for p in plants])
+        self.quantized = any(p.quantize for p in plants)
         self._setup_control_lanes(members)
 
     # -- configuration, from the scalar objects -----------------------------------------------------
-    def _setup_plant_lanes(self, plants: list[AxisPlant]) -> None:
-        """Every plant a row of the plant kernel's arrays (``plant_lanes``)."""
-        self.plant_par, self.plant_state = plant_lanes(plants)
-        self.cpm = _lanes([p.cpm for p in plants])
-        self.quantized = any(p.quantize for p in plants)
-
     def _setup_control_lanes(self, members) -> None:
         """Every member's controller as lanes of one ``Lanes`` (n_axes each), the laws those of its
         ``Controller``; the friction feedforward columns shared by members with the same model and lead."""

@@ -11,6 +11,7 @@ the file; if both are killed, the periodic chunk flushes leave all but the last 
 from __future__ import annotations
 
 import mmap
+import operator
 import os
 import sys
 import time
@@ -48,6 +49,11 @@ LIVE_START_TIMEOUT_S = 20.0        # the writer's live server binds in well unde
 FEEDBACK_CODES = {FeedbackStatus.FRESH: 0, FeedbackStatus.PARTIAL: 1, FeedbackStatus.TIMEOUT: 2}
 # the level a backend event is logged at (anything else: INFO)
 BACKEND_EVENT_LEVELS = {"lost": LogLevel.ERROR, "emcy": LogLevel.ERROR, "boot_up": LogLevel.WARNING}
+
+# the controller's signals in the order of the float fields of layout.AXIS_DTYPE (ref .. coupling)
+_SIGNALS = operator.itemgetter(G_REFERENCE, G_SHAPED, G_POSITION, G_ERROR, G_VELOCITY, G_OUTPUT, G_DISTURBANCE,
+                               G_APPLIED, G_VOLTS, G_FRICTION, G_COUPLING)
+N_SIGNALS = 11
 
 
 
@@ -182,20 +188,10 @@ class Recorder:
         codes, status = record.codes, record.status
         j = N_TICK_VALUES
         for i, a in enumerate(record.signals.tolist()):   # one list of every axis's signals (G_* columns)
-            v[j] = a[G_REFERENCE]
-            v[j + 1] = a[G_SHAPED]
-            v[j + 2] = a[G_POSITION]
-            v[j + 3] = a[G_ERROR]
-            v[j + 4] = a[G_VELOCITY]
-            v[j + 5] = a[G_OUTPUT]
-            v[j + 6] = a[G_DISTURBANCE]
-            v[j + 7] = a[G_APPLIED]
-            v[j + 8] = a[G_VOLTS]
-            v[j + 9] = a[G_FRICTION]
-            v[j + 10] = a[G_COUPLING]
-            v[j + 11] = codes[i]
-            v[j + 12] = fresh[i]
-            v[j + 13] = status[i]
+            v[j:j + N_SIGNALS] = _SIGNALS(a)
+            v[j + N_SIGNALS] = codes[i]
+            v[j + N_SIGNALS + 1] = fresh[i]
+            v[j + N_SIGNALS + 2] = status[i]
             j += N_AXIS_VALUES
         self.ticks.put(*v)
         if self._backend_events:
