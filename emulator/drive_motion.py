@@ -22,13 +22,22 @@ what the master reads and writes (0x6064, 0x6062, 0x607A, 0x607D, 0x60C1) is tha
 homing sets so that the home position reads the home offset 0x607C.
 
 Window and time objects (0x6065/6, 0x6067/8, 0x606D/E, 0x606F/70) count SYNC periods:
-ceil(ms / period). Everything here is floats and ints; faults are flags the node turns into states.
+ceil(ms / period). Faults are flags the node turns into states.
+
+The per-SYNC law (``step``: the trajectories, the loop, the windows) is written once, as compiled
+kernels over this drive's parameter and state rows (``emulator.drive_motion_kernel``); this class
+is the drive's view of those rows (its attributes read and write them) and does what happens only
+when a controlword or a parameter arrives: PP's new set-point, homing's start, a reset.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
+from design import jit
+from driver.protocol import homing
 from driver.protocol.cia402 import (
     CW_CHANGE_SET_IMMEDIATELY,
     CW_HALT,
@@ -42,27 +51,36 @@ from driver.protocol.cia402 import (
     SW_SET_POINT_ACKNOWLEDGE,
     SW_SPEED_ZERO,
     SW_TARGET_REACHED,
-    Mode,
 )
-
-from driver.protocol import homing
-from .axis_io import NEGATIVE_LIMIT, POSITIVE_LIMIT, AxisInputs
 from driver.protocol.homing import HomingStatus
-from .ramps import ramp_velocity, step_position
+from . import drive_motion_kernel as K
+from .axis_io import AxisInputs
+from .drive_motion_kernel import CSP, HM, IP, PP, PV
 
-PP, PV, HM, IP, CSP = (int(Mode.PROFILE_POSITION), int(Mode.PROFILE_VELOCITY), int(Mode.HOMING),
-                       int(Mode.INTERPOLATED_POSITION), int(Mode.CYCLIC_SYNCHRONOUS_POSITION))
 POSITION_MODES = (PP, HM, IP, CSP)
 WINDOW_OFF = 0xFFFFFFFF                  # 0x6065: following error monitoring off
 INT32_MIN, INT32_MAX = -(1 << 31), (1 << 31) - 1
+
+
+def _field(row: str, index: int, cast, doc: str) -> property:
+    """An attribute that is element ``index`` of the ``row`` ('par' or 'st') the kernels use."""
+    def get(self):
+        return cast(getattr(self, row)[index])
+
+    def put(self, value) -> None:
+        getattr(self, row)[index] = value
+    return property(get, put, doc=doc)
 
 
 class DriveMotion:
     """Set-points, trajectory generator, position loop and windows of one drive (module docstring)."""
 
     def __init__(self, period_s: float, inputs: AxisInputs, gain_per_s: float, feedforward: float):
-        self.dt = period_s
         self.inputs = inputs
+        self._par2 = np.zeros((1, K.N_PAR))              # the kernels' one-row lane
+        self._st2 = np.zeros((1, K.N_ST))
+        self.par, self.st = self._par2[0], self._st2[0]
+        self.dt = period_s
         self.kp = gain_per_s
         self.ff = feedforward
         # parameters in drive units (the node writes them; the defaults are the dictionary's)
@@ -90,12 +108,99 @@ class DriveMotion:
         self.ip_record = 0                  # 0x60C1:1
         self.ip_cycles = 1                  # 0x60C2 in SYNC periods
         self.pv_target = 0                  # 0x60FF (PV shares it with CSV)
+        self.pending = None
         self.power_on()
+        # the kernel's first call compiles it or loads it from numba's cache: here, on scratch state,
+        # not on the drive's first SYNC (the types are those ``step`` passes)
+        jit.first_call("emulator drive motion", lambda: K.step(self._par2, self._st2.copy(), 0, PP, 0, 0, 0.0, 0,
+                                                               False, 0))
+
+    # -- the rows, as attributes ----------------------------------------------------------------------
+    P, S = "par", "st"
+    dt = _field(P, K.Q_DT, float, "the SYNC period (s)")
+    kp = _field(P, K.Q_KP, float, "the position loop's gain K_p (1/s, 0x2110)")
+    ff = _field(P, K.Q_FF, float, "the position loop's velocity feedforward (0x2111)")
+    target_position = _field(P, K.Q_TARGET_POSITION, int, "0x607A")
+    profile_velocity = _field(P, K.Q_PROFILE_VELOCITY, int, "0x6081 (inc/s)")
+    max_profile_velocity = _field(P, K.Q_MAX_PROFILE_VELOCITY, int, "0x607F (inc/s)")
+    profile_acceleration = _field(P, K.Q_PROFILE_ACCELERATION, int, "0x6083 (inc/s^2)")
+    profile_deceleration = _field(P, K.Q_PROFILE_DECELERATION, int, "0x6084 (inc/s^2)")
+    software_min = _field(P, K.Q_SOFTWARE_MIN, int, "0x607D:1")
+    software_max = _field(P, K.Q_SOFTWARE_MAX, int, "0x607D:2")
+    following_window = _field(P, K.Q_FOLLOWING_WINDOW, int, "0x6065 (inc)")
+    following_cycles = _field(P, K.Q_FOLLOWING_CYCLES, int, "0x6066 in SYNC periods")
+    position_window = _field(P, K.Q_POSITION_WINDOW, int, "0x6067 (inc)")
+    position_cycles = _field(P, K.Q_POSITION_CYCLES, int, "0x6068 in SYNC periods")
+    velocity_window = _field(P, K.Q_VELOCITY_WINDOW, int, "0x606D (inc/s)")
+    velocity_cycles = _field(P, K.Q_VELOCITY_CYCLES, int, "0x606E in SYNC periods")
+    velocity_threshold = _field(P, K.Q_VELOCITY_THRESHOLD, int, "0x606F (inc/s)")
+    threshold_cycles = _field(P, K.Q_THRESHOLD_CYCLES, int, "0x6070 in SYNC periods")
+    homing_switch_speed = _field(P, K.Q_HOMING_SWITCH_SPEED, int, "0x6099:1 (inc/s)")
+    homing_zero_speed = _field(P, K.Q_HOMING_ZERO_SPEED, int, "0x6099:2 (inc/s)")
+    homing_acceleration = _field(P, K.Q_HOMING_ACCELERATION, int, "0x609A (inc/s^2)")
+    home_offset = _field(P, K.Q_HOME_OFFSET, int, "0x607C (inc)")
+    velocity_offset = _field(P, K.Q_VELOCITY_OFFSET, int, "0x60B1 (inc/s)")
+    ip_record = _field(P, K.Q_IP_RECORD, int, "0x60C1:1 (inc)")
+    ip_cycles = _field(P, K.Q_IP_CYCLES, int, "0x60C2 in SYNC periods")
+    pv_target = _field(P, K.Q_PV_TARGET, int, "0x60FF (inc/s)")
+    p_demand = _field(S, K.S_P_DEMAND, float, "the position demand (counts)")
+    v_demand = _field(S, K.S_V_DEMAND, float, "its velocity (inc/s)")
+    command = _field(S, K.S_COMMAND, float, "the velocity demand to the velocity loop (inc/s, 0x606B)")
+    pv_goal = _field(S, K.S_PV_GOAL, float, "PV: the ramp's goal (the target, clipped; 0 when halted)")
+    clipped = _field(S, K.S_CLIPPED, bool, "a set-point was clipped when it arrived (bit 11 at the next SYNC)")
+    active = _field(S, K.S_ACTIVE, bool, "PP: a set-point is being moved to")
+    target_raw = _field(S, K.S_TARGET_RAW, float, "PP: its target (counts)")
+    last_target_user = _field(S, K.S_LAST_TARGET_USER, int, "PP: the last target, in user units")
+    acknowledge = _field(S, K.S_ACKNOWLEDGE, bool, "PP: statusword bit 12")
+    limited = _field(S, K.S_LIMITED, bool, "a set-point clipped this SYNC (statusword bit 11)")
+    in_window = _field(S, K.S_IN_WINDOW, int, "samples in a row inside the window of the mode's 'reached'")
+    zero_samples = _field(S, K.S_ZERO_SAMPLES, int, "PV: samples in a row within 0x606F")
+    following_samples = _field(S, K.S_FOLLOWING_SAMPLES, int, "samples in a row beyond 0x6065")
+    following_error_flag = _field(S, K.S_FOLLOWING_ERROR_FLAG, bool, "statusword bit 13")
+    following_fault = _field(S, K.S_FOLLOWING_FAULT, bool, "raised once: the node faults (EMCY 0x8611)")
+    ip_start = _field(S, K.S_IP_START, float, "IP: the segment's start (counts)")
+    ip_end = _field(S, K.S_IP_END, float, "IP: the segment's end (counts)")
+    ip_step = _field(S, K.S_IP_STEP, int, "IP: SYNCs into the segment")
+    ip_on = _field(S, K.S_IP_ON, bool, "IP: interpolation enabled (bit 4)")
+    csp_last = _field(S, K.S_CSP_LAST, float, "CSP: the last target (counts)")
+    homing_latch = _field(S, K.S_HOMING_LATCH, int, "the home found (encoder counts)")
+    homed = _field(S, K.S_HOMED, bool, "home found since power-on")
+    home_shift = _field(S, K.S_HOME_SHIFT, int, "user position = encoder count + home_shift")
+    del P, S
+
+    @property
+    def homing_method(self) -> int:
+        """0x6098."""
+        return int(self.par[K.Q_HOMING_METHOD])
+
+    @homing_method.setter
+    def homing_method(self, method: int) -> None:
+        self.par[K.Q_HOMING_METHOD] = method
+        self.par[K.Q_SEARCHED_LIMITS] = homing.searched_limits(method)
+
+    @property
+    def homing_status(self) -> HomingStatus:
+        """Statusword bits 13, 12, 10 in homing mode."""
+        return K.HOMING_STATUSES[int(self.st[K.S_HOMING_STATUS])]
+
+    @homing_status.setter
+    def homing_status(self, status: HomingStatus) -> None:
+        self.st[K.S_HOMING_STATUS] = K.HOMING_CODES[status]
+
+    @property
+    def pending(self) -> float | None:
+        """PP: a buffered set-point (single set-point mode), in counts, or None."""
+        return float(self.st[K.S_PENDING]) if self.st[K.S_HAS_PENDING] else None
+
+    @pending.setter
+    def pending(self, raw: float | None) -> None:
+        self.st[K.S_HAS_PENDING] = raw is not None
+        self.st[K.S_PENDING] = 0.0 if raw is None else raw
 
     def power_on(self) -> None:
         """Boot or NMT reset: not homed, positions are encoder counts again."""
         self.homed = False
-        self.home_shift = 0                 # user position = encoder count + home_shift
+        self.home_shift = 0
         self.reset(0, 0.0)
 
     def cycles(self, ms: int) -> int:
@@ -105,30 +210,13 @@ class DriveMotion:
     # -- state ------------------------------------------------------------------------------------
     def reset(self, count: int, velocity_inc_s: float) -> None:
         """The demand takes over where the axis is (enable, mode change, quick stop left)."""
-        self.p_demand = float(count)
+        homed, shift = self.st[K.S_HOMED], self.st[K.S_HOME_SHIFT]
+        self.st[:] = 0.0                    # no set-point, no window counted, no fault, no homing phase
+        self.st[K.S_HOMED], self.st[K.S_HOME_SHIFT] = homed, shift
+        self.p_demand = self.target_raw = self.ip_start = self.ip_end = self.csp_last = float(count)
         self.v_demand = velocity_inc_s
-        self.command = 0.0                  # the velocity demand to the velocity loop (0x606B)
-        self.pv_goal = 0.0                  # PV: the ramp's goal (the target, clipped; 0 when halted)
-        self.clipped = False                # a set-point was clipped when it arrived (bit 11 at the next SYNC)
-        self.active = False                 # PP: a set-point is being moved to
-        self.target_raw = float(count)      # PP: its target (counts)
         self.last_target_user = count + self.home_shift
-        self.pending: float | None = None   # PP: a buffered set-point (single set-point mode)
-        self.acknowledge = False
-        self.limited = False
-        self.reached = False
-        self.in_window = 0                  # samples inside the window of the mode's "reached"
-        self.zero_samples = 0
-        self.following_samples = 0
-        self.following_error_flag = False
-        self.following_fault = False        # raised once: the node faults (EMCY 0x8611)
-        self.ip_start = self.ip_end = float(count)
-        self.ip_step = 0
-        self.ip_on = False
-        self.csp_last = float(count)
-        self.homing_phases: list = []
         self.homing_status = HomingStatus.COMPLETED if self.homed else HomingStatus.INTERRUPTED
-        self.homing_latch = 0
 
     def hold(self, count: int) -> None:
         """Stopped against a limit switch: the demand stays where the axis is (the set-points stay)."""
@@ -138,26 +226,6 @@ class DriveMotion:
 
     def following_error(self, count: int) -> int:
         return int(round(self.p_demand - count))
-
-    # -- helpers ------------------------------------------------------------------------------------
-    def _clip_user(self, user: int) -> int:
-        if user < self.software_min:
-            self.limited = True
-            return self.software_min
-        if user > self.software_max:
-            self.limited = True
-            return self.software_max
-        return user
-
-    def _speed(self) -> float:
-        top = self.max_profile_velocity
-        if self.profile_velocity > top:
-            self.limited = True
-            return float(top)
-        return float(self.profile_velocity)
-
-    def _loop(self, count: int, v_ff: float) -> float:
-        return v_ff + self.kp * (self.p_demand - count)
 
     # -- one SYNC -------------------------------------------------------------------------------------
     def on_controlword(self, mode: int, control: int, previous: int, count: int) -> None:
@@ -178,40 +246,12 @@ class DriveMotion:
 
     def step(self, mode: int, control: int, count: int, velocity_inc_s: float) -> float:
         """The velocity demand (inc/s) for this SYNC in ``mode`` with ``control`` (0x6040), the
-        encoder ``count`` of the last SYNC and the actual velocity."""
-        self.limited = self.clipped
-        self.clipped = False
-        halt = control & CW_HALT
-        if mode == CSP:
-            cmd = self._csp(count, halt)
-        elif mode == PP:
-            cmd = self._pp(control, halt, count)
-        elif mode == PV:
-            cmd = self._pv(halt, count)
-        elif mode == HM:
-            cmd = self._homing(halt, count)
-        elif mode == IP:
-            cmd = self._ip(control, halt, count)
-        else:
-            self.p_demand, self.v_demand, cmd = float(count), 0.0, 0.0
-        if mode in POSITION_MODES:
-            self._monitor_following(count)
-            if mode == PP:
-                self._monitor_position(count)
-        else:
-            self._monitor_velocity(velocity_inc_s)
-        self.command = cmd
-        return cmd
-
-    def _csp(self, count: int, halt: int) -> float:
-        if halt:
-            self.v_demand = 0.0
-            return self._loop(count, 0.0)
-        target = float(self._clip_user(self.target_position) - self.home_shift)
-        v = (target - self.csp_last) / self.dt
-        self.csp_last = self.p_demand = target
-        self.v_demand = v + self.velocity_offset
-        return self._loop(count, self.ff * v + self.velocity_offset)
+        encoder ``count`` of the last SYNC and the actual velocity (``drive_motion_kernel.step``).
+        The types are those given (ints, a float): they are not converted here, and others would make
+        numba compile the kernel again, on this SYNC."""
+        inputs = self.inputs
+        return float(K.step(self._par2, self._st2, 0, mode, control, count, velocity_inc_s,
+                            inputs.inputs, inputs.index_seen, inputs.latched_count))
 
     def _new_set_point(self, control: int) -> None:
         """PP: take 0x607A (relative to the last target with bit 6), clipped to 0x607D; with bit 5, or
@@ -220,7 +260,7 @@ class DriveMotion:
         if user < INT32_MIN or user > INT32_MAX:
             user = INT32_MIN if user < 0 else INT32_MAX
         self.limited = False
-        user = self._clip_user(user)
+        user = int(K.clip_user(self._par2, self._st2, 0, float(user)))
         self.clipped = self.limited
         self.last_target_user = user
         raw = float(user - self.home_shift)
@@ -231,144 +271,20 @@ class DriveMotion:
         self.acknowledge = True
         self.in_window = 0
 
-    def _pp(self, control: int, halt: int, count: int) -> float:
-        dt = self.dt
-        if halt:
-            v = self.v_demand
-            nv = ramp_velocity(v, 0.0, self.profile_acceleration, self.profile_deceleration, dt)
-            self.p_demand += 0.5 * (v + nv) * dt
-            self.v_demand = nv
-        elif self.active:
-            v = self.v_demand
-            self.p_demand, self.v_demand, arrived = step_position(
-                self.p_demand, v, self.target_raw, self._speed(), self.profile_acceleration,
-                self.profile_deceleration, dt)
-            if arrived:
-                self.active = False
-                if self.pending is not None:
-                    self.target_raw, self.active, self.pending = self.pending, True, None
-                    if not control & CW_NEW_SET_POINT:
-                        self.acknowledge = False             # the buffer is free again
-        else:
-            self.v_demand = 0.0
-        return self._loop(count, self.ff * self.v_demand)
-
-    def _pv(self, halt: int, count: int) -> float:
-        target = 0.0 if halt else float(self.pv_target)
-        top = self.max_profile_velocity
-        if target > top or target < -top:
-            target = float(top) if target > 0 else float(-top)
-            self.limited = True
-        v = self.v_demand
-        nv = ramp_velocity(v, target, self.profile_acceleration, self.profile_deceleration, self.dt)
-        self.p_demand += 0.5 * (v + nv) * self.dt
-        self.v_demand = nv
-        self.pv_goal = target
-        return self._loop(count, self.ff * nv)
-
-    def _ip(self, control: int, halt: int, count: int) -> float:
-        enabled = bool(control & CW_NEW_SET_POINT) and not halt
-        if enabled and not self.ip_on:
-            self.ip_start = self.ip_end = self.p_demand
-            self.ip_step = 0
-        self.ip_on = enabled
-        if not enabled:                                  # bit 4 off: hold the demand; halt: brake to rest
-            v = self.v_demand
-            nv = 0.0
-            if halt:
-                nv = ramp_velocity(v, 0.0, self.profile_acceleration, self.profile_deceleration, self.dt)
-                self.p_demand += 0.5 * (v + nv) * self.dt
-            self.v_demand = nv
-            return self._loop(count, self.ff * nv)
-        n = self.ip_cycles
-        if self.ip_step == 0:
-            self.ip_start = self.ip_end
-            self.ip_end = float(self._clip_user(self.ip_record) - self.home_shift)
-        self.ip_step += 1
-        self.p_demand = self.ip_start + (self.ip_end - self.ip_start) * self.ip_step / n
-        self.v_demand = (self.ip_end - self.ip_start) / (n * self.dt)
-        if self.ip_step >= n:
-            self.ip_step = 0
-        return self._loop(count, self.ff * self.v_demand)
-
-    # -- homing -------------------------------------------------------------------------------------
-    def _homing(self, halt: int, count: int) -> float:
-        if halt and self.homing_status is HomingStatus.IN_PROGRESS:
-            self.homing_status = HomingStatus.INTERRUPTED
-        status = self.homing_status
-        inputs = self.inputs
-        goal = 0.0
-        if status is HomingStatus.IN_PROGRESS:
-            direction, speed, event = self.homing_phases[0]
-            goal = direction * float(self.homing_switch_speed if speed == homing.SWITCH else self.homing_zero_speed)
-            bits = inputs.inputs
-            unexpected = bits & (NEGATIVE_LIMIT | POSITIVE_LIMIT) & ~homing.searched_limits(self.homing_method)
-            if unexpected and event not in (homing.Event.NEG_OFF, homing.Event.POS_OFF):
-                self.homing_status = HomingStatus.ERROR_MOVING
-                goal = 0.0
-            elif self.v_demand * direction > 0.0 and event.happened(bits, inputs.index_seen):
-                self.homing_phases.pop(0)
-                if not self.homing_phases:
-                    self._home_found(inputs.latched_count if event is homing.Event.INDEX else count)
-                    goal = 0.0
-        acc = float(self.homing_acceleration)
-        v = self.v_demand
-        nv = ramp_velocity(v, goal, acc, acc, self.dt)
-        self.p_demand += 0.5 * (v + nv) * self.dt
-        self.v_demand = nv
-        if nv == 0.0:
-            if self.homing_status is HomingStatus.ATTAINED:
-                self.homing_status = HomingStatus.COMPLETED
-            elif self.homing_status is HomingStatus.ERROR_MOVING:
-                self.homing_status = HomingStatus.ERROR_AT_REST
-        return self._loop(count, self.ff * nv)
-
     def _start_homing(self, count: int) -> None:
         method = self.homing_method
         self.homed = False
         if method not in homing.METHODS:
             self.homing_status = HomingStatus.ERROR_AT_REST if self.v_demand == 0.0 else HomingStatus.ERROR_MOVING
             return
-        self.homing_phases = homing.phases(method, self.inputs.inputs)
+        phases = homing.phases(method, self.inputs.inputs)
+        for k, (direction, speed, event) in enumerate(phases):
+            bit, level = event.value
+            self.st[K.S_PHASES + 4 * k:K.S_PHASES + 4 * k + 4] = direction, speed, bit, level
+        self.st[K.S_N_PHASES], self.st[K.S_PHASE_AT] = len(phases), 0
         self.homing_status = HomingStatus.IN_PROGRESS
-        if not self.homing_phases:
-            self._home_found(count)
-
-    def _home_found(self, home_count: int) -> None:
-        """Home is ``home_count`` (encoder counts): from now on it reads as the home offset."""
-        self.homing_latch = home_count
-        self.home_shift = self.home_offset - home_count
-        self.homed = True
-        self.homing_status = HomingStatus.ATTAINED
-
-    # -- monitoring -----------------------------------------------------------------------------------
-    def _monitor_following(self, count: int) -> None:
-        window = self.following_window
-        if window == WINDOW_OFF:
-            return
-        if abs(self.p_demand - count) > window:
-            self.following_samples += 1
-            if self.following_samples > self.following_cycles and not self.following_error_flag:
-                self.following_error_flag = self.following_fault = True
-        else:
-            self.following_samples = 0
-
-    def _monitor_position(self, count: int) -> None:
-        """PP's target reached: the actual position within 0x6067 of the target."""
-        if abs(self.target_raw - count) <= self.position_window:
-            self.in_window += 1
-        else:
-            self.in_window = 0
-
-    def _monitor_velocity(self, velocity_inc_s: float) -> None:
-        if abs(self.pv_goal - velocity_inc_s) <= self.velocity_window:
-            self.in_window += 1
-        else:
-            self.in_window = 0
-        if abs(velocity_inc_s) <= self.velocity_threshold:
-            self.zero_samples += 1
-        else:
-            self.zero_samples = 0
+        if not phases:
+            K.home_found(self._par2, self._st2, 0, float(count))
 
     # -- statusword bits 10-13 ------------------------------------------------------------------------
     def status_bits(self, mode: int, control: int) -> int:

@@ -11,13 +11,18 @@ time ``dt`` (s). No S-curve: 0x6086 offers the linear ramp only (a jerk limit is
   the smallest of the profile velocity, the last speed plus ``acc dt`` and the braking curve
   sqrt(2 dec d) to the remaining distance d; moving away from the target it first brakes at ``dec``.
   The sample that would pass the target ends on it, at rest.
+
+Both are kernels (``design.jit``): the drive's compiled motion law calls them, and so can Python.
 """
 
 from __future__ import annotations
 
 import math
 
+from design.jit import kernel
 
+
+@kernel
 def ramp_velocity(v: float, target: float, acc: float, dec: float, dt: float) -> float:
     """The next velocity demand (module docstring)."""
     if v == target:
@@ -39,6 +44,7 @@ def ramp_velocity(v: float, target: float, acc: float, dec: float, dt: float) ->
     return target if nxt <= target else nxt
 
 
+@kernel
 def step_position(p: float, v: float, target: float, vmax: float, acc: float, dec: float,
                   dt: float) -> tuple[float, float, bool]:
     """One sample of the on-line trapezoid: (position demand, velocity demand, arrived)."""
