@@ -96,6 +96,8 @@ def _tuned(d: MachineDesign) -> dict[str, Any] | None:
 
 
 def build_document(d: MachineDesign) -> dict[str, Any]:
+    """The design document of ``d``: every coefficient the controllers run on, as JSON-ready values
+    (the schema the module docstring gives; ``dumps`` writes it, ``validate_document`` checks it)."""
     s = d.settings
     axes = {}
     for a in d.axes:
@@ -186,6 +188,8 @@ def _validate_filters(ax: dict, w: str) -> None:
 
 
 def load_document(path: str | Path) -> dict[str, Any]:
+    """A design document read from ``path`` and validated; a ``DesignError`` naming the file and the
+    problem when it cannot be read or is not one."""
     try:
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
     except OSError as exc:

@@ -49,10 +49,12 @@ class MachineDesign:
     tuned: "MachineDesign | None" = None
 
     def axis(self, name: str) -> AxisDesign:
+        """The design of the axis called ``name``."""
         return next(a for a in self.axes if a.name == name)
 
     @property
     def dt_s(self) -> float:
+        """The sample time (s) the design is for: the machine's period."""
         return self.machine.period_s
 
 
@@ -76,6 +78,10 @@ def tuned_settings(s: DesignSettings) -> DesignSettings | None:
 
 
 def design_machine(machine: Machine, settings: DesignSettings | None = None) -> MachineDesign:
+    """The control design of every axis of ``machine`` from its identified velocity loops: case A's
+    position gains (closed loop eq. (1)), the matched ZPETC feedforward (eqs. (1)-(4), (14)) with the
+    optimal pre-filter (eqs. (5)-(14)), the DOB's Q (eqs. (17)-(20)), the cross-coupling gains and their
+    margins; ``settings`` overrides the file's ``[design]``."""
     s = settings or machine.design
     dt = machine.period_s
     names = [a.name for a in machine.axes]

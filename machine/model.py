@@ -223,6 +223,7 @@ class AxisSpec:
 
     @property
     def node_id(self) -> int:
+        """The axis's CANopen node-ID (1 for the first axis, in the file's order)."""
         return self.index + 1
 
     @property
@@ -297,6 +298,7 @@ class Machine:
     overrides: tuple[tuple[str, object], ...] = field(default=(), compare=False)
 
     def axis(self, name: str) -> AxisSpec:
+        """The axis called ``name``; a ``MachineError`` naming the axes there are otherwise."""
         for ax in self.axes:
             if ax.name == name:
                 return ax
@@ -304,6 +306,7 @@ class Machine:
 
     @property
     def axis_names(self) -> tuple[str, ...]:
+        """The axes' names, in the file's order (the order of every per-axis array)."""
         return tuple(a.name for a in self.axes)
 
 

@@ -140,6 +140,8 @@ class BatchSimulator:
 
     # -- the run ------------------------------------------------------------------------------------
     def run(self) -> BatchResult:
+        """Run every member over the whole trajectory from power-on: each member's feedback, D/A codes and
+        errors, equal bit for bit to its scalar lockstep run. A run may be repeated."""
         traj = self.trajectory
         n_ticks = traj.ticks
         lanes = len(self.plants)

@@ -58,17 +58,23 @@ class BusChoice:
 
     @property
     def interface(self) -> str:
+        """The python-can interface name (``socketcan``, ``local``, ``virtual`` ...)."""
         return str(self.config.get("interface"))
 
     @property
     def channel(self) -> str:
+        """The channel on that interface (``vcan0``, ``mc0`` ...)."""
         return str(self.config.get("channel"))
 
     def describe(self) -> str:
+        """One line for the start-up banner: the interface, the channel and why."""
         return f"bus: interface {self.interface}, channel {self.channel} ({self.reason})"
 
 
 def choose_bus(args: argparse.Namespace | None = None, **overrides: Any) -> BusChoice:
+    """The bus a command uses: python-can's flags in ``args`` and ``overrides``, then python-can's
+    configuration sources, then SocketCAN ``vcan0`` when present, else the local bus (the module
+    docstring); a ``MotionCardError`` when the configuration names no usable interface."""
     given: dict[str, Any] = {}
     if args is not None:
         for key in NAMESPACE_KEYS:

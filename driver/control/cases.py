@@ -64,11 +64,13 @@ class CasePlugin:
     version: str
 
     def metadata(self) -> dict[str, str]:
+        """What a log records of the plug-in: its entry point, target, distribution and version."""
         return {"entry_point": self.entry_point, "target": self.target, "distribution": self.distribution,
                 "version": self.version}
 
     @property
     def label(self) -> str:
+        """One line naming the plug-in, its target and the distribution it came from."""
         return f"{self.entry_point} ({self.target}, from {self.distribution} {self.version})"
 
 
@@ -89,12 +91,14 @@ class ControlCase:
 
     @property
     def value(self) -> str:
+        """The case's name, as the Enum it replaced gave it (``Case.C.value == 'C'``)."""
         return self.name
 
     def __repr__(self) -> str:
         return f"<ControlCase {self.name}{' from ' + self.plugin.label if self.plugin else ''}>"
 
     def laws(self) -> dict[str, bool]:
+        """Which blocks the case composes (observer, feedforward, coupling, friction feedforward, an in-loop law)."""
         return {"observer": self.observer, "feedforward": self.feedforward, "coupled": self.coupled,
                 "friction_feedforward": self.friction_feedforward, "law": self.law is not None}
 

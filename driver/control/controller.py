@@ -246,4 +246,5 @@ class Controller:
         return [int(v) for v in self.state[:, kernels.S_CLAMPED]]
 
     def reset(self, positions_mm) -> None:
+        """Every lane back to its state at rest at ``positions_mm`` (one per axis, mm): filters, observer, integrators."""
         self.lanes.reset(positions_mm)

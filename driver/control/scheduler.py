@@ -73,7 +73,8 @@ class StopRequest(IntEnum):
 
 
 class RunStatus(Enum):
-    """How a run ended."""
+    """How a run ended: completed, or the stop or fault that ended it (its value is what logs and
+    --json say; the CLI's exit code follows from it)."""
 
     COMPLETED = "completed"
     INTERRUPTED = "interrupted"            # Ctrl-C / SIGTERM
@@ -90,6 +91,7 @@ class RunStatus(Enum):
 
     @property
     def ok(self) -> bool:
+        """The run completed (every other status is a stop or a fault)."""
         return self is RunStatus.COMPLETED
 
 

@@ -70,9 +70,11 @@ class LogContents:
     messages: dict[str, list[LogMessage]] = field(default_factory=lambda: defaultdict(list))
 
     def topic(self, name: str) -> list[LogMessage]:
+        """The messages on topic ``name``, in log order (none: an empty list)."""
         return self.messages.get(name, [])
 
     def decoded(self, name: str) -> list[Any]:
+        """The JSON messages on topic ``name``, decoded."""
         return [m.json() for m in self.topic(name)]
 
 

@@ -45,7 +45,7 @@ def add_run_args(p: argparse.ArgumentParser, circle: bool = True) -> None:
 def add_live_args(p: argparse.ArgumentParser, exclusive=None) -> None:
     """``--live [HOST:]PORT``, ``--live-rate``, ``--live-can``, ``--live-wait``: the run served to
     Foxglove viewers (``exclusive``: a mutually exclusive group that ``--live`` joins)."""
-    g = p.add_argument_group("live view (Foxglove WebSocket protocol; README: Watching a run live)")
+    g = p.add_argument_group("live view (Foxglove WebSocket protocol; the manual: Watching a run live)")
     (exclusive or g).add_argument("--live", metavar="[HOST:]PORT",
                    help="serve the run live on ws://HOST:PORT (HOST default 127.0.0.1; any other host needs to be "
                         "given and prints a warning; PORT 0: any free port): the log's topics, and /polar")
