@@ -177,9 +177,11 @@ def localbus_env(tmp_path) -> dict:
     return env
 
 
-def motioncard_cli(env, *args, timeout=600):
-    """``python -m motioncard.cli ARGS`` with ``env``, its output captured as text."""
+def motioncard_cli(env, *args, timeout=600, module="motioncard.cli", **kw):
+    """``python -m motioncard.cli ARGS`` (or another ``module``) with ``env`` (None: this process's),
+    its output captured as text; ``kw`` goes to ``subprocess.run`` (``cwd``, ``input`` ...). The one
+    way tests run the command as a user does (the root conftest's ``cli`` fixture wraps it)."""
     import subprocess
     import sys
-    return subprocess.run([sys.executable, "-m", "motioncard.cli", *args], capture_output=True, text=True, env=env,
-                          timeout=timeout)
+    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, env=env,
+                          timeout=timeout, **kw)

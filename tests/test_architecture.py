@@ -112,6 +112,7 @@ def _imported_by(code: str) -> set[str]:
     return set(subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout.split())
 
 
+@pytest.mark.slow
 def test_building_the_command_line_imports_no_numerics():
     """Every `motioncard` start (each `motioncard emulate` too) builds the whole parser: that must not
     import scipy, matplotlib, dask or foxglove (it imported scipy.signal through two parsers' defaults:

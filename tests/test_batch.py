@@ -70,6 +70,7 @@ def member_overrides():
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(case=st.sampled_from(list(Case)), members=st.lists(member_overrides(), min_size=2, max_size=3),
        feed=st.sampled_from([600.0, 5000.0]))
+@pytest.mark.slow
 def test_every_member_equals_the_scalar_lockstep_run(case, members, feed):
     machines = [with_overrides(BASE, o) for o in members]
     docs = [build_document(design_machine(m)) for m in machines]
@@ -111,7 +112,8 @@ def test_members_must_agree_and_stiction_runs_as_the_scalar_plant():
     assert np.abs(batch.positions_mm[1] - batch.positions_mm[0]).max() > 1e-4     # it stuck somewhere
 
 
-@pytest.mark.parametrize("case", [c for c in Case if not c.paper])
+@pytest.mark.parametrize("case", [pytest.param(c, marks=() if k == 0 else pytest.mark.slow)     # one in the fast subset
+                                  for k, c in enumerate(c for c in Case if not c.paper)])
 def test_the_cases_beyond_the_paper_equal_the_scalar_run(case):
     """CCC, friction feedforward and the tuned filters in the batch are the scalar controller's, member by
     member."""

@@ -3,8 +3,6 @@
 import json
 import math
 import re
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -58,6 +56,7 @@ def test_the_cost_is_zero_on_the_paper_and_weighs_a_miss_beyond_25_percent():
     assert cost_of(broken[None])[0] == 1e3
 
 
+@pytest.mark.slow
 def test_a_calibration_is_deterministic_and_its_file_loads():
     settings = FitSettings(generations=1, population=2, polish=1, circle=Circle(turns=0.2))
     a = calibrate(BASE, settings)
@@ -109,13 +108,12 @@ def test_the_spike_measure_finds_a_reversal_spike_and_not_a_smooth_error():
     assert s.angle_deg == 90.0 and s.spike_mm == pytest.approx(0.010, rel=0.1)
 
 
-def test_calibrate_check_reports_every_cell_and_the_evidence():
-    p = subprocess.run([sys.executable, "-m", "motioncard.cli", "calibrate", "--check", "dyna1007-twin", "--json"],
-                       capture_output=True, text=True, timeout=600)
+@pytest.mark.slow
+def test_calibrate_check_reports_every_cell_and_the_evidence(cli):
+    p = cli("calibrate", "--check", "dyna1007-twin", "--json")
     assert p.returncode == 0, p.stderr
     r = json.loads(p.stdout)
     assert len(r["cells"]) == 12 and set(r["other_radii"]) == {"21", "39"}
     assert [s["case"] for s in r["fig6_spikes"]] == ["A", "B", "C"]
-    bad = subprocess.run([sys.executable, "-m", "motioncard.cli", "calibrate", "--generations", "0"],
-                         capture_output=True, text=True, timeout=60)
+    bad = cli("calibrate", "--generations", "0", timeout=60)
     assert bad.returncode == 2 and "generations 0: must be in [1, 10000]" in bad.stderr

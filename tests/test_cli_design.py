@@ -1,14 +1,13 @@
 import json
-import subprocess
-import sys
 
 import pytest
 
 from motioncard.cli import main
+from tests.helpers import motioncard_cli
 
 
 def _run(*args):
-    return subprocess.run([sys.executable, "-m", "motioncard.cli", *args], capture_output=True, text=True)
+    return motioncard_cli(None, *args)
 
 
 def test_help_explains_every_subcommand():
@@ -43,12 +42,14 @@ def test_design_json_to_file_is_loadable_and_honours_overrides(tmp_path):
     (["--dpf-band-hz", "100,50"], "--dpf-band-hz 100,50"),
     (["--dpf-order", "2"], "DPF order 2: must be >= the number of unacceptable zeros P = 4"),
 ])
+@pytest.mark.slow
 def test_bad_overrides_are_clear_errors(args, match):
     proc = _run("design", *args)
     assert proc.returncode == 2
     assert match in proc.stderr and "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_plot_writes_pngs(tmp_path):
     assert main(["design", "--plot", str(tmp_path)]) == 0
     files = sorted(p.name for p in tmp_path.iterdir())

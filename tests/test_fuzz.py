@@ -95,6 +95,7 @@ def test_random_bytes_as_mcap_give_a_clear_error_or_a_partial_read(tmp_path_fact
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(cut=st.floats(0.0, 1.0), flips=st.lists(st.tuples(st.floats(0.0, 1.0), st.integers(0, 255)), max_size=5))
+@pytest.mark.slow
 def test_truncated_and_flipped_logs_never_hang_or_crash(tmp_path_factory, real_log, cut, flips):
     data = bytearray(real_log[: max(8, int(len(real_log) * cut))])
     for where, value in flips:

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
@@ -54,15 +52,15 @@ def test_the_lichtblick_mosaic_holds_every_panel_once():
     assert kinds == {"Plot", "3D", "RosOut"}
 
 
-def test_the_command_prints_the_shipped_file_and_follows_the_machine(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "motioncard.cli", "layout"], capture_output=True, text=True, timeout=120)
+@pytest.mark.slow
+def test_the_command_prints_the_shipped_file_and_follows_the_machine(tmp_path, cli):
+    r = cli("layout", timeout=120)
     assert r.returncode == 0 and r.stdout == shipped_path("foxglove").read_text(encoding="utf-8")
     from machine.model import load_machine, with_axis_copy
     m = with_axis_copy(load_machine(), "y", "z")
     path = tmp_path / "xyz.toml"
     path.write_text(m.text, encoding="utf-8")
     out = tmp_path / "l.json"
-    r = subprocess.run([sys.executable, "-m", "motioncard.cli", "layout", "--machine", str(path), "--format", "lichtblick",
-                        "--out", str(out)], capture_output=True, text=True, timeout=120)
+    r = cli("layout", "--machine", str(path), "--format", "lichtblick", "--out", str(out), timeout=120)
     assert r.returncode == 0, r.stderr
     assert "/axis/z.dac_v" in message_paths("lichtblick", json.loads(out.read_text()))

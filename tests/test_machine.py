@@ -1,8 +1,6 @@
 """Machine description loading: the default loads; every kind of bad file gives one clear line."""
 
 import re
-import subprocess
-import sys
 
 import pytest
 
@@ -78,11 +76,11 @@ def test_bad_machine_files_give_one_clear_error(label, text, match):
     assert "\n" not in msg and msg.startswith("bad.toml")
 
 
-def test_command_line_prints_one_line_and_no_traceback(tmp_path):
+@pytest.mark.slow
+def test_command_line_prints_one_line_and_no_traceback(tmp_path, cli):
     bad = tmp_path / "bad.toml"
     bad.write_text(_replace("velocity_den = [1.0, -0.88944678", "velocity_den = [1.0, nan"))
-    proc = subprocess.run([sys.executable, "-m", "motioncard.cli", "design", "--machine", str(bad)],
-                          capture_output=True, text=True)
+    proc = cli("design", "--machine", str(bad))
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr

@@ -79,6 +79,7 @@ def test_a_sample_outside_a_fields_range_is_a_row_not_a_crash():
     assert "axes.x.emulator.static_friction_mm_s" in bad["message"] and math.isnan(bad["contour_rms_mm"])
 
 
+@pytest.mark.slow
 def test_an_interrupted_sweep_resumes_without_running_anything_twice(tmp_path):
     spec = parse_spec(SMALL, BASE)
     with dask_client(1, None) as client:
@@ -101,6 +102,7 @@ def test_an_interrupted_sweep_resumes_without_running_anything_twice(tmp_path):
         run_sweep(parse_spec(SMALL.replace("seed = 7", "seed = 8"), BASE), BASE, tmp_path, client=None)
 
 
+@pytest.mark.slow
 def test_a_killed_worker_costs_only_its_batch_on_a_real_local_cluster(tmp_path):
     spec = parse_spec(SMALL.replace("n = 3", "n = 6").replace("turns = 0.3", "turns = 1"), BASE)
     killed = []

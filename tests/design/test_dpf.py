@@ -117,7 +117,8 @@ REFERENCE_CASES = [(6, (0.0, 100.0)), (8, (0.0, 150.0)), (10, (0.0, 150.0)), (10
                    (12, (0.0, 250.0)), (20, (0.0, 450.0)), (16, (0.0, 500.0))]
 
 
-@pytest.mark.parametrize("order,band_hz", REFERENCE_CASES)
+@pytest.mark.parametrize("order,band_hz", [pytest.param(*c, marks=pytest.mark.slow) if c[0] >= 16 else c
+                                           for c in REFERENCE_CASES])     # the two longest: not in the fast subset
 def test_alpha_is_eq8_solved_in_60_digits_and_its_cost_is_the_optimum(order, band_hz):
     """eq. (8) through A_1 in double precision missed this by 2-3 % (cond A_1 3.3e14 at N = 10,
     0-150 Hz), a different alpha for each OpenBLAS kernel, at 4.7-8.4 times the optimum's cost;

@@ -1,6 +1,7 @@
 """Property tests: the design invariants hold on random stable plants with non-minimum-phase zeros."""
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -36,6 +37,7 @@ def velocity_loops(draw):
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+@pytest.mark.slow
 @given(vx=velocity_loops(), vy=velocity_loops(), damping=st.floats(0.55, 0.85),
        extra_order=st.integers(0, 6), band_hi=st.floats(40.0, 200.0))
 def test_matched_zero_phase_unit_dc_and_stable(vx, vy, damping, extra_order, band_hi):

@@ -26,7 +26,7 @@ def _run(policy, gap: bool, case="C"):
     return rig, result, errors
 
 
-@pytest.mark.parametrize("case", ["A", "B", "C"])
+@pytest.mark.parametrize("case", [pytest.param("A", marks=pytest.mark.slow), pytest.param("B", marks=pytest.mark.slow), "C"])
 def test_a_44_ms_feedback_gap_is_ridden_through_on_the_model(case):
     _, _, clean = _run(FeedbackGap.MODEL, gap=False, case=case)
     rig, result, model = _run(FeedbackGap.MODEL, gap=True, case=case)

@@ -158,6 +158,7 @@ print(jit.KERNELS)
 
 
 @pytest.mark.skipif(jit.KERNELS != jit.COMPILED, reason=f"the kernels are not compiled here ({jit.describe()})")
+@pytest.mark.slow
 def test_compiled_and_interpreted_kernels_give_the_same_bits(docs, tmp_path):
     """The same kernels as Python (MOTIONCARD_KERNELS=interpreted, in a process of its own) and compiled
     (here): no fastmath, the same operations in the same order, so the same bits."""

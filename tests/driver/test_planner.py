@@ -134,6 +134,7 @@ def programs(draw):
     return "\n".join(lines) + "\nM2\n", tol
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(programs())
 def test_random_programs_keep_every_limit_and_the_tolerance(case):

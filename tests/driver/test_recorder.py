@@ -42,6 +42,7 @@ def test_writer_finished_the_file(log):
     assert c.recovery.complete
 
 
+@pytest.mark.slow
 def test_every_channel_has_a_registered_jsonschema_and_every_message_validates(log):
     path, _, _ = log
     with open(path, "rb") as f:
@@ -92,6 +93,7 @@ def test_metadata_and_events(log):
     assert any(e["name"] == "run" and e["message"].startswith("completed") for e in events)
 
 
+@pytest.mark.slow
 def test_two_lockstep_runs_log_identical_signals(tmp_path):
     record(tmp_path / "a.mcap", turns=0.1)
     record(tmp_path / "b.mcap", turns=0.1)
@@ -185,6 +187,7 @@ def test_the_hand_off_never_waits_for_a_writer_that_does_not_read(tmp_path):
     assert len(c.topic("/can")) == 256
 
 
+@pytest.mark.slow
 def test_the_logged_contour_error_of_a_program_is_the_distance_of_each_tick_to_its_path(tmp_path):
     """The writer searches the path once per drained batch of ticks; each tick's value must be what a
     search for that tick alone gives, in the trajectory's frame, and NaN nowhere on the path."""

@@ -20,7 +20,7 @@ LIMITS = planner_limits(MILL)
 GRID_MARGIN = 0.002      # TOPP-RA holds its constraints at grid points 0.05 mm apart: its time is that close
 
 
-@pytest.mark.parametrize("name", ["drill.ngc", "planes_inch.ngc"])
+@pytest.mark.parametrize("name", [pytest.param("drill.ngc", marks=pytest.mark.slow), "planes_inch.ngc"])
 def test_toppra_on_our_path_lies_between_our_bound_and_our_cycle_time(name):
     tools = parse_tool_table((EXAMPLES / "tools.tbl").read_text())
     program = interpret_for(MILL, (EXAMPLES / name).read_text(), name, tools)

@@ -25,6 +25,7 @@ def table():
     return out
 
 
+@pytest.mark.slow
 def test_case_a_reproduces_table_i_within_30_percent(table):
     for feed in (5000.0, 600.0):
         contour, tracking = TABLE_I[(feed, "A")]
@@ -33,6 +34,7 @@ def test_case_a_reproduces_table_i_within_30_percent(table):
         assert e.tracking_rms_mm == pytest.approx(tracking, rel=0.3)
 
 
+@pytest.mark.slow
 def test_paper_orderings_hold(table):
     a5, b5, c5 = (table[(5000.0, c)] for c in "ABC")
     assert c5.contour_rms_mm < b5.contour_rms_mm < a5.contour_rms_mm
@@ -41,6 +43,7 @@ def test_paper_orderings_hold(table):
     assert b6.contour_rms_mm < 0.2 * a6.contour_rms_mm and c6.contour_rms_mm < 0.2 * a6.contour_rms_mm
 
 
+@pytest.mark.slow
 def test_case_c_beyond_the_paper(table):
     assert table[(5000.0, "C")].contour_rms_mm <= 0.002
     assert table[(600.0, "C")].contour_rms_mm <= 0.0016

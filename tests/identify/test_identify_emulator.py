@@ -4,7 +4,6 @@ issue's targets. The emulated plant differs from the file's nominal model (x gai
 emulated plant, not the nominal one, and a design from it must do as well as one from the truth."""
 
 import json
-import os
 import subprocess
 import sys
 import time
@@ -15,6 +14,7 @@ from driver.recording.runlog import RunLog
 from emulator.plant import actual_velocity_loop
 from machine.model import load_machine
 from machine.toml_edit import edited_text
+from tests.helpers import localbus_env, motioncard_cli
 
 pytestmark = [pytest.mark.integration]
 
@@ -22,16 +22,12 @@ MISMATCH = {"axes.x.emulator.mismatch_gain": 1.12, "axes.y.emulator.mismatch_pol
             "axes.x.emulator.encoder_noise_mm": 0.0005, "axes.y.emulator.encoder_noise_mm": 0.0005}
 
 
-def motioncard(env, *args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "motioncard.cli", *args], capture_output=True, text=True,
-                          env=env, timeout=timeout)
+motioncard = motioncard_cli
 
 
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
-    e = dict(os.environ, MOTIONCARD_LOCALBUS_DIR=str(tmp_path_factory.mktemp("lb")))
-    e.pop("CAN_INTERFACE", None)
-    return e
+    return localbus_env(tmp_path_factory.mktemp("bus"))
 
 
 @pytest.fixture(scope="module")

@@ -2,28 +2,21 @@
 an axis that does not move, a log without an identify run, a machine without travel or without
 time for the legs (orders that do not fit the data: test_identify_emulator.py, on its log)."""
 
-import os
-import subprocess
-import sys
-
 import pytest
 
 from machine.model import load_machine
 from machine.toml_edit import edited_text
+from tests.helpers import localbus_env, motioncard_cli
 
 pytestmark = [pytest.mark.integration]
 
 
 @pytest.fixture
 def env(tmp_path):
-    e = dict(os.environ, MOTIONCARD_LOCALBUS_DIR=str(tmp_path / "lb"))
-    e.pop("CAN_INTERFACE", None)
-    return e
+    return localbus_env(tmp_path)
 
 
-def motioncard(env, *args):
-    return subprocess.run([sys.executable, "-m", "motioncard.cli", *args], capture_output=True, text=True,
-                          env=env, timeout=600)
+motioncard = motioncard_cli
 
 
 def _error_lines(proc):

@@ -15,13 +15,13 @@ import pytest
 from driver.recording.reader import read_log
 from machine.model import packaged_machines
 from tests.integration.conftest import START_TIMEOUT_S, EmulatorProcess, local_bus_only
+from tests.helpers import motioncard_cli
 
 pytestmark = [pytest.mark.integration]
 
 
 def _motioncard(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "motioncard.cli", *args], capture_output=True, text=True,
-                          timeout=timeout)
+    return motioncard_cli(None, *args, timeout=timeout)
 
 
 def _bus_args(bus_config):

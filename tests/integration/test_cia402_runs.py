@@ -4,21 +4,19 @@ the project's plant behind it), configuring it by SDO and handling what the driv
 lockstep Table I on the emulated drives is in test_run.py, beside the card's)."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 
 from driver.recording.reader import read_log
 
 from .conftest import start_standin
+from tests.helpers import motioncard_cli
 
 pytestmark = [pytest.mark.integration]
 
 
 def motioncard(env, *args, timeout=900):
-    return subprocess.run([sys.executable, "-m", "motioncard.cli", *args], capture_output=True, text=True,
-                          env=env, timeout=timeout)
+    return motioncard_cli(env, *args, timeout=timeout)
 
 
 def test_the_driver_configures_and_runs_a_third_party_cia402_drive(bus_config, tmp_path):

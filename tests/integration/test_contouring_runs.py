@@ -1,29 +1,23 @@
 """The cases beyond the paper as real runs: emulator process, bus, log, replay; and table1 beside the paper."""
 
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 from driver.control.cases import Case
 from driver.recording.reader import read_log
+from tests.helpers import localbus_env, motioncard_cli
 
 pytestmark = [pytest.mark.integration]
 
 
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
-    e = dict(os.environ, MOTIONCARD_LOCALBUS_DIR=str(tmp_path_factory.mktemp("lb")))
-    e.pop("CAN_INTERFACE", None)
-    return e
+    return localbus_env(tmp_path_factory.mktemp("bus"))
 
 
-def cli(env, *args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "motioncard.cli", *args], capture_output=True, text=True, env=env,
-                          timeout=timeout)
+cli = motioncard_cli
 
 
 def test_a_ccft_run_over_the_bus_logs_its_laws_and_replays_bit_for_bit(env, tmp_path):

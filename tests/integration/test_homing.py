@@ -7,8 +7,6 @@ index pulse above the edge at -3.75 mm) so the searches are short.
 On the local bus only: homing is the same over any bus, and in vcan-vm one homing took over 10 min."""
 
 import json
-import subprocess
-import sys
 import time
 
 import can
@@ -17,6 +15,7 @@ import pytest
 from driver.recording.reader import read_log
 from machine.model import packaged_machines
 from tests.integration.conftest import START_TIMEOUT_S, EmulatorProcess
+from tests.helpers import motioncard_cli
 
 pytestmark = [pytest.mark.integration]
 
@@ -41,8 +40,7 @@ def _machine(tmp_path, require: bool) -> str:
 
 
 def _motioncard(*args, timeout=START_TIMEOUT_S + 300):
-    return subprocess.run([sys.executable, "-m", "motioncard.cli", *args], capture_output=True, text=True,
-                          timeout=timeout)
+    return motioncard_cli(None, *args, timeout=timeout)
 
 
 def _home(common, log):

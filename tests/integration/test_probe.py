@@ -1,19 +1,17 @@
 """Two terminals: `motioncard emulate` in one, `motioncard probe` in the other."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 
 from tests.integration.conftest import EmulatorProcess, local_bus_only
+from tests.helpers import motioncard_cli
 
 pytestmark = [pytest.mark.integration]
 
 
 def _probe(bus_config, *extra):
-    return subprocess.run([sys.executable, "-m", "motioncard.cli", "probe", "-i", bus_config["interface"],
-                           "-c", bus_config["channel"], *extra], capture_output=True, text=True, timeout=600)
+    return motioncard_cli(None, "probe", "-i", bus_config["interface"], "-c", bus_config["channel"], *extra)
 
 
 @local_bus_only

@@ -12,22 +12,17 @@ import can
 import pytest
 
 from driver.recording.reader import read_log
-from tests.helpers import default_sigint
+from tests.helpers import default_sigint, localbus_env, motioncard_cli
 
 pytestmark = [pytest.mark.integration]
 
 
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
-    d = tmp_path_factory.mktemp("lb")
-    e = dict(os.environ, MOTIONCARD_LOCALBUS_DIR=str(d))
-    e.pop("CAN_INTERFACE", None)
-    return e
+    return localbus_env(tmp_path_factory.mktemp("bus"))
 
 
-def cli(env, *args, timeout=600, module="motioncard.cli", **kw):
-    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, env=env,
-                          timeout=timeout, **kw)
+cli = motioncard_cli
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ import pytest
 
 from design.timing import loop_model, velocity_model
 from driver.recording.reader import read_log
-from tests.helpers import default_sigint
+from tests.helpers import default_sigint, localbus_env, motioncard_cli
 from machine.model import load_machine
 
 pytestmark = [pytest.mark.integration]
@@ -21,14 +21,10 @@ pytestmark = [pytest.mark.integration]
 
 @pytest.fixture
 def env(tmp_path):
-    e = dict(os.environ, MOTIONCARD_LOCALBUS_DIR=str(tmp_path / "lb"))
-    e.pop("CAN_INTERFACE", None)
-    return e
+    return localbus_env(tmp_path)
 
 
-def motioncard(env, *args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "motioncard.cli", *args], capture_output=True, text=True,
-                          env=env, timeout=timeout)
+motioncard = motioncard_cli
 
 
 def test_lockstep_runs_are_deterministic_and_print_json(env, tmp_path):

@@ -3,8 +3,6 @@
 
 import json
 import random
-import subprocess
-import sys
 
 import pytest
 
@@ -72,22 +70,18 @@ def test_it_is_found_through_its_entry_point():
     assert isinstance(open_backend(plugin, MACHINE, clock=lambda: 0.0, realtime=True), VendorCardBackend)
 
 
-def _motioncard(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "motioncard.cli", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=600)
-
-
-def test_motioncard_run_table1_and_replay_drive_it(tmp_path):
+@pytest.mark.integration
+def test_motioncard_run_table1_and_replay_drive_it(tmp_path, cli):
     log = tmp_path / "vendor.mcap"
-    p = _motioncard("run", "--backend", "vendor-example", "--mode", "lockstep", "--case", "C", "--turns", "0.2",
-                    "--json", "--log", str(log), cwd=tmp_path)
+    p = cli("run", "--backend", "vendor-example", "--mode", "lockstep", "--case", "C", "--turns", "0.2",
+            "--json", "--log", str(log))
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)
     assert out["status"] == "completed" and out["contour_max_mm"] < 0.02 and out["stale_samples"] == 0
-    check = _motioncard("replay", str(log), "--check", "--json", cwd=tmp_path)
+    check = cli("replay", str(log), "--check", "--json")
     assert check.returncode == 0 and json.loads(check.stdout)["ok"], check.stdout + check.stderr
-    table = _motioncard("table1", "--backend", "vendor-example", "--mode", "lockstep", "--cases", "A", "--turns", "0.25",
-                        "--json", "--log-dir", str(tmp_path / "t1"), cwd=tmp_path)
+    table = cli("table1", "--backend", "vendor-example", "--mode", "lockstep", "--cases", "A", "--turns", "0.25",
+                "--json", "--log-dir", str(tmp_path / "t1"))
     assert table.returncode == 0, table.stderr
     rows = json.loads(table.stdout)["results"]
     assert [(r["case"], r["feed_mm_min"]) for r in rows] == [("A", 5000.0), ("A", 600.0)]

@@ -4,8 +4,6 @@ sweep, `run`, `replay --check` and `table1` run it as they run a built-in case, 
 wrong signature, or one that does not compile, is one line naming the plug-in."""
 
 import json
-import subprocess
-import sys
 import time
 from dataclasses import replace
 
@@ -124,23 +122,17 @@ def test_a_law_that_allocates_is_refused_with_where_it_allocates():
         Controller(MACHINE, DOC, case)
 
 
-def _cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "motioncard.cli", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=600)
-
-
 @pytest.mark.integration
-def test_run_replay_and_table1_run_it_like_a_built_in_case(tmp_path):
+def test_run_replay_and_table1_run_it_like_a_built_in_case(tmp_path, cli):
     common = ["--mode", "lockstep", "-i", "local", "-c", "vf" + tmp_path.name[-6:], "--turns", "0.2", "--json"]
-    p = _cli("run", "--case", "vff", *common, "--log", str(tmp_path / "VFF.mcap"), cwd=tmp_path)
+    p = cli("run", "--case", "vff", *common, "--log", str(tmp_path / "VFF.mcap"))
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout)["tracking_rms_mm"] < 0.1
     log = RunLog.open(tmp_path / "VFF.mcap")
     assert log.run["case"] == "VFF" and log.run["case_plugin"] == "motioncard-tomizuka-zpetc 0.1.0"
     assert log.design["cases"]["VFF"]["axes"]["y"]["law"]["state"] == 2
-    check = _cli("replay", str(tmp_path / "VFF.mcap"), "--check", "--json", cwd=tmp_path)
+    check = cli("replay", str(tmp_path / "VFF.mcap"), "--check", "--json")
     assert check.returncode == 0 and json.loads(check.stdout)["ok"], check.stdout + check.stderr
-    table = _cli("table1", "--cases", "vff", *common[:4], "--turns", "0.1", "--json", "--log-dir", str(tmp_path / "t1"),
-                 cwd=tmp_path)
+    table = cli("table1", "--cases", "vff", *common[:4], "--turns", "0.1", "--json", "--log-dir", str(tmp_path / "t1"))
     assert table.returncode == 0, table.stderr
     assert [r["case"] for r in json.loads(table.stdout)["results"]] == ["VFF", "VFF"]

@@ -4,8 +4,6 @@ design`, `run`, `replay --check`, `table1`, a sweep's batch and the batch simula
 run a built-in case."""
 
 import json
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -78,21 +76,16 @@ def test_the_batch_simulator_and_a_sweep_run_it_as_the_scalar_scheduler_does():
     assert [r["status"] for r in rows] == ["completed"] and rows[0]["case"] == "ZPETC"
 
 
-def _cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "motioncard.cli", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=600)
-
-
 @pytest.mark.integration
-def test_design_run_replay_and_table1_run_it_like_a_built_in_case(tmp_path):
-    design = _cli("design", "--case", "zpetc", "--json", "-o", str(tmp_path / "d.json"), cwd=tmp_path)
+def test_design_run_replay_and_table1_run_it_like_a_built_in_case(tmp_path, cli):
+    design = cli("design", "--case", "zpetc", "--json", "-o", str(tmp_path / "d.json"))
     assert design.returncode == 0, design.stderr
     doc = json.loads((tmp_path / "d.json").read_text())
     assert doc["cases"]["ZPETC"]["plugin"]["distribution"] == "motioncard-tomizuka-zpetc"
     common = ["--mode", "lockstep", "-i", "local", "-c", "zp" + tmp_path.name[-6:], "--turns", "0.3", "--json"]
     out = {}
     for case in ("ZPETC", "B"):
-        p = _cli("run", "--case", case, *common, "--log", str(tmp_path / f"{case}.mcap"), cwd=tmp_path)
+        p = cli("run", "--case", case, *common, "--log", str(tmp_path / f"{case}.mcap"))
         assert p.returncode == 0, p.stderr
         out[case] = json.loads(p.stdout)
     # the feedforward's point: it tracks far closer than the same loop without it
@@ -100,10 +93,10 @@ def test_design_run_replay_and_table1_run_it_like_a_built_in_case(tmp_path):
     log = RunLog.open(tmp_path / "ZPETC.mcap")
     assert log.run["case"] == "ZPETC" and log.run["case_plugin"] == "motioncard-tomizuka-zpetc 0.1.0"
     assert log.design["cases"]["ZPETC"]["axes"] == doc["cases"]["ZPETC"]["axes"]
-    check = _cli("replay", str(tmp_path / "ZPETC.mcap"), "--check", "--json", cwd=tmp_path)
+    check = cli("replay", str(tmp_path / "ZPETC.mcap"), "--check", "--json")
     assert check.returncode == 0 and json.loads(check.stdout)["ok"], check.stdout + check.stderr
-    table = _cli("table1", "--cases", "zpetc", "--design", str(tmp_path / "d.json"), *common[:4], "--turns", "0.1",
-                 "--json", "--log-dir", str(tmp_path / "t1"), cwd=tmp_path)
+    table = cli("table1", "--cases", "zpetc", "--design", str(tmp_path / "d.json"), *common[:4], "--turns", "0.1",
+                "--json", "--log-dir", str(tmp_path / "t1"))
     assert table.returncode == 0, table.stderr
     assert [(r["case"], r["feed_mm_min"]) for r in json.loads(table.stdout)["results"]] == [("ZPETC", 5000.0),
                                                                                            ("ZPETC", 600.0)]
