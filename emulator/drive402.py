@@ -57,7 +57,7 @@ from driver.protocol.cia402 import (
 from driver.protocol.codec import INT32_MAX, INT32_MIN, wrap_int32
 from driver.protocol.dictionary import drive_max_velocity_inc_s
 from driver.protocol.ids import EmcyCode, ErrorRegister, NmtState
-from machine.model import AxisSpec, EmulatorSettings
+from machine.model import AxisSpec, EmulatorSettings, Profile
 
 from driver.protocol import homing
 from .axis_io import DRIVE_ESTOP, NEGATIVE_LIMIT, POSITIVE_LIMIT, AxisInputs
@@ -130,7 +130,7 @@ def next_state(state: DriveState, control: int, previous: int) -> DriveState:
 class Cia402Node(CanopenDevice):
     """A CiA 402 drive over an ``AxisPlant`` (module docstring); the emulator routes its frames."""
 
-    profile = "cia402"
+    profile = Profile.CIA402
 
     def __init__(self, spec: AxisSpec, settings: EmulatorSettings, period_s: float, send: Send, seed: int,
                  dictionary: od.ObjectDictionary, on_routes_changed: Callable[[], None] | None = None):

@@ -16,7 +16,7 @@ import can
 from driver.protocol import ids
 from driver.protocol.dictionary import dictionary
 from driver.protocol.io_dictionary import encoder_dictionary, module_dictionary
-from machine.model import Machine
+from machine.model import Machine, Profile
 
 from .drive402 import Cia402Node
 from .io_nodes import IoEncoder, IoModule, switch_inputs
@@ -77,7 +77,7 @@ class Emulator:
         switches = []                          # ... and their switches on the module's inputs
         for spec in machine.axes:
             seed = axis_seed(machine.emulator.seed, spec.index)
-            if spec.profile == "cia406":       # a CiA 406 encoder; its servo pack is driven by the module
+            if spec.profile is Profile.CIA406:       # a CiA 406 encoder; its servo pack is driven by the module
                 plant = AxisPlant(spec, machine.emulator, machine.period_s, seed)
                 wiring.append((plant, spec.io.output, spec.io.servo_on_bit))
                 switches.append(switch_inputs(spec, spec.io))
@@ -87,7 +87,7 @@ class Emulator:
                 self.sdo.append(SdoResponder(node, od, self._send))
                 continue
             od = dictionary(machine, spec.name, node_id=spec.node_id)
-            if spec.profile == "cia402":
+            if spec.profile is Profile.CIA402:
                 node = Cia402Node(spec, machine.emulator, machine.period_s, self._send, seed, od,
                                   on_routes_changed=self._route)
             else:

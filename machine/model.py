@@ -8,6 +8,8 @@ re-check what is here.
 
 from __future__ import annotations
 
+from enum import StrEnum
+
 import math
 import re
 import tomllib
@@ -26,10 +28,16 @@ DEFAULT_MACHINE = "dyna1007.toml"
 GAIN_MATCHING = ("balanced", "min_damping", "none")   # what case A matches once every axis has its damping
 DOB_LPF_ORDERS = (1, 12)     # allowed orders of the DOB's Butterworth low-pass (eq. 19), inclusive
 DPF_ORDERS = (0, 60)         # allowed orders N of the optimal digital pre-filter (eqs. 5-13), inclusive
-PROFILES = ("card", "cia402")  # device profiles of a node: the card's D/A + encoder PDOs, or a CiA 402 servo drive
-# what an axis may be: a card node or a CiA 402 drive (PROFILES), or a CiA 406
-# encoder as its node with its command on an output of the machine's CiA 401 module
-AXIS_PROFILES = PROFILES + ("cia406",)
+class Profile(StrEnum):
+    """The device profile of an axis's node: what the driver talks to and the emulator emulates. A
+    ``StrEnum``: each member is the text the machine file, the logs and ``--profile`` use ("card" ...)."""
+    CARD = "card"        # motioncard's card node: D/A code and encoder count PDOs (the paper's motion card)
+    CIA402 = "cia402"    # a CiA 402 servo drive (CSV and the modes beyond it)
+    CIA406 = "cia406"    # a CiA 406 encoder as the node, its command an analog output of the CiA 401 module
+
+
+PROFILES = (Profile.CARD, Profile.CIA402)    # the profiles of a node that is a whole axis (--profile)
+AXIS_PROFILES = tuple(Profile)               # what an axis may be
 MODULE_ANALOG_OUTPUTS = 4          # a CiA 401 module's analog outputs (0x6411:1-4)
 MODULE_INPUT_BITS = 8              # its digital inputs 0x6000:1, bits 0-7 (switches, E-stop)
 # the CiA 402 methods a cia406 axis homes with: the home switch without index pulse (a CiA 406
@@ -215,7 +223,7 @@ class AxisSpec:
     emulation: AxisEmulation
     pid: PidSettings = PidSettings()
     friction_model: FrictionModel = FrictionModel()
-    profile: str = "card"               # one of PROFILES: the device profile of its node (docs/architecture.md)
+    profile: Profile = Profile.CARD     # one of AXIS_PROFILES: the device profile of its node (docs/architecture.md)
     homing: HomingSpec | None = None    # [axes.<n>.homing]; None: the axis cannot be homed
     g28_mm: float | None = None         # G-code G28 / G30 position (mm, machine coordinates); None: not given
     g30_mm: float | None = None
@@ -229,7 +237,7 @@ class AxisSpec:
     @property
     def command(self) -> CommandSpec:
         """The unit of the commands the driver sends this axis's node (its profile's)."""
-        if self.profile == "cia402":
+        if self.profile is Profile.CIA402:
             per_v = self.velocity_scale_mm_s_per_v * self.counts_per_mm
             top = int(self.dac.range_v * per_v)
             return CommandSpec(self.dac.range_v, 1.0 / per_v, -top, top, "inc/s")
@@ -612,11 +620,11 @@ def _axis(axes: Table, name: str, index: int, period_s: float) -> AxisSpec:
     if limits.max_velocity_mm_s > reach:
         raise lim_t.fail("max_velocity_mm_s", limits.max_velocity_mm_s,
                          f"exceeds what the D/A can command (range_v x velocity_scale = {reach:g} mm/s)")
-    profile = t.string("profile", "card", choices=AXIS_PROFILES)
+    profile = Profile(t.string("profile", Profile.CARD, choices=AXIS_PROFILES))
     io = _axis_io(t.table("io"), dac) if "io" in t.keys() else None
-    if profile == "cia406" and io is None:
+    if profile is Profile.CIA406 and io is None:
         raise t.fail("profile", profile, "needs an [axes.<n>.io] table: the module output and servo-on bit")
-    if io is not None and profile != "cia406":
+    if io is not None and profile is not Profile.CIA406:
         raise t.fail("io", "{...}", f"is for a cia406 axis (its command on a CiA 401 module); this axis is {profile}")
     pid_t = t.table("pid", {})
     pid = PidSettings(**{k: pid_t.number(k, 0.0, low=0.0 if k in ("deadband_mm", "maxerror_mm", "maxoutput_mm_s") else None)
@@ -678,7 +686,7 @@ def _check_io(top: Table, io: Table | None, axes: tuple[AxisSpec, ...], master_n
     """The ``[io]`` module of the cia406 axes: its node id, no two axes on one output or one servo-on
     bit, no input wired twice, no node id twice. Returns the module's node id (0: no module) and its
     E-stop input (None: not wired)."""
-    users = [a for a in axes if a.profile == "cia406"]
+    users = [a for a in axes if a.profile is Profile.CIA406]
     if io is None:
         if users:
             raise top.fail("io", None, "is required: axis " + ", ".join(a.name for a in users) + " has profile "

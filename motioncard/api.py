@@ -4,7 +4,8 @@
 modules they live in (which may move between releases; these names stay). Every name here has a
 docstring, checked by ``tests/motioncard/test_api.py``, and is in the manual's API reference.
 
-* the machine: ``load_machine``, ``parse_machine``, ``packaged_machines``, ``Machine``, ``AxisSpec``
+* the machine: ``load_machine``, ``parse_machine``, ``packaged_machines``, ``Machine``, ``AxisSpec``,
+  ``Profile`` (an axis's device profile)
 * the design: ``design_machine``, ``MachineDesign``, ``build_document``, ``load_document``,
   ``validate_document``
 * the control cases: ``Case`` (the registry: ``Case.A``, ``Case("CCF")``, plug-ins), ``ControlCase``,
@@ -15,7 +16,9 @@ docstring, checked by ``tests/motioncard/test_api.py``, and is in the manual's A
 * the emulator: ``Emulator``, ``DirectAxes`` (the pure simulation's axes)
 * the batch simulator: ``BatchSimulator``, ``BatchResult``
 * logs: ``read_log``, ``LogContents``, ``LogError``
-* errors: ``MotionCardError`` (every error the project raises), ``MachineError``, ``DesignError``
+* errors: ``MotionCardError`` (every error the project raises; a bad argument is this class itself)
+  and its families ``MachineError``, ``DesignError``, ``BusError`` / ``BusInitializationError``,
+  ``DeviceError``, ``PluginError``, ``RunError``
 """
 
 from __future__ import annotations
@@ -35,14 +38,23 @@ from driver.control.scheduler import RunResult, RunStatus, Scheduler, SchedulerC
 from driver.recording.reader import LogContents, LogError, read_log
 from emulator.direct import DirectAxes
 from emulator.server import Emulator
-from machine.errors import DesignError, MachineError, MotionCardError
-from machine.model import AxisSpec, Machine, load_machine, packaged_machines, parse_machine
+from machine.errors import (
+    BusError,
+    BusInitializationError,
+    DesignError,
+    DeviceError,
+    MachineError,
+    MotionCardError,
+    PluginError,
+    RunError,
+)
+from machine.model import AxisSpec, Machine, Profile, load_machine, packaged_machines, parse_machine
 from machine.version import __version__
 from motioncard.batch import BatchResult, BatchSimulator
 
 __all__ = [
     "__version__",
-    "load_machine", "parse_machine", "packaged_machines", "Machine", "AxisSpec",
+    "load_machine", "parse_machine", "packaged_machines", "Machine", "AxisSpec", "Profile",
     "design_machine", "MachineDesign", "build_document", "load_document", "validate_document",
     "Case", "ControlCase", "CasePlugin",
     "MotionCard", "CardBackend", "CanBackend", "Cia402Backend", "IoBackend", "SteppedBackend",
@@ -51,5 +63,6 @@ __all__ = [
     "Emulator", "DirectAxes",
     "BatchSimulator", "BatchResult",
     "read_log", "LogContents", "LogError",
-    "MotionCardError", "MachineError", "DesignError",
+    "MotionCardError", "MachineError", "DesignError", "BusError", "BusInitializationError", "DeviceError",
+    "PluginError", "RunError",
 ]

@@ -29,7 +29,7 @@ from driver.control.scheduler import Mode, RunResult, Scheduler, SchedulerConfig
 from driver.motion.trajectory import circle_test
 from driver.recording.recorder import Recorder
 from machine.errors import MotionCardError
-from machine.model import Machine, load_machine, with_axis_copy
+from machine.model import Machine, Profile, load_machine, with_axis_copy
 from motioncard.bench_batch import batch_figures, sweep_figures
 from motioncard.runner import SPIN_S, RunSpec, make_backend, prepare_backend, private_channel, run_case
 
@@ -124,7 +124,7 @@ def in_process_cps(machine: Machine, doc: dict, case: Case, ticks_s: float, tmp:
     from emulator.inprocess import PumpedVirtualBus
     bus = PumpedVirtualBus(machine, time.perf_counter)
     try:
-        if all(a.profile == "card" for a in machine.axes):
+        if all(a.profile is Profile.CARD for a in machine.axes):
             backend = CanBackend(bus, [a.node_id for a in machine.axes], time.perf_counter)
         else:
             backend = make_backend(bus, machine, clock=time.perf_counter)

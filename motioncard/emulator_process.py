@@ -9,7 +9,7 @@ import time
 
 from driver.bus.config import BusChoice
 from driver.card.motion_card import MotionCard
-from machine.errors import MotionCardError
+from machine.errors import RunError
 
 
 class EmulatorProcess:
@@ -32,10 +32,10 @@ class EmulatorProcess:
         while not all(n.state is not None for n in card.backend.nodes):
             if self.proc.poll() is not None:
                 err = self.proc.stderr.read() if self.proc.stderr else ""
-                raise MotionCardError(f"the emulator exited with status {self.proc.returncode}: {err.strip()[-400:]}")
+                raise RunError(f"the emulator exited with status {self.proc.returncode}: {err.strip()[-400:]}")
             if time.monotonic() > deadline:
                 self.stop()
-                raise MotionCardError(f"the emulator's nodes did not answer within {timeout_s:g} s")
+                raise RunError(f"the emulator's nodes did not answer within {timeout_s:g} s")
             card.service(0.05)
 
     def stop(self, timeout_s: float = 10.0) -> int:

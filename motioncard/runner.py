@@ -32,8 +32,8 @@ from driver.control.scheduler import Mode, RunResult, RunStatus, Scheduler, Sche
 from driver.motion.trajectory import Trajectory
 from driver.recording.live_spec import LiveSpec
 from driver.recording.recorder import Recorder, metadata_strings, software_versions
-from machine.errors import MotionCardError
-from machine.model import Machine, load_machine
+from machine.errors import MotionCardError, RunError
+from machine.model import Machine, Profile, load_machine
 from machine.overrides import effective_text
 from motioncard.emulator_process import EmulatorProcess
 
@@ -145,7 +145,7 @@ def emulator_machine_file(machine: Machine, scratch_dir: Path | None = None) -> 
     with command-line overrides (``--profile``) is written with them to ``scratch_dir`` first."""
     path = Path(machine.source)
     if not path.is_file():
-        raise MotionCardError(f"machine {machine.name!r} has no file ({machine.source}) for the emulator process "
+        raise RunError(f"machine {machine.name!r} has no file ({machine.source}) for the emulator process "
                               "to load; write it to a TOML file first")
     if machine.overrides and scratch_dir is not None:
         effective = Path(scratch_dir) / f"{path.stem}-effective.toml"
@@ -154,7 +154,7 @@ def emulator_machine_file(machine: Machine, scratch_dir: Path | None = None) -> 
         if replace(load_machine(effective), source=machine.source, overrides=machine.overrides) == machine:
             return str(effective)
     if load_machine(path) != machine:
-        raise MotionCardError(f"{path}: the machine in memory differs from this file (changed after loading); "
+        raise RunError(f"{path}: the machine in memory differs from this file (changed after loading); "
                               "the emulator process would run the file, so the run is refused")
     return str(path)
 
@@ -180,7 +180,7 @@ def _refuse_busy_nodes(card: MotionCard, choice: BusChoice) -> None:
     card.service(0.3)
     busy = [n.node_id for n in card.backend.nodes if n.state is not None]
     if busy:
-        raise MotionCardError(f"node(s) {busy} already answer on {choice.interface}:{choice.channel}; "
+        raise RunError(f"node(s) {busy} already answer on {choice.interface}:{choice.channel}; "
                               "use --attach to run against them, or another channel")
 
 
@@ -230,12 +230,12 @@ def make_backend(bus, machine: Machine, **kw) -> CanBackend:
     the driver's heartbeat and the nodes are set to watch it."""
     profiles = {a.profile for a in machine.axes}
     node_ids = [a.node_id for a in machine.axes]
-    if "cia406" in profiles:                   # a CiA 401 module and encoders, beside drives and card nodes
+    if Profile.CIA406 in profiles:                   # a CiA 401 module and encoders, beside drives and card nodes
         from driver.card.io_backend import IoBackend
         backend = IoBackend(bus, machine, **kw)
-    elif "cia402" in profiles:
+    elif Profile.CIA402 in profiles:
         backend = Cia402Backend(bus, node_ids, period_s=machine.period_s,
-                                drives=[a.profile == "cia402" for a in machine.axes], **kw)
+                                drives=[a.profile is Profile.CIA402 for a in machine.axes], **kw)
     else:
         backend = CanBackend(bus, node_ids, **kw)
     if machine.master_node_id:
@@ -246,7 +246,8 @@ def make_backend(bus, machine: Machine, **kw) -> CanBackend:
 def prepare_backend(backend: CanBackend, machine: Machine, deadline_s: float) -> None:
     """Identify and configure the nodes by SDO before the scheduler starts (``prepare``)."""
     from driver.protocol.dictionary import dictionary
-    defaults = [dictionary(machine, a.name, "card", a.node_id) if a.profile == "card" else None for a in machine.axes]
+    defaults = [dictionary(machine, a.name, Profile.CARD, a.node_id) if a.profile is Profile.CARD else None
+                for a in machine.axes]
     backend.prepare(deadline_s, watchdog_ms(machine), defaults=defaults)
 
 

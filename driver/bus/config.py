@@ -21,7 +21,7 @@ import can.cli
 import can.util
 
 from driver.bus.local import DEFAULT_CHANNEL as LOCAL_DEFAULT_CHANNEL
-from machine.errors import MotionCardError
+from machine.errors import BusInitializationError
 
 VCAN = "vcan0"
 NAMESPACE_KEYS = ("channel", "interface", "bitrate", "fd", "data_bitrate", "can_filters", "timing")
@@ -94,7 +94,7 @@ def choose_bus(args: argparse.Namespace | None = None, **overrides: Any) -> BusC
     try:
         config = dict(can.util.load_config(config=given))
     except (can.CanInterfaceNotImplementedError, ValueError, TypeError) as exc:
-        raise MotionCardError(f"bus configuration: {exc}") from None
+        raise BusInitializationError(f"bus configuration: {exc}") from None
     if config.get("interface") == "local" and not config.get("channel"):
         config["channel"] = LOCAL_DEFAULT_CHANNEL
     return BusChoice(config=config, reason=reason)
@@ -106,4 +106,4 @@ def open_bus(choice: BusChoice, **extra: Any) -> can.BusABC:
     try:
         return can.Bus(**config)
     except (can.CanError, OSError, ValueError, TypeError, ImportError) as exc:
-        raise MotionCardError(f"cannot open bus (interface {choice.interface}, channel {choice.channel}): {exc}") from None
+        raise BusInitializationError(f"cannot open bus (interface {choice.interface}, channel {choice.channel}): {exc}") from None

@@ -17,7 +17,8 @@ from driver.protocol import codec as protocol
 from driver.protocol import ids, sdo
 from driver.protocol.codec import FrameKind
 from driver.protocol.ids import NmtCommand, NmtState
-from machine.errors import MotionCardError
+from machine.errors import DeviceError
+from machine.model import Profile
 
 DEFAULT_LOST_AFTER_CYCLES = 3
 DEFAULT_HEARTBEAT_TIMEOUT_S = 0.35
@@ -308,8 +309,8 @@ class CanBackend(CardBackend):
             if data is None:
                 continue
             device_type = u32(data)
-            if profile_of(device_type, None) == "cia402":
-                raise MotionCardError(f"node {node_id} is a CiA 402 drive (device type 0x{device_type:08X}), the "
+            if profile_of(device_type, None) is Profile.CIA402:
+                raise DeviceError(f"node {node_id} is a CiA 402 drive (device type 0x{device_type:08X}), the "
                                       f"machine file says profile \"card\": set profile = \"cia402\" for its axis")
             if defaults is not None:
                 self.restored[axis] = restore_card_layout(self, axis, defaults[axis])

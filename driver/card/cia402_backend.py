@@ -56,7 +56,7 @@ from driver.protocol.cia402 import (
 )
 from driver.protocol.codec import FrameKind
 from driver.protocol.ids import CW_ENABLE, CW_FAULT_RESET, NmtCommand
-from machine.errors import MotionCardError
+from machine.errors import DeviceError
 
 DRIVE_COMMAND = struct.Struct("<Hi")      # RPDO1: controlword, target velocity (inc/s)
 DRIVE_FEEDBACK = struct.Struct("<Hi")     # TPDO1: statusword, position actual (inc)
@@ -145,7 +145,7 @@ class Cia402Backend(CanBackend):
         if card_axes:
             if not self.sync_counter:
                 without = [i["node_id"] for i in self.identities if not i["sync_counter_overflow"]]
-                raise MotionCardError(
+                raise DeviceError(
                     f"node(s) {', '.join(map(str, without))}: CiA 402 drive(s) that take SYNC without a counter "
                     f"(0x1019 absent or 0), and card node(s) {', '.join(str(self.node_ids[a]) for a in card_axes)} "
                     "echo the counter: one bus cannot serve both; put these axes on one profile")

@@ -17,7 +17,8 @@ import struct
 from driver.protocol import cia402, ids
 from driver.protocol.dictionary import DEVICE_TYPE_CARD, PRODUCT_CARD
 from driver.protocol.sdo import ABORT_CODES, SdoAbort
-from machine.errors import MotionCardError
+from machine.errors import DeviceError
+from machine.model import Profile
 
 OPTIONAL_ABORTS = (0x06020000, 0x06090011, 0x06010002)
 NOT_VALID = 0x80000000
@@ -34,12 +35,13 @@ def i32(data: bytes) -> int:
     return int.from_bytes(data[:4].ljust(4, b"\0"), "little", signed=True)
 
 
-def profile_of(device_type: int, product: int | None) -> str | None:
-    """"cia402" for a CiA 402 device, "card" for motioncard's card node, None for anything else."""
+def profile_of(device_type: int, product: int | None) -> Profile | None:
+    """The profile of a device from its device type 0x1000 and product code 0x1018:2: CIA402 for a
+    CiA 402 device, CARD for motioncard's card node, None for anything else."""
     if device_type & 0xFFFF == cia402.PROFILE_NUMBER:
-        return "cia402"
+        return Profile.CIA402
     if device_type == DEVICE_TYPE_CARD and product == PRODUCT_CARD:
-        return "card"
+        return Profile.CARD
     return None
 
 
@@ -81,8 +83,8 @@ def _optional(read):
         raise
 
 
-def _fail(node_id: int, what: str) -> MotionCardError:
-    return MotionCardError(f"node {node_id}: {what}")
+def _fail(node_id: int, what: str) -> DeviceError:
+    return DeviceError(f"node {node_id}: {what}")
 
 
 def _write(backend, axis: int, index: int, sub: int, fmt: str, value: int, timeout_s: float,
@@ -126,7 +128,7 @@ def configure_cia402_drive(backend, axis: int, period_s: float, deadline_ms: int
         info = read_identity(backend, axis, timeout_s)
         if info is None and backend.clock() >= deadline_s:
             raise _fail(node_id, "does not answer SDO (no CANopen device, or not booted)")
-    if info["profile"] != "cia402":
+    if info["profile"] is not Profile.CIA402:
         raise _fail(node_id, f"device type 0x{info['device_type']:08X} is not a CiA 402 drive (low word "
                              f"0x0192); set its axis's `profile` in the machine file to what it is")
     modes = _optional(lambda: u32(backend.sdo_upload(axis, 0x6502, 0, timeout_s)))
@@ -196,19 +198,19 @@ def write_optional(backend, axis: int, index: int, sub: int, fmt: str, value: in
     return _write(backend, axis, index, sub, fmt, value, timeout_s, optional=True)
 
 
-POSITION_OBJECTS = {"card": 0x2010, "cia402": 0x6064, "cia406": 0x6004}     # encoder count / position actual value (INTEGER32)
+POSITION_OBJECTS = {Profile.CARD: 0x2010, Profile.CIA402: 0x6064, Profile.CIA406: 0x6004}     # encoder count / position actual value (INTEGER32)
 
 
 def read_position_counts(backend, axis: int, profile: str, timeout_s: float = 0.5) -> int:
     """The position ``axis``'s node reports now, in counts, by SDO (card 0x2010, CiA 402 0x6064, CiA 406 0x6004): what
-    a move in machine coordinates is planned from. Raises ``MotionCardError`` naming the node when it
+    a move in machine coordinates is planned from. Raises ``DeviceError`` naming the node when it
     does not answer."""
     index = POSITION_OBJECTS[profile]
     try:
         data = backend.sdo_upload(axis, index, 0, timeout_s)
     except SdoAbort as e:
-        raise MotionCardError(f"node {backend.node_ids[axis]}: reading its position 0x{index:04X}: {e}") from None
+        raise DeviceError(f"node {backend.node_ids[axis]}: reading its position 0x{index:04X}: {e}") from None
     if data is None:
-        raise MotionCardError(f"node {backend.node_ids[axis]} does not answer SDO (its position 0x{index:04X}): "
+        raise DeviceError(f"node {backend.node_ids[axis]} does not answer SDO (its position 0x{index:04X}): "
                               "is it on the bus?")
     return i32(data)

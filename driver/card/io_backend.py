@@ -54,8 +54,8 @@ from driver.protocol.io_dictionary import (
     output_range_v,
     volts_per_unit,
 )
-from machine.errors import MotionCardError
-from machine.model import IO_SWITCH_INPUTS, Machine
+from machine.errors import DeviceError
+from machine.model import IO_SWITCH_INPUTS, Machine, Profile
 
 ANALOG = struct.Struct(f"<{ANALOG_OUTPUTS}h")
 POSITION = struct.Struct("<I")
@@ -92,10 +92,10 @@ class IoBackend(Cia402Backend):
     def __init__(self, bus: can.BusABC, machine: Machine, clock: Callable[[], float] = time.monotonic, **kw):
         node_ids = [a.node_id for a in machine.axes]
         super().__init__(bus, node_ids, clock, period_s=machine.period_s,
-                         drives=[a.profile == "cia402" for a in machine.axes], **kw)
+                         drives=[a.profile is Profile.CIA402 for a in machine.axes], **kw)
         self.machine = machine
         self.module_node_id = machine.io_module_node_id
-        self.io_axes = [a.profile == "cia406" for a in machine.axes]
+        self.io_axes = [a.profile is Profile.CIA406 for a in machine.axes]
         self.wiring = [(a.io.output, a.io.servo_on_bit) if a.io is not None else (0, 0) for a in machine.axes]
         for i, n in enumerate(node_ids):
             if not self.io_axes[i]:
@@ -212,7 +212,7 @@ class IoBackend(Cia402Backend):
         module = _Node(self, self.module_node_id)
         device_type = self._device_type(module, deadline_s)
         if device_type & 0xFFFF != PROFILE_401 or not (device_type >> 16) & IO_ANALOG_OUTPUTS:
-            raise MotionCardError(f"node {self.module_node_id} ([io] module_node_id): device type 0x{device_type:08X} "
+            raise DeviceError(f"node {self.module_node_id} ([io] module_node_id): device type 0x{device_type:08X} "
                                   "is not a CiA 401 module with analog outputs (0x....0191, bit 3 of the high word)")
         t = 0.5
         m = self.module_node_id
@@ -232,12 +232,12 @@ class IoBackend(Cia402Backend):
             node_id = self.node_ids[axis]
             device_type = self._device_type(_Node(self, node_id), deadline_s)
             if device_type & 0xFFFF != PROFILE_406:
-                raise MotionCardError(f"node {node_id} (axis {spec.name}): device type 0x{device_type:08X} is not a "
+                raise DeviceError(f"node {node_id} (axis {spec.name}): device type 0x{device_type:08X} is not a "
                                       "CiA 406 encoder (0x....0196)")
             step = self.sdo_upload(axis, 0x6005, 1, timeout_s=t)
             want = int(round(1e6 / spec.counts_per_mm))
             if step is not None and u32(step) != want:
-                raise MotionCardError(f"node {node_id} (axis {spec.name}): position step 0x6005:1 = {u32(step)} nm, "
+                raise DeviceError(f"node {node_id} (axis {spec.name}): position step 0x6005:1 = {u32(step)} nm, "
                                       f"the machine file's {spec.counts_per_mm:g} counts/mm is {want} nm")
             _map_pdo(self, axis, 0x1800, ids.cob_id(ids.TPDO1_BASE, node_id), [_entry(0x6004, 0, 32)], t)
             self.identities.append(dict(read_identity(self, axis, t), profile="cia406"))
@@ -258,9 +258,9 @@ class IoBackend(Cia402Backend):
             except SdoAbort as e:
                 if e.code in OPTIONAL_ABORTS:
                     return None
-                raise MotionCardError(f"{where}: refused reading 0x{index:04X}:{k} (abort 0x{e.code:08X})") from None
+                raise DeviceError(f"{where}: refused reading 0x{index:04X}:{k} (abort 0x{e.code:08X})") from None
             if data is None:
-                raise MotionCardError(f"{where}: no SDO answer reading 0x{index:04X}:{k}")
+                raise DeviceError(f"{where}: no SDO answer reading 0x{index:04X}:{k}")
             return data
 
         scaling = read(OUTPUT_SCALING)
@@ -268,20 +268,20 @@ class IoBackend(Cia402Backend):
             return
         unit, offset = read(OUTPUT_SI_UNIT), read(OUTPUT_OFFSET)
         if unit is None:
-            raise MotionCardError(f"{where}: states a scaling (0x{OUTPUT_SCALING:04X}:{k}) but no SI unit "
+            raise DeviceError(f"{where}: states a scaling (0x{OUTPUT_SCALING:04X}:{k}) but no SI unit "
                                   f"(0x{OUTPUT_SI_UNIT:04X}:{k})")
         scaling_i, offset_i = i32(scaling), i32(offset) if offset is not None else 0
         stated = output_range_v(scaling_i, offset_i, u32(unit))
         if stated is None:
-            raise MotionCardError(f"{where}: SI unit 0x{u32(unit):08X} (0x{OUTPUT_SI_UNIT:04X}:{k}) is not a "
+            raise DeviceError(f"{where}: SI unit 0x{u32(unit):08X} (0x{OUTPUT_SI_UNIT:04X}:{k}) is not a "
                                   "voltage; the machine file's D/A puts out volts")
         full_scale_v, offset_v = stated
         half_unit_v = 0.5 * volts_per_unit(u32(unit))
         if abs(offset_v) > half_unit_v:
-            raise MotionCardError(f"{where}: offset 0x{OUTPUT_OFFSET:04X}:{k} = {offset_v:g} V; the machine "
+            raise DeviceError(f"{where}: offset 0x{OUTPUT_OFFSET:04X}:{k} = {offset_v:g} V; the machine "
                                   "file's D/A is symmetric about 0 V")
         if abs(full_scale_v - spec.dac.range_v) > half_unit_v:
-            raise MotionCardError(f"{where}: the module's range is +-{full_scale_v:g} V "
+            raise DeviceError(f"{where}: the module's range is +-{full_scale_v:g} V "
                                   f"(0x{OUTPUT_SCALING:04X}:{k} = {scaling_i}), the machine file's "
                                   f"axes.{spec.name}.dac.range_v is {spec.dac.range_v:g} V")
 
@@ -291,4 +291,4 @@ class IoBackend(Cia402Backend):
             if data is not None:
                 return u32(data)
             if self.clock() >= deadline_s:
-                raise MotionCardError(f"node {node.node_ids[0]}: no SDO answer (device type 0x1000)")
+                raise DeviceError(f"node {node.node_ids[0]}: no SDO answer (device type 0x1000)")

@@ -25,7 +25,7 @@ from importlib import metadata
 from typing import Callable
 
 from driver.card.backend import CardBackend
-from machine.errors import MotionCardError
+from machine.errors import MotionCardError, PluginError
 from machine.model import Machine
 
 GROUP = "motioncard.backends"
@@ -88,25 +88,25 @@ def open_backend(plugin: BackendPlugin, machine: Machine, *, clock: Callable[[],
     ep = next((e for e in metadata.entry_points(group=GROUP) if e.name == plugin.name and e.value == plugin.target),
               None)
     if ep is None:
-        raise MotionCardError(f"backend plug-in {plugin.label}: its entry point is gone")
+        raise PluginError(f"backend plug-in {plugin.label}: its entry point is gone")
     try:
         factory = ep.load()
     except Exception as exc:            # a plug-in's import error of any kind: say which plug-in
-        raise MotionCardError(f"backend plug-in {plugin.label} failed to import: {type(exc).__name__}: {exc}") from None
+        raise PluginError(f"backend plug-in {plugin.label} failed to import: {type(exc).__name__}: {exc}") from None
     if not callable(factory):
-        raise MotionCardError(f"backend plug-in {plugin.label}: {plugin.target} is a value of type {type(factory).__name__}, "
+        raise PluginError(f"backend plug-in {plugin.label}: {plugin.target} is a value of type {type(factory).__name__}, "
                               "not a factory open_card(machine, *, clock, realtime)")
     try:
         backend = factory(machine, clock=clock, realtime=realtime)
     except MotionCardError as exc:
-        raise MotionCardError(f"backend plug-in {plugin.name}: {exc}") from None
+        raise PluginError(f"backend plug-in {plugin.name}: {exc}") from None
     except Exception as exc:            # the plug-in's own failure to open its card
-        raise MotionCardError(f"backend plug-in {plugin.label} could not open its card: "
+        raise PluginError(f"backend plug-in {plugin.label} could not open its card: "
                               f"{type(exc).__name__}: {exc}") from None
     if not isinstance(backend, CardBackend):
-        raise MotionCardError(f"backend plug-in {plugin.label} returned a value of type {type(backend).__name__}, not a CardBackend "
+        raise PluginError(f"backend plug-in {plugin.label} returned a value of type {type(backend).__name__}, not a CardBackend "
                               "(driver/card/backend.py)")
     if len(backend.node_ids) != len(machine.axes):
-        raise MotionCardError(f"backend plug-in {plugin.name} opened {len(backend.node_ids)} axes for the machine's "
+        raise PluginError(f"backend plug-in {plugin.name} opened {len(backend.node_ids)} axes for the machine's "
                               f"{len(machine.axes)} ({', '.join(machine.axis_names)}): one per axis, in that order")
     return backend

@@ -48,7 +48,7 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
-from machine.errors import MotionCardError
+from machine.errors import MotionCardError, PluginError
 
 GROUP = "motioncard.cases"
 DESIGN_KEYS = {"feedforward": ("num", "den", "preview"),   # what a plug-in designs, per axis
@@ -277,9 +277,9 @@ def case_document(machine, design_doc: dict[str, Any], case: ControlCase) -> dic
     try:
         blocks = case.design(machine, design_doc)
     except MotionCardError as exc:
-        raise MotionCardError(f"{who}: {exc}") from None
+        raise PluginError(f"{who}: {exc}") from None
     except Exception as exc:            # the plug-in's own failure
-        raise MotionCardError(f"{who}: its design raised {type(exc).__name__}: {exc}") from None
+        raise PluginError(f"{who}: its design raised {type(exc).__name__}: {exc}") from None
     axes = _validated(blocks, names, case, who)
     record = {"summary": case.summary, "laws": case.laws(), "axes": axes,
               "plugin": case.plugin.metadata() if case.plugin else None}
@@ -288,21 +288,21 @@ def case_document(machine, design_doc: dict[str, Any], case: ControlCase) -> dic
 
 def _validated(blocks: Any, names: list[str], case: ControlCase, who: str) -> dict[str, Any]:
     if not isinstance(blocks, dict):
-        raise MotionCardError(f"{who}: its design returned a {type(blocks).__name__}, not {{axis: {{block: ...}}}}")
+        raise PluginError(f"{who}: its design returned a {type(blocks).__name__}, not {{axis: {{block: ...}}}}")
     unknown = [n for n in blocks if n not in names]
     if unknown:
-        raise MotionCardError(f"{who}: its design has an axis {unknown[0]!r}; the machine has {', '.join(names)}")
+        raise PluginError(f"{who}: its design has an axis {unknown[0]!r}; the machine has {', '.join(names)}")
     out: dict[str, Any] = {}
     for name, parts in blocks.items():
         if not isinstance(parts, dict):
-            raise MotionCardError(f"{who}: axis {name}: a {type(parts).__name__}, not {{block: ...}}")
+            raise PluginError(f"{who}: axis {name}: a {type(parts).__name__}, not {{block: ...}}")
         axis: dict[str, Any] = {}
         for block, value in parts.items():
             if block not in DESIGN_KEYS:
-                raise MotionCardError(f"{who}: axis {name}: block {block!r} is not one a plug-in designs "
+                raise PluginError(f"{who}: axis {name}: block {block!r} is not one a plug-in designs "
                                       f"({', '.join(DESIGN_KEYS)})")
             if block == "feedforward" and not case.feedforward or block == "law" and case.law is None:
-                raise MotionCardError(f"{who}: axis {name}: designs a {block} but the case does not run one")
+                raise PluginError(f"{who}: axis {name}: designs a {block} but the case does not run one")
             axis[block] = _block(value, block, f"{who}: axis {name}: {block}")
         out[name] = axis
     return out

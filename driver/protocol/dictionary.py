@@ -48,7 +48,7 @@ from driver.protocol.od_builders import (  # noqa: F401  (re-exported: the names
     _var,
 )
 from machine.errors import MotionCardError
-from machine.model import PROFILES, AxisSpec, Machine
+from machine.model import PROFILES, AxisSpec, Machine, Profile
 from machine.version import __version__
 
 DEVICE_TYPE_CARD = 0x00000000
@@ -79,7 +79,7 @@ def card_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = None
     """The ``card`` profile's object dictionary of ``axis``'s node (module docstring); COB-IDs
     relative to the node id, or absolute for ``node_id``."""
     d = od.ObjectDictionary()
-    _communication_objects(d, machine, axis, node_id, DEVICE_TYPE_CARD, PRODUCT_CARD, REVISION_CARD, "card")
+    _communication_objects(d, machine, axis, node_id, DEVICE_TYPE_CARD, PRODUCT_CARD, REVISION_CARD, Profile.CARD)
     d.device_information.nr_of_RXPDO = 1
     d.device_information.nr_of_TXPDO = 4
     heartbeat_ms = int(round(machine.emulator.heartbeat_period_s * 1e3))
@@ -146,7 +146,7 @@ DRIVE_TPDO2 = ((0x6041, "", dt.UNSIGNED16), (0x606C, "", dt.INTEGER32))
 
 def drive_max_velocity_inc_s(axis: AxisSpec) -> int:
     """The emulated drive's speed limit: what the card's D/A could command (range x scale), in inc/s."""
-    return axis.command.max_code if axis.profile == "cia402" else replace(axis, profile="cia402").command.max_code
+    return axis.command.max_code if axis.profile is Profile.CIA402 else replace(axis, profile=Profile.CIA402).command.max_code
 
 
 def cia402_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = None) -> od.ObjectDictionary:
@@ -157,7 +157,7 @@ def cia402_dictionary(machine: Machine, axis: AxisSpec, node_id: int | None = No
     watchdog's, ``watchdog_misses`` periods."""
     d = od.ObjectDictionary()
     _communication_objects(d, machine, axis, node_id, cia402.DEVICE_TYPE_SERVO, PRODUCT_CIA402, REVISION_CIA402,
-                           "cia402")
+                           Profile.CIA402)
     d.device_information.nr_of_RXPDO = DRIVE_PDOS
     d.device_information.nr_of_TXPDO = DRIVE_PDOS
     deadline_ms = int(round(machine.emulator.watchdog_misses * machine.period_s * 1e3))
@@ -272,10 +272,10 @@ def _motion_objects(d: od.ObjectDictionary, machine: Machine, axis: AxisSpec) ->
 
 
 
-BUILDERS = {"card": card_dictionary, "cia402": cia402_dictionary, "cia406": encoder_dictionary}
+BUILDERS = {Profile.CARD: card_dictionary, Profile.CIA402: cia402_dictionary, Profile.CIA406: encoder_dictionary}
 
 
-def dictionary(machine: Machine, axis_name: str, profile: str | None = None,
+def dictionary(machine: Machine, axis_name: str, profile: Profile | str | None = None,
                node_id: int | None = None) -> od.ObjectDictionary:
     """The object dictionary of ``axis_name``'s node in ``profile`` (default: the axis's own)."""
     axis = machine.axis(axis_name)
@@ -287,14 +287,15 @@ def dictionary(machine: Machine, axis_name: str, profile: str | None = None,
     return BUILDERS[profile](machine, axis, node_id)
 
 
-def eds_text(machine: Machine, axis_name: str, profile: str | None = None, node_id: int | None = None) -> str:
+def eds_text(machine: Machine, axis_name: str, profile: Profile | str | None = None,
+             node_id: int | None = None) -> str:
     """The EDS file of ``axis_name``'s node, written by ``canopen``'s exporter (the same text for the
     same machine: the file dates are the dictionary's revision date, not the clock's)."""
     profile = machine.axis(axis_name).profile if profile is None else profile
     od_ = dictionary(machine, axis_name, profile, node_id)          # checks the profile and the node id
     buf = io.StringIO()
     info = {"FileName": f"motioncard-{profile}.eds",
-            "FileVersion": {"card": REVISION_CARD, "cia402": REVISION_CIA402}.get(profile, 1), "FileRevision": 0,
+            "FileVersion": {Profile.CARD: REVISION_CARD, Profile.CIA402: REVISION_CIA402}.get(profile, 1), "FileRevision": 0,
             "EdsVersion": "4.0", "Description": f"{DEVICE_NAME}, {profile} profile, axis {axis_name} of {machine.name}",
             "CreationDate": DICTIONARY_DATES[profile], "CreationTime": "12:00PM", "CreatedBy": "motioncard",
             "ModificationDate": DICTIONARY_DATES[profile], "ModificationTime": "12:00PM", "ModifiedBy": "motioncard"}

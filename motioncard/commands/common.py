@@ -16,8 +16,8 @@ def add_machine_arg(parser: argparse.ArgumentParser) -> None:
 
 
 def add_profile_arg(parser: argparse.ArgumentParser) -> None:
-    from machine.model import PROFILES
-    parser.add_argument("--profile", choices=PROFILES,
+    from machine.model import PROFILES, Profile
+    parser.add_argument("--profile", choices=PROFILES, type=Profile,
                         help="device profile of every axis's node, overriding the machine file's `profile`: "
                              "card (D/A code + encoder count PDOs) or cia402 (CiA 402 drives in cyclic "
                              "synchronous velocity mode, configured by SDO before the run)")

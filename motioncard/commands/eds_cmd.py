@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from machine.model import PROFILES
+from machine.model import PROFILES, Profile
 
 from .common import add_machine_arg, load_machine_arg, write_text_output
 
@@ -36,7 +36,7 @@ def add_parser(sub) -> None:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_machine_arg(p)
     p.add_argument("--axis", help="the axis whose node it describes (default the first)")
-    p.add_argument("--profile", choices=PROFILES, help="device profile (default: the axis's, `profile` in the machine file)")
+    p.add_argument("--profile", choices=PROFILES, type=Profile, help="device profile (default: the axis's, `profile` in the machine file)")
     p.add_argument("--node-id", type=int, metavar="N", help="write absolute COB-IDs for this node id")
     p.add_argument("--module", action="store_true",
                    help="the machine's CiA 401 I/O module ([io], the command side of its cia406 axes) instead of an axis's node")

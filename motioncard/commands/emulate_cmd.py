@@ -6,7 +6,7 @@ import argparse
 import signal
 import sys
 
-from machine.model import PROFILES
+from machine.model import PROFILES, Profile
 
 from .common import add_machine_arg, load_machine_arg
 
@@ -41,7 +41,7 @@ def add_parser(sub) -> None:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_machine_arg(p)
     add_bus_args(p)
-    p.add_argument("--profile", choices=PROFILES,
+    p.add_argument("--profile", choices=PROFILES, type=Profile,
                    help="device profile of every node: card (D/A code + encoder count PDOs) or cia402 "
                         "(a CiA 402 servo drive: PP, PV, homing, IP, CSP, CSV; `motioncard eds --profile "
                         "cia402` writes its EDS); default: each axis's `profile` in the machine file")

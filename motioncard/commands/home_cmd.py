@@ -71,8 +71,9 @@ class HomingSession:
             raise MotionCardError("homing a machine that mixes node profiles (" + ", ".join(sorted(profiles)) + ") is "
                                   "not supported: a drive homes itself (mode 6), a card node and a CiA 406 encoder by "
                                   "the driver's sequence; home the axes of each profile with a machine file of that profile")
-        self.drive = profiles == {"cia402"}
-        self.encoders = profiles == {"cia406"}
+        from machine.model import Profile
+        self.drive = profiles == {Profile.CIA402}
+        self.encoders = profiles == {Profile.CIA406}
         self.homing = None
 
     def before(self, backend) -> None:
@@ -148,8 +149,9 @@ def _home(args: argparse.Namespace, stop) -> int:
     outcome = run_case(spec, machine, doc, choice, stop, {"label": spec.label})
     r = outcome.result
     results = session.homing.results if session.homing is not None else []
+    from machine.model import Profile
     s = {"status": r.status.value, "message": r.message, "log": str(outcome.log_path),
-         "profile": "cia402" if session.drive else "card", "axes": [h.as_dict() for h in results],
+         "profile": Profile.CIA402 if session.drive else Profile.CARD, "axes": [h.as_dict() for h in results],
          **({"stopped_by": r.stopped_by} if r.stopped_by else {})}
     if args.json:
         print(json.dumps(s))

@@ -157,12 +157,13 @@ def _backend_for(bus, machine, identities: list[dict], timeout_s: float):
     from driver.card.cia402_backend import Cia402Backend
     from motioncard.runner import watchdog_ms
     node_ids = [a.node_id for a in machine.axes]
-    if any(a.profile == "cia406" for a in machine.axes):      # a CiA 401 module and CiA 406 encoders (and others)
+    from machine.model import Profile
+    if any(a.profile is Profile.CIA406 for a in machine.axes):      # a CiA 401 module and CiA 406 encoders (and others)
         from driver.card.io_backend import IoBackend
         backend = IoBackend(bus, machine)
         backend.prepare(time.monotonic() + max(timeout_s, 0.3) * 2, watchdog_ms(machine))
         return backend
-    drives = [i.get("profile") == "cia402" for i in identities]
+    drives = [i.get("profile") is Profile.CIA402 for i in identities]
     if any(drives):
         backend = Cia402Backend(bus, node_ids, period_s=machine.period_s, drives=drives)
         backend.prepare(time.monotonic() + max(timeout_s, 0.3) * 2, watchdog_ms(machine))

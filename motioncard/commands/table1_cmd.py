@@ -34,10 +34,11 @@ axes move back there (a straight move at half the velocity limits, logged as
 return-<case>-<feed>.mcap), as a circle ends away from its start and the machine would otherwise
 walk out of its soft limits; after the last case they return too.
 
-This host may stall a process for tens of ms now and then, whatever its priority. A real-time run
-whose nodes tripped their SYNC timeout during such a stall (the run says so) is run again, up to
---stall-retries times; one whose SYNC gap was just under the timeout (within 30 %: the nodes, on
-their own clock and after their own delivery delay, can see it past) once. A trip that followed no
+A shared or virtualised host may stall a process for tens of ms now and then, whatever its
+priority. A real-time run whose nodes tripped their SYNC timeout during such a stall (the run says
+so) is run again, up to --stall-retries times; one whose SYNC gap was just under the timeout
+(within 30 %: the nodes, on their own clock and after their own delivery delay, can see it past)
+once. A trip that followed no
 stall, or a fault that is not a watchdog trip (EMCY 0x8250), is never run again. The stalled run's
 log is kept under logs/<time>-table1/stalled/ and the table says which runs were repeated.
 

@@ -7,7 +7,7 @@ import importlib
 import pytest
 
 from driver.card.plugins import BUILT_IN, GROUP, backend_plugins, find_backend, open_backend, shadowing
-from machine.errors import MotionCardError
+from machine.errors import MotionCardError, PluginError
 from machine.model import load_machine
 from motioncard.cli import main
 
@@ -89,13 +89,14 @@ def test_installed_plugins_are_found_with_their_distribution(plugins):
     ("not-callable", r"backend plug-in not-callable .*: badcards:not_callable is a value of type int, not a factory"),
 ])
 def test_each_broken_plugin_is_one_line_naming_it(plugins, name, message):
-    with pytest.raises(MotionCardError, match=message):
+    with pytest.raises(PluginError, match=message):
         open_backend(find_backend(name), load_machine(), clock=lambda: 0.0, realtime=False)
 
 
 def test_an_unknown_name_lists_the_known_ones(plugins):
-    with pytest.raises(MotionCardError, match=r"backend 'pci-9999' is not installed: known are can, .*good-card"):
+    with pytest.raises(MotionCardError, match=r"backend 'pci-9999' is not installed: known are can, .*good-card") as exc:
         find_backend("pci-9999")
+    assert not isinstance(exc.value, PluginError)          # a bad name, not a broken plug-in
 
 
 def test_a_run_on_a_broken_plugin_is_one_error_line_and_the_built_in_card_is_untouched(plugins, tmp_path, capsys):

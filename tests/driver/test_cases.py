@@ -13,7 +13,7 @@ from design.machine_design import design_machine
 from driver.control import cases as cases_module
 from driver.control.cases import BUILT_IN, GROUP, Case, ControlCase, case_document
 from driver.control.controller import Controller
-from machine.errors import MotionCardError
+from machine.errors import MotionCardError, PluginError
 from machine.model import load_machine
 
 MACHINE = load_machine()
@@ -86,7 +86,7 @@ def test_a_plugin_case_is_found_and_broken_ones_are_one_line_each(plugins):
 def test_a_plugins_design_is_checked_and_each_fault_names_it(plugins):
     here = __name__
     plugins(raises=f"{here}:RAISES", unstable=f"{here}:UNSTABLE")
-    with pytest.raises(MotionCardError, match=r"^case RAISES \(plug-in raises .*\): its design raised "
+    with pytest.raises(PluginError, match=r"^case RAISES \(plug-in raises .*\): its design raised "
                                               r"ZeroDivisionError: no plant$"):
         Controller(MACHINE, DOC, Case("raises"))
     with pytest.raises(MotionCardError, match=r"axis x: feedforward: unstable: a pole of radius 1.5"):
