@@ -10,31 +10,22 @@ import pytest
 
 from driver.bus.config import BusChoice, choose_bus, open_bus
 from driver.card.configuration import read_position_counts
-from machine.errors import (
-    BusError,
-    BusInitializationError,
-    DesignError,
-    DeviceError,
-    MachineError,
-    MotionCardError,
-    PluginError,
-    RunError,
-)
+from machine import errors as E
 from machine.model import Profile, load_machine
 from motioncard.runner import emulator_machine_file
 
 
 def test_every_class_is_a_motioncard_error_and_the_families_are_apart():
-    for cls in (BusError, BusInitializationError, DeviceError, PluginError, RunError, MachineError, DesignError):
-        assert issubclass(cls, MotionCardError)
-    assert issubclass(BusInitializationError, BusError)
-    families = (BusError, DeviceError, PluginError, RunError, MachineError, DesignError)
+    families = (E.BusError, E.DeviceError, E.PluginError, E.RunError, E.MachineError, E.DesignError)
+    for cls in (*families, E.BusInitializationError):
+        assert issubclass(cls, E.MotionCardError)
+    assert issubclass(E.BusInitializationError, E.BusError)
     for a in families:
         assert [b for b in families if issubclass(a, b)] == [a]
 
 
 def test_a_bus_configuration_that_names_no_interface_is_a_bus_initialization_error():
-    with pytest.raises(BusInitializationError, match=r"^bus configuration: "):
+    with pytest.raises(E.BusInitializationError, match=r"^bus configuration: "):
         choose_bus(interface="no-such-interface", channel="x")
 
 
@@ -42,7 +33,7 @@ def test_a_bus_that_cannot_be_opened_is_a_bus_initialization_error(tmp_path):
     blocker = tmp_path / "not-a-dir"
     blocker.write_text("")
     choice = BusChoice(config={"interface": "local", "channel": "mc-err", "directory": str(blocker)}, reason="test")
-    with pytest.raises(BusInitializationError, match=r"^cannot open bus \(interface local, channel mc-err\): "):
+    with pytest.raises(E.BusInitializationError, match=r"^cannot open bus \(interface local, channel mc-err\): "):
         open_bus(choice)
 
 
@@ -60,7 +51,7 @@ class _Silent:
 
 
 def test_a_node_that_does_not_answer_is_a_device_error_naming_it():
-    with pytest.raises(DeviceError, match=r"^node 7 does not answer SDO \(its position 0x6064\)"):
+    with pytest.raises(E.DeviceError, match=r"^node 7 does not answer SDO \(its position 0x6064\)"):
         read_position_counts(_Silent(), 0, Profile.CIA402, timeout_s=0.0)
 
 
@@ -70,5 +61,5 @@ def test_a_machine_changed_after_loading_is_a_run_error(tmp_path):
     path.write_text(open(machine.source, encoding="utf-8").read(), encoding="utf-8")
     loaded = load_machine(path)
     assert emulator_machine_file(loaded) == str(path)
-    with pytest.raises(RunError, match=r"the machine in memory differs from this file"):
+    with pytest.raises(E.RunError, match=r"the machine in memory differs from this file"):
         emulator_machine_file(replace(loaded, name="changed"))
