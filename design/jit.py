@@ -6,7 +6,7 @@ function over float64 arrays and scalars, and decorated with ``kernel``. With nu
 (a project dependency) ``kernel`` is ``numba.njit(cache=True)``: compiled on first call, the machine
 code cached in ``__pycache__`` for the next process. No ``fastmath``: the compiled code does the
 same IEEE 754 double operations in the same order as the interpreter, so a kernel's results are
-the same bits either way (``tests/driver/test_kernels.py`` checks it).
+the same bits either way (``tests/driver/control/test_kernels.py`` checks it).
 
 Kernels are compiled without numba's runtime (``_nrt=False``): they allocate nothing (the arrays
 are their caller's), so they need no reference counts, and those counts were most of their cost.

@@ -1,6 +1,6 @@
 """Sphinx configuration of the motioncard manual (docs/): Markdown pages through MyST.
 
-Build: ``sphinx-build -W docs docs/_build`` (tests/test_docs.py builds it with warnings as errors)."""
+Build: ``sphinx-build -W docs docs/_build`` (tests/docs/test_manual.py builds it with warnings as errors)."""
 
 project = "motioncard"
 author = "the motioncard developers"

@@ -7,7 +7,7 @@ One description (``PLOTS``, the polar scene, the event log) is written in two fo
   mosaic ``layout``); Lichtblick imports it (Layouts, Import layout).
 
 The files for the default machine's axes are in motioncard/data/layouts/ (``motioncard layout``
-prints them); tests/test_layouts.py keeps them equal to this module, and every message path in
+prints them); tests/motioncard/test_layouts.py keeps them equal to this module, and every message path in
 them a field of the log's schemas (driver/recording/schema.py).
 """
 

@@ -74,7 +74,7 @@ def test_random_frames_into_the_driver_never_crash_it_or_make_it_command():
 
 @pytest.fixture(scope="module")
 def real_log(tmp_path_factory):
-    from tests.driver.test_recorder import record
+    from tests.driver.recording.test_recorder import record
     path = tmp_path_factory.mktemp("fz") / "r.mcap"
     record(path, turns=0.05)
     return path.read_bytes()

@@ -31,7 +31,7 @@ equations:
 Each step does the same floating-point operations in the same order as the Python classes it
 replaced (``design.filters.Filter``'s step, the classes ``Pid``, ``Feedforward``, ``DisturbanceObserver``,
 ``CrossCoupling`` and the D/A rounding of ``DacConverter``), so a log recorded before passes
-``replay --check`` bit for bit (``tests/driver/test_kernels.py`` holds those classes as its oracle).
+``replay --check`` bit for bit (``tests/driver/control/test_kernels.py`` holds those classes as its oracle).
 """
 
 from __future__ import annotations

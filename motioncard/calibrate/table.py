@@ -1,6 +1,6 @@
 """Table I of many candidate machines at once: per candidate, the RMS contour and tracking errors of the
 circular tests at both feeds for cases A, B and C, as ``motioncard table1 --mode lockstep`` measures
-them (the batch simulator follows that run bit for bit; ``tests/test_batch.py``)."""
+them (the batch simulator follows that run bit for bit; ``tests/motioncard/test_batch.py``)."""
 
 from __future__ import annotations
 

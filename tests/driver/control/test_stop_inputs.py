@@ -9,7 +9,7 @@ from driver.control.scheduler import RunStatus
 from driver.motion.jog import jog_trajectory
 from machine.model import load_machine
 from machine.overrides import with_overrides
-from tests.driver.test_cia402_backend import DriveRig
+from tests.driver.card.test_cia402_backend import DriveRig
 from tests.helpers import Rig, TickSpy, at_call, ideal, run_scheduler
 
 # the circle (r 30 mm from the origin, ccw) spans x -48.07 .. 11.93 mm: a negative limit switch at -20 mm

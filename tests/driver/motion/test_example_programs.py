@@ -12,7 +12,7 @@ from driver.motion.planner import plan_program
 from driver.motion.tool_table import parse_tool_table
 from machine.model import load_machine
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "gcode"
+EXAMPLES = Path(__file__).resolve().parents[3] / "examples" / "gcode"
 MILL = load_machine("dyna1007-xyz")
 TOOLS = parse_tool_table((EXAMPLES / "tools.tbl").read_text(), "tools.tbl")
 

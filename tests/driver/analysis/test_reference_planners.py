@@ -14,7 +14,7 @@ from driver.motion.tool_table import parse_tool_table
 from machine.errors import MotionCardError
 from machine.model import load_machine
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "gcode"
+EXAMPLES = Path(__file__).resolve().parents[3] / "examples" / "gcode"
 MILL = load_machine("dyna1007-xyz")
 LIMITS = planner_limits(MILL)
 GRID_MARGIN = 0.002      # TOPP-RA holds its constraints at grid points 0.05 mm apart: its time is that close

@@ -1,7 +1,7 @@
 """The compiled tick (driver/control/kernels.py) against the controller it replaced, bit for bit, and
 compiled against interpreted.
 
-The oracle (tests/driver/legacy_controller.py) is the interpreted controller of before; both are
+The oracle (tests/driver/control/legacy_controller.py) is the interpreted controller of before; both are
 driven by the same inputs, built to reach every branch: a circle with feedback gaps under both gap
 policies, the full LinuxCNC PID with its limits, references that push the D/A into its clamp, and a
 NaN position at the end. Every D/A code and every logged signal must be the same float, bit for bit.
@@ -24,7 +24,7 @@ from driver.control.controller import Controller, FeedbackGap
 from machine.errors import MotionCardError
 from machine.model import load_machine
 from machine.overrides import with_overrides
-from tests.driver.legacy_controller import LegacyController
+from tests.driver.control.legacy_controller import LegacyController
 
 TWIN = load_machine("dyna1007-twin")       # friction models, the tuned design: every case can run
 FULL_PID = {"axes.x.pid.igain": 40.0, "axes.x.pid.dgain": 0.002, "axes.x.pid.ff1": 0.3, "axes.x.pid.ff2": 1e-4,
@@ -148,7 +148,7 @@ from design.machine_design import design_machine
 from driver.control.cases import Case
 from driver.control.controller import Controller
 from machine.model import load_machine
-from tests.driver.test_kernels import inputs, run_kernels
+from tests.driver.control.test_kernels import inputs, run_kernels
 m = load_machine("dyna1007-twin")
 doc = json.load(open(sys.argv[1]))
 out = [run_kernels(Controller(m, doc, Case(c)), *inputs(2, ticks=600)) for c in ("B", "CCF")]

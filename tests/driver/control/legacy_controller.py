@@ -1,4 +1,4 @@
-"""The oracle of tests/driver/test_kernels.py: the controller as interpreted Python objects, frozen as
+"""The oracle of tests/driver/control/test_kernels.py: the controller as interpreted Python objects, frozen as
 it was before its laws became the compiled kernels of driver/control/kernels.py (the classes Pid,
 Feedforward, DisturbanceObserver, CrossCoupling, DacConverter and AxisController of that time, in the
 same operation order). Logs recorded by it replay bit for bit under the kernels; this copy lets the
