@@ -8,11 +8,40 @@ silently ignored setting).
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any, Iterable, Iterator
 
 from machine.errors import MachineError
 
 _REQUIRED = object()
+
+
+@dataclass(frozen=True)
+class FieldUse:
+    """One field the validator asked for: its dotted ``path``, its ``kind`` (number, integer, boolean,
+    string, numbers, table), its default (``REQUIRED`` when it has none) and what it allows."""
+    path: str
+    kind: str
+    default: Any
+    allowed: str
+
+
+REQUIRED = "required"
+OPTIONAL = "optional"           # no default: read only when it is there
+_recording: list[FieldUse] | None = None
+
+
+@contextmanager
+def recording() -> Iterator[list[FieldUse]]:
+    """Within it, every accessor call of every ``Table`` is recorded (``machine.field_reference``
+    builds the manual's field reference so: from the validator itself, so that it cannot drift)."""
+    global _recording
+    outer, _recording = _recording, []
+    try:
+        yield _recording
+    finally:
+        _recording = outer
 
 
 def _show(value: Any) -> str:
@@ -38,6 +67,10 @@ class Table:
     def fail(self, key: str, value: Any, problem: str) -> MachineError:
         return MachineError(f"{self.source}: {self.where(key)} = {_show(value)}: {problem}")
 
+    def _note(self, key: str, kind: str, default: Any, allowed: str = "") -> None:
+        if _recording is not None:
+            _recording.append(FieldUse(self.where(key), kind, REQUIRED if default is _REQUIRED else default, allowed))
+
     def _get(self, key: str, default: Any) -> Any:
         self._used.add(key)
         if key in self._data:
@@ -46,17 +79,22 @@ class Table:
             raise MachineError(f"{self.source}: {self.where(key)} is missing (required)")
         return default
 
-    def keys(self) -> Iterable[str]:
-        return self._data.keys()
+    def keys(self) -> "_Keys":
+        """The table's keys. A membership test on them (``"travel_mm" in t.keys()``) is how the
+        validator reads a field only when it is there; under ``recording()`` it marks that field
+        optional."""
+        return _Keys(self)
 
     # -- accessors -----------------------------------------------------------------------------
     def table(self, key: str, default: Any = _REQUIRED) -> "Table":
+        self._note(key, "table", default)
         value = self._get(key, default)
         return Table(value, self.where(key), self.source)
 
     def number(self, key: str, default: Any = _REQUIRED, *, low: float | None = None,
                high: float | None = None, low_open: bool = False, high_open: bool = False,
                unit: str = "") -> float:
+        self._note(key, "number", default, self._range(low, high, low_open, high_open, unit).strip())
         value = self._get(key, default)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(key, value, f"must be a number{self._range(low, high, low_open, high_open, unit)}")
@@ -67,6 +105,7 @@ class Table:
 
     def integer(self, key: str, default: Any = _REQUIRED, *, low: int | None = None,
                 high: int | None = None) -> int:
+        self._note(key, "integer", default, self._range(low, high, False, False, "").strip())
         value = self._get(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(key, value, f"must be an integer{self._range(low, high, False, False, '')}")
@@ -75,14 +114,16 @@ class Table:
         return value
 
     def boolean(self, key: str, default: Any = _REQUIRED) -> bool:
+        self._note(key, "boolean", default)
         value = self._get(key, default)
         if not isinstance(value, bool):
             raise self.fail(key, value, "must be true or false")
         return value
 
     def string(self, key: str, default: Any = _REQUIRED, *, choices: Iterable[str] | None = None) -> str:
-        value = self._get(key, default)
         allowed = tuple(choices) if choices is not None else None
+        self._note(key, "string", default, "one of " + ", ".join(map(str, allowed)) if allowed else "")
+        value = self._get(key, default)
         if not isinstance(value, str) or (allowed is not None and value not in allowed):
             what = f"one of {', '.join(repr(c) for c in allowed)}" if allowed else "a string"
             raise self.fail(key, value, f"must be {what}")
@@ -91,6 +132,8 @@ class Table:
     def numbers(self, key: str, default: Any = _REQUIRED, *, length: int | None = None,
                 min_length: int = 1) -> tuple[float, ...]:
         """A list of finite numbers (coefficients, a band, ...)."""
+        self._note(key, "numbers", default, f"exactly {length} entries" if length is not None else
+                   f"at least {min_length} entries")
         value = self._get(key, default)
         if not isinstance(value, list) or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
             raise self.fail(key, value, "must be a list of numbers")
@@ -128,3 +171,21 @@ class Table:
         left = "(" if low_open or low is None else "["
         right = ")" if high_open or high is None else "]"
         return f" in {left}{lo}, {hi}{right}" + (f" {unit}" if unit else "")
+
+
+class _Keys:
+    """``Table.keys()``: iterates the keys; ``in`` tells ``recording()`` the field is optional."""
+
+    def __init__(self, table: Table):
+        self._table = table
+
+    def __contains__(self, key: object) -> bool:
+        if _recording is not None and isinstance(key, str):
+            _recording.append(FieldUse(self._table.where(key), "optional", OPTIONAL, ""))
+        return key in self._table._data
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._table._data)
+
+    def __len__(self) -> int:
+        return len(self._table._data)
