@@ -50,7 +50,7 @@ from machine.errors import (
 )
 from machine.model import AxisSpec, Machine, Profile, load_machine, packaged_machines, parse_machine
 from machine.version import __version__
-from motioncard.batch import BatchResult, BatchSimulator
+from motioncard.simulation.batch import BatchResult, BatchSimulator
 
 __all__ = [
     "__version__",

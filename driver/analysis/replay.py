@@ -128,7 +128,7 @@ def replay_to_bus(frames: list[tuple[int, can.Message]], bus: can.BusABC, rate: 
     Not python-can's ``MessageSync``, for three reasons: it has no rate, no injectable clock (tests run
     this on simulated time), and it sleeps right up to each due time without a final spin, so its
     frames leave late by the sleep's wake-up latency: 68-79 us median against 4-6 us here, 1000
-    frames 1 ms apart, same run (``bench/replay_pacing.py``)."""
+    frames 1 ms apart, same run (``bench/benchmarks/replay_pacing.py``)."""
     stats = ReplayStats()
     if not frames:
         return stats

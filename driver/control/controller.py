@@ -159,7 +159,7 @@ def axis_document(design_doc: dict[str, Any], name: str, case: ControlCase) -> d
     tuned = design_doc.get("tuned")
     if tuned is None:
         raise MotionCardError(f"case {case.value} needs a tuned design: the machine file has no [design.tuned] "
-                              "(lpf_order, lpf_cutoff_hz, dpf_order, dpf_band_hz; see bench/tuning_sweep.py)")
+                              "(lpf_order, lpf_cutoff_hz, dpf_order, dpf_band_hz; see bench/studies/tuning_sweep.py)")
     return {**doc_axis, **tuned["axes"][name]}
 
 

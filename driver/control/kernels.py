@@ -16,7 +16,7 @@ CCC's path frame (tangent, normal, curvature) and the friction feedforward colum
 controller (``n_axes`` lanes each): ``update`` per lane, then the CCC of its first two axes and the
 friction feedforward (``extend``), then the D/A and ``commit``. The real-time scheduler, lockstep and
 ``replay --check`` call this one function, the batch simulator calls it over the lanes of many
-members (``motioncard.batch``);
+members (``motioncard.simulation.batch``);
 ``AxisController`` calls the per-lane parts for a single axis. The laws, with the paper's
 equations:
 

@@ -22,7 +22,7 @@ from driver.control.scheduler import RunStatus
 from driver.motion.trajectory import circle_test
 from machine.errors import MotionCardError
 from machine.model import Machine
-from motioncard.batch import BatchSimulator
+from motioncard.simulation.batch import BatchSimulator
 from motioncard.calibrate.table import Circle, table_of
 from motioncard.sweep.runs import design_document
 

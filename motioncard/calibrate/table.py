@@ -1,6 +1,6 @@
 """Table I of many candidate machines at once: per candidate, the RMS contour and tracking errors of the
 circular tests at both feeds for cases A, B and C, as ``motioncard table1 --mode lockstep`` measures
-them (the batch simulator follows that run bit for bit; ``tests/motioncard/test_batch.py``)."""
+them (the batch simulator follows that run bit for bit; ``tests/motioncard/simulation/test_batch.py``)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from machine.errors import MachineError, MotionCardError
 from machine.model import Machine
 from machine.overrides import with_overrides
 from machine.paper import TABLE_I
-from motioncard.batch import BatchSimulator
+from motioncard.simulation.batch import BatchSimulator
 from motioncard.calibrate.settings import Circle
 from motioncard.sweep.runs import design_document
 

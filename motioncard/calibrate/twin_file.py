@@ -38,14 +38,14 @@ def _without_emulator_notes(text: str) -> str:
 
 # The settings of the cases beyond the paper (CCC, CFF, CCF) on the twin, chosen by a sweep of case CCF
 # over K_c in {10, 20, 40} 1/s, K_i in {20, 40} 1/s and a friction lead of 0 or 1 tick, 30 plants of the
-# twin +-10 % each (the spec of bench/contouring_sweep.py): the largest gain that keeps case C's delay
+# twin +-10 % each (the spec of bench/studies/contouring_sweep.py): the largest gain that keeps case C's delay
 # margin (4 samples) and all but 2.2 % of its upper gain margin (the margins are the design's, not the
 # twin's). On the twin as calibrated now, the worst contour RMS at 5000 mm/min falls from 2.58 um (K_c 10,
 # K_i 20) to 1.87 um; a lead of one tick is worse at 5000 mm/min in every pair (at 600, within 0.3 %).
 CONTOURING = {"design.contouring.ccc_gain_per_s": 20.0, "design.contouring.ccc_integral_per_s": 40.0,
               "design.contouring.friction_lead_ticks": 0}
-CONTOURING_NOTE = "(chosen by bench/contouring_sweep.py on the twin; cases CCC, CFF, CCF)"
-# Case CCFT's observer low-pass and pre-filter, chosen by bench/tuning_sweep.py on the twin: DOB cutoff
+CONTOURING_NOTE = "(chosen by bench/studies/contouring_sweep.py on the twin; cases CCC, CFF, CCF)"
+# Case CCFT's observer low-pass and pre-filter, chosen by bench/studies/tuning_sweep.py on the twin: DOB cutoff
 # {20 .. 120} Hz x order {1, 2, 3, 5} x DPF band {0-100, 0-150, 0-250} Hz, 30 plants of the twin +-10 % each at
 # both feeds; the best geometric mean of worst / target over the feeds among the settings that keep case C's
 # delay and upper gain margins. Worst contour RMS 1.61 / 1.48 um (5000 / 600 mm/min) against 1.87 / 1.53
@@ -54,7 +54,7 @@ CONTOURING_NOTE = "(chosen by bench/contouring_sweep.py on the twin; cases CCC, 
 # within 1 % of it (the choice before the twin's recalibration, 40 Hz and 0-150 Hz, is 0.9 % behind).
 TUNED = {"design.tuned.lpf_order": 1, "design.tuned.lpf_cutoff_hz": 50.0, "design.tuned.dpf_order": 10,
          "design.tuned.dpf_band_hz": [0.0, 100.0]}
-TUNED_NOTE = "(chosen by bench/tuning_sweep.py on the twin; case CCFT)"
+TUNED_NOTE = "(chosen by bench/studies/tuning_sweep.py on the twin; case CCFT)"
 
 
 def friction_model(overrides: dict, axis: str) -> dict[str, float]:
@@ -111,7 +111,7 @@ def twin_text(base: Machine, x: Sequence[float], cells_mm: np.ndarray, name: str
               "# beyond the paper: [design.contouring], [design.tuned] and each axis's [friction_model] (the\n"
               "# calibrated friction).\n"
               f"# Fit cost (motioncard/calibrate/fit.py): {cost:.4g}. Lockstep Table I, RMS errors in mm, as any\n"
-              "# CPU recomputes them (bench/cpu_spread.py: last-bit changes in BLAS/LAPACK results or in numpy's\n"
+              "# CPU recomputes them (bench/studies/cpu_spread.py: last-bit changes in BLAS/LAPACK results or in numpy's\n"
               "# sin, cos, exp, ... move no cell by more than 2e-13):\n"
               f"#   {'cell':<20s} {'twin':>9s} {'paper':>9s} {'ratio':>6s}\n{rows}\n#\n")
     text = header + text

@@ -20,7 +20,7 @@ and for the pure simulation. The machine is shared and noisy: compare medians of
 our lateness against the bare loop's (overhead_ratio). The real-time measures in effect are listed
 (SCHED_FIFO and mlockall only where the kernel permits; --no-rt asks for none of them).
 
---live measures the live view's cost instead (motioncard/bench_live.py): the same real-time run
+--live measures the live view's cost instead (motioncard/bench/live.py): the same real-time run
 without a live view, serving with no viewer, serving a viewer that subscribes to everything and
 then reads nothing for 10 s, and the same at the full tick rate with /can; --repeats rounds, the
 order turned each round; the medians of each variant's lateness, the ratios to the run without,
@@ -62,7 +62,7 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from driver.control.cases import Case
     from machine.errors import MotionCardError
-    from motioncard.bench import run_bench
+    from motioncard.bench.realtime import run_bench
 
     if args.live:
         return _live(args)
@@ -117,7 +117,7 @@ def _prepare(args: argparse.Namespace, name: str):
     """(work directory, machine with --axes, its design document, the progress printer) of a bench."""
     from design.document import build_document
     from design.machine_design import design_machine
-    from motioncard.bench import with_axes
+    from motioncard.bench.realtime import with_axes
     workdir = Path(tempfile.mkdtemp(prefix=f"motioncard-{name.replace(' --', '-')}-"))
     machine = with_axes(load_machine_arg(args), args.axes, workdir)
 
@@ -130,7 +130,7 @@ def _prepare(args: argparse.Namespace, name: str):
 def _live(args: argparse.Namespace) -> int:
     from driver.control.cases import Case
     from machine.errors import MotionCardError
-    from motioncard.bench_live import STALL_S, VARIANTS, live_bench
+    from motioncard.bench.live import STALL_S, VARIANTS, live_bench
 
     stall_s = STALL_S if args.stall_seconds is None else args.stall_seconds
     if not 0.5 <= stall_s <= 600:

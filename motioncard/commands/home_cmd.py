@@ -118,7 +118,7 @@ def hold_trajectory(machine, seconds: float):
 
 
 def run(args: argparse.Namespace) -> int:
-    from motioncard.runner import StopFlag
+    from motioncard.run.runner import StopFlag
     with StopFlag() as stop:
         return _home(args, stop)
 
@@ -127,7 +127,7 @@ def _home(args: argparse.Namespace, stop) -> int:
     from driver.control.cases import Case
     from driver.control.homing import drive_homing_timeout_s, homing_order
     from driver.control.scheduler import Mode, RunStatus
-    from motioncard.runner import RunSpec, exit_code_for, run_case
+    from motioncard.run.runner import RunSpec, exit_code_for, run_case
 
     machine = load_machine_arg(args)
     order = homing_order(machine, [a.strip() for a in args.axes.split(",")] if args.axes else None)

@@ -128,7 +128,7 @@ def _experiment(args) -> Path | None:
     from driver.control.scheduler import Mode
     from machine.errors import MotionCardError
     from motioncard.identify.experiment import plans_for, run_identification
-    from motioncard.runner import StopFlag, retry_host_stalls
+    from motioncard.run.runner import StopFlag, retry_host_stalls
 
     machine = load_machine_arg(args)
     axes = [a.strip() for a in args.axes.split(",")] if args.axes else None

@@ -57,7 +57,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from motioncard.runner import StopFlag
+    from motioncard.run.runner import StopFlag
     with StopFlag() as stop:
         return _jog(args, stop)
 
@@ -66,7 +66,7 @@ def _jog(args: argparse.Namespace, stop) -> int:
     from driver.control.cases import Case
     from driver.control.scheduler import Mode, RunStatus
     from driver.motion.jog import jog_trajectory
-    from motioncard.runner import RunSpec, exit_code_for, run_case
+    from motioncard.run.runner import RunSpec, exit_code_for, run_case
 
     machine = load_machine_arg(args)
     case = Case.parse(args.case)

@@ -25,7 +25,7 @@ examples:
 
 
 def add_parser(sub) -> None:
-    from motioncard.layouts import FORMATS
+    from motioncard.viewer.layouts import FORMATS
     p = sub.add_parser("layout", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_machine_arg(p)
@@ -35,7 +35,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from motioncard.layouts import DEFAULT_AXES, layout_text, shipped_path
+    from motioncard.viewer.layouts import DEFAULT_AXES, layout_text, shipped_path
     axes = tuple(load_machine_arg(args).axis_names)
     text = shipped_path(args.format).read_text(encoding="utf-8") if axes == DEFAULT_AXES else layout_text(args.format, axes)
     write_text_output(text, args.out)

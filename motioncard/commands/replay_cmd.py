@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
 def _live(args, contents) -> int:
     from driver.analysis.live_replay import replay_live
     from driver.recording.runlog import RunLog
-    from motioncard.runner import StopFlag
+    from motioncard.run.runner import StopFlag
 
     from .run_common import live_spec
     spec = live_spec(args, RunLog(contents).machine.period_s)
@@ -103,7 +103,7 @@ def _check(args, contents) -> int:
 def _to_bus(args, contents) -> int:
     from driver.analysis.replay import recorded_frames, replay_to_bus
     from driver.bus.config import choose_bus, open_bus
-    from motioncard.runner import StopFlag
+    from motioncard.run.runner import StopFlag
 
     dirs = ("rx", "tx") if args.direction == "both" else (args.direction,)
     frames = recorded_frames(contents, dirs)

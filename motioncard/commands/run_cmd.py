@@ -76,7 +76,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from motioncard.runner import StopFlag
+    from motioncard.run.runner import StopFlag
     with StopFlag() as stop:                  # from the start: a SIGTERM while it designs is handled too
         return _run(args, stop)
 
@@ -88,7 +88,7 @@ def _run(args: argparse.Namespace, stop) -> int:
     from machine.errors import MotionCardError
     from machine.files import read_text
     from driver.motion.trajectory import circle_test
-    from motioncard.runner import RunSpec, exit_code_for, run_case
+    from motioncard.run.runner import RunSpec, exit_code_for, run_case
 
     machine = load_machine_arg(args)
     case = Case.parse(args.case)

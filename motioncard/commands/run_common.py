@@ -104,7 +104,7 @@ def run_bus(args):
 
     from driver.bus.config import choose_bus
     from machine.errors import MotionCardError
-    from motioncard.runner import private_channel
+    from motioncard.run.runner import private_channel
     from design import jit
     if not getattr(args, "json", False):
         print(jit.describe(), file=sys.stderr)       # how the controller's laws run: compiled or interpreted

@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     from driver.control.scheduler import Mode
     from driver.motion.trajectory import circle_test
     from machine.errors import MotionCardError
-    from motioncard.runner import StopFlag
+    from motioncard.run.runner import StopFlag
 
     if not 0 <= args.stall_retries <= 10:
         raise MotionCardError(f"--stall-retries {args.stall_retries}: must be in [0, 10]")
@@ -144,7 +144,7 @@ def _return_to(args, machine, doc, mode, choice, home, log_dir, case_name, feed,
     last: return-end-0.mcap). True when they are there."""
     from driver.control.cases import Case
     from driver.motion.jog import linear_move
-    from motioncard.runner import RunSpec, run_case
+    from motioncard.run.runner import RunSpec, run_case
     here = positions_by_sdo(choice, machine)
     if max(abs(a - b) for a, b in zip(here, home)) <= RETURN_TOLERANCE_MM:
         return True
@@ -183,7 +183,7 @@ def _run_retrying_stalls(args, machine, doc, mode, base_choice, traj, case_name:
     """Run one case; run it again (up to --stall-retries times) while a host stall tripped the nodes'
     SYNC timeout, keeping each stalled log under stalled/. Returns (outcome, retries made)."""
     from driver.control.cases import Case
-    from motioncard.runner import RunSpec, private_channel, retry_host_stalls, run_case
+    from motioncard.run.runner import RunSpec, private_channel, retry_host_stalls, run_case
 
     def once():
         choice = base_choice if args.attach or base_choice is None else private_channel(base_choice,

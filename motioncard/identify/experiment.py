@@ -1,6 +1,6 @@
 """The identification experiment as a run: plans from the machine's limits, the run over the bus.
 
-The run is an ordinary one (``motioncard.runner.run_case``: own emulator or ``--attach``, the 1 ms
+The run is an ordinary one (``motioncard.run.runner.run_case``: own emulator or ``--attach``, the 1 ms
 scheduler, the recorder), with the identification controller and trajectory, and ``run.kind =
 "identify"`` in its metadata, so its log can be estimated again offline (``identify --from``).
 """
@@ -20,7 +20,7 @@ from driver.motion.identification import identification_trajectory
 from machine.errors import MotionCardError
 from machine.model import Machine
 from motioncard.identify.defaults import DEFAULT_SECONDS
-from motioncard.runner import RunOutcome, RunSpec, run_case
+from motioncard.run.runner import RunOutcome, RunSpec, run_case
 
 
 def plans_for(machine: Machine, axes: list[str] | None = None, seconds: float = DEFAULT_SECONDS,

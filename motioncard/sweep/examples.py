@@ -52,3 +52,21 @@ turns = 1
 "design.feedforward.dpf_band_hz" = [[0.0, 100.0], [0.0, 150.0], [0.0, 250.0]]
 ''',
 }
+
+
+def plant_variation_lines(machine) -> list[str]:
+    """A sweep spec's [random] lines that vary every axis's plant about ``machine``'s values: velocity-loop
+    gain and Coulomb and static friction +-10 %, the pole radii +-1 % (the studies in bench/studies use
+    them on the twin)."""
+    lines = []
+    for a in machine.axes:
+        e = a.emulation
+        p = f"axes.{a.name}.emulator."
+        lines += [f'"{p}mismatch_gain" = {{ uniform = [{0.9 * e.mismatch_gain:.6g}, {1.1 * e.mismatch_gain:.6g}] }}',
+                  f'"{p}mismatch_pole_factor" = {{ uniform = [{0.99 * e.mismatch_pole_factor:.6g}, '
+                  f'{1.01 * e.mismatch_pole_factor:.6g}] }}',
+                  f'"{p}coulomb_friction_mm_s" = {{ uniform = [{0.9 * e.coulomb_friction_mm_s:.6g}, '
+                  f'{1.1 * e.coulomb_friction_mm_s:.6g}] }}',
+                  f'"{p}static_friction_mm_s" = {{ uniform = [{0.9 * e.static_friction_mm_s:.6g}, '
+                  f'{1.1 * e.static_friction_mm_s:.6g}] }}']
+    return lines

@@ -24,7 +24,7 @@ from driver.motion.trajectory import circle_test
 from machine.errors import MachineError, MotionCardError
 from machine.model import Machine
 from machine.overrides import with_overrides
-from motioncard.batch import BatchSimulator
+from motioncard.simulation.batch import BatchSimulator
 from motioncard.sweep.spec import Run
 
 METRICS = ("contour_rms_mm", "contour_max_mm", "tracking_rms_mm", "tracking_max_mm", "iso_G_um",

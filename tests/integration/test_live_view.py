@@ -3,7 +3,7 @@
 The viewer is Foxglove's own protocol client (@foxglove/ws-protocol's FoxgloveClient over ws, in
 Node.js: tests/integration/foxglove_client/); it subscribes to /axis/x, /events and /polar of a real
 run (`motioncard run --live`, the emulator a real process on the local bus), and what it decoded is
-checked against the MCAP file of the same run. The stalled viewer (motioncard/stalled_viewer.py)
+checked against the MCAP file of the same run. The stalled viewer (motioncard/viewer/stalled.py)
 subscribes to everything at the full tick rate and then reads nothing: the log must not change.
 """
 
@@ -168,7 +168,7 @@ def _lockstep_run(env, log: Path, *extra) -> dict:
 
 
 def _viewer(port: int, stall_s: float) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "motioncard.stalled_viewer", f"ws://127.0.0.1:{port}",
+    return subprocess.Popen([sys.executable, "-m", "motioncard.viewer.stalled", f"ws://127.0.0.1:{port}",
                              "--stall-s", f"{stall_s:g}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

@@ -12,7 +12,7 @@ from driver.bus.config import BusChoice, choose_bus, open_bus
 from driver.card.configuration import read_position_counts
 from machine import errors as E
 from machine.model import Profile, load_machine
-from motioncard.runner import emulator_machine_file
+from motioncard.run.runner import emulator_machine_file
 
 
 def test_every_class_is_a_motioncard_error_and_the_families_are_apart():

@@ -128,8 +128,8 @@ def test_the_emulator_is_never_given_a_file_that_differs_from_the_machine(tmp_pa
     import dataclasses
 
     from machine.errors import MotionCardError
-    from motioncard.bench import with_axes
-    from motioncard.runner import emulator_machine_file
+    from motioncard.bench.realtime import with_axes
+    from motioncard.run.runner import emulator_machine_file
     m = load_machine()
     assert emulator_machine_file(m) == m.source
     with pytest.raises(MotionCardError, match="differs from this file"):

@@ -78,7 +78,7 @@ def test_the_packaged_twin_reproduces_what_its_header_says():
 
     Exact, not within a tolerance: the cells are the same to the last bit under every OpenBLAS
     kernel tried and move by at most 2e-13 when the design's BLAS/LAPACK results or numpy's
-    transcendental functions are moved by +-2 ulp (bench/cpu_spread.py), far inside the 5th digit.
+    transcendental functions are moved by +-2 ulp (bench/studies/cpu_spread.py), far inside the 5th digit.
     (Before the DPF was solved without A_1, the kernels moved case C's cells by up to 0.3 %.)"""
     assert "dyna1007-twin" in packaged_machines() and "dyna1007" in packaged_machines()
     twin = load_machine("dyna1007-twin")

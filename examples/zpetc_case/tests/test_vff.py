@@ -24,7 +24,7 @@ from driver.recording.runlog import RunLog
 from emulator.direct import DirectAxes
 from machine.errors import MotionCardError
 from machine.model import load_machine
-from motioncard.batch import BatchSimulator
+from motioncard.simulation.batch import BatchSimulator
 from motioncard.sweep.runs import run_batch
 from motioncard.sweep.spec import parse_spec
 from tomizuka_zpetc.velocity_feedforward import CASE, velocity_feedforward

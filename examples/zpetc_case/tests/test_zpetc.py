@@ -20,7 +20,7 @@ from driver.motion.trajectory import circle_test
 from driver.recording.runlog import RunLog
 from emulator.direct import DirectAxes
 from machine.model import load_machine
-from motioncard.batch import BatchSimulator
+from motioncard.simulation.batch import BatchSimulator
 from motioncard.sweep.runs import run_batch
 from motioncard.sweep.spec import parse_spec
 from tomizuka_zpetc.case import CASE, tomizuka_feedforward

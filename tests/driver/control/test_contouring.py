@@ -26,7 +26,7 @@ from emulator.plant import AxisPlant
 from machine.errors import MotionCardError
 from machine.model import FrictionModel, load_machine
 from machine.overrides import with_overrides
-from motioncard.batch import BatchSimulator
+from motioncard.simulation.batch import BatchSimulator
 
 T = 1e-3
 BASE = load_machine()

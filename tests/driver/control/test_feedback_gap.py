@@ -11,7 +11,7 @@ import pytest
 from driver.control.controller import FeedbackGap
 from driver.control.scheduler import RunStatus
 from machine.errors import MotionCardError
-from motioncard.runner import REALTIME_LOST_AFTER_S
+from motioncard.run.runner import REALTIME_LOST_AFTER_S
 from tests.helpers import FaultRig, run_scheduler
 
 GAP_S = 0.044

@@ -15,7 +15,7 @@ from driver.motion.trajectory import circle_test
 from machine.errors import DesignError, MachineError, MotionCardError
 from machine.model import load_machine
 from machine.overrides import with_overrides
-from motioncard.batch import BatchSimulator
+from motioncard.simulation.batch import BatchSimulator
 
 BASE = load_machine()
 PAPER = {"design.tuned.lpf_order": 5}          # [design.tuned] present, every value the paper's by default

@@ -10,10 +10,10 @@ other modes too, each axis moving all the time (CSP and IP a ramp of targets in 
 printed with the ratio to CSV measured in the same run. With ``--baseline-tree DIR``
 the card profile is measured for an older checkout too (``git worktree add /tmp/base <commit>``).
 
-    .venv/bin/python bench/node_tick.py
-    .venv/bin/python bench/node_tick.py --profile cia402
-    .venv/bin/python bench/node_tick.py --profile cia402 --modes csv,pp,pv,hm,ip,csp
-    git worktree add /tmp/base c7deb62 && .venv/bin/python bench/node_tick.py --baseline-tree /tmp/base
+    .venv/bin/python bench/benchmarks/node_tick.py
+    .venv/bin/python bench/benchmarks/node_tick.py --profile cia402
+    .venv/bin/python bench/benchmarks/node_tick.py --profile cia402 --modes csv,pp,pv,hm,ip,csp
+    git worktree add /tmp/base c7deb62 && .venv/bin/python bench/benchmarks/node_tick.py --baseline-tree /tmp/base
 """
 
 from __future__ import annotations
@@ -117,7 +117,7 @@ def main() -> None:
     p.add_argument("--modes", default="", help="cia402: comma-separated modes of operation to measure "
                                                "(csv, pp, pv, hm, ip, csp), each with its ratio to csv")
     args = p.parse_args()
-    here = Path(__file__).resolve().parents[1]
+    here = Path(__file__).resolve().parents[2]
     if args.modes:
         if args.profile != "cia402":
             p.error("--modes needs --profile cia402")

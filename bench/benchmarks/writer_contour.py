@@ -1,6 +1,6 @@
 """The writer's contour error per tick: one search per tick against one search per drained batch.
 
-    .venv/bin/python bench/writer_contour.py [--runs 5] [--ticks 4000]
+    .venv/bin/python bench/benchmarks/writer_contour.py [--runs 5] [--ticks 4000]
 
 The writer (driver/recording/writer.py) drains the rings every POLL_S (20 ms: 20 ticks at 1 kHz) and
 logs each tick's distance to the planned path. This times Trajectory.contour_error_mm on the pocket
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from driver.motion.gcode import gcode_trajectory  # noqa: E402

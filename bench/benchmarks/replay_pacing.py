@@ -4,7 +4,7 @@ Both pace the same 1000 frames, 1 ms apart; the lateness of every frame against 
 measured in the same run, three times each, alternating. Prints median / p99 / max in microseconds
 per run. It is why ``motioncard replay --to-bus`` keeps its own pacing loop (see ``replay_to_bus``).
 
-    .venv/bin/python bench/replay_pacing.py
+    .venv/bin/python bench/benchmarks/replay_pacing.py
 """
 
 from __future__ import annotations

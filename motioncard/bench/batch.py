@@ -17,7 +17,7 @@ from driver.control.scheduler import Mode, Scheduler, SchedulerConfig
 from emulator.direct import DirectAxes
 from machine.model import Machine
 from machine.overrides import with_overrides
-from motioncard.batch import BatchSimulator
+from motioncard.simulation.batch import BatchSimulator
 from motioncard.sweep.engine import run_sweep
 from motioncard.sweep.examples import EXAMPLES
 from motioncard.sweep.spec import parse_spec

@@ -1,6 +1,6 @@
 """Planning speed of part programs: interpret and plan programs of many short blocks, medians of runs.
 
-    .venv/bin/python bench/plan_speed.py [--blocks 10000] [--runs 3] [--json]
+    .venv/bin/python bench/benchmarks/plan_speed.py [--blocks 10000] [--runs 3] [--json]
 
 The program is the common planner test: blocks of 25 um along a gentle curve (F1500), on the
 packaged three-axis dyna1007-xyz, planned twice: every block as written (G64 P0.01 Q0: the
@@ -56,7 +56,7 @@ def main() -> int:
     p.add_argument("--runs", type=int, default=3)
     p.add_argument("--json", action="store_true")
     args = p.parse_args()
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name, path_control in VARIANTS.items():

@@ -30,8 +30,8 @@ from driver.motion.trajectory import circle_test
 from driver.recording.recorder import Recorder
 from machine.errors import MotionCardError
 from machine.model import Machine, Profile, load_machine, with_axis_copy
-from motioncard.bench_batch import batch_figures, sweep_figures
-from motioncard.runner import SPIN_S, RunSpec, make_backend, prepare_backend, private_channel, run_case
+from motioncard.bench.batch import batch_figures, sweep_figures
+from motioncard.run.runner import SPIN_S, RunSpec, make_backend, prepare_backend, private_channel, run_case
 
 LATE_S = 500e-6
 # The nodes' SYNC timeout during the real-time part. The machine's own (10 ms by default) is a safety

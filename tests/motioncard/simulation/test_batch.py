@@ -21,7 +21,7 @@ from emulator.direct import DirectAxes
 from machine.errors import MotionCardError
 from machine.model import load_machine
 from machine.overrides import with_overrides
-from motioncard.batch import BatchSimulator
+from motioncard.simulation.batch import BatchSimulator
 
 BASE = load_machine()
 

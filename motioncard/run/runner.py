@@ -35,7 +35,7 @@ from driver.recording.recorder import Recorder, metadata_strings, software_versi
 from machine.errors import MotionCardError, RunError
 from machine.model import Machine, Profile, load_machine
 from machine.overrides import effective_text
-from motioncard.emulator_process import EmulatorProcess
+from motioncard.run.emulator_process import EmulatorProcess
 
 # how long a run waits for its own emulator's nodes; MOTIONCARD_EMULATOR_START_TIMEOUT_S for slow
 # hosts (CI's vcan-vm is a qemu TCG guest, ~15x slower, and slower still when its host is busy)

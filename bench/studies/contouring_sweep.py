@@ -5,10 +5,10 @@ feeds of Table I, each with the same N seeded random samples of the plant around
 values (velocity-loop gain x [0.9, 1.1] and pole radii x [0.99, 1.01] per axis, Coulomb and static
 friction x [0.9, 1.1] per axis, which the friction feedforward's model does not follow), runs it with
 ``motioncard sweep`` on an embedded Dask LocalCluster, and prints per case and feed the median, 95th
-percentile and worst contour RMS, against the issue's target for the best new case: worst <= 0.75 x
+percentile and worst contour RMS, against the target for the best new case: worst <= 0.75 x
 the paper's case C (0.0031 mm at 5000 mm/min, 0.0012 mm at 600).
 
-    .venv/bin/python bench/contouring_sweep.py [--n 250] [--out sweeps/contouring] [--workers 2]
+    .venv/bin/python bench/studies/contouring_sweep.py [--n 250] [--out sweeps/contouring] [--workers 2]
 """
 
 from __future__ import annotations
@@ -22,33 +22,18 @@ from collections import defaultdict
 from pathlib import Path
 
 from machine.model import load_machine
+from motioncard.sweep.examples import plant_variation_lines
 from machine.paper import TABLE_I
 
 CASES = ("C", "CCC", "CFF", "CCF", "CCFT")
 
 
-def plant_lines(twin) -> list[str]:
-    """The [random] distributions of the plants: the twin's calibrated values +-10 % (pole radii +-1 %)."""
-    lines = []
-    for a in twin.axes:
-        e = a.emulation
-        p = f"axes.{a.name}.emulator."
-        lines += [f'"{p}mismatch_gain" = {{ uniform = [{0.9 * e.mismatch_gain:.6g}, {1.1 * e.mismatch_gain:.6g}] }}',
-                  f'"{p}mismatch_pole_factor" = {{ uniform = [{0.99 * e.mismatch_pole_factor:.6g}, '
-                  f'{1.01 * e.mismatch_pole_factor:.6g}] }}',
-                  f'"{p}coulomb_friction_mm_s" = {{ uniform = [{0.9 * e.coulomb_friction_mm_s:.6g}, '
-                  f'{1.1 * e.coulomb_friction_mm_s:.6g}] }}',
-                  f'"{p}static_friction_mm_s" = {{ uniform = [{0.9 * e.static_friction_mm_s:.6g}, '
-                  f'{1.1 * e.static_friction_mm_s:.6g}] }}']
-    return lines
-
-
 def spec_text(n: int, seed: int) -> str:
     twin = load_machine("dyna1007-twin")
-    lines = ["# written by bench/contouring_sweep.py: the twin's plant +-10 %, the controller unchanged",
+    lines = ["# written by bench/studies/contouring_sweep.py: the twin's plant +-10 %, the controller unchanged",
              "[run]", "radius = 30", "turns = 1", "", "[grid]", f"case = {list(CASES)!r}".replace("'", '"'),
              "feed = [5000, 600]", "", "[random]", f"n = {n}", f"seed = {seed}"]
-    return "\n".join(lines + plant_lines(twin)) + "\n"
+    return "\n".join(lines + plant_variation_lines(twin)) + "\n"
 
 
 def main() -> int:

@@ -3,7 +3,7 @@
 import numpy as np
 
 from driver.control.scheduler import RunResult, RunStatus
-from motioncard.bench import bare_missed_cycles, longest_run, missed_cycles, percentiles
+from motioncard.bench.realtime import bare_missed_cycles, longest_run, missed_cycles, percentiles
 
 T = 1e-3
 

@@ -15,7 +15,7 @@ steps every lane's plant (``emulator.plant_kernel.tick``) and hands each lane it
 reference ahead and measured position (``_plant_then_inputs``), then one controller tick of every
 lane (``driver.control.kernels.tick``, or the case's with its in-loop law). These are the laws the
 real-time path runs, not a restatement, in the same order: every recorded position equals the
-scalar run's bit for bit (``tests/motioncard/test_batch.py`` checks it over random settings).
+scalar run's bit for bit (``tests/motioncard/simulation/test_batch.py`` checks it over random settings).
 
 A member that trips its following-error limit is marked at that tick (status, ticks) while the batch
 steps on, its later values ignored. Not supported, and refused by name: trajectories whose axes

@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
 """Benchmark script (CI does not time it): `motioncard bench`, repeated, with the medians.
 
-    .venv/bin/python bench/bench.py --runs 3 --seconds 60 [--axes 3] [--json]
+    .venv/bin/python bench/benchmarks/bench.py --runs 3 --seconds 60 [--axes 3] [--json]
 
-Runs the benchmark of motioncard/bench.py in fresh processes (``motioncard bench --json``), one after the
+Runs the benchmark of motioncard/bench/realtime.py in fresh processes (``motioncard bench --json``), one after the
 other, and prints every run and the median of each figure.
 """
 

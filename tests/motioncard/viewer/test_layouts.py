@@ -7,13 +7,13 @@ import json
 import pytest
 
 from driver.recording import schema as logschema
-from motioncard.layouts import FORMATS, layout_text, message_paths, shipped_path
+from motioncard.viewer.layouts import FORMATS, layout_text, message_paths, shipped_path
 
 
 @pytest.mark.parametrize("fmt", FORMATS)
 def test_the_shipped_layout_is_what_the_code_builds(fmt):
     assert shipped_path(fmt).read_text(encoding="utf-8") == layout_text(fmt), \
-        f"regenerate: python -c \"from motioncard.layouts import *; shipped_path('{fmt}').write_text(layout_text('{fmt}'))\""
+        f"regenerate: python -c \"from motioncard.viewer.layouts import *; shipped_path('{fmt}').write_text(layout_text('{fmt}'))\""
 
 
 @pytest.mark.parametrize("fmt", FORMATS)

@@ -5,7 +5,7 @@ local bus, MCAP logging on), interleaved over ``repeats`` rounds (the order turn
 drift of the shared host does not favour one):
 * ``off``: no live view;
 * ``serving``: ``--live`` (100 Hz per topic) with no viewer;
-* ``stalled``: ``--live`` (100 Hz per topic) and a viewer (motioncard/stalled_viewer.py, another
+* ``stalled``: ``--live`` (100 Hz per topic) and a viewer (motioncard/viewer/stalled.py, another
   process) that subscribes to every topic and then reads nothing for ``stall_s``;
 * ``stalled_full``: the same at the full tick rate and with /can (``--live-rate 1000 --live-can``),
   ten times the messages and the raw frames: the stress case.
@@ -34,8 +34,8 @@ from driver.control.cases import Case
 from driver.control.scheduler import Mode
 from driver.recording.live_spec import LiveSpec
 from machine.model import Machine
-from motioncard.bench import BENCH_SYNC_TIMEOUT_S, _traj_for, realtime_summary
-from motioncard.runner import RunSpec, private_channel, run_case
+from motioncard.bench.realtime import BENCH_SYNC_TIMEOUT_S, _traj_for, realtime_summary
+from motioncard.run.runner import RunSpec, private_channel, run_case
 
 VARIANTS = ("off", "serving", "stalled", "stalled_full")
 STALLED = ("stalled", "stalled_full")
@@ -66,7 +66,7 @@ def _one_run(variant: str, machine: Machine, doc: dict, seconds: float, case: Ca
         live = LiveSpec(port=port, rate_hz=1.0 / machine.period_s if full else 100.0, can=full,
                         wait_s=VIEWER_CONNECT_S if stalled else 0.0)
         if stalled:
-            viewer = subprocess.Popen([sys.executable, "-m", "motioncard.stalled_viewer", f"ws://127.0.0.1:{port}",
+            viewer = subprocess.Popen([sys.executable, "-m", "motioncard.viewer.stalled", f"ws://127.0.0.1:{port}",
                                        "--stall-s", f"{stall_s:g}", "--connect-s", f"{VIEWER_CONNECT_S:g}"],
                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     spec = RunSpec(case=case, trajectory=_traj_for(machine, seconds), mode=Mode.REALTIME, log_path=log_path,

@@ -1,4 +1,4 @@
-"""What limits the twin's missed targets of issue 13, as numbers anyone can recompute.
+"""What limits the twin's missed calibration targets, as numbers anyone can recompute.
 
 1. Case B's contour at 5000 mm/min. Cases B and C share their feedback (case A's gains and the
    observer); C adds the matched feedforward. The part of B's contour error that C removes is the
@@ -14,10 +14,10 @@
    n_k and quantization at tick k are independent of the position at tick k, which commands up to k-1
    set (the velocity loop has at least one sample of delay). So for any causal controller the measured
    contour RMS is at least the RMS of the noise's radial part, sqrt((s_x^2 + s_y^2)/2 + q^2/12) over a
-   full circle, q = 1 / counts_per_mm. This prints that floor for the packaged twin beside the issue's
+   full circle, q = 1 / counts_per_mm. This prints that floor for the packaged twin beside the
    targets (0.0008 mm, and 0.0012 mm for the worst over +-10 % plants).
 
-    .venv/bin/python bench/twin_limits.py [--machine dyna1007-twin]
+    .venv/bin/python bench/studies/twin_limits.py [--machine dyna1007-twin]
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from driver.motion.trajectory import circle_test
 from machine.model import load_machine
 from machine.overrides import with_overrides
 from machine.paper import TABLE_I
-from motioncard.batch import BatchSimulator
+from motioncard.simulation.batch import BatchSimulator
 from motioncard.calibrate import parameters as par
 from motioncard.sweep.runs import design_document
 

@@ -6,7 +6,7 @@ It speaks the Foxglove WebSocket protocol with the ``websockets`` package: the h
 for, then no read for ``stall_s`` seconds. ``websockets`` stops reading the socket once a few frames
 are buffered (``max_queue``), so the kernel's buffers fill and the server must queue or drop.
 
-    python -m motioncard.stalled_viewer ws://127.0.0.1:8765 --stall-s 10 [--topics all] [--connect-s 30]
+    python -m motioncard.viewer.stalled ws://127.0.0.1:8765 --stall-s 10 [--topics all] [--connect-s 30]
 
 It prints one JSON line when subscribed ({"subscribed": [topics]}) and one when done ({"stalled_s":
 ..., "closed_by_server": bool}); exit 1 if it could not connect and subscribe within --connect-s.
@@ -59,7 +59,7 @@ def run_viewer(url: str, topics: set[str] | None, connect_s: float, stall_s: flo
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m motioncard.stalled_viewer", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m motioncard.viewer.stalled", description=__doc__.split("\n\n")[0])
     p.add_argument("url")
     p.add_argument("--stall-s", type=float, default=10.0, help="how long to read nothing (default 10)")
     p.add_argument("--topics", default="all", help="comma-separated topics, or all (default)")

@@ -7,7 +7,7 @@ One description (``PLOTS``, the polar scene, the event log) is written in two fo
   mosaic ``layout``); Lichtblick imports it (Layouts, Import layout).
 
 The files for the default machine's axes are in motioncard/data/layouts/ (``motioncard layout``
-prints them); tests/motioncard/test_layouts.py keeps them equal to this module, and every message path in
+prints them); tests/motioncard/viewer/test_layouts.py keeps them equal to this module, and every message path in
 them a field of the log's schemas (driver/recording/schema.py).
 """
 
@@ -20,7 +20,7 @@ from driver.recording import schema as logschema
 from driver.recording.live import POLAR_FRAME, POLAR_TOPIC
 
 FORMATS = ("foxglove", "lichtblick")
-DATA_DIR = Path(__file__).parent / "data" / "layouts"
+DATA_DIR = Path(__file__).parents[1] / "data" / "layouts"
 DEFAULT_AXES = ("x", "y")
 # the default circle's centre in trajectory coordinates (30 mm, the table1 start point): the 2D
 # camera looks there first; any other path is one pan away

@@ -12,9 +12,9 @@ neither of the two compiles the kernels. With
 ``git worktree add /tmp/base <commit>``, which must have the same layout) and the two are printed
 side by side. Needs valgrind.
 
-    .venv/bin/python bench/tick_instructions.py [--machine dyna1007-xyz]
+    .venv/bin/python bench/benchmarks/tick_instructions.py [--machine dyna1007-xyz]
     git worktree add /tmp/base ebc7ab9
-    .venv/bin/python bench/tick_instructions.py --baseline-tree /tmp/base --flat-layout
+    .venv/bin/python bench/benchmarks/tick_instructions.py --baseline-tree /tmp/base --flat-layout
 """
 
 from __future__ import annotations
@@ -157,7 +157,7 @@ def main() -> None:
     HELPER = toggle_helper()
     print("counting " + ("the run only (callgrind toggled around Scheduler.run)" if HELPER else
                          "whole processes, differenced (no C compiler or valgrind header for the toggle)"))
-    here = Path(__file__).resolve().parents[1]
+    here = Path(__file__).resolve().parents[2]
     print(f"this tree: {per_tick(here, machine=args.machine):.0f} instructions per tick ({args.machine})")
     if args.baseline_tree:
         script = FLAT_LAYOUT_SCRIPT if args.flat_layout else SCRIPT

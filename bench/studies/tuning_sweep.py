@@ -2,18 +2,18 @@
 
 Case CCFT is case CCF with its own ``[design.tuned]`` (DOB low-pass order and cutoff, DPF band). This
 script writes a sweep spec for the twin: every combination of the grid below, at both feeds of Table
-I, each with the same N seeded plants of the twin +-10 % (``contouring_sweep.plant_lines``: velocity-loop
+I, each with the same N seeded plants of the twin +-10 % (``motioncard.sweep.examples.plant_variation_lines``: velocity-loop
 gain and friction x [0.9, 1.1], pole radii x [0.99, 1.01] per axis; the friction feedforward's model does
 not follow them). It runs it with ``motioncard sweep`` on an embedded Dask LocalCluster and ranks the
 settings by their robust figure: the geometric mean, over the two feeds, of the worst contour RMS over
-the plants divided by the issue's target for it (0.75 x the paper's case C: 0.0031 mm at 5000 mm/min,
+the plants divided by the target for it (0.75 x the paper's case C: 0.0031 mm at 5000 mm/min,
 0.0012 mm at 600); a figure below 1 meets both targets on average, and each feed's ratio is printed. (A
 minimax over the feeds would let the 600 mm/min noise floor, which every setting misses by 20 % or
 more, choose a setting twice as bad at 5000 mm/min for 2 % at 600.) A setting whose loop
 has a smaller delay margin or upper gain margin than case C's (``motioncard design``) is ranked but not
 chosen. It prints the ranking and the chosen ``[design.tuned]`` block.
 
-    .venv/bin/python bench/tuning_sweep.py [--n 30] [--machine dyna1007-twin] [--out sweeps/tuning]
+    .venv/bin/python bench/studies/tuning_sweep.py [--n 30] [--machine dyna1007-twin] [--out sweeps/tuning]
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-from contouring_sweep import plant_lines
+from motioncard.sweep.examples import plant_variation_lines
 
 from driver.control.cases import Case
 from machine.model import load_machine
@@ -45,11 +45,11 @@ def _toml(v) -> str:
 
 
 def spec_text(machine: str, n: int, seed: int) -> str:
-    lines = ["# written by bench/tuning_sweep.py: case CCFT's [design.tuned] over the twin's plant +-10 %",
+    lines = ["# written by bench/studies/tuning_sweep.py: case CCFT's [design.tuned] over the twin's plant +-10 %",
              "[run]", 'case = "CCFT"', "radius = 30", "turns = 1", "", "[grid]", "feed = [5000, 600]"]
     lines += [f'"{k}" = {_toml(v)}' for k, v in GRID.items()]
     lines += ["", "[random]", f"n = {n}", f"seed = {seed}"]
-    return "\n".join(lines + plant_lines(load_machine(machine))) + "\n"
+    return "\n".join(lines + plant_variation_lines(load_machine(machine))) + "\n"
 
 
 def main() -> int:

@@ -1,10 +1,10 @@
-"""``motioncard.runner.StopFlag``: what SIGINT and SIGTERM ask of a run."""
+"""``motioncard.run.runner.StopFlag``: what SIGINT and SIGTERM ask of a run."""
 
 import os
 import signal
 
 from driver.control.scheduler import StopRequest
-from motioncard.runner import StopFlag
+from motioncard.run.runner import StopFlag
 
 
 def test_first_signal_asks_for_a_controlled_stop_the_second_for_disabling_at_once():
@@ -44,7 +44,7 @@ def _outcome(tmp_path, status, stall_s=0.0, kind=""):
 
     from driver.analysis.metrics import PathErrors
     from driver.control.scheduler import RunResult
-    from motioncard.runner import RunOutcome
+    from motioncard.run.runner import RunOutcome
     log = tmp_path / "case.mcap"
     z = np.zeros(0)
     result = RunResult(status, "", 0, np.zeros((0, 2)), z.astype(bool), z, z, z, z, z, 0, host_stall_s=stall_s,
@@ -53,7 +53,7 @@ def _outcome(tmp_path, status, stall_s=0.0, kind=""):
 
 
 def _retried(tmp_path, outcomes, retries=4):
-    from motioncard.runner import retry_host_stalls
+    from motioncard.run.runner import retry_host_stalls
     queue = list(outcomes)
 
     def run_once():                                   # each run writes its log again

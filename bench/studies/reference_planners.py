@@ -1,6 +1,6 @@
 """Our planner against the field's: TOPP-RA on the example programs, Ruckig on rest-to-rest moves.
 
-    .venv/bin/python bench/reference_planners.py [--grid-mm 0.05] [--json]
+    .venv/bin/python bench/studies/reference_planners.py [--grid-mm 0.05] [--json]
 
 Needs toppra and ruckig (in the test extra: pip install -e '.[test]').
 
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from driver.analysis.reference_planners import ruckig_time_s, toppra_time_s  # noqa: E402

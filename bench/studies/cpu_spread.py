@@ -15,10 +15,10 @@ moved by a random 0, +-1 or +-2 ulp, element by element, from a seeded generator
 It prints the largest relative change of the DPF's alpha (of its largest coefficient) and of each
 cell against the unperturbed run. The OpenBLAS kernels themselves can be compared by running this
 by hand under each, one command at a time (``OPENBLAS_CORETYPE=Prescott .venv/bin/python
-bench/cpu_spread.py``; never in tests): the unperturbed cells it prints must then agree digit for
+bench/studies/cpu_spread.py``; never in tests): the unperturbed cells it prints must then agree digit for
 digit.
 
-    .venv/bin/python bench/cpu_spread.py [--machine dyna1007-twin] [--seeds 4]
+    .venv/bin/python bench/studies/cpu_spread.py [--machine dyna1007-twin] [--seeds 4]
 """
 
 from __future__ import annotations
