@@ -8,22 +8,11 @@ import pytest
 from design.plots import pyplot
 from machine.model import load_machine
 from motioncard.sweep import plots
+from motioncard.sweep.examples import EXAMPLES
 from motioncard.sweep.runs import STATUS_OK
 from motioncard.sweep.spec import parse_spec
 
-SPEC = """
-[run]
-case = "C"
-radius = 10
-turns = 1
-[grid]
-"feed" = [600, 5000]
-[random]
-n = 4
-seed = 1
-"axes.x.emulator.mismatch_gain" = { uniform = [0.9, 1.1] }
-"axes.x.emulator.static_friction_mm_s" = { normal = [1.0, 0.2] }
-"""
+SPEC = EXAMPLES["robustness"].replace("n = 500", "n = 4")        # the shipped study, 4 samples per feed
 
 
 @pytest.fixture(scope="module")
@@ -76,8 +65,8 @@ def test_units_come_from_the_validators_ranges():
 def test_the_envelope_has_units_and_the_values_as_written(sweep, tmp_path):
     spec, rows = sweep
     paths = plots.write_sweep_plots(rows, spec, tmp_path)
-    assert sorted(p.name for p in paths) == ["envelope_contour_rms.png", "vs_axes_x_emulator_mismatch_gain.png",
-                                             "vs_axes_x_emulator_static_friction_mm_s.png", "vs_feed.png"]
+    assert sorted(p.name for p in paths) == ["envelope_contour_rms.png", *sorted(
+        f"vs_{plots._safe(k)}.png" for k in spec.swept_keys)] and len(paths) == 10
     plt = pyplot()
     fig = plots.envelope_figure(plt, rows, spec)
     try:
