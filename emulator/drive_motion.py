@@ -55,21 +55,12 @@ from driver.protocol.cia402 import (
 from driver.protocol.homing import HomingStatus
 from . import drive_motion_kernel as K
 from .axis_io import AxisInputs
+from .rows import row_property
 from .drive_motion_kernel import CSP, HM, IP, PP, PV
 
 POSITION_MODES = (PP, HM, IP, CSP)
 WINDOW_OFF = 0xFFFFFFFF                  # 0x6065: following error monitoring off
 INT32_MIN, INT32_MAX = -(1 << 31), (1 << 31) - 1
-
-
-def _field(row: str, index: int, cast, doc: str) -> property:
-    """An attribute that is element ``index`` of the ``row`` ('par' or 'st') the kernels use."""
-    def get(self):
-        return cast(getattr(self, row)[index])
-
-    def put(self, value) -> None:
-        getattr(self, row)[index] = value
-    return property(get, put, doc=doc)
 
 
 class DriveMotion:
@@ -117,55 +108,55 @@ class DriveMotion:
 
     # -- the rows, as attributes ----------------------------------------------------------------------
     P, S = "par", "st"
-    dt = _field(P, K.Q_DT, float, "the SYNC period (s)")
-    kp = _field(P, K.Q_KP, float, "the position loop's gain K_p (1/s, 0x2110)")
-    ff = _field(P, K.Q_FF, float, "the position loop's velocity feedforward (0x2111)")
-    target_position = _field(P, K.Q_TARGET_POSITION, int, "0x607A")
-    profile_velocity = _field(P, K.Q_PROFILE_VELOCITY, int, "0x6081 (inc/s)")
-    max_profile_velocity = _field(P, K.Q_MAX_PROFILE_VELOCITY, int, "0x607F (inc/s)")
-    profile_acceleration = _field(P, K.Q_PROFILE_ACCELERATION, int, "0x6083 (inc/s^2)")
-    profile_deceleration = _field(P, K.Q_PROFILE_DECELERATION, int, "0x6084 (inc/s^2)")
-    software_min = _field(P, K.Q_SOFTWARE_MIN, int, "0x607D:1")
-    software_max = _field(P, K.Q_SOFTWARE_MAX, int, "0x607D:2")
-    following_window = _field(P, K.Q_FOLLOWING_WINDOW, int, "0x6065 (inc)")
-    following_cycles = _field(P, K.Q_FOLLOWING_CYCLES, int, "0x6066 in SYNC periods")
-    position_window = _field(P, K.Q_POSITION_WINDOW, int, "0x6067 (inc)")
-    position_cycles = _field(P, K.Q_POSITION_CYCLES, int, "0x6068 in SYNC periods")
-    velocity_window = _field(P, K.Q_VELOCITY_WINDOW, int, "0x606D (inc/s)")
-    velocity_cycles = _field(P, K.Q_VELOCITY_CYCLES, int, "0x606E in SYNC periods")
-    velocity_threshold = _field(P, K.Q_VELOCITY_THRESHOLD, int, "0x606F (inc/s)")
-    threshold_cycles = _field(P, K.Q_THRESHOLD_CYCLES, int, "0x6070 in SYNC periods")
-    homing_switch_speed = _field(P, K.Q_HOMING_SWITCH_SPEED, int, "0x6099:1 (inc/s)")
-    homing_zero_speed = _field(P, K.Q_HOMING_ZERO_SPEED, int, "0x6099:2 (inc/s)")
-    homing_acceleration = _field(P, K.Q_HOMING_ACCELERATION, int, "0x609A (inc/s^2)")
-    home_offset = _field(P, K.Q_HOME_OFFSET, int, "0x607C (inc)")
-    velocity_offset = _field(P, K.Q_VELOCITY_OFFSET, int, "0x60B1 (inc/s)")
-    ip_record = _field(P, K.Q_IP_RECORD, int, "0x60C1:1 (inc)")
-    ip_cycles = _field(P, K.Q_IP_CYCLES, int, "0x60C2 in SYNC periods")
-    pv_target = _field(P, K.Q_PV_TARGET, int, "0x60FF (inc/s)")
-    p_demand = _field(S, K.S_P_DEMAND, float, "the position demand (counts)")
-    v_demand = _field(S, K.S_V_DEMAND, float, "its velocity (inc/s)")
-    command = _field(S, K.S_COMMAND, float, "the velocity demand to the velocity loop (inc/s, 0x606B)")
-    pv_goal = _field(S, K.S_PV_GOAL, float, "PV: the ramp's goal (the target, clipped; 0 when halted)")
-    clipped = _field(S, K.S_CLIPPED, bool, "a set-point was clipped when it arrived (bit 11 at the next SYNC)")
-    active = _field(S, K.S_ACTIVE, bool, "PP: a set-point is being moved to")
-    target_raw = _field(S, K.S_TARGET_RAW, float, "PP: its target (counts)")
-    last_target_user = _field(S, K.S_LAST_TARGET_USER, int, "PP: the last target, in user units")
-    acknowledge = _field(S, K.S_ACKNOWLEDGE, bool, "PP: statusword bit 12")
-    limited = _field(S, K.S_LIMITED, bool, "a set-point clipped this SYNC (statusword bit 11)")
-    in_window = _field(S, K.S_IN_WINDOW, int, "samples in a row inside the window of the mode's 'reached'")
-    zero_samples = _field(S, K.S_ZERO_SAMPLES, int, "PV: samples in a row within 0x606F")
-    following_samples = _field(S, K.S_FOLLOWING_SAMPLES, int, "samples in a row beyond 0x6065")
-    following_error_flag = _field(S, K.S_FOLLOWING_ERROR_FLAG, bool, "statusword bit 13")
-    following_fault = _field(S, K.S_FOLLOWING_FAULT, bool, "raised once: the node faults (EMCY 0x8611)")
-    ip_start = _field(S, K.S_IP_START, float, "IP: the segment's start (counts)")
-    ip_end = _field(S, K.S_IP_END, float, "IP: the segment's end (counts)")
-    ip_step = _field(S, K.S_IP_STEP, int, "IP: SYNCs into the segment")
-    ip_on = _field(S, K.S_IP_ON, bool, "IP: interpolation enabled (bit 4)")
-    csp_last = _field(S, K.S_CSP_LAST, float, "CSP: the last target (counts)")
-    homing_latch = _field(S, K.S_HOMING_LATCH, int, "the home found (encoder counts)")
-    homed = _field(S, K.S_HOMED, bool, "home found since power-on")
-    home_shift = _field(S, K.S_HOME_SHIFT, int, "user position = encoder count + home_shift")
+    dt = row_property(P, K.Q_DT, "the SYNC period (s)", float)
+    kp = row_property(P, K.Q_KP, "the position loop's gain K_p (1/s, 0x2110)", float)
+    ff = row_property(P, K.Q_FF, "the position loop's velocity feedforward (0x2111)", float)
+    target_position = row_property(P, K.Q_TARGET_POSITION, "0x607A", int)
+    profile_velocity = row_property(P, K.Q_PROFILE_VELOCITY, "0x6081 (inc/s)", int)
+    max_profile_velocity = row_property(P, K.Q_MAX_PROFILE_VELOCITY, "0x607F (inc/s)", int)
+    profile_acceleration = row_property(P, K.Q_PROFILE_ACCELERATION, "0x6083 (inc/s^2)", int)
+    profile_deceleration = row_property(P, K.Q_PROFILE_DECELERATION, "0x6084 (inc/s^2)", int)
+    software_min = row_property(P, K.Q_SOFTWARE_MIN, "0x607D:1", int)
+    software_max = row_property(P, K.Q_SOFTWARE_MAX, "0x607D:2", int)
+    following_window = row_property(P, K.Q_FOLLOWING_WINDOW, "0x6065 (inc)", int)
+    following_cycles = row_property(P, K.Q_FOLLOWING_CYCLES, "0x6066 in SYNC periods", int)
+    position_window = row_property(P, K.Q_POSITION_WINDOW, "0x6067 (inc)", int)
+    position_cycles = row_property(P, K.Q_POSITION_CYCLES, "0x6068 in SYNC periods", int)
+    velocity_window = row_property(P, K.Q_VELOCITY_WINDOW, "0x606D (inc/s)", int)
+    velocity_cycles = row_property(P, K.Q_VELOCITY_CYCLES, "0x606E in SYNC periods", int)
+    velocity_threshold = row_property(P, K.Q_VELOCITY_THRESHOLD, "0x606F (inc/s)", int)
+    threshold_cycles = row_property(P, K.Q_THRESHOLD_CYCLES, "0x6070 in SYNC periods", int)
+    homing_switch_speed = row_property(P, K.Q_HOMING_SWITCH_SPEED, "0x6099:1 (inc/s)", int)
+    homing_zero_speed = row_property(P, K.Q_HOMING_ZERO_SPEED, "0x6099:2 (inc/s)", int)
+    homing_acceleration = row_property(P, K.Q_HOMING_ACCELERATION, "0x609A (inc/s^2)", int)
+    home_offset = row_property(P, K.Q_HOME_OFFSET, "0x607C (inc)", int)
+    velocity_offset = row_property(P, K.Q_VELOCITY_OFFSET, "0x60B1 (inc/s)", int)
+    ip_record = row_property(P, K.Q_IP_RECORD, "0x60C1:1 (inc)", int)
+    ip_cycles = row_property(P, K.Q_IP_CYCLES, "0x60C2 in SYNC periods", int)
+    pv_target = row_property(P, K.Q_PV_TARGET, "0x60FF (inc/s)", int)
+    p_demand = row_property(S, K.S_P_DEMAND, "the position demand (counts)", float)
+    v_demand = row_property(S, K.S_V_DEMAND, "its velocity (inc/s)", float)
+    command = row_property(S, K.S_COMMAND, "the velocity demand to the velocity loop (inc/s, 0x606B)", float)
+    pv_goal = row_property(S, K.S_PV_GOAL, "PV: the ramp's goal (the target, clipped; 0 when halted)", float)
+    clipped = row_property(S, K.S_CLIPPED, "a set-point was clipped when it arrived (bit 11 at the next SYNC)", bool)
+    active = row_property(S, K.S_ACTIVE, "PP: a set-point is being moved to", bool)
+    target_raw = row_property(S, K.S_TARGET_RAW, "PP: its target (counts)", float)
+    last_target_user = row_property(S, K.S_LAST_TARGET_USER, "PP: the last target, in user units", int)
+    acknowledge = row_property(S, K.S_ACKNOWLEDGE, "PP: statusword bit 12", bool)
+    limited = row_property(S, K.S_LIMITED, "a set-point clipped this SYNC (statusword bit 11)", bool)
+    in_window = row_property(S, K.S_IN_WINDOW, "samples in a row inside the window of the mode's 'reached'", int)
+    zero_samples = row_property(S, K.S_ZERO_SAMPLES, "PV: samples in a row within 0x606F", int)
+    following_samples = row_property(S, K.S_FOLLOWING_SAMPLES, "samples in a row beyond 0x6065", int)
+    following_error_flag = row_property(S, K.S_FOLLOWING_ERROR_FLAG, "statusword bit 13", bool)
+    following_fault = row_property(S, K.S_FOLLOWING_FAULT, "raised once: the node faults (EMCY 0x8611)", bool)
+    ip_start = row_property(S, K.S_IP_START, "IP: the segment's start (counts)", float)
+    ip_end = row_property(S, K.S_IP_END, "IP: the segment's end (counts)", float)
+    ip_step = row_property(S, K.S_IP_STEP, "IP: SYNCs into the segment", int)
+    ip_on = row_property(S, K.S_IP_ON, "IP: interpolation enabled (bit 4)", bool)
+    csp_last = row_property(S, K.S_CSP_LAST, "CSP: the last target (counts)", float)
+    homing_latch = row_property(S, K.S_HOMING_LATCH, "the home found (encoder counts)", int)
+    homed = row_property(S, K.S_HOMED, "home found since power-on", bool)
+    home_shift = row_property(S, K.S_HOME_SHIFT, "user position = encoder count + home_shift", int)
     del P, S
 
     @property

@@ -33,6 +33,7 @@ import numpy as np
 from design import jit, poly
 from design.filters import Filter
 from emulator import plant_kernel as K
+from emulator.rows import row_property
 from machine.model import AxisSpec, EmulatorSettings
 
 
@@ -136,12 +137,10 @@ class AxisPlant:
         self._par2, self._st2 = par[j:j + 1], st[j:j + 1]
 
     def _get(index: int, doc: str, cast=float):
-        return property(lambda self: cast(self.st[index]), doc=doc)
+        return row_property("st", index, doc, cast, settable=False)
 
     def _settable(index: int, doc: str):
-        def put(self, value: float) -> None:
-            self.st[index] = value
-        return property(lambda self: float(self.st[index]), put, doc=doc)
+        return row_property("st", index, doc)
 
     position_mm = _settable(K.X_POSITION, "the axis's true position (mm)")
     measured_mm = _settable(K.X_MEASURED, "what an exact encoder reads (mm; sent as TPDO2 when unquantized)")

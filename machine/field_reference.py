@@ -20,9 +20,11 @@ from machine.fields import OPTIONAL, REQUIRED, FieldUse, recording
 from machine.model import load_machine, packaged_machines
 
 
-def _general(path: str, axis_names: Iterable[str]) -> str:
+def general_path(path: str) -> str:
+    """A dotted machine-file path with its axis's name as ``<axis>`` (``axes.x.limits.travel_mm`` ->
+    ``axes.<axis>.limits.travel_mm``): every table under ``[axes]`` is an axis."""
     parts = path.split(".")
-    if len(parts) >= 2 and parts[0] == "axes" and parts[1] in set(axis_names):
+    if len(parts) >= 2 and parts[0] == "axes":
         parts[1] = "<axis>"
     return ".".join(parts)
 
@@ -34,10 +36,9 @@ def reference(paths: Iterable[Path] | None = None) -> list[FieldUse]:
     optional: set[str] = set()
     for path in (packaged_machines().values() if paths is None else paths):
         with recording() as uses:
-            machine = load_machine(path)
-        names = machine.axis_names
+            load_machine(path)
         for use in uses:
-            general = _general(use.path, names)
+            general = general_path(use.path)
             if use.kind == "optional":                 # the validator asked whether it is there
                 optional.add(general)
             elif general not in seen:
@@ -62,8 +63,6 @@ def _default(value) -> str:
         return "[" + ", ".join(f"{v:g}" if isinstance(v, float) else str(v) for v in value) + "]"
     if isinstance(value, float):
         return f"{value:g}"
-    if isinstance(value, dict):
-        return "{}"
     return str(value)
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any, Iterable, Iterator
+from typing import Any, Callable, Iterable, Iterator
 
 from machine.errors import MachineError
 
@@ -67,9 +67,11 @@ class Table:
     def fail(self, key: str, value: Any, problem: str) -> MachineError:
         return MachineError(f"{self.source}: {self.where(key)} = {_show(value)}: {problem}")
 
-    def _note(self, key: str, kind: str, default: Any, allowed: str = "") -> None:
+    def _note(self, key: str, kind: str, default: Any, allowed: Callable[[], str] = str) -> None:
+        """Under ``recording()``, what the accessor asks for; ``allowed`` builds its text only then."""
         if _recording is not None:
-            _recording.append(FieldUse(self.where(key), kind, REQUIRED if default is _REQUIRED else default, allowed))
+            _recording.append(FieldUse(self.where(key), kind, REQUIRED if default is _REQUIRED else default,
+                                       allowed()))
 
     def _get(self, key: str, default: Any) -> Any:
         self._used.add(key)
@@ -94,7 +96,7 @@ class Table:
     def number(self, key: str, default: Any = _REQUIRED, *, low: float | None = None,
                high: float | None = None, low_open: bool = False, high_open: bool = False,
                unit: str = "") -> float:
-        self._note(key, "number", default, self._range(low, high, low_open, high_open, unit).strip())
+        self._note(key, "number", default, lambda: self._range(low, high, low_open, high_open, unit).strip())
         value = self._get(key, default)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(key, value, f"must be a number{self._range(low, high, low_open, high_open, unit)}")
@@ -105,7 +107,7 @@ class Table:
 
     def integer(self, key: str, default: Any = _REQUIRED, *, low: int | None = None,
                 high: int | None = None) -> int:
-        self._note(key, "integer", default, self._range(low, high, False, False, "").strip())
+        self._note(key, "integer", default, lambda: self._range(low, high, False, False, "").strip())
         value = self._get(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(key, value, f"must be an integer{self._range(low, high, False, False, '')}")
@@ -122,7 +124,7 @@ class Table:
 
     def string(self, key: str, default: Any = _REQUIRED, *, choices: Iterable[str] | None = None) -> str:
         allowed = tuple(choices) if choices is not None else None
-        self._note(key, "string", default, "one of " + ", ".join(map(str, allowed)) if allowed else "")
+        self._note(key, "string", default, lambda: "one of " + ", ".join(map(str, allowed)) if allowed else "")
         value = self._get(key, default)
         if not isinstance(value, str) or (allowed is not None and value not in allowed):
             what = f"one of {', '.join(repr(c) for c in allowed)}" if allowed else "a string"
@@ -132,7 +134,7 @@ class Table:
     def numbers(self, key: str, default: Any = _REQUIRED, *, length: int | None = None,
                 min_length: int = 1) -> tuple[float, ...]:
         """A list of finite numbers (coefficients, a band, ...)."""
-        self._note(key, "numbers", default, f"exactly {length} entries" if length is not None else
+        self._note(key, "numbers", default, lambda: f"exactly {length} entries" if length is not None else
                    f"at least {min_length} entries")
         value = self._get(key, default)
         if not isinstance(value, list) or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):

@@ -47,10 +47,8 @@ def unit_of(key: str) -> str:
     """The unit of a swept key: a run setting's, or the machine-file field's ("" for a category)."""
     if key in RUN_UNITS:
         return RUN_UNITS[key]
-    parts = key.split(".")
-    if len(parts) > 2 and parts[0] == "axes":
-        parts[1] = "<axis>"
-    return _field_units().get(".".join(parts), "-")
+    from machine.field_reference import general_path
+    return _field_units().get(general_path(key), "-")
 
 
 def axis_label(key: str) -> str:
