@@ -2,6 +2,10 @@
 
 Every frame in and out goes through ``_send`` and ``dispatch``. Works with any python-can bus:
 ``local``, ``socketcan`` (vcan0 or a real interface), ``virtual``, or another interface.
+The backend does the process data (SYNC, RPDO1 out, TPDO1-3 in) itself; the rest of CANopen is in
+parts of their own, as canopen splits them: ``nmt`` (driver/card/nmt_master.py: NMT commands, the
+driver's heartbeat and the nodes'), ``emcy`` (driver/card/emcy_consumer.py) and ``sdo``
+(driver/card/sdo_client.py), each sending through ``_send`` so that the recorder sees every frame.
 """
 
 from __future__ import annotations
@@ -12,20 +16,17 @@ from typing import Callable
 import can
 
 from driver.card.backend import CardBackend
-from driver.protocol import cia402
+from driver.card.emcy_consumer import EmcyConsumer, EmcyMeaning
+from driver.card.nmt_master import DEFAULT_HEARTBEAT_TIMEOUT_S, NmtMaster
+from driver.card.sdo_client import SdoClient
 from driver.protocol import codec as protocol
-from driver.protocol import ids, sdo
+from driver.protocol import ids
 from driver.protocol.codec import FrameKind
-from driver.protocol.ids import NmtCommand, NmtState
+from driver.protocol.ids import NmtCommand
 from machine.errors import DeviceError
 from machine.model import Profile
 
 DEFAULT_LOST_AFTER_CYCLES = 3
-DEFAULT_HEARTBEAT_TIMEOUT_S = 0.35
-HEARTBEAT_OPERATIONAL = bytes([int(NmtState.OPERATIONAL)])
-CONSUMER_TIME_FACTOR = 3                # a node watching the driver's heartbeat allows 3 periods
-NOT_FAULTS = (ids.EmcyCode.NO_ERROR, ids.EmcyCode.PDO_LENGTH, ids.EmcyCode.PROTOCOL)
-STOP_EMCY = (cia402.EMCY_REFERENCE_LIMIT, cia402.EMCY_EXTERNAL)
 STOP_INPUT_BITS = ((ids.SW_NEGATIVE_LIMIT, "negative_limit"), (ids.SW_POSITIVE_LIMIT, "positive_limit"),
                    (ids.SW_ESTOP, "estop"))
 
@@ -49,7 +50,6 @@ class CanBackend(CardBackend):
         self.lost_after_cycles = lost_after_cycles
         self.lost_after_s = lost_after_s
         self._last_heard = [float("-inf")] * len(node_ids)
-        self.heartbeat_timeout_s = heartbeat_timeout_s
         self.tx_errors = 0
         self.tap: Callable[[can.Message, bool], None] | None = None   # sees every frame (recorder)
         self.frames_in = 0
@@ -62,11 +62,10 @@ class CanBackend(CardBackend):
                                (ids.HEARTBEAT_BASE, FrameKind.HEARTBEAT)):
                 self.routes[ids.cob_id(base, n)] = (kind, i)
         self.command_ids = [ids.cob_id(ids.RPDO1_BASE, n) for n in node_ids]
-        # SDO answers (0x580 + id) of the node ``sdo_upload`` is reading, only while it waits: another
-        # master's SDO traffic during a run is not collected (no allocation, no growth in the cycle)
-        self._sdo_answer_id = -1
-        self._sdo_answers: list[bytes] = []
         self._tx: dict[int, can.Message] = {}
+        self.nmt_master = NmtMaster(self._send, clock, self.emit, self.nodes, heartbeat_timeout_s)
+        self.emcy = EmcyConsumer(self.emit)
+        self.sdo = SdoClient(self._send, clock, self._service)
         self._handlers = {
             FrameKind.FEEDBACK: (protocol.decode_feedback, self._on_feedback),
             FrameKind.POSITION: (protocol.decode_position, self._on_position),
@@ -79,9 +78,6 @@ class CanBackend(CardBackend):
         self._stop_inputs = [0] * len(node_ids)   # the status word's stop-input bits, as last seen
         self._complete = [False] * len(node_ids)
         self._cycle = 0
-        self.master_node_id = 0               # produce_heartbeat(): the driver's own heartbeat
-        self._heartbeat_period_s = 0.0
-        self._next_heartbeat_s = float("inf")
 
     # -- frames out ------------------------------------------------------------------------------
     def _send(self, can_id: int, data: bytes) -> None:
@@ -99,24 +95,25 @@ class CanBackend(CardBackend):
         if self.tap is not None:
             self.tap(msg, True)
 
+    @property
+    def heartbeat_timeout_s(self) -> float:
+        """Silence, in seconds, after which a node that has sent a heartbeat is lost."""
+        return self.nmt_master.heartbeat_timeout_s
+
+    @property
+    def master_node_id(self) -> int:
+        """The driver's own node id for its heartbeat (0: it sends none)."""
+        return self.nmt_master.node_id
+
     def produce_heartbeat(self, node_id: int, period_s: float) -> None:
         """Send the driver's own heartbeat (0x700 + ``node_id``, state OPERATIONAL) every ``period_s``,
         checked once per cycle and while servicing: what a drive's heartbeat consumer (0x1016)
         watches to notice a dead master."""
-        self.master_node_id = node_id
-        self._heartbeat_period_s = period_s
-        self._next_heartbeat_s = self.clock()
-
-    def _beat(self, now: float) -> None:
-        if now >= self._next_heartbeat_s:
-            self._send(ids.HEARTBEAT_BASE + self.master_node_id, HEARTBEAT_OPERATIONAL)
-            self._next_heartbeat_s += self._heartbeat_period_s
-            if self._next_heartbeat_s <= now:
-                self._next_heartbeat_s = now + self._heartbeat_period_s
+        self.nmt_master.produce_heartbeat(node_id, period_s)
 
     def nmt(self, command: NmtCommand, node_id: int = ids.NMT_ALL_NODES) -> None:
         """Send an NMT command to ``node_id`` (0: every node)."""
-        self._send(ids.NMT_ID, protocol.encode_nmt(command, node_id))
+        self.nmt_master.command(command, node_id)
 
     def _start(self) -> None:
         self.nmt(NmtCommand.START)
@@ -165,8 +162,7 @@ class CanBackend(CardBackend):
             self.tap(msg, False)
         route = self.routes.get(msg.arbitration_id)
         if route is None or msg.is_extended_id or msg.is_remote_frame:
-            if msg.arbitration_id == self._sdo_answer_id and not msg.is_extended_id:
-                self._sdo_answers.append(bytes(msg.data))
+            self.sdo.offer(msg)
             return                                   # SYNC/commands echoed, other nodes: not ours
         kind, i = route
         self.nodes[i].heard = True
@@ -201,19 +197,9 @@ class CanBackend(CardBackend):
             self._mark_complete(i)
 
     def _on_emcy(self, i: int, v: tuple[int, int, int, int, int]) -> None:
-        node = self.nodes[i]
-        node.last_emcy = v
-        node.emcy_count += 1
-        # bad frames are reported (0x8210, 0x8200) but the drive runs on, and a stop input is an input
-        # (the backend of the profile reports it: ``_on_stop_emcy``); anything else is a drive fault
-        if v[0] in NOT_FAULTS:
-            node.faulted = False
-        elif v[0] in STOP_EMCY:
+        # a stop input is an input: the backend of the profile reports it (``_on_stop_emcy``)
+        if self.emcy.receive(self.nodes[i], v) is EmcyMeaning.STOP_INPUT:
             self._on_stop_emcy(i, v)
-        else:
-            node.faulted = True
-        kind_name = "emcy_reset" if v[0] == ids.EmcyCode.NO_ERROR else "emcy"
-        self.emit(node.node_id, kind_name, f"code 0x{v[0]:04X} register 0x{v[1]:02X} detail {v[2]} count {v[3]}")
 
     def _on_stop_emcy(self, i: int, v: tuple[int, int, int, int, int]) -> None:
         """A CiA 402 drive's EMCY for a stop input (limit switch, E-stop): not a fault; the Cia402Backend
@@ -228,35 +214,8 @@ class CanBackend(CardBackend):
             self._pending -= 1
 
     def _on_heartbeat(self, i: int, s: int) -> None:
-        node = self.nodes[i]
-        node.last_heartbeat_s = self.clock()
-        try:
-            state = NmtState(s)
-        except ValueError:
+        if not self.nmt_master.on_heartbeat(self.nodes[i], s):
             self.malformed_in += 1
-            return
-        if state is NmtState.BOOT_UP:
-            node.boot_count += 1
-            if node.expect_boot:
-                node.expect_boot = False
-            else:
-                node.rebooted = True
-            self.emit(node.node_id, "boot_up", f"boot-up message #{node.boot_count}")
-            state = NmtState.PRE_OPERATIONAL
-        if state is not node.state:
-            if node.state is not None:
-                self.emit(node.node_id, "state", f"{node.state.name} -> {state.name}")
-            node.state = state
-        if node.lost:
-            node.lost = False
-            self.emit(node.node_id, "found", "heartbeat again")
-
-    def _check_heartbeats(self, now: float) -> None:
-        for node in self.nodes:
-            hb = node.last_heartbeat_s
-            if not node.lost and hb == hb and now - hb > self.heartbeat_timeout_s:
-                node.lost = True
-                self.emit(node.node_id, "lost", f"no heartbeat for {now - hb:.3f} s")
 
     def _collect(self, cycle: int, deadline_s: float) -> int:
         bus = self.bus
@@ -283,9 +242,7 @@ class CanBackend(CardBackend):
                         and clock() - self._last_heard[i] >= self.lost_after_s):
                     node.lost = True
                     self.emit(node.node_id, "lost", f"nothing received for {node.missing_cycles} cycles")
-        now = clock()
-        self._check_heartbeats(now)
-        self._beat(now)
+        self.nmt_master.tick(clock())
         return fresh
 
     def _collected(self) -> None:
@@ -323,8 +280,8 @@ class CanBackend(CardBackend):
         from driver.card.configuration import write_optional
         if not self.master_node_id:
             return None
-        consumer_ms = int(round(CONSUMER_TIME_FACTOR * self._heartbeat_period_s * 1e3))
-        return write_optional(self, axis, 0x1016, 1, "<I", (self.master_node_id << 16) | min(consumer_ms, 0xFFFF))
+        return write_optional(self, axis, 0x1016, 1, "<I",
+                              (self.master_node_id << 16) | self.nmt_master.consumer_time_ms())
 
     # -- SDO (identification, configuration; never in the cycle) ----------------------------------
     def sdo_upload(self, axis: int, index: int, subindex: int, timeout_s: float = 0.5) -> bytes | None:
@@ -335,67 +292,17 @@ class CanBackend(CardBackend):
 
     def node_sdo_upload(self, node_id: int, index: int, subindex: int, timeout_s: float = 0.5) -> bytes | None:
         """``sdo_upload`` of any node by its id (a node that is no axis's: an I/O module)."""
-        answers = self._sdo_answers
-        request_id = ids.cob_id(ids.SDO_RX_BASE, node_id)
-        self._sdo_answer_id = ids.cob_id(ids.SDO_TX_BASE, node_id)
-        try:
-            return self._sdo_upload(answers, request_id, index, subindex, timeout_s)
-        finally:
-            self._sdo_answer_id = -1
-            answers.clear()
+        return self.sdo.upload(node_id, index, subindex, timeout_s)
 
     def sdo_download(self, axis: int, index: int, subindex: int, data: bytes, timeout_s: float = 0.5) -> bool:
         """Write 1-4 bytes to ``index:subindex`` of ``axis``'s node by SDO (expedited), serving the bus
         while it waits. False when the node does not answer within ``timeout_s``; raises
         ``driver.protocol.sdo.SdoAbort`` when it refuses."""
-        return self.node_sdo_download(self.node_ids[axis], index, subindex, data, timeout_s)
+        return self.sdo.download(self.node_ids[axis], index, subindex, data, timeout_s)
 
     def node_sdo_download(self, node_id: int, index: int, subindex: int, data: bytes, timeout_s: float = 0.5) -> bool:
         """``sdo_download`` to any node by its id."""
-        self._sdo_answer_id = ids.cob_id(ids.SDO_TX_BASE, node_id)
-        try:
-            got = self._sdo_exchange(self._sdo_answers, ids.cob_id(ids.SDO_RX_BASE, node_id),
-                                     sdo.download_request(index, subindex, data),
-                                     lambda f: sdo.download_answer(f, index, subindex), timeout_s)
-            return got is not None
-        finally:
-            self._sdo_answer_id = -1
-            self._sdo_answers.clear()
-
-    def _sdo_exchange(self, answers: list[bytes], request_id: int, frame: bytes, parse, timeout_s: float):
-        """Send one SDO request and serve the bus until ``parse`` accepts an answer (or ``timeout_s``)."""
-        answers.clear()
-        self._send(request_id, frame)
-        deadline = self.clock() + timeout_s
-        while True:
-            while answers:
-                got = parse(answers.pop(0))
-                if got is not None:
-                    return got
-            if self.clock() >= deadline:
-                return None
-            self._service(min(deadline, self.clock() + 0.01))
-
-    def _sdo_upload(self, answers: list[bytes], request_id: int, index: int, subindex: int,
-                    timeout_s: float) -> bytes | None:
-        """The transfer itself: initiate, then segments while the server says more follow."""
-        def exchange(frame: bytes, parse):
-            return self._sdo_exchange(answers, request_id, frame, parse, timeout_s)
-
-        first = exchange(sdo.upload_request(index, subindex), lambda f: sdo.initiate_answer(f, index, subindex))
-        if first is None:
-            return None
-        if first.data is not None:
-            return first.data
-        data, toggle = b"", 0
-        while True:
-            seg = exchange(sdo.segment_request(toggle), lambda f, t=toggle: sdo.segment_answer(f, t, index, subindex))
-            if seg is None:
-                return None
-            data += seg[0]
-            toggle ^= 0x10
-            if seg[1]:
-                return data if first.size is None else data[:first.size]
+        return self.sdo.download(node_id, index, subindex, data, timeout_s)
 
     def _service(self, deadline_s: float) -> None:
         bus = self.bus
@@ -407,6 +314,4 @@ class CanBackend(CardBackend):
             self.dispatch(msg)
             if left <= 0:
                 continue                              # drain what is already queued
-        now = self.clock()
-        self._check_heartbeats(now)
-        self._beat(now)
+        self.nmt_master.tick(self.clock())

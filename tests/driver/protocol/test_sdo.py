@@ -36,7 +36,7 @@ def test_upload_from_the_emulated_node():
     stray = can.Message(arbitration_id=0x581, data=bytes([0x43, 0x00, 0x10, 0, 0, 0, 0, 0]), is_extended_id=False)
     b.dispatch(stray)                           # another master's answer, between uploads: not kept
     assert b.sdo_upload(0, 0x1018, 2) == (0x4D430001).to_bytes(4, "little")
-    assert b._sdo_answers == []
+    assert not b.sdo.waiting and b.sdo.queued == 0
     b.nmt(NmtCommand.STOP)                      # a stopped node answers no SDO (CiA 301)
     t0 = rig.clock()
     assert b.sdo_upload(0, 0x1000, 0, timeout_s=0.2) is None
