@@ -9,7 +9,8 @@ docstring, checked by ``tests/motioncard/test_api.py``, and is in the manual's A
 * the design: ``design_machine``, ``MachineDesign``, ``build_document``, ``load_document``,
   ``validate_document``
 * the control cases: ``Case`` (the registry: ``Case.A``, ``Case("CCF")``, plug-ins), ``ControlCase``,
-  ``CasePlugin``
+  ``CasePlugin``; the paper's Table I: ``TABLE_I`` keyed by (feed, ``PaperCase``), ``TableICell``,
+  ``table_i``
 * the card and its backends: ``MotionCard``, ``CardBackend``, ``CanBackend``, ``Cia402Backend``,
   ``IoBackend``, ``SteppedBackend``; the bus: ``choose_bus``, ``BusChoice``
 * the control loop: ``Controller``, ``Scheduler``, ``SchedulerConfig``, ``RunResult``, ``RunStatus``
@@ -48,6 +49,7 @@ from machine.errors import (
     PluginError,
     RunError,
 )
+from machine.paper import TABLE_I, PaperCase, TableICell, table_i
 from machine.model import AxisSpec, Machine, Profile, load_machine, packaged_machines, parse_machine
 from machine.version import __version__
 from motioncard.simulation.batch import BatchResult, BatchSimulator
@@ -56,7 +58,7 @@ __all__ = [
     "__version__",
     "load_machine", "parse_machine", "packaged_machines", "Machine", "AxisSpec", "Profile",
     "design_machine", "MachineDesign", "build_document", "load_document", "validate_document",
-    "Case", "ControlCase", "CasePlugin",
+    "Case", "ControlCase", "CasePlugin", "TABLE_I", "PaperCase", "TableICell", "table_i",
     "MotionCard", "CardBackend", "CanBackend", "Cia402Backend", "IoBackend", "SteppedBackend",
     "choose_bus", "BusChoice",
     "Controller", "Scheduler", "SchedulerConfig", "RunResult", "RunStatus",

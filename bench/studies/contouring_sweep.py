@@ -23,7 +23,7 @@ from pathlib import Path
 
 from machine.model import load_machine
 from motioncard.sweep.examples import plant_variation_lines
-from machine.paper import TABLE_I
+from machine.paper import PaperCase, table_i
 
 CASES = ("C", "CCC", "CFF", "CCF", "CCFT")
 
@@ -62,7 +62,7 @@ def main() -> int:
     print(f"contour RMS over {args.n} plants (twin +-10 %), mm: median / p95 / worst; target for the best new case "
           "worst <= 0.75 x paper C")
     for feed in (5000.0, 600.0):
-        target = 0.75 * TABLE_I[(feed, "C")][0]
+        target = 0.75 * table_i(feed, PaperCase.C).contour_rms_mm
         for case in CASES:
             v = sorted(groups[(case, feed)])
             if not v:

@@ -31,7 +31,7 @@ from motioncard.sweep.examples import plant_variation_lines
 
 from driver.control.cases import Case
 from machine.model import load_machine
-from machine.paper import TABLE_I
+from machine.paper import PaperCase, table_i
 from motioncard.sweep.runs import case_margins, design_document
 
 GRID = {"design.tuned.lpf_cutoff_hz": [20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 79.5775, 100.0, 120.0],
@@ -86,7 +86,7 @@ def main() -> int:
                 gain_high[setting] = float(row["margin_gain_high"])
             else:
                 failed[setting] += 1
-    target = {feed: 0.75 * TABLE_I[(feed, "C")][0] for feed in FEEDS}
+    target = {feed: 0.75 * table_i(feed, PaperCase.C).contour_rms_mm for feed in FEEDS}
     ranked = []
     for setting, by_feed in contour.items():
         if failed[setting] or any(len(by_feed[feed]) != args.n for feed in FEEDS):

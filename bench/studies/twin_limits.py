@@ -36,7 +36,7 @@ from driver.control.cases import Case
 from driver.motion.trajectory import circle_test
 from machine.model import load_machine
 from machine.overrides import with_overrides
-from machine.paper import TABLE_I
+from machine.paper import PaperCase, table_i
 from motioncard.simulation.batch import BatchSimulator
 from motioncard.calibrate import parameters as par
 from motioncard.sweep.runs import design_document
@@ -90,7 +90,7 @@ def main() -> int:
     ap.add_argument("--machine", default="dyna1007-twin")
     args = ap.parse_args()
     twin = load_machine(args.machine)
-    b_paper, c_paper = TABLE_I[(5000.0, "B")][0], TABLE_I[(5000.0, "C")][0]
+    b_paper, c_paper = table_i(5000.0, PaperCase.B).contour_rms_mm, table_i(5000.0, PaperCase.C).contour_rms_mm
     need = 1e3 * math.sqrt(b_paper ** 2 - c_paper ** 2)
     print(f"1. case B at 5000 mm/min: the paper's cells need sqrt(B^2 - C^2) = {need:.1f} um")
     doc = design_document(twin)
@@ -123,8 +123,8 @@ def main() -> int:
     floor = 1e3 * math.sqrt(var + q)
     print(f"   noise {', '.join(f'{a.name} {1e3 * a.emulation.encoder_noise_mm:.2f} um' for a in twin.axes[:2])}, "
           f"quantization {1e3 / twin.axes[0].counts_per_mm:g} um: floor {floor:.2f} um; "
-          f"targets {0.5e3 * TABLE_I[(600.0, 'C')][0]:.2f} um (best case) and "
-          f"{0.75e3 * TABLE_I[(600.0, 'C')][0]:.2f} um (worst over plants)")
+          f"targets {0.5e3 * table_i(600.0, PaperCase.C).contour_rms_mm:.2f} um (best case) and "
+          f"{0.75e3 * table_i(600.0, PaperCase.C).contour_rms_mm:.2f} um (worst over plants)")
     return 0
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from driver.analysis import block_errors, circletest
 from driver.analysis.statistics import max_abs, percentiles, rms
 from driver.recording.runlog import RunLog
-from machine.paper import TABLE_I
+from machine.paper import TABLE_I, paper_case
 
 
 def measured_points(log: RunLog) -> tuple[np.ndarray, np.ndarray]:
@@ -52,9 +52,9 @@ def log_summary(log: RunLog) -> dict[str, Any]:
     }
     p = log.params
     if p.get("kind") == "circle":
-        key = (float(p["feed_mm_min"]), log.case)
-        if key in TABLE_I:
-            out["paper"] = {"contour_rms_mm": TABLE_I[key][0], "tracking_rms_mm": TABLE_I[key][1]}
+        cell = TABLE_I.get((float(p["feed_mm_min"]), paper_case(log.case)))
+        if cell is not None:
+            out["paper"] = cell._asdict()
         pts, _ = measured_points(log)
         if circletest.coverage_deg(pts, p["center_mm"]) >= circletest.FULL_TURN_DEG:
             res = circletest.analyze_direction(pts, p["center_mm"], p["radius_mm"], p["direction"])

@@ -49,6 +49,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 
 from machine.errors import MotionCardError, PluginError
+from machine.paper import PaperCase
 
 GROUP = "motioncard.cases"
 DESIGN_KEYS = {"feedforward": ("num", "den", "preview"),   # what a plug-in designs, per axis
@@ -88,6 +89,11 @@ class ControlCase:
     design: Callable[[Any, dict], dict] | None = None   # a plug-in's feedforward per axis (module docstring)
     plugin: CasePlugin | None = field(default=None, compare=False)
     law: Callable | None = None     # a plug-in's in-loop law(params, state, signals) -> mm/s (module docstring)
+
+    @property
+    def paper_case(self) -> PaperCase | None:
+        """Table I's column for this case (``machine.paper.TABLE_I``); None for a case beyond the paper."""
+        return PaperCase(self.name) if self.paper else None
 
     @property
     def value(self) -> str:

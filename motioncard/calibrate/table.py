@@ -16,17 +16,16 @@ from driver.motion.trajectory import circle_test
 from machine.errors import MachineError, MotionCardError
 from machine.model import Machine
 from machine.overrides import with_overrides
-from machine.paper import TABLE_I
+from machine.paper import FEEDS_MM_MIN, PaperCase, table_i
 from motioncard.simulation.batch import BatchSimulator
 from motioncard.calibrate.settings import Circle
 from motioncard.sweep.runs import design_document
 
-FEEDS_MM_MIN = (5000.0, 600.0)
-CASES = ("A", "B", "C")
+CASES = tuple(PaperCase)
 METRICS = ("contour", "tracking")
 # the 12 cells, in the order of the vectors below: (feed, case, metric)
 CELLS = tuple((feed, case, metric) for feed in FEEDS_MM_MIN for case in CASES for metric in METRICS)
-PAPER_MM = np.array([TABLE_I[(feed, case)][METRICS.index(metric)] for feed, case, metric in CELLS])
+PAPER_MM = np.array([getattr(table_i(feed, case), f"{metric}_rms_mm") for feed, case, metric in CELLS])
 
 
 def cell_label(cell: tuple[float, str, str]) -> str:

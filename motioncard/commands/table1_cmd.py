@@ -197,15 +197,16 @@ def _run_retrying_stalls(args, machine, doc, mode, base_choice, traj, case_name:
 
 def _result_row(case_name: str, feed: float, outcome, attempt: int) -> dict:
     """One row of the table: this run's figures beside the paper's."""
-    from machine.paper import TABLE_I
+    from machine.paper import PaperCase, paper_case, table_i
     s = outcome.summary()
     # a case beyond the paper has no figure of its own: it is set beside the paper's best, case C
-    paper = TABLE_I.get((feed, case_name), TABLE_I[(feed, "C")])
+    beside = paper_case(case_name) or PaperCase.C
+    paper = table_i(feed, beside)
     return {"case": case_name, "feed_mm_min": feed, "contour_rms_mm": s["contour_rms_mm"],
             "tracking_rms_mm": s["tracking_rms_mm"], "contour_max_mm": s["contour_max_mm"],
             "tracking_max_mm": s["tracking_max_mm"], "status": s["status"], "log": s["log"],
-            "stall_retries": attempt, "paper_case": case_name if (feed, case_name) in TABLE_I else "C",
-            "paper_contour_rms_mm": paper[0], "paper_tracking_rms_mm": paper[1]}
+            "stall_retries": attempt, "paper_case": str(beside),
+            "paper_contour_rms_mm": paper.contour_rms_mm, "paper_tracking_rms_mm": paper.tracking_rms_mm}
 
 
 def _print_table(results, radius, mode, elapsed, log_dir) -> None:

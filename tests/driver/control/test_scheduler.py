@@ -10,7 +10,7 @@ from driver.control.scheduler import Mode, RunStatus, SchedulerConfig, StopReque
 from driver.protocol import codec
 from driver.protocol.ids import CW_ENABLE, NmtState
 from machine.model import load_machine
-from machine.paper import TABLE_I
+from machine.paper import TABLE_I, PaperCase
 from tests.helpers import Rig, TickSpy, WallClock, at_call, ideal, run_scheduler
 
 
@@ -28,7 +28,7 @@ def table():
 @pytest.mark.slow
 def test_case_a_reproduces_table_i_within_30_percent(table):
     for feed in (5000.0, 600.0):
-        contour, tracking = TABLE_I[(feed, "A")]
+        contour, tracking = TABLE_I[(feed, PaperCase.A)]
         e = table[(feed, "A")]
         assert e.contour_rms_mm == pytest.approx(contour, rel=0.3)
         assert e.tracking_rms_mm == pytest.approx(tracking, rel=0.3)
