@@ -185,3 +185,18 @@ def motioncard_cli(env, *args, timeout=600, module="motioncard.cli", **kw):
     import sys
     return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, env=env,
                           timeout=timeout, **kw)
+
+
+def wait_until(condition, timeout_s: float, what: str, interval_s: float = 0.02):
+    """Poll ``condition()`` until it returns something true, and return that; fail naming ``what``
+    after ``timeout_s``. The one way a test waits for another process: for the thing itself, not
+    for a fixed time that a slow or busy host may not honour."""
+    import time
+    deadline = time.monotonic() + timeout_s
+    while True:
+        got = condition()
+        if got:
+            return got
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+        time.sleep(interval_s)

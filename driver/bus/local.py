@@ -105,6 +105,14 @@ def channel_directory(channel: str, root: Path | None = None) -> Path:
     return ensure_private_dir(base / channel)
 
 
+def members(channel: str, root: Path | None = None) -> list[str]:
+    """The socket paths of ``channel``'s members now (a member that died without ``shutdown`` is
+    listed until a sender finds its socket dead): how a test or a tool sees that another process has
+    joined."""
+    with os.scandir(channel_directory(channel, root)) as it:
+        return sorted(e.path for e in it if e.name.endswith(".sock"))
+
+
 def encode_frame(msg: can.Message, sent_s: float | None = None) -> bytes:
     """The datagram of ``msg``: its SocketCAN frame and the send time (``sent_s``, default now)."""
     return _frame_bytes(msg) + STAMP.pack(time.time() if sent_s is None else sent_s)

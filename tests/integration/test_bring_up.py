@@ -15,7 +15,7 @@ import pytest
 from driver.recording.reader import read_log
 from machine.model import packaged_machines
 from tests.integration.conftest import START_TIMEOUT_S, EmulatorProcess, local_bus_only
-from tests.helpers import motioncard_cli
+from tests.helpers import motioncard_cli, wait_until
 
 pytestmark = [pytest.mark.integration]
 
@@ -40,6 +40,11 @@ def _wait_for_ticks(log, ticks, proc, timeout_s):
                 pass
         time.sleep(0.2)
     raise AssertionError("the run did not get going")
+
+
+def _no_stop_inputs(bus_config) -> bool:
+    status = _motioncard("status", *_bus_args(bus_config), "--cycles", "3", "--json")
+    return status.returncode == 0 and all(n["inputs"] == [] for n in json.loads(status.stdout)["nodes"])
 
 
 def _events(log):
@@ -74,7 +79,7 @@ def test_the_e_stop_on_the_emulator_stops_a_run_and_refuses_the_next_until_relea
                    for n in json.loads(status.stdout)["nodes"])
 
         emulator.proc.send_signal(signal.SIGUSR2)
-        time.sleep(0.5)
+        wait_until(lambda: _no_stop_inputs(bus_config), 60, "the nodes to report the E-stop released", 0.2)
         third = _motioncard("run", "--attach", *_bus_args(bus_config), "--mode", "lockstep", "--turns", "0.1",
                             "--radius", "5", "--json", "--log", str(tmp_path / "third.mcap"))
         assert third.returncode == 0, third.stderr

@@ -16,6 +16,8 @@ from driver.protocol import cia402
 from driver.protocol.dictionary import PRODUCT_CIA402
 from machine.model import load_machine
 
+from tests.helpers import wait_until
+
 from .conftest import EmulatorProcess, add_base_node_402s
 
 pytestmark = [pytest.mark.integration]
@@ -83,10 +85,10 @@ def _remapped_tpdo_has_the_new_layout_on_the_bus(network, x):
     frames = []
     network.subscribe(0x281, lambda can_id, data, ts: frames.append(bytes(data)))
     x.nmt.state = "OPERATIONAL"
-    for k in range(1, 4):
+    for k in range(1, 4):                                               # each SYNC's answer before the next
         network.sync.transmit(k)
-        time.sleep(0.2)
-    assert frames and all(len(f) == 5 for f in frames)                 # int32 velocity + int8 mode
+        wait_until(lambda k=k: len(frames) >= k, 30, f"TPDO2's answer to SYNC {k}")
+    assert len(frames) == 3 and all(len(f) == 5 for f in frames)                 # int32 velocity + int8 mode
     assert all(struct.unpack("<ib", f) == (0, 0) for f in frames)      # at rest, no mode yet
 
 
@@ -99,9 +101,11 @@ def _base_node_402_enables_csv_and_moves(network, x, sync_s):
     assert x.state == "OPERATION ENABLED" and x.statusword & cia402.SW_FOLLOWS_TARGET
     start = x.sdo[0x6064].raw
     velocity = int(5.0 * M.axes[0].counts_per_mm)                      # 5 mm/s in increments per second
+    answers = []                                                        # TPDO1: one per SYNC
+    network.subscribe(0x181, lambda can_id, data, ts: answers.append(ts))
     x.rpdo[1]["Target velocity"].raw = velocity
     x.rpdo[1].transmit()
-    time.sleep(150 * sync_s)                                            # 150 SYNCs: the loop settles
+    wait_until(lambda: len(answers) >= 150, 3000 * sync_s, "150 SYNCs' answers")   # 150 SYNCs: the loop settles
     moved = x.sdo[0x6064].raw - start
     actual = x.sdo[0x606C].raw
     assert moved > 0.05 * M.axes[0].counts_per_mm                      # some SYNCs' worth: > 0.05 mm

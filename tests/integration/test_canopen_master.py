@@ -13,6 +13,8 @@ from driver import protocol
 from driver.protocol import ids
 from driver.protocol.dictionary import PRODUCT_CARD
 
+from tests.helpers import wait_until
+
 from .conftest import START_TIMEOUT_S, EmulatorProcess
 
 pytestmark = [pytest.mark.integration]
@@ -74,9 +76,9 @@ def _the_feedback_pdo_decodes_with_the_mapping_the_master_read(network, x):
     x.nmt.state = "OPERATIONAL"
     got = []
     x.tpdo[1].add_callback(lambda m: got.append({v.name: v.raw for v in m}))
-    for k in range(1, 6):
+    for k in range(1, 6):                                               # each SYNC's answer before the next
         network.sync.transmit(k)
-        time.sleep(0.2)
-    assert got and all(set(g) == {"Encoder count", "Status word", "SYNC counter echo", "Consecutive misses"}
+        wait_until(lambda k=k: len(got) >= k, 30, f"TPDO1's answer to SYNC {k}")
+    assert len(got) == 5 and all(set(g) == {"Encoder count", "Status word", "SYNC counter echo", "Consecutive misses"}
                        for g in got)
     assert [g["SYNC counter echo"] for g in got] == list(range(1, len(got) + 1))

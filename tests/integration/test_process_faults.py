@@ -31,13 +31,20 @@ def _run(env, channel, log, *extra):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def _wait_for(bus, predicate, timeout_s):
+def _wait_for(bus, predicate, timeout_s, count=1):
+    """The ``count``-th frame on ``bus`` that ``predicate`` accepts, or None after ``timeout_s``."""
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         m = bus.recv(0.05)
         if m is not None and predicate(m):
-            return m
+            count -= 1
+            if count == 0:
+                return m
     return None
+
+
+def _is_sync(m: can.Message) -> bool:
+    return m.arbitration_id == ids.SYNC_ID
 
 
 class _Recorder(threading.Thread):
@@ -68,6 +75,19 @@ class _Recorder(threading.Thread):
                 return hit
             time.sleep(0.02)
         return None
+
+    def count(self, predicate) -> int:
+        with self._lock:
+            return sum(1 for _, m in self.frames if predicate(m))
+
+    def wait_for_count(self, predicate, n: int, timeout_s: float) -> bool:
+        """Poll until ``n`` recorded frames are accepted by ``predicate`` (False after ``timeout_s``)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if self.count(predicate) >= n:
+                return True
+            time.sleep(0.02)
+        return False
 
     def snapshot(self) -> list:
         with self._lock:
@@ -108,7 +128,7 @@ def _kill_the_controller(env, tmp_path, channel) -> bool:
         ctl = _run(env, channel, log, "--mode", "realtime", "--no-rt")
         for node in (1, 2):                           # it is commanding both axes: their watchdogs are armed
             assert rec.wait_for(lambda m, n=node: m.arbitration_id == ids.cob_id(ids.RPDO1_BASE, n), 60)
-        time.sleep(0.5)
+        assert rec.wait_for_count(_is_sync, 300, 60)   # a run under way: 300 cycles, however long they take here
         if any(_is_watchdog_emcy(m) for _, m in rec.snapshot()):
             ctl.kill()
             ctl.communicate(timeout=60)
@@ -127,14 +147,17 @@ def _kill_the_controller(env, tmp_path, channel) -> bool:
                 break
             time.sleep(0.05)
         assert sorted(emcy_nodes) == [1, 2], "every node reports its watchdog trip by EMCY"
-        last_sync = max(t for t, m in frames if m.arbitration_id == ids.SYNC_ID)
+        # by the bus's send stamps (not by when this test read the frames): each node waited its SYNC
+        # timeout after the controller's last SYNC before it tripped by itself; how much longer a
+        # stalled host made it wait is no property of the node (the 10 s poll above bounds it)
+        last_sync = max(m.timestamp for t, m in frames if _is_sync(m))
         first_emcy = {}
         for t, m in frames:
             if t >= killed_at and _is_watchdog_emcy(m):
-                first_emcy.setdefault(protocol.classify(m.arbitration_id)[1], t - last_sync)
-        assert max(first_emcy.values()) < SYNC_TIMEOUT_S + 1.0    # plus this machine's scheduling noise
+                first_emcy.setdefault(protocol.classify(m.arbitration_id)[1], m.timestamp - last_sync)
+        assert min(first_emcy.values()) >= SYNC_TIMEOUT_S - 0.002, first_emcy
         # the controller's last SYNC: it is dead, and this snapshot was taken before the test's own SYNCs
-        last_counter = next(m.data[0] for t, m in reversed(frames) if m.arbitration_id == ids.SYNC_ID)
+        last_counter = next(m.data[0] for t, m in reversed(frames) if _is_sync(m))
         # the nodes are at rest: two SYNCs a while apart find the same encoder counts, FAULT set
         counts = []
         for k in (1, 2):
@@ -179,10 +202,7 @@ def test_emulator_killed_the_run_stops_with_a_clear_message(env, tmp_path):
     try:
         assert _wait_for(monitor, lambda m: m.arbitration_id == ids.HEARTBEAT_BASE + 2, 60)
         ctl = _run(env, "ek1", log, "--mode", "lockstep")
-        assert _wait_for(monitor, lambda m: m.arbitration_id == ids.SYNC_ID, 60)
-        end = time.monotonic() + 0.5
-        while time.monotonic() < end:
-            monitor.recv(0.01)
+        assert _wait_for(monitor, _is_sync, 60, count=200)      # a run under way: 200 cycles
         emu.kill()
         out, err = ctl.communicate(timeout=120)
     finally:

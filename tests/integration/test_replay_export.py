@@ -12,7 +12,8 @@ import can
 import pytest
 
 from driver.recording.reader import read_log
-from tests.helpers import default_sigint, localbus_env, motioncard_cli
+from driver.bus.local import members
+from tests.helpers import default_sigint, localbus_env, motioncard_cli, wait_until
 
 pytestmark = [pytest.mark.integration]
 
@@ -61,10 +62,10 @@ def test_replay_check_works_on_an_unfinished_file(env, run_log, tmp_path):
     assert p.returncode == 0 and "passed" in p.stdout and "unfinished file" in p.stderr
 
 
-def test_replay_to_bus_re_emits_the_controllers_frames_in_order(env, run_log):
+def test_replay_to_bus_re_emits_the_controllers_frames_in_order(env, run_log, monkeypatch):
     # at the recorded rate: at 4x (12k frames/s) this reader, sharing 2 cores with the sender and the rest of
-    # the suite, fell behind by more than the sender's socket buffer and the bus dropped frames (CI, stop 16)
-    os.environ["MOTIONCARD_LOCALBUS_DIR"] = env["MOTIONCARD_LOCALBUS_DIR"]
+    # the suite, fell behind by more than the sender's socket buffer and the bus dropped frames
+    monkeypatch.setenv("MOTIONCARD_LOCALBUS_DIR", env["MOTIONCARD_LOCALBUS_DIR"])
     rx = can.Bus(interface="local", channel="replay1")
     try:
         proc = subprocess.Popen([sys.executable, "-m", "motioncard.cli", "replay", str(run_log), "--to-bus", "-i",
@@ -102,20 +103,20 @@ def test_python_can_logconvert_round_trip_keeps_every_frame(env, run_log, tmp_pa
         assert abs((x.timestamp - t0a) - (y.timestamp - t0b)) <= 1e-6 + 1e-9
 
 
-def test_python_can_logger_and_player_use_the_mcap_plugins(env, tmp_path):
-    os.environ["MOTIONCARD_LOCALBUS_DIR"] = env["MOTIONCARD_LOCALBUS_DIR"]
+def test_python_can_logger_and_player_use_the_mcap_plugins(env, tmp_path, monkeypatch):
+    monkeypatch.setenv("MOTIONCARD_LOCALBUS_DIR", env["MOTIONCARD_LOCALBUS_DIR"])
     out = tmp_path / "logged.mcap"
     logger = subprocess.Popen([sys.executable, "-m", "can.logger", "-i", "local", "-c", "pl1", "-f", str(out)],
                               env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                               preexec_fn=default_sigint)
     tx = can.Bus(interface="local", channel="pl1")
     try:
-        time.sleep(3.0)                                     # the logger joins the bus
+        wait_until(lambda: len(members("pl1")) == 2, 60, "can.logger to join the bus")
         frames = [can.Message(arbitration_id=0x100 + i, data=[i, 2, 3], is_extended_id=False) for i in range(40)]
         for f in frames:
             tx.send(f)
             time.sleep(0.005)
-        time.sleep(1.0)
+        time.sleep(1.0)                    # what the logger has read cannot be seen from here: let it drain
     finally:
         logger.send_signal(signal.SIGINT)
         logger.communicate(timeout=60)

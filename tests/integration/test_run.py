@@ -182,9 +182,8 @@ def test_sigterm_stops_a_background_run_whose_sigint_is_ignored(env, tmp_path):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     _wait_for_ticks(log, 1.0, proc)
-    proc.send_signal(signal.SIGINT)                       # ignored, as the shell arranged
-    time.sleep(0.5)
-    assert proc.poll() is None
+    proc.send_signal(signal.SIGINT)                       # ignored, as the shell arranged:
+    _wait_for_ticks(log, 4.0, proc)                       # the run goes on (3 s more than the writer's lag)
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
@@ -207,8 +206,7 @@ def test_sigkill_leaves_everything_the_writer_flushed_readable(env, tmp_path):
 def _kill_a_run(env, log) -> bool:
     # what is under test is the log, not the watchdog: a host stall must not end the run before the kill
     proc = _start_run(env, log, "--mode", "realtime", "--no-rt", "--emulator-arg=--sync-timeout-ms=1000")
-    _wait_for_ticks(log, 2.0, proc)
-    time.sleep(1.0)
+    _wait_for_ticks(log, 3.0, proc)
     flushed = read_log(log, {"/timing"}).topic("/timing")     # on disk before the kill
     os.killpg(proc.pid, signal.SIGKILL)                       # controller, writer and emulator at once
     proc.communicate(timeout=60)
