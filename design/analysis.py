@@ -41,4 +41,5 @@ def tracking_band_hz(tf: DiscreteTF, tolerance: float = 0.01, points: int = 8001
 
 
 def magnitude_db(h: np.ndarray) -> np.ndarray:
+    """20 log10 |h|, in dB (floored at -6000 dB instead of -inf)."""
     return 20.0 * np.log10(np.maximum(np.abs(h), 1e-300))

@@ -30,6 +30,9 @@ from .zeros import ZeroSplit, split_zeros
 
 @dataclass(frozen=True, eq=False)
 class DobDesign:
+    """The digital disturbance observer of one axis (eqs. 15-21): its filter Q, the nominal model it
+    inverts and the low-pass it was built from.
+    """
     q: DiscreteTF                 # the observer filter Q (den[0] = 1)
     nominal: DiscreteTF           # N_n / D_n
     split: ZeroSplit              # of N_n
@@ -44,6 +47,10 @@ class DobDesign:
 
 
 def butterworth_lpf(order: int, cutoff_hz: float, dt_s: float) -> DiscreteTF:
+    """The DOB's low-pass: a digital Butterworth filter of ``order`` with its -3 dB point at
+    ``cutoff_hz``, sampled every ``dt_s``; orders and cutoffs outside the allowed ranges are
+    refused.
+    """
     nyq = 0.5 / dt_s
     lo, hi = DOB_LPF_ORDERS
     if not (lo <= order <= hi):
@@ -59,6 +66,10 @@ def butterworth_lpf(order: int, cutoff_hz: float, dt_s: float) -> DiscreteTF:
 
 def design_dob(nominal: DiscreteTF, lpf_order: int, lpf_cutoff_hz: float,
                zero_radius: float) -> DobDesign:
+    """The disturbance observer for the ``nominal`` velocity loop N_n/D_n (eqs. 18-21): its zeros at or
+    beyond ``zero_radius`` replaced by the reversed polynomial of eq. (20), with a Butterworth low-
+    pass of ``lpf_order`` at ``lpf_cutoff_hz``.
+    """
     split = split_zeros(nominal.num, zero_radius)
     n_a = split.acceptable_with_gain()                      # N_n^a (carries the gain)
     n_u = split.unacceptable_with_delay()                   # N_n^u = b_1 z^-1 + ... + b_m z^-m

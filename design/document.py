@@ -132,6 +132,7 @@ def build_document(d: MachineDesign) -> dict[str, Any]:
 
 
 def dumps(doc: dict[str, Any]) -> str:
+    """The design document as the JSON text logs and files carry (indented, NaN allowed)."""
     return json.dumps(doc, indent=2, allow_nan=True) + "\n"
 
 

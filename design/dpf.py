@@ -28,6 +28,9 @@ from . import poly
 
 @dataclass(frozen=True, eq=False)
 class OptimalDpf:
+    """The optimal digital pre-filter of eqs. (5)-(13): its order N, the unacceptable zeros P it
+    compensates, the band it is optimal over and its coefficients.
+    """
     order: int                   # N
     unacceptable_count: int      # P
     band_rad: tuple[float, float]  # (theta_1, theta_2), rad/sample

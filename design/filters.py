@@ -18,6 +18,9 @@ from machine.errors import DesignError
 
 
 class Filter:
+    """A direct-form II transposed IIR filter b(z^-1)/a(z^-1) on plain floats, stepped one sample at a
+    time (``step``), for the Python paths that do not run the compiled kernels.
+    """
     __slots__ = ("b", "a", "z", "n", "_b0", "step")
 
     def __init__(self, num: Sequence[float], den: Sequence[float] = (1.0,)):

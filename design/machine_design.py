@@ -21,6 +21,9 @@ from .zpetc import AxisFeedforward, MatchedFeedforward, design_feedforward
 
 @dataclass(frozen=True, eq=False)
 class AxisDesign:
+    """The design of one axis: its velocity and position loops, case A's controller, case B's observer,
+    case C's feedforward, and the stability margins of each.
+    """
     name: str
     velocity: DiscreteTF          # V_i
     loop: DiscreteTF              # P_i = T V_i / (1 - z^-1)
@@ -37,15 +40,35 @@ class AxisDesign:
 
 @dataclass(frozen=True, eq=False)
 class MachineDesign:
+    """The control design of a whole machine (design_machine): position controllers, the matched ZPETC feedforward and each axis's observer, with the analysis that shows they work.
+
+    Attributes
+    ----------
+    machine : Machine
+        The machine it was designed for.
+    settings : DesignSettings
+        The [design] settings used.
+    position : PositionDesign
+        The position controllers (0.707 damping, matched gains).
+    feedforward : MatchedFeedforward
+        The matched ZPETC feedforward with the optimal DPF (eqs. 1-14).
+    axes : tuple[AxisDesign, ...]
+        Each axis's design (velocity model, observer, margins).
+    bandwidth_r_hz : float
+        -3 dB of R.
+    tracking_band_r_hz : float
+        The band where ``|1 - R| < 1 %``, Hz.
+    tuned : "MachineDesign | None"
+        Case CCFT: the same machine designed with [design.tuned]'s observer low-pass and pre-filter
+        (its DOB, feedforward, margins and R); None when the machine file has no [design.tuned].
+    """
     machine: Machine
     settings: DesignSettings
     position: PositionDesign
     feedforward: MatchedFeedforward
     axes: tuple[AxisDesign, ...]
-    bandwidth_r_hz: float         # -3 dB of R
-    tracking_band_r_hz: float     # |1 - R| < 1 %
-    # case CCFT: the same machine designed with [design.tuned]'s observer low-pass and pre-filter (its
-    # DOB, feedforward, margins and R); None when the machine file has no [design.tuned]
+    bandwidth_r_hz: float
+    tracking_band_r_hz: float
     tuned: "MachineDesign | None" = None
 
     def axis(self, name: str) -> AxisDesign:

@@ -53,6 +53,9 @@ def _bode(plt, title: str, curves: list[tuple[str, np.ndarray, dict]], f: np.nda
 
 
 def write_design_plots(d: MachineDesign, out_dir: str | Path) -> list[Path]:
+    """Write the design's plots (Bode plots of the matched loops, R, the observer, pole-zero maps) as
+    PNG files into ``out_dir``; returns their paths.
+    """
     plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

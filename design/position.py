@@ -28,6 +28,9 @@ from .timing import loop_model
 
 @dataclass(frozen=True, eq=False)
 class AxisPositionDesign:
+    """Case A's position controller of one axis (eq. 1): its gains, the damping it achieves, and the
+    closed loop.
+    """
     name: str
     position_gain: float        # K_p, 1/s (mm/s commanded per mm of position error)
     velocity_gain: float        # Kv = K_p V(1), 1/s
@@ -39,6 +42,9 @@ class AxisPositionDesign:
 
 @dataclass(frozen=True, eq=False)
 class PositionDesign:
+    """Case A's position controllers of every axis, designed for ``target_damping`` with the gains
+    matched as ``gain_matching`` says.
+    """
     target_damping: float
     gain_matching: str
     velocity_gain: float | None   # the common Kv when matched, else None
@@ -51,6 +57,7 @@ def closed_loop(velocity: DiscreteTF, kp: float) -> DiscreteTF:
 
 
 def dominant_pole(tf: DiscreteTF) -> complex:
+    """The pole of ``tf`` with the largest magnitude; raises when it has none."""
     p = tf.poles()
     if p.size == 0:
         raise DesignError("closed loop has no poles")
@@ -68,6 +75,9 @@ def damping_of_pole(z: complex, dt_s: float) -> float:
 
 
 def damping(velocity: DiscreteTF, kp: float) -> float:
+    """The damping ratio of the dominant pole of ``velocity``'s position loop closed with gain ``kp``
+    (1/s); -1 when that loop is unstable.
+    """
     t = closed_loop(velocity, kp)
     return damping_of_pole(dominant_pole(t), velocity.dt_s) if t.is_stable() else -1.0
 

@@ -27,6 +27,9 @@ def _margins(m: Margins) -> str:
 
 
 def summary(d: MachineDesign) -> str:
+    """The design in words: every axis's gains, observer, feedforward, margins and bandwidths, as
+    ``motioncard design`` prints them.
+    """
     s = d.settings
     dt_ms = d.dt_s * 1e3
     lines = [f"machine {d.machine.name}  ({d.machine.source}), T = {dt_ms:g} ms, axes {', '.join(a.name for a in d.axes)}",

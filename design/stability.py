@@ -72,6 +72,7 @@ def closed_loop_stable(nominal: DiscreteTF, kp: float, q: DiscreteTF | None,
 
 @dataclass(frozen=True)
 class Margins:
+    """How far a loop stays stable: the range of plant gain factors and the largest extra dead time."""
     stable: bool                 # nominal loop stable
     gain_low: float              # smallest plant gain factor that keeps it stable (down to 0)
     gain_high: float             # largest plant gain factor that keeps it stable

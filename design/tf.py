@@ -19,6 +19,9 @@ from . import poly
 
 @dataclass(frozen=True, eq=False)
 class DiscreteTF:
+    """A discrete transfer function num(z^-1)/den(z^-1), ascending powers of z^-1, sampled every
+    ``dt_s``; ``lead`` samples of preview (num then starts at z^lead). Validated when built.
+    """
     num: np.ndarray
     den: np.ndarray
     dt_s: float
@@ -38,12 +41,15 @@ class DiscreteTF:
 
     # -- structure ----------------------------------------------------------------------------
     def poles(self) -> np.ndarray:
+        """The poles (roots of den in z)."""
         return np.roots(self.den) if self.den.size > 1 else np.array([], dtype=complex)
 
     def zeros(self) -> np.ndarray:
+        """The zeros (roots of num in z)."""
         return poly.zeros(self.num)
 
     def spectral_radius(self) -> float:
+        """The largest pole magnitude (0 without poles): below 1 means stable."""
         p = self.poles()
         return float(np.max(np.abs(p))) if p.size else 0.0
 
@@ -52,6 +58,7 @@ class DiscreteTF:
         return self.spectral_radius() < 1.0 - margin
 
     def dc_gain(self) -> float:
+        """The gain at z = 1; raises when a pole lies there."""
         d = poly.dc_gain(self.den)
         if d == 0.0:
             raise DesignError("DC gain is infinite: the denominator has a pole at z = 1")
@@ -91,4 +98,5 @@ class DiscreteTF:
         return y
 
     def describe(self) -> str:
+        """The coefficients, lead and sample time in one line."""
         return f"num={self.num.tolist()} den={self.den.tolist()} lead={self.lead} dt={self.dt_s}s"

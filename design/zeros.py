@@ -41,6 +41,7 @@ class ZeroSplit:
         return poly.delay(self.unacceptable, self.delay)
 
     def recombined(self) -> np.ndarray:
+        """gain x acceptable x unacceptable, delayed: the polynomial that was split (a check of the split)."""
         return poly.delay(self.gain * poly.mul(self.acceptable, self.unacceptable), self.delay)
 
 

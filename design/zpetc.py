@@ -29,6 +29,9 @@ from .zeros import ZeroSplit, split_zeros
 
 @dataclass(frozen=True, eq=False)
 class AxisFeedforward:
+    """The matched ZPETC feedforward F_i of one axis (eq. 4): its zero split, its Laurent numerator and
+    the preview it needs.
+    """
     name: str
     split: ZeroSplit            # of T_i's numerator
     num: np.ndarray             # Laurent numerator of F_i, from z^preview downwards
@@ -36,11 +39,15 @@ class AxisFeedforward:
     preview: int                # samples of look-ahead F_i needs
 
     def tf(self, dt_s: float) -> DiscreteTF:
+        """F_i as a ``DiscreteTF`` sampled every ``dt_s``, with its preview as lead."""
         return DiscreteTF(self.num, self.den, dt_s, self.preview)
 
 
 @dataclass(frozen=True, eq=False)
 class MatchedFeedforward:
+    """Case C's matched feedforward of every axis with the shared optimal DPF and R, the resulting
+    reference-to-output response (eq. 14).
+    """
     dpf: OptimalDpf
     bu: np.ndarray              # prod_j B_j^pu, unit DC gain
     r_coeffs: np.ndarray        # R of eq. (14), Laurent from z^r_lead downwards (symmetric)
@@ -48,11 +55,16 @@ class MatchedFeedforward:
     axes: tuple[AxisFeedforward, ...]
 
     def r_tf(self, dt_s: float) -> DiscreteTF:
+        """R of eq. (14) as a ``DiscreteTF`` sampled every ``dt_s``."""
         return DiscreteTF(self.r_coeffs, np.array([1.0]), dt_s, self.r_lead)
 
 
 def design_feedforward(names: list[str], closed_loops: list[DiscreteTF], dpf_order: int,
                        band_hz: tuple[float, float], zero_radius: float) -> MatchedFeedforward:
+    """The matched ZPETC feedforward (eqs. 1-14) for the closed loops ``closed_loops`` of the axes
+    ``names``: their zeros at or beyond ``zero_radius`` compensated by one optimal DPF of
+    ``dpf_order`` over ``band_hz``.
+    """
     dt = closed_loops[0].dt_s
     splits = [split_zeros(t.num, zero_radius) for t in closed_loops]
     bu = poly.mul(*[s.unacceptable for s in splits])

@@ -9,7 +9,9 @@ import sys
 
 sys.path.insert(0, os.path.abspath(".."))        # the packages, importable without an install too
 
-extensions = ["myst_parser", "sphinx.ext.autodoc"]
+extensions = ["myst_parser", "sphinx.ext.autodoc", "sphinx.ext.napoleon"]
+napoleon_google_docstring = False            # numpydoc sections (Parameters, Attributes)
+napoleon_use_ivar = True
 autodoc_default_options = {"show-inheritance": True}
 autodoc_typehints = "signature"
 source_suffix = {".md": "markdown"}

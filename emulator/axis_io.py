@@ -29,6 +29,9 @@ CARD_ESTOP = SW_ESTOP >> INPUT_STATUS_SHIFT                         # the card's
 
 
 class AxisInputs:
+    """An axis's switches and encoder index as its node sees them, from the position: limit and home
+    switches, index pulses and their latch, the E-stop.
+    """
     __slots__ = ("neg", "pos", "home", "home_above", "pitch", "offset", "cpm", "inputs", "last_mm",
                  "latched_count", "latched_mm", "latches", "index_seen", "up", "down", "on_pulse", "estop")
 
@@ -44,6 +47,7 @@ class AxisInputs:
         self.reset()
 
     def reset(self, position_mm: float = 0.0) -> None:
+        """Power-on state at ``position_mm``: no latch, no index seen (the E-stop input is kept)."""
         self.last_mm = position_mm
         self.latched_count = 0
         self.latched_mm = 0.0

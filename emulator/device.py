@@ -209,4 +209,5 @@ class CanopenDevice:
 
     @property
     def error_register(self) -> int:
+        """The error register 0x1001 (none; a node with faults overrides it)."""
         return int(ErrorRegister.NONE)

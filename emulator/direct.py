@@ -24,6 +24,11 @@ class DirectAxes:
     """The machine's emulated axes, stepped directly (``SteppedAxes`` for a ``SteppedBackend``)."""
 
     def __init__(self, machine: Machine):
+        """Parameters
+        ----------
+        machine : Machine
+            The machine whose axes are modelled (as the emulator models them, without a bus).
+        """
         self.plants = [AxisPlant(a, machine.emulator, machine.period_s, axis_seed(machine.emulator.seed, a.index))
                        for a in machine.axes]
         self.par, self.st = plant_lanes(self.plants)

@@ -217,6 +217,7 @@ class Cia402Node(CanopenDevice):
 
     @property
     def pdos(self) -> PdoTable:
+        """The drive's PDO configuration (mapping and communication parameters)."""
         return self.pdo.table
 
     def receive_routes(self) -> dict[int, Callable[[bytes, float], None]]:
@@ -306,6 +307,7 @@ class Cia402Node(CanopenDevice):
 
     @property
     def statusword(self) -> int:
+        """The statusword 0x6041 as the drive reports it now."""
         st = self.drive_state
         word = st.bits | cia402.SW_REMOTE
         if st in VOLTAGE_STATES:
@@ -325,16 +327,21 @@ class Cia402Node(CanopenDevice):
 
     @property
     def velocity_actual_inc_s(self) -> int:
+        """Velocity actual value 0x606C, inc/s."""
         return int(round(self.plant.velocity_mm_s * self.counts_per_mm))
 
     @property
     def error_register(self) -> int:
+        """The error register 0x1001: set in a fault."""
         if self.drive_state in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
             return FAULT_REGISTER
         return int(ErrorRegister.NONE)
 
     # -- PDOs -------------------------------------------------------------------------------------
     def on_rpdo(self, ch: PdoChannel, data: bytes, now_s: float) -> None:
+        """Receive PDO ``data`` on channel ``ch`` at ``now_s`` (only in OPERATIONAL): controlword and
+        targets as its mapping says.
+        """
         self.now_s = now_s
         if self.state is not NmtState.OPERATIONAL:
             return
@@ -387,6 +394,7 @@ class Cia402Node(CanopenDevice):
             self.pdo.send_events(now_s, timers)
 
     def poll(self, now_s: float) -> None:
+        """Timers at ``now_s``: heartbeat, event-timer PDOs, the SYNC watchdog."""
         self.now_s = now_s
         super().poll(now_s)
         self._send_events(now_s, timers=True)

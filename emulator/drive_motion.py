@@ -216,6 +216,7 @@ class DriveMotion:
         self.active = False
 
     def following_error(self, count: int) -> int:
+        """Following error actual value 0x60F4: demand minus the encoder ``count``, in inc."""
         return int(round(self.p_demand - count))
 
     # -- one SYNC -------------------------------------------------------------------------------------
@@ -279,6 +280,7 @@ class DriveMotion:
 
     # -- statusword bits 10-13 ------------------------------------------------------------------------
     def status_bits(self, mode: int, control: int) -> int:
+        """The statusword's mode-specific bits (10-13) for ``mode`` and ``control``word."""
         bits = SW_INTERNAL_LIMIT if self.limited else 0
         if mode == PP:
             if self.acknowledge:

@@ -48,6 +48,8 @@ class PumpedVirtualBus(BusABC):
         self.emulator.poll_timers()
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Send ``msg`` to the emulator's side (``timeout`` is not used); the emulator handles it when
+        the driver next receives."""
         self._inner.send(msg)
         self._sent += 1
 
@@ -61,6 +63,7 @@ class PumpedVirtualBus(BusABC):
         return self._inner.recv(0.0), False
 
     def shutdown(self) -> None:
+        """Shut the bus down, and the emulator's side of it."""
         if not self._is_shutdown:
             self._inner.shutdown()
             self._emulator_bus.shutdown()

@@ -129,17 +129,20 @@ class IoModule(_IoDevice):
 
     @property
     def error_register(self) -> int:
+        """The error register 0x1001: generic error while tripped."""
         return int(ErrorRegister.GENERIC) if self.tripped else 0
 
     # what the server asks of every node
     @property
     def watchdog(self) -> WatchdogState:
+        """The module's output watchdog."""
         if self.tripped:
             return WatchdogState.TRIPPED
         return WatchdogState.ARMED if self.digital_outputs else WatchdogState.DISARMED
 
     @property
     def fresh(self) -> bool:
+        """An analog output value arrived this cycle."""
         return self.analog_fresh
 
     @property
@@ -158,10 +161,14 @@ class IoModule(_IoDevice):
         self.heartbeat()
 
     def receive_routes(self) -> dict:
+        """Receive handlers by identifier: one per RPDO channel."""
         return {ch.cob_id: (lambda data, now_s, ch=ch: self.on_rpdo(ch, data, now_s)) for ch in self.pdo.receive}
 
     # -- frames -----------------------------------------------------------------------------------
     def on_rpdo(self, ch: PdoChannel, data: bytes, now_s: float) -> None:
+        """Receive PDO ``data`` on channel ``ch`` at ``now_s``: digital or analog outputs (only in
+        OPERATIONAL; a wrong length is reported).
+        """
         if self.state is not NmtState.OPERATIONAL:
             return
         if ch.layout is None or len(data) != ch.layout.size:
@@ -284,6 +291,7 @@ class IoEncoder(_IoDevice):
 
     @property
     def error_register(self) -> int:
+        """The error register 0x1001 (an encoder has no faults here)."""
         return 0
 
     watchdog = WatchdogState.DISARMED          # an encoder holds no command
@@ -291,13 +299,16 @@ class IoEncoder(_IoDevice):
     needs_free_running = False
 
     def shutdown(self) -> None:
+        """Stop: heartbeat STOPPED."""
         self.state = NmtState.STOPPED
         self.heartbeat()
 
     def receive_routes(self) -> dict:
+        """None: an encoder receives no PDO."""
         return {}
 
     def count(self) -> int:
+        """Position value 0x6004: the encoder count minus the preset's offset, int32."""
         c = self.plant.count - self.offset
         return c if INT32_MIN <= c <= INT32_MAX else wrap_int32(c)
 

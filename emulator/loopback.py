@@ -56,6 +56,9 @@ class LoopbackBus(BusABC):
         super().__init__(channel="loopback", **kwargs)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Hand ``msg`` to the in-process emulator, which handles it now (a SYNC first advances a
+        simulated clock by a period when the bus was built to); its answers are queued for ``recv``.
+        ``timeout`` is not used."""
         if self.sent is not None:
             self.sent.append(msg)
         if self._own:
@@ -66,6 +69,7 @@ class LoopbackBus(BusABC):
             self.emulator.handle(msg, self._clock())
 
     def shutdown(self) -> None:
+        """Shut the bus down, and the emulator's side of it."""
         if not self._is_shutdown:
             self.emulator.bus.shutdown()
             super().shutdown()

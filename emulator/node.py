@@ -52,6 +52,7 @@ REST_VELOCITY_MM_S = 1e-4      # a tripped axis free-runs until it is this slow:
 
 
 class WatchdogState(Enum):
+    """A node's command watchdog."""
     DISARMED = "disarmed"        # no command received since the node became operational
     ARMED = "armed"
     TRIPPED = "tripped"          # fault latched
@@ -115,14 +116,17 @@ class ServoNode(CanopenDevice):
 
     # -- what the encoder interface reports: counts less the home offset 0x2018 ----------------------
     def count(self) -> int:
+        """The encoder count the node reports (plant count minus the reset offset), int32."""
         c = self.plant.count - self.count_offset
         return c if INT32_MIN <= c <= INT32_MAX else wrap_int32(c)
 
     def latched_count(self) -> int:
+        """The count latched at the last index pulse, int32."""
         c = self.inputs.latched_count - self.count_offset
         return c if INT32_MIN <= c <= INT32_MAX else wrap_int32(c)
 
     def measured_mm(self) -> float:
+        """The measured position, mm, as the count says."""
         return self.plant.measured_mm - self.count_offset / self.spec.counts_per_mm
 
     def _reset_drive_communication(self) -> None:
@@ -166,6 +170,7 @@ class ServoNode(CanopenDevice):
             self._trip()
 
     def poll(self, now_s: float) -> None:
+        """Timers at ``now_s``: heartbeat and, after a remap, event-timer PDOs."""
         super().poll(now_s)
         if self.remapped and self.state is NmtState.OPERATIONAL:
             self.pdo.send_events(now_s, timers=True)

@@ -86,10 +86,12 @@ class PdoChannel:
 
     @property
     def valid(self) -> bool:
+        """The channel is on (bit 31 of its COB-ID clear)."""
         return not self.cob_raw & COB_ID_NOT_VALID
 
     @property
     def cob_id(self) -> int:
+        """Its 11-bit identifier."""
         return self.cob_raw & CAN_ID_MASK
 
 
@@ -168,6 +170,7 @@ class PdoTable:
         return self.channels[index - 0x200], True
 
     def read(self, index: int, subindex: int) -> int:
+        """Object ``index``:``subindex`` of the PDO communication or mapping parameters."""
         ch, is_mapping = self._channel(index)
         if is_mapping:
             return ch.count if subindex == 0 else ch.entries[subindex - 1]
@@ -248,10 +251,12 @@ class PdoRuntime:
                      for c in table.channels.values())
 
     def reset(self) -> None:
+        """Back to the dictionary's default PDOs."""
         self.table = PdoTable(self.dictionary)
         self.compile()
 
     def compile(self) -> None:
+        """Build each channel's packer and getters from its mapping (after a change)."""
         zero = (lambda: 0)
         t = self.table
         for ch in t.transmit:
@@ -272,6 +277,7 @@ class PdoRuntime:
 
     @staticmethod
     def frame(ch: PdoChannel) -> bytes:
+        """The data of transmit channel ``ch`` now."""
         return ch.layout.pack(*[g() for g in ch.getters])
 
     def send_sync(self) -> None:

@@ -163,6 +163,7 @@ class AxisPlant:
         K.velocity_step(self._par2, self._st2, 0, float(w_mm_s), bool(enabled))
 
     def step(self, code: int, enabled: bool) -> None:
+        """One sampling period driven by D/A ``code`` when ``enabled`` (else the amplifier is off)."""
         K.code_step(self._par2, self._st2, 0, float(code), bool(enabled))
 
 

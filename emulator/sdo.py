@@ -63,6 +63,9 @@ class SdoResponder:
         self.library_errors = 0
 
     def on_request(self, data: bytes, now_s: float) -> None:
+        """Answer the SDO request ``data`` received at ``now_s`` (a wrong length is reported, not
+        answered).
+        """
         if len(data) != 8:
             self.node.note_malformed(now_s)
             return

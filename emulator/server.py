@@ -42,6 +42,9 @@ class SyncPredictor:
         self.due: float | None = None          # expected time of the next SYNC
 
     def observe(self, t: float) -> None:
+        """A SYNC arrived at ``t``: the next is due a period later (a SYNC far off the prediction restarts
+        it).
+        """
         p = self.period
         if self.due is None or abs(t - self.due) > 0.5 * p:
             self.due = t + p
@@ -62,6 +65,15 @@ class Emulator:
     ``poll_timers`` runs heartbeats and timeouts; bus and clock are injected."""
 
     def __init__(self, bus: can.BusABC, machine: Machine, clock: Callable[[], float] = time.monotonic):
+        """Parameters
+        ----------
+        bus : can.BusABC
+            The bus the nodes answer on, opened by the caller.
+        machine : Machine
+            The machine whose servo packs are emulated: axes, profiles, the emulator's settings.
+        clock : callable
+            The emulator's clock, in seconds.
+        """
         self.bus = bus
         self.machine = machine
         self.clock = clock
@@ -111,7 +123,7 @@ class Emulator:
         self._sync_frame_gap_s: float | None = None
 
     def set_estop(self, pressed: bool) -> None:
-        """Press (True) or release the machine's E-stop input: every node sees it at its next SYNC
+        """Press (``pressed`` True) or release the machine's E-stop input: every node sees it at its next SYNC
         (``emulator/axis_io.py``: the card reports it, a CiA 402 drive also stops itself, a CiA 401
         module has it on its ``[io] estop_input``)."""
         for node in self.nodes:
@@ -150,8 +162,9 @@ class Emulator:
             self.tx_errors += 1               # a full or failing bus is counted, never fatal
 
     def handle(self, msg: can.Message, now_s: float | None = None) -> None:
-        """Route one received frame to the nodes (NMT, SYNC, their commands); other identifiers are counted
-        as foreign and ignored, malformed ones reported by EMCY."""
+        """Route one received frame ``msg`` to the nodes (NMT, SYNC, their commands), at ``now_s`` on the
+        emulator's clock (None: now); other identifiers are counted as foreign and ignored, malformed
+        ones reported by EMCY."""
         now = self.clock() if now_s is None else now_s
         self.frames_in += 1
         can_id = msg.arbitration_id
@@ -190,7 +203,8 @@ class Emulator:
 
     def check_sync_timeout(self, now_s: float) -> None:
         """Nothing arrived and SYNCs have stopped for longer than the SYNC timeout: free-run the nodes
-        that hold a command (watchdog trip, EMCY, ramp to zero), one cycle per period that passed."""
+        that hold a command (watchdog trip, EMCY, ramp to zero), one cycle per period that passed
+        until ``now_s`` (the emulator's clock)."""
         timeout = self.machine.emulator.sync_timeout_s
         if timeout <= 0.0 or now_s - self.last_sync_s <= timeout:
             return

@@ -62,9 +62,13 @@ class Table:
 
     # -- helpers -------------------------------------------------------------------------------
     def where(self, key: str) -> str:
+        """The dotted path of ``key`` in this table, as errors and the field reference name it."""
         return f"{self.path}.{key}" if self.path else key
 
     def fail(self, key: str, value: Any, problem: str) -> MachineError:
+        """A ``MachineError`` for field ``key`` = ``value``: the file, the path, the value and the
+        ``problem``.
+        """
         return MachineError(f"{self.source}: {self.where(key)} = {_show(value)}: {problem}")
 
     def _note(self, key: str, kind: str, default: Any, allowed: Callable[[], str] = str) -> None:
@@ -89,6 +93,7 @@ class Table:
 
     # -- accessors -----------------------------------------------------------------------------
     def table(self, key: str, default: Any = _REQUIRED) -> "Table":
+        """The sub-table ``key`` (``default`` when it is missing and one is given)."""
         self._note(key, "table", default)
         value = self._get(key, default)
         return Table(value, self.where(key), self.source)
@@ -96,6 +101,9 @@ class Table:
     def number(self, key: str, default: Any = _REQUIRED, *, low: float | None = None,
                high: float | None = None, low_open: bool = False, high_open: bool = False,
                unit: str = "") -> float:
+        """Field ``key`` as a float within [``low``, ``high``] (open ends with ``low_open``/``high_open``;
+        ``unit`` for the error text), or ``default``.
+        """
         self._note(key, "number", default, lambda: self._range(low, high, low_open, high_open, unit).strip())
         value = self._get(key, default)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -107,6 +115,7 @@ class Table:
 
     def integer(self, key: str, default: Any = _REQUIRED, *, low: int | None = None,
                 high: int | None = None) -> int:
+        """Field ``key`` as an int within [``low``, ``high``], or ``default``."""
         self._note(key, "integer", default, lambda: self._range(low, high, False, False, "").strip())
         value = self._get(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
@@ -116,6 +125,7 @@ class Table:
         return value
 
     def boolean(self, key: str, default: Any = _REQUIRED) -> bool:
+        """Field ``key`` as a bool (true or false in the file), or ``default``."""
         self._note(key, "boolean", default)
         value = self._get(key, default)
         if not isinstance(value, bool):
@@ -123,6 +133,7 @@ class Table:
         return value
 
     def string(self, key: str, default: Any = _REQUIRED, *, choices: Iterable[str] | None = None) -> str:
+        """Field ``key`` as a string, one of ``choices`` when given, or ``default``."""
         allowed = tuple(choices) if choices is not None else None
         self._note(key, "string", default, lambda: "one of " + ", ".join(map(str, allowed)) if allowed else "")
         value = self._get(key, default)
@@ -149,6 +160,9 @@ class Table:
         return tuple(float(v) for v in value)
 
     def finish(self) -> None:
+        """Refuse any key of the table that no accessor read: a misspelt field names itself and the keys
+        allowed.
+        """
         unknown = [k for k in self._data if k not in self._used]
         if unknown:
             key = unknown[0]

@@ -65,10 +65,12 @@ class DacSpec:
 
     @property
     def max_code(self) -> int:
+        """The largest D/A code (two's complement of ``bits``)."""
         return (1 << (self.bits - 1)) - 1
 
     @property
     def min_code(self) -> int:
+        """The smallest D/A code."""
         return -(1 << (self.bits - 1))
 
 
@@ -86,6 +88,9 @@ class CommandSpec:
 
 @dataclass(frozen=True)
 class AxisLimits:
+    """What an axis may do: velocity, acceleration and jerk limits, the following-error limit, its
+    travel and soft limits.
+    """
     max_velocity_mm_s: float
     max_acceleration_mm_s2: float
     following_error_mm: float
@@ -125,6 +130,7 @@ class FrictionModel:
 
     @property
     def present(self) -> bool:
+        """There is friction to compensate (Coulomb or static > 0)."""
         return self.coulomb_mm_s > 0.0 or self.static_mm_s > 0.0
 
 
@@ -211,23 +217,60 @@ class AxisIo:
 
 @dataclass(frozen=True)
 class AxisSpec:
-    """One feed axis: its identified velocity loop and its I/O scaling."""
+    """One feed axis: its identified velocity loop and its I/O scaling.
+
+    Attributes
+    ----------
+    name : str
+        The axis letter as the machine file names it (x, y, z).
+    index : int
+        Position in the file; node id = index + 1 (docs/architecture.md, bus protocol)
+    velocity_num : tuple[float, ...]
+        V(z^-1) numerator, ascending powers of z^-1, mm/s per mm/s.
+    velocity_den : tuple[float, ...]
+        V(z^-1) denominator, den[0] == 1.
+    velocity_scale_mm_s_per_v : float
+        Servo-pack velocity command per volt of D/A output.
+    dac : DacSpec
+        Its D/A converter (full scale and bits).
+    counts_per_mm : float
+        Encoder resolution.
+    limits : AxisLimits
+        Its velocity, acceleration, jerk and following-error limits, travel and soft limits.
+    emulation : AxisEmulation
+        What the emulator models of it beyond the velocity loop (friction, disturbances, offsets,
+        quantization).
+    pid : PidSettings
+        Its position controller's settings.
+    friction_model : FrictionModel
+        The friction the friction feedforward compensates.
+    profile : Profile
+        One of AXIS_PROFILES: the device profile of its node (docs/architecture.md)
+    homing : HomingSpec | None
+        [axes.<n>.homing]; None: the axis cannot be homed.
+    g28_mm : float | None
+        G-code G28 position (mm, machine coordinates); None: not given.
+    g30_mm : float | None
+        G-code G30 position (mm, machine coordinates); None: not given.
+    io : AxisIo | None
+        A cia406 axis: its module output and servo-on bit.
+    """
     name: str
-    index: int                          # position in the file; node id = index + 1 (docs/architecture.md, bus protocol)
-    velocity_num: tuple[float, ...]     # V(z^-1) numerator, ascending powers of z^-1, mm/s per mm/s
-    velocity_den: tuple[float, ...]     # V(z^-1) denominator, den[0] == 1
-    velocity_scale_mm_s_per_v: float    # servo-pack velocity command per volt of D/A output
+    index: int
+    velocity_num: tuple[float, ...]
+    velocity_den: tuple[float, ...]
+    velocity_scale_mm_s_per_v: float
     dac: DacSpec
-    counts_per_mm: float                # encoder resolution
+    counts_per_mm: float
     limits: AxisLimits
     emulation: AxisEmulation
     pid: PidSettings = PidSettings()
     friction_model: FrictionModel = FrictionModel()
-    profile: Profile = Profile.CARD     # one of AXIS_PROFILES: the device profile of its node (docs/architecture.md)
-    homing: HomingSpec | None = None    # [axes.<n>.homing]; None: the axis cannot be homed
-    g28_mm: float | None = None         # G-code G28 / G30 position (mm, machine coordinates); None: not given
+    profile: Profile = Profile.CARD
+    homing: HomingSpec | None = None
+    g28_mm: float | None = None
     g30_mm: float | None = None
-    io: AxisIo | None = None            # a cia406 axis: its module output and servo-on bit
+    io: AxisIo | None = None
 
     @property
     def node_id(self) -> int:
@@ -247,6 +290,9 @@ class AxisSpec:
 
 @dataclass(frozen=True)
 class DesignSettings:
+    """The machine file's ``[design]``: what the control laws are computed from (damping, gain
+    matching, the zero radius, the DOB low-pass and the DPF; the cases beyond the paper's settings).
+    """
     damping: float                      # target damping ratio of the dominant closed-loop poles
     gain_matching: str                  # one of GAIN_MATCHING
     zero_radius: float                  # |z| >= zero_radius: unacceptable zero
@@ -274,6 +320,10 @@ class TunedSettings:
 
 @dataclass(frozen=True)
 class EmulatorSettings:
+    """The machine file's ``[emulator]``: the emulated servo packs' watchdog, heartbeat and SYNC
+    timeout, and the switches that turn their effects (friction, disturbance, noise, mismatch,
+    quantization) on or off.
+    """
     seed: int
     watchdog_misses: int              # consecutive missed commands that trip the watchdog
     watchdog_ramp_s: float            # time for the output to ramp to zero after a trip
@@ -288,21 +338,56 @@ class EmulatorSettings:
 
 @dataclass(frozen=True)
 class Machine:
+    """A machine as its file describes it: the axes, the control design settings, the bus and the emulator; built by load_machine or parse_machine, validated, immutable.
+
+    Attributes
+    ----------
+    name : str
+        The machine file's name field.
+    period_s : float
+        The control period T, in s (1 ms on the DYNA 1007).
+    axes : tuple[AxisSpec, ...]
+        The feed axes in the file's order (node ids 1, 2, ...).
+    design : DesignSettings
+        The [design] settings the control laws are computed from.
+    bitrate_bps : int
+        The CAN bit rate.
+    emulator : EmulatorSettings
+        How the emulator models the servo packs and their watchdog.
+    master_node_id : int
+        The driver's own node id for its heartbeat (0: it sends none)
+    master_heartbeat_s : float
+        The driver's heartbeat period.
+    io_module_node_id : int
+        [io] module_node_id: the CiA 401 module of the cia406 axes (0: none)
+    io_estop_input : int | None
+        [io] estop_input: the E-stop on bit 0-7 of its inputs 0x6000:1.
+    require_homing : bool
+        Run, table1, identify and jog --to refuse axes not homed since their node booted.
+    path_tolerance_mm : float
+        [planner] default_tolerance_mm: G64 without P.
+    source : str
+        Where it was read from (a path, a packaged name, or <memory>).
+    text : str
+        The TOML text it was read from.
+    overrides : tuple[tuple[str, object], ...]
+        Fields changed after reading ``text`` (machine.overrides.with_overrides), as (dotted path,
+        value)
+    """
     name: str
     period_s: float
     axes: tuple[AxisSpec, ...]
     design: DesignSettings
     bitrate_bps: int
     emulator: EmulatorSettings
-    master_node_id: int = 0             # the driver's own node id for its heartbeat (0: it sends none)
-    master_heartbeat_s: float = 0.1     # the driver's heartbeat period
-    io_module_node_id: int = 0          # [io] module_node_id: the CiA 401 module of the cia406 axes (0: none)
-    io_estop_input: int | None = None   # [io] estop_input: the E-stop on bit 0-7 of its inputs 0x6000:1
-    require_homing: bool = False        # run, table1, identify and jog --to refuse axes not homed since their node booted
-    path_tolerance_mm: float = DEFAULT_PATH_TOLERANCE_MM   # [planner] default_tolerance_mm: G64 without P
+    master_node_id: int = 0
+    master_heartbeat_s: float = 0.1
+    io_module_node_id: int = 0
+    io_estop_input: int | None = None
+    require_homing: bool = False
+    path_tolerance_mm: float = DEFAULT_PATH_TOLERANCE_MM
     source: str = field(default="<memory>", compare=False)
-    text: str = field(default="", compare=False, repr=False)   # the TOML text it was read from
-    # fields changed after reading ``text`` (machine.overrides.with_overrides), as (dotted path, value)
+    text: str = field(default="", compare=False, repr=False)
     overrides: tuple[tuple[str, object], ...] = field(default=(), compare=False)
 
     def axis(self, name: str) -> AxisSpec:
@@ -320,6 +405,7 @@ class Machine:
 
 # ---------------------------------------------------------------------------------------------
 def default_machine_path() -> Path:
+    """The packaged DYNA 1007's machine file."""
     return Path(str(resources.files("machine") / "data" / DEFAULT_MACHINE))
 
 
@@ -345,8 +431,8 @@ def machine_path(name_or_path: str | Path | None) -> Path:
 
 
 def load_machine(path: str | Path | None = None) -> Machine:
-    """Read and validate a machine file, or a packaged machine by name; ``None`` means the packaged
-    DYNA 1007."""
+    """Read and validate the machine file ``path``, or a packaged machine by name; ``None`` means the
+    packaged DYNA 1007."""
     path = machine_path(path)
     return parse_machine(read_text(path, "machine file", MachineError), source=str(path))
 
@@ -414,6 +500,7 @@ def parse_machine(text: str, source: str = "<memory>") -> Machine:
 
 
 def load_toml(text: str, source: str) -> dict:
+    """Parse TOML ``text``; a syntax error is a ``MachineError`` naming ``source``."""
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

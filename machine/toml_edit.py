@@ -17,6 +17,10 @@ from machine.errors import MachineError
 
 def edited_text(text: str, values: Mapping[str, Any], source: str = "<machine>",
                 comments: Mapping[str, str] | None = None) -> str:
+    """``text`` with each dotted field of ``values`` set (tables added where missing), every other line
+    and comment kept as it was; ``comments`` puts a comment beside a changed field. ``source`` names
+    the file in errors.
+    """
     try:
         doc = tomlkit.parse(text)
     except TOMLKitError as exc:

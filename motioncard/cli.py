@@ -42,6 +42,7 @@ against emulated servo packs over a CAN bus, and records every signal to MCAP.
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``motioncard`` command line: every subcommand's parser (imports no numerics)."""
     parser = argparse.ArgumentParser(prog="motioncard", description=DESCRIPTION,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"motioncard {__version__}")
@@ -54,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``motioncard`` with ``argv`` (None: the process's); the exit status (2 for an expected
+    error, printed in one line).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

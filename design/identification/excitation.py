@@ -65,12 +65,14 @@ class ExcitationPlan:
     seed: int = 1                       # PRBS start state
 
     def to_params(self) -> dict:
+        """The plan as the log's trajectory parameters record it."""
         d = asdict(self)
         d["speeds_mm_s"] = list(self.speeds_mm_s)
         return d
 
     @classmethod
     def from_params(cls, d: dict) -> "ExcitationPlan":
+        """The plan a log recorded (``to_params``'s dictionary ``d``); a malformed one is refused."""
         try:
             return cls(**{**d, "speeds_mm_s": tuple(d["speeds_mm_s"])})
         except (KeyError, TypeError) as exc:
@@ -127,6 +129,9 @@ def plan_excitation(period_s: float, max_velocity_mm_s: float, max_accel_mm_s2: 
 
 @dataclass(frozen=True)
 class Leg:
+    """One leg of an identification move: ramp up, a cruise at ``speed_mm_s`` with the PRBS on it, ramp
+    down; in ticks.
+    """
     start: int            # first tick of the leg (the ramp up)
     cruise: tuple[int, int]   # [first, end) ticks of the cruise part, where the PRBS acts
     end: int              # one past its last tick

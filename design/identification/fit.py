@@ -46,6 +46,9 @@ class Segment:
 
 @dataclass
 class VelocityLoopFit:
+    """An identified velocity loop V(z^-1) = num/den with its standard deviations, the input constants
+    (Coulomb friction and offset), the ARX start and how well it fits.
+    """
     num: list[float]                 # [0, b_1, ..., b_nb], ascending powers of z^-1
     den: list[float]                 # [1, a_1, ..., a_na]
     num_std: list[float]             # standard deviations of b_1.. (the leading 0 is fixed)
@@ -62,26 +65,36 @@ class VelocityLoopFit:
 
     @property
     def dc_gain(self) -> float:
+        """V(1): the loop's steady-state velocity per velocity command."""
         return float(np.sum(self.num) / np.sum(self.den))
 
     @property
     def poles(self) -> np.ndarray:
+        """The poles of the fitted loop (z-plane)."""
         return np.roots(self.den) if len(self.den) > 1 else np.array([])
 
     @property
     def stable(self) -> bool:
+        """Every pole lies inside the unit circle."""
         return bool(np.all(np.abs(self.poles) < 1.0))
 
     @property
     def offset_mm_s(self) -> float:
+        """The velocity-command offset, mm/s: the mean of the two directions' input constants."""
         return 0.5 * (self.input_constant_mm_s[1] + self.input_constant_mm_s[-1])
 
     @property
     def coulomb_mm_s(self) -> float:
+        """The Coulomb friction, as velocity command in mm/s: half the difference of the two directions'
+        input constants.
+        """
         return 0.5 * (self.input_constant_mm_s[-1] - self.input_constant_mm_s[1])
 
 
 def check_orders(nb: int, na: int, samples: int) -> None:
+    """Refuse orders ``nb``, ``na`` outside [1, MAX_ORDER] / [0, MAX_ORDER], or more parameters than
+    ``samples`` can fit (50 per parameter).
+    """
     if not 1 <= nb <= MAX_ORDER or not 0 <= na <= MAX_ORDER:
         raise MotionCardError(f"orders nb={nb}, na={na}: need 1 <= nb <= {MAX_ORDER} and 0 <= na <= {MAX_ORDER}")
     params = nb + na + 2

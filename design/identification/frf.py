@@ -18,6 +18,7 @@ from machine.errors import MotionCardError
 
 @dataclass(frozen=True)
 class FrequencyResponse:
+    """A velocity loop's frequency response estimated by Welch's method (H1) with its coherence."""
     freq_hz: np.ndarray
     response: np.ndarray        # complex H1, velocity per velocity command
     coherence: np.ndarray

@@ -24,6 +24,7 @@ class BlockError:
     contour_max_mm: float
 
     def as_dict(self) -> dict:
+        """The block's figures for JSON."""
         return {"line": self.line, "samples": self.samples, "contour_rms_mm": self.contour_rms_mm,
                 "contour_max_mm": self.contour_max_mm}
 

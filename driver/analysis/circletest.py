@@ -74,6 +74,9 @@ def _window_mask(theta_deg: np.ndarray) -> np.ndarray:
 
 @dataclass
 class Harmonics:
+    """The first two harmonics of a radial error over the angle: a0 + a1 cos + b1 sin + a2 cos 2 + b2
+    sin 2, in mm.
+    """
     a0: float
     a1: float
     b1: float
@@ -81,12 +84,16 @@ class Harmonics:
     b2: float                       # all in mm
 
     def evaluate(self, theta_rad: np.ndarray) -> np.ndarray:
+        """The harmonics at angles ``theta_rad``, in mm."""
         t = theta_rad
         return (self.a0 + self.a1 * np.cos(t) + self.b1 * np.sin(t) + self.a2 * np.cos(2 * t)
                 + self.b2 * np.sin(2 * t))
 
 
 def fit_harmonics(theta_rad: np.ndarray, e: np.ndarray, exclude: np.ndarray | None = None) -> Harmonics:
+    """Least-squares ``Harmonics`` of the radial error ``e`` (mm) over ``theta_rad``, leaving out the
+    samples ``exclude`` marks (the reversal windows).
+    """
     keep = np.ones(theta_rad.shape, bool) if exclude is None else ~exclude
     t = theta_rad[keep]
     a = np.column_stack([np.ones_like(t), np.cos(t), np.sin(t), np.cos(2 * t), np.sin(2 * t)])
@@ -96,6 +103,9 @@ def fit_harmonics(theta_rad: np.ndarray, e: np.ndarray, exclude: np.ndarray | No
 
 @dataclass
 class DirectionResult:
+    """The circular test of one direction (ISO 230-4): circular and radial deviations, the least-
+    squares circle, the harmonics and the reversal spikes.
+    """
     direction: str                                  # "ccw" or "cw"
     points: int
     circular_deviation_G_um: float
@@ -110,6 +120,7 @@ class DirectionResult:
     _harmonics: Harmonics = field(repr=False, default=None)
 
     def as_dict(self) -> dict:
+        """The figures for JSON (without the per-sample arrays)."""
         d = asdict(self)
         for k in ("theta_deg", "radial_error_mm", "_harmonics"):
             d.pop(k, None)
@@ -117,6 +128,9 @@ class DirectionResult:
 
 
 def analyze_direction(points_mm: np.ndarray, center, radius_mm: float, direction: str) -> DirectionResult:
+    """The ISO 230-4 figures of the measured ``points_mm`` (n, 2) of one circle of ``radius_mm`` around
+    ``center``, run in ``direction`` ("ccw" or "cw").
+    """
     c = np.asarray(center, float)
     r = np.linalg.norm(points_mm - c, axis=1)
     e = r - radius_mm
@@ -145,6 +159,9 @@ def analyze_direction(points_mm: np.ndarray, center, radius_mm: float, direction
 
 @dataclass
 class Diagnostics:
+    """What a circular test says about the machine: scaling mismatch, squareness, servo mismatch, the
+    ellipse and the reversal spikes.
+    """
     scaling_mismatch_ppm: float
     squareness_um_per_m: float | None
     servo_mismatch_ms: float | None
@@ -156,6 +173,10 @@ class Diagnostics:
 
 
 def diagnose(results: list[DirectionResult], radius_mm: float, feed_mm_min: float) -> Diagnostics:
+    """The machine's errors read from the circle ``results`` of one test (one or both directions) at
+    ``radius_mm`` and ``feed_mm_min``; squareness and servo mismatch are told apart only with both
+    directions.
+    """
     omega = feed_mm_min / 60.0 / radius_mm                           # rad/s
     by_dir = {r.direction: r for r in results}
     a2 = float(np.mean([r._harmonics.a2 for r in results]))

@@ -23,6 +23,7 @@ SPIN_S = 200e-6
 
 @dataclass
 class LiveReplayStats:
+    """What a live replay served: messages, passes over the log and its worst lateness."""
     served: int = 0            # messages queued for the viewers
     passes: int = 0
     max_late_s: float = 0.0    # the latest message behind its due time

@@ -12,6 +12,7 @@ from driver.motion.trajectory import Trajectory
 
 @dataclass(frozen=True)
 class PathErrors:
+    """A run's contour and tracking errors (RMS and worst) over its measured ticks, in mm."""
     contour_rms_mm: float
     contour_max_mm: float
     tracking_rms_mm: float
@@ -20,6 +21,7 @@ class PathErrors:
     stale: int = 0                   # measured ticks left out: no fresh feedback, position unknown
 
     def as_dict(self) -> dict:
+        """The figures for JSON."""
         return asdict(self)
 
 

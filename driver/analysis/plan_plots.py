@@ -15,6 +15,10 @@ from driver.motion.planner import Plan, PlannerLimits
 
 
 def plan_figures(plan: Plan, exact: Plan, limits: PlannerLimits, out_dir: Path, stem: str, axes: int = 3) -> list[Path]:
+    """Write a part program's plan as PNG files into ``out_dir`` named after ``stem``: feed along the
+    path against the exact-stop plan ``exact``, each axis against ``limits``, and the path; returns
+    their paths.
+    """
     plt = pyplot()
     out_dir.mkdir(parents=True, exist_ok=True)
     dt = limits.period_s

@@ -19,6 +19,9 @@ def _slug(log: RunLog) -> str:
 
 
 def polar_contour(plt, logs: list[RunLog], path: Path, magnification: float) -> Path | None:
+    """Write the polar plot of the circular tests among ``logs`` to ``path``, the radial error
+    magnified ``magnification`` times; None when none is a circle.
+    """
     circles = [l for l in logs if l.params.get("kind") == "circle"]
     if not circles:
         return None
@@ -81,6 +84,9 @@ def path_plots(plt, log: RunLog, out: Path) -> list[Path]:
 
 
 def time_plots(plt, log: RunLog, out: Path) -> list[Path]:
+    """Write ``log``'s signals over time (errors, D/A output, observer estimate, timing) as PNG files
+    named after ``out``; returns their paths.
+    """
     T = log.machine.period_s
     files = []
     t = np.arange(log.ticks) * T
@@ -119,6 +125,9 @@ def time_plots(plt, log: RunLog, out: Path) -> list[Path]:
 
 
 def write_report_plots(logs: list[RunLog], out_dir: str | Path, magnification: float = 100.0) -> list[Path]:
+    """Write every plot of ``motioncard report`` for ``logs`` into ``out_dir`` (polar plots magnified
+    ``magnification`` times, signals over time); returns their paths.
+    """
     plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

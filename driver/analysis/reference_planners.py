@@ -33,6 +33,9 @@ METRE = 1e-3                # TOPP-RA is solved in metres: its LP solver is badl
 
 @dataclass(frozen=True)
 class ToppraTime:
+    """TOPP-RA's time-optimal traversal of a plan's path: its time, the stretches solved and the grid
+    spacing.
+    """
     time_s: float           # the time-optimal traversal of the plan's path, plus the program's dwells
     runs: int               # the stretches between the plan's stops, each solved from rest to rest
     grid_mm: float

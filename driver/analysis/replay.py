@@ -33,6 +33,7 @@ SPIN_S = 200e-6
 
 @dataclass
 class Divergence:
+    """The first tick where a replay's recomputed D/A output differs from the recorded one."""
     tick: int
     axis: str
     recorded_code: int
@@ -41,17 +42,20 @@ class Divergence:
     recomputed_volts: float
 
     def describe(self) -> str:
+        """The divergence in one line."""
         return (f"first divergence at tick {self.tick}, axis {self.axis}: recorded D/A code {self.recorded_code} "
                 f"({self.recorded_volts!r} V), recomputed {self.recomputed_code} ({self.recomputed_volts!r} V)")
 
 
 @dataclass
 class CheckResult:
+    """The outcome of ``replay --check``: ticks compared and the first divergence, if any."""
     ticks: int
     divergence: Divergence | None
 
     @property
     def ok(self) -> bool:
+        """No tick diverged."""
         return self.divergence is None
 
 
@@ -64,6 +68,9 @@ def _controller(log: RunLog, design: dict[str, Any] | None):
 
 
 def check(log: RunLog, design: dict[str, Any] | None = None) -> CheckResult:
+    """Recompute every tick's D/A output of ``log`` from its recorded inputs with the controller of its
+    case (its own design document, or ``design``) and compare it with what was sent, bit for bit.
+    """
     ctl = _controller(log, design)
     traj = log.trajectory
     axes = log.axes
@@ -114,6 +121,7 @@ def recorded_frames(contents: LogContents, directions: Iterable[str] = ("tx",)) 
 
 @dataclass
 class ReplayStats:
+    """What a replay to the bus sent: frames, passes, send errors and its worst lateness."""
     sent: int = 0
     passes: int = 0
     errors: int = 0

@@ -32,6 +32,9 @@ def measured_points(log: RunLog) -> tuple[np.ndarray, np.ndarray]:
 
 
 def log_summary(log: RunLog) -> dict[str, Any]:
+    """The figures of one run's ``log``: errors, timing, Table I's published cell beside it, the circle
+    test and the worst G-code blocks.
+    """
     pe = log.path_errors
     n = min(log.ticks, len(pe["measured"]))
     mask = pe["measured"][:n] & log.fresh()[:n]
@@ -71,6 +74,9 @@ def log_summary(log: RunLog) -> dict[str, Any]:
 
 
 def build_report(logs: list[RunLog]) -> dict[str, Any]:
+    """``motioncard report``'s figures for ``logs``, with each circle test's diagnostics (both
+    directions where both were run).
+    """
     entries = [log_summary(log) for log in logs]
     # diagnostics per log, with the first log of the same test in the other direction where there is one
     tests: dict[tuple, list[tuple[dict, RunLog]]] = {}
@@ -103,6 +109,7 @@ def _f(v, fmt="{:.4f}") -> str:
 
 
 def text(report: dict[str, Any]) -> str:
+    """``report`` (from ``build_report``) as the table ``motioncard report`` prints."""
     entries = report["logs"]
     w = 22
     lines = []

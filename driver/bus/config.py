@@ -28,6 +28,9 @@ NAMESPACE_KEYS = ("channel", "interface", "bitrate", "fd", "data_bitrate", "can_
 
 
 def add_bus_args(parser: argparse.ArgumentParser) -> None:
+    """Add python-can's bus options (``-i``, ``-c``, ``-b``, ``--bus-kwargs``) to ``parser``, as
+    python-can's own command-line tools have them.
+    """
     can.cli.add_bus_arguments(parser, group_title="bus arguments (python-can conventions; default: "
                                                   "vcan0 if present, else the local bus)")
 
@@ -53,6 +56,16 @@ def _configured_interface(given: dict[str, Any]) -> bool:
 
 @dataclass(frozen=True)
 class BusChoice:
+    """The bus a command will open, and why: python-can's keyword arguments and the rule that chose them.
+
+    Attributes
+    ----------
+    config : dict[str, Any]
+        The keyword arguments of can.Bus (interface, channel, ...).
+    reason : str
+        Which rule chose it, in words (a command-line option, CAN_INTERFACE, the python-can
+        configuration, the default).
+    """
     config: dict[str, Any]
     reason: str
 
@@ -101,6 +114,9 @@ def choose_bus(args: argparse.Namespace | None = None, **overrides: Any) -> BusC
 
 
 def open_bus(choice: BusChoice, **extra: Any) -> can.BusABC:
+    """Open the bus of ``choice`` (with ``extra`` keyword arguments); a failure is a
+    ``BusInitializationError`` naming interface and channel.
+    """
     config = {k: v for k, v in choice.config.items() if v is not None}
     config.update(extra)
     try:

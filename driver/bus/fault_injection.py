@@ -105,6 +105,9 @@ class FaultBus(BusABC):
 
     # -- BusABC --------------------------------------------------------------------------------
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Send ``msg`` through the faults of the ``tx`` direction (dropped, corrupted, delayed ...) to the
+        inner bus (``timeout`` as python-can's).
+        """
         for m in self._filter(msg, "tx"):
             self.inner.send(m, timeout)
 
@@ -134,6 +137,7 @@ class FaultBus(BusABC):
         return self._rx_ready.popleft(), False
 
     def shutdown(self) -> None:
+        """Shut the inner bus down too."""
         if not self._is_shutdown:
             self.inner.shutdown()
             super().shutdown()

@@ -70,6 +70,9 @@ SOCKET_BUFFER_BYTES = 1 << 20
 
 
 def default_root() -> Path:
+    """Where the local bus keeps its channels: ``MOTIONCARD_LOCALBUS_DIR``, else
+    ``$XDG_RUNTIME_DIR/motioncard-can``, else a per-user directory in the temporary directory.
+    """
     override = os.environ.get("MOTIONCARD_LOCALBUS_DIR")
     if override:
         return Path(override)
@@ -98,6 +101,9 @@ def ensure_private_dir(path: Path) -> Path:
 
 
 def channel_directory(channel: str, root: Path | None = None) -> Path:
+    """The private directory of ``channel`` under ``root`` (default: ``default_root()``), created if
+    missing; a bad name or a directory that is not the user's own and private is refused.
+    """
     if not isinstance(channel, str) or not CHANNEL_RE.match(channel):
         raise can.CanInitializationError(
             f"local bus channel {channel!r}: must be 1-32 characters of letters, digits, '_', '.', '-'")
@@ -303,6 +309,9 @@ class LocalBus(BusABC):
 
     # -- BusABC ----------------------------------------------------------------------------------
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Send ``msg`` to every other member of the channel (``timeout`` is not used: a full member's
+        frames are dropped and counted, never waited for); an FD frame needs ``fd=True``.
+        """
         if msg.is_fd and not self._fd:
             raise can.CanOperationError(f"{self.channel_info}: CAN FD frame on a bus opened without fd=True")
         data = encode_frame(msg)
@@ -390,6 +399,7 @@ class LocalBus(BusABC):
         return self._ep.fileno()
 
     def shutdown(self) -> None:
+        """Leave the channel: close every connection and remove this member's socket."""
         if self._is_shutdown:
             return
         try:

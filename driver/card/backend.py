@@ -101,6 +101,13 @@ class CardBackend(ABC):
     ``alarm``, and the template methods over the private hooks (module docstring)."""
 
     def __init__(self, node_ids: list[int], clock: Callable[[], float]):
+        """Parameters
+        ----------
+        node_ids : list of int
+            The node of each axis, in the machine's axis order.
+        clock : callable
+            The backend's clock, in seconds (``time.monotonic``; a simulated clock in tests).
+        """
         self.node_ids = list(node_ids)
         self.clock = clock
         self.feedback = [AxisFeedback() for _ in node_ids]
@@ -113,7 +120,17 @@ class CardBackend(ABC):
     def emit(self, node_id: int, kind: str, detail: str) -> None:
         """Queue an event for the log (kinds: boot_up, emcy, emcy_reset, lost, found, state, fault,
         limit, estop); a loss, boot-up, EMCY, fault or stop input also raises ``alarm``, which the
-        scheduler checks once per tick."""
+        scheduler checks once per tick.
+
+        Parameters
+        ----------
+        node_id : int
+            The node it concerns (0: the card itself).
+        kind : str
+            One of the kinds above.
+        detail : str
+            One line for the log.
+        """
         self.events.append(Event(self.clock(), node_id, kind, detail))
         if kind in ("lost", "boot_up", "emcy", "fault", "limit", "estop"):
             self.alarm = True

@@ -41,7 +41,25 @@ class CanBackend(CardBackend):
                  lost_after_s: float = 0.0, heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S):
         """A node is lost when nothing came from it for ``lost_after_cycles`` cycles and, in addition,
         for at least ``lost_after_s`` seconds (0 in lockstep; real-time runs allow a few ms of
-        scheduling hiccup before they call a node lost), or when its heartbeat stops."""
+        scheduling hiccup before they call a node lost), or when its heartbeat stops.
+
+        Parameters
+        ----------
+        bus : can.BusABC
+            Any python-can bus (``local``, ``socketcan``, ``virtual``, ...), opened by the caller.
+        node_ids : list of int
+            The node of each axis, in the machine's axis order.
+        clock : callable
+            The backend's clock, in seconds.
+        exact_positions : bool
+            Also take the emulator's exact positions (TPDO2), and wait for them each cycle.
+        lost_after_cycles : int
+            Silent cycles after which a node is lost.
+        lost_after_s : float
+            Silence, in s, that must also have passed (see above).
+        heartbeat_timeout_s : float
+            Silence of a node's heartbeat, in s, after which it is lost.
+        """
         super().__init__(node_ids, clock)
         self.bus = bus
         self.exact_positions = exact_positions
@@ -112,7 +130,7 @@ class CanBackend(CardBackend):
         self.nmt_master.produce_heartbeat(node_id, period_s)
 
     def nmt(self, command: NmtCommand, node_id: int = ids.NMT_ALL_NODES) -> None:
-        """Send an NMT command to ``node_id`` (0: every node)."""
+        """Send NMT ``command`` to ``node_id`` (0: every node)."""
         self.nmt_master.command(command, node_id)
 
     def _start(self) -> None:
@@ -155,7 +173,7 @@ class CanBackend(CardBackend):
 
     # -- frames in -------------------------------------------------------------------------------
     def dispatch(self, msg: can.Message) -> None:
-        """Every received frame passes here: route by identifier, decode (a wrong length is counted),
+        """Every received frame ``msg`` passes here: route by identifier, decode (a wrong length is counted),
         handle. Public so that a frame from elsewhere (a fuzzer, a capture) takes the same path."""
         self.frames_in += 1
         if self.tap is not None:
@@ -250,7 +268,8 @@ class CanBackend(CardBackend):
 
     # -- before the run --------------------------------------------------------------------------
     def prepare(self, deadline_s: float, deadline_ms: int, defaults: list | None = None) -> None:
-        """Check, by SDO, that no node is something other than a card node (a CiA 402 drive needs
+        """Before the run (``deadline_s``, ``deadline_ms``: the cycle's feedback deadline, which the
+        card layout does not use). Check, by SDO, that no node is something other than a card node (a CiA 402 drive needs
         ``Cia402Backend``: the machine file's ``profile``), and put back the card layout of
         ``defaults`` (each node's object dictionary) where another master remapped a PDO; the
         rewritten PDOs are in ``restored``. A node without an SDO server passes as it is."""
@@ -258,7 +277,8 @@ class CanBackend(CardBackend):
         self.prepare_card_nodes(range(len(self.node_ids)), defaults)
 
     def prepare_card_nodes(self, axes, defaults: list | None) -> None:
-        """``prepare`` for the card nodes of ``axes`` (a mixed machine's card axes, or every axis)."""
+        """``prepare`` for the card nodes of ``axes`` (a mixed machine's card axes, or every axis), their
+        layouts restored from ``defaults`` (per axis, the node's object dictionary; None: not restored)."""
         from driver.card.configuration import profile_of, restore_card_layout, u32
         for axis in axes:
             node_id = self.node_ids[axis]
@@ -285,23 +305,25 @@ class CanBackend(CardBackend):
 
     # -- SDO (identification, configuration; never in the cycle) ----------------------------------
     def sdo_upload(self, axis: int, index: int, subindex: int, timeout_s: float = 0.5) -> bytes | None:
-        """Read object ``index:subindex`` of ``axis``'s node by SDO (expedited or segmented), serving
+        """Read object ``index``:``subindex`` of ``axis``'s node by SDO (expedited or segmented), serving
         the bus while it waits. None when the node does not answer within ``timeout_s`` per frame
         (no SDO server); raises ``driver.protocol.sdo.SdoAbort`` when the node refuses."""
         return self.node_sdo_upload(self.node_ids[axis], index, subindex, timeout_s)
 
     def node_sdo_upload(self, node_id: int, index: int, subindex: int, timeout_s: float = 0.5) -> bytes | None:
-        """``sdo_upload`` of any node by its id (a node that is no axis's: an I/O module)."""
+        """``sdo_upload`` of object ``index``:``subindex`` of any node by its id ``node_id`` (a node that
+        is no axis's: an I/O module), waiting ``timeout_s`` per frame."""
         return self.sdo.upload(node_id, index, subindex, timeout_s)
 
     def sdo_download(self, axis: int, index: int, subindex: int, data: bytes, timeout_s: float = 0.5) -> bool:
-        """Write 1-4 bytes to ``index:subindex`` of ``axis``'s node by SDO (expedited), serving the bus
+        """Write ``data`` (1-4 bytes) to ``index``:``subindex`` of ``axis``'s node by SDO (expedited), serving the bus
         while it waits. False when the node does not answer within ``timeout_s``; raises
         ``driver.protocol.sdo.SdoAbort`` when it refuses."""
         return self.sdo.download(self.node_ids[axis], index, subindex, data, timeout_s)
 
     def node_sdo_download(self, node_id: int, index: int, subindex: int, data: bytes, timeout_s: float = 0.5) -> bool:
-        """``sdo_download`` to any node by its id."""
+        """``sdo_download`` of ``data`` to ``index``:``subindex`` of any node by its id ``node_id``,
+        waiting ``timeout_s``."""
         return self.sdo.download(node_id, index, subindex, data, timeout_s)
 
     def _service(self, deadline_s: float) -> None:

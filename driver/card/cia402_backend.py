@@ -70,6 +70,9 @@ ENABLE_STEP = {DriveState.SWITCH_ON_DISABLED: CMD_SHUTDOWN, DriveState.READY_TO_
 
 
 def decode_drive_feedback(data: bytes) -> tuple[int, int] | None:
+    """A CiA 402 drive's TPDO1: (statusword, position actual value in increments), or None for a wrong
+    length.
+    """
     return DRIVE_FEEDBACK.unpack(data) if len(data) == DRIVE_FEEDBACK.size else None
 
 
@@ -107,6 +110,23 @@ class Cia402Backend(CanBackend):
 
     def __init__(self, bus: can.BusABC, node_ids: list[int], clock: Callable[[], float] = time.monotonic, *,
                  period_s: float, drives: list[bool] | None = None, exact_positions: bool = False, **kw):
+        """Parameters
+        ----------
+        bus : can.BusABC
+            Any python-can bus, opened by the caller.
+        node_ids : list of int
+            The node of each axis, in the machine's axis order.
+        clock : callable
+            The backend's clock, in seconds.
+        period_s : float
+            The control period: the drives' interpolation period (0x60C2) and the SYNC period.
+        drives : list of bool, optional
+            Per axis, whether its node is a CiA 402 drive (else a card node); None: every axis.
+        exact_positions : bool
+            As for ``CanBackend``.
+        **kw
+            The rest of ``CanBackend``'s keywords (``lost_after_cycles``, ``heartbeat_timeout_s``, ...).
+        """
         super().__init__(bus, node_ids, clock, exact_positions=exact_positions, **kw)
         self.period_s = period_s
         self.drives = [True] * len(node_ids) if drives is None else [bool(d) for d in drives]
@@ -130,7 +150,8 @@ class Cia402Backend(CanBackend):
 
     # -- before the run --------------------------------------------------------------------------
     def prepare(self, deadline_s: float, deadline_ms: int, defaults: list | None = None) -> None:
-        """Identify and configure every drive by SDO (module docstring), and check the card nodes and
+        """Identify and configure every drive by SDO (module docstring; ``deadline_s`` and
+        ``deadline_ms``, the cycle's feedback deadline, set the drives' timing), and check the card nodes and
         restore their layout from ``defaults`` (per axis, a card node's object dictionary; only the
         card axes' entries are used); raises ``MotionCardError`` naming the node, the object and the
         reason when one cannot be used."""

@@ -43,6 +43,9 @@ class DacConverter:
         jit.first_call("D/A", lambda: dac_code(0.0, 1.0, 1.0, -1.0, 1.0))   # compiled (or loaded) now, not mid-run
 
     def code(self, volts: float) -> int:
+        """The D/A code of ``volts``: clamped to the converter's range (counted in ``clamped``) and
+        rounded.
+        """
         code, clamped = dac_code(float(volts), self.range_v, self.lsb_v, float(self.min_code), float(self.max_code))
         if clamped:
             self.clamped += 1

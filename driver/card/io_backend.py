@@ -90,6 +90,18 @@ class IoBackend(Cia402Backend):
     """The card as a CiA 401 module and CiA 406 encoders, beside drives and card nodes (module docstring)."""
 
     def __init__(self, bus: can.BusABC, machine: Machine, clock: Callable[[], float] = time.monotonic, **kw):
+        """Parameters
+        ----------
+        bus : can.BusABC
+            Any python-can bus, opened by the caller.
+        machine : Machine
+            The machine: its cia406 axes' encoders and the module (``[io] module_node_id``), its drives
+            and card nodes.
+        clock : callable
+            The backend's clock, in seconds.
+        **kw
+            ``Cia402Backend``'s keywords.
+        """
         node_ids = [a.node_id for a in machine.axes]
         super().__init__(bus, node_ids, clock, period_s=machine.period_s,
                          drives=[a.profile is Profile.CIA402 for a in machine.axes], **kw)
@@ -207,7 +219,8 @@ class IoBackend(Cia402Backend):
     def prepare(self, deadline_s: float, deadline_ms: int, defaults: list | None = None) -> None:
         """Identify and configure the module and the encoders by SDO (module docstring); one line
         naming the node and the reason for each that cannot be used; then the drives and the card
-        nodes of a mixed machine, as ``Cia402Backend.prepare`` does."""
+        nodes of a mixed machine, as ``Cia402Backend.prepare`` does with ``deadline_s``,
+        ``deadline_ms`` and ``defaults``."""
         self.nmt(NmtCommand.ENTER_PRE_OPERATIONAL)
         module = _Node(self, self.module_node_id)
         device_type = self._device_type(module, deadline_s)

@@ -23,6 +23,7 @@ START_RETRY_S = 0.25          # NMT start again if the nodes are not OPERATIONAL
 
 
 class FeedbackStatus(Enum):
+    """What ``read_feedback`` got this cycle."""
     FRESH = "fresh"          # every axis answered this cycle
     PARTIAL = "partial"      # some did
     TIMEOUT = "timeout"      # none did before the deadline
@@ -36,6 +37,14 @@ class MotionCard:
     per-axis lists updated in place each cycle. Hardware is behind ``backend`` (a ``CardBackend``)."""
 
     def __init__(self, backend: CardBackend, machine: Machine):
+        """Parameters
+        ----------
+        backend : CardBackend
+            What moves the axes: a bus backend (``CanBackend``, ``Cia402Backend``, ``IoBackend``), a
+            ``SteppedBackend`` or a plug-in's.
+        machine : Machine
+            The machine whose axes the backend serves, in its order: their D/A ranges and encoder scales.
+        """
         if len(backend.node_ids) != len(machine.axes):
             raise MotionCardError(f"backend has {len(backend.node_ids)} nodes, machine {len(machine.axes)} axes")
         self.backend = backend
@@ -98,7 +107,8 @@ class MotionCard:
             node.rebooted = False
 
     def set_home(self, axis: int, reading_mm: float, position_mm: float) -> None:
-        """Home an axis: the encoder reading ``reading_mm`` (without offset) is position ``position_mm``."""
+        """Home axis ``axis`` (0-based): the encoder reading ``reading_mm`` (without offset) is position
+        ``position_mm``."""
         self.offset_mm[axis] = position_mm - reading_mm
 
     # -- the cycle --------------------------------------------------------------------------------
@@ -139,7 +149,8 @@ class MotionCard:
         return FeedbackStatus.PARTIAL
 
     def volts_to_code(self, axis: int, volts: float) -> int:
-        """Clamp to the D/A range (counted in ``clamped``) and round to the nearest code."""
+        """The D/A code of ``volts`` on axis ``axis``: clamped to the D/A range (counted in ``clamped``)
+        and rounded to the nearest code."""
         return self.dacs[axis].code(volts)
 
     @property
@@ -201,7 +212,8 @@ class MotionCard:
                 return False
 
     def wait_for_state(self, state: NmtState, timeout_s: float, step_s: float = 0.02) -> bool:
-        """Service the bus until every node reports ``state`` by heartbeat, or ``timeout_s`` passes."""
+        """Service the bus, ``step_s`` at a time, until every node reports ``state`` by heartbeat, or
+        ``timeout_s`` passes; True when they all did."""
         clock = self.backend.clock
         end = clock() + timeout_s
         while not self.all_in_state(state):

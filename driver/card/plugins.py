@@ -42,6 +42,7 @@ class BackendPlugin:
 
     @property
     def label(self) -> str:
+        """One line naming the backend, its target and the distribution it came from."""
         return f"{self.name} ({self.target}, from {self.distribution} {self.version})"
 
     def metadata(self) -> dict[str, str]:
@@ -68,6 +69,7 @@ def shadowing() -> list[str]:
 
 
 def known_backends() -> str:
+    """The backends ``--backend`` accepts, in one line: the built-in one and every installed plug-in."""
     names = [BUILT_IN] + sorted(backend_plugins())
     return ", ".join(names)
 

@@ -37,6 +37,15 @@ class SteppedBackend(CardBackend):
     between ``start`` and ``stop``; every value is fresh then, and none before."""
 
     def __init__(self, axes: SteppedAxes, node_ids: list[int], clock: Callable[[], float]):
+        """Parameters
+        ----------
+        axes : SteppedAxes
+            What is stepped: ``emulator.direct.DirectAxes`` or anything with its ``step`` and readings.
+        node_ids : list of int
+            The node id each axis reports as.
+        clock : callable
+            The backend's clock, in seconds (the pure simulation's is simulated).
+        """
         super().__init__(node_ids, clock)
         self.axes = axes
         self._codes = [0] * len(node_ids)

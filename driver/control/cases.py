@@ -58,9 +58,21 @@ DESIGN_KEYS = {"feedforward": ("num", "den", "preview"),   # what a plug-in desi
 
 @dataclass(frozen=True)
 class CasePlugin:
-    """Where a plug-in case comes from: its entry point and the distribution that declares it."""
+    """Where a plug-in case comes from: its entry point and the distribution that declares it.
+
+    Attributes
+    ----------
+    entry_point : str
+        The entry point's name in the group motioncard.cases (the case's name).
+    target : str
+        The object it loads, as "module:attribute".
+    distribution : str
+        The installed distribution that declares it.
+    version : str
+        Its version.
+    """
     entry_point: str
-    target: str                     # "module:attribute"
+    target: str
     distribution: str
     version: str
 
@@ -77,18 +89,44 @@ class CasePlugin:
 
 @dataclass(frozen=True, eq=False)
 class ControlCase:
-    """One control case: the blocks it runs and where their design comes from."""
+    """One control case: the blocks it runs and where their design comes from.
+
+    Attributes
+    ----------
+    name : str
+        The name commands and logs use ("C", "CCF", a plug-in's), unique case-insensitively.
+    summary : str
+        One line: what it is (``motioncard cases``, --help, the design document)
+    observer : bool
+        The disturbance observer (eq. 19)
+    feedforward : bool
+        A feedforward filter with preview (case C: the matched ZPETC, eq. 4)
+    coupled : bool
+        Cross-coupled control of the first two axes.
+    friction_feedforward : bool
+        Friction feedforward at the reference velocity.
+    tuned : bool
+        Observer and feedforward from the design's ``tuned`` part.
+    paper : bool
+        One of the paper's cases (Table I has figures for it)
+    design : Callable[[Any, dict], dict] | None
+        A plug-in's feedforward per axis (module docstring)
+    plugin : CasePlugin | None
+        Where a plug-in case comes from (None: built in).
+    law : Callable | None
+        A plug-in's in-loop law(params, state, signals) -> mm/s (module docstring)
+    """
     name: str
-    summary: str                    # one line: what it is (``motioncard cases``, --help, the design document)
-    observer: bool                  # the disturbance observer (eq. 19)
-    feedforward: bool               # a feedforward filter with preview (case C: the matched ZPETC, eq. 4)
-    coupled: bool = False           # cross-coupled control of the first two axes
+    summary: str
+    observer: bool
+    feedforward: bool
+    coupled: bool = False
     friction_feedforward: bool = False
-    tuned: bool = False             # observer and feedforward from the design's ``tuned`` part
-    paper: bool = False             # one of the paper's cases (Table I has figures for it)
-    design: Callable[[Any, dict], dict] | None = None   # a plug-in's feedforward per axis (module docstring)
+    tuned: bool = False
+    paper: bool = False
+    design: Callable[[Any, dict], dict] | None = None
     plugin: CasePlugin | None = field(default=None, compare=False)
-    law: Callable | None = None     # a plug-in's in-loop law(params, state, signals) -> mm/s (module docstring)
+    law: Callable | None = None
 
     @property
     def paper_case(self) -> PaperCase | None:
@@ -163,6 +201,7 @@ class CaseRegistry:
         yield from sorted(self._load().values(), key=lambda c: c.name)
 
     def names(self) -> list[str]:
+        """Every case's name, built-in ones first."""
         return [c.name for c in self]
 
     def __call__(self, name: str) -> ControlCase:
@@ -177,6 +216,7 @@ class CaseRegistry:
         return found
 
     def parse(self, text: str) -> ControlCase:
+        """The case named ``text`` (an argparse ``type``)."""
         return self(text)
 
     def parse_list(self, text: str) -> list[ControlCase]:
@@ -214,6 +254,7 @@ def _recorded(machine, design_doc):                   # a logged plug-in case: i
 
 
 def MISSING_LAW(params, state, signals):              # a logged plug-in case's in-loop law: code, not in the log
+    """The in-loop law of a logged plug-in case that is not installed here: raises, naming why."""
     raise MotionCardError("the case's in-loop law is its plug-in's code, which is not installed here")
 
 

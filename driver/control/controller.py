@@ -97,18 +97,26 @@ class AxisController:
 
     @property
     def preview(self) -> int:
+        """Samples of look-ahead the axis's feedforward needs."""
         return self.law.preview
 
     def reset(self, position_mm: float) -> None:
+        """Start the axis's lane afresh at ``position_mm`` (filters at rest there)."""
         self.core.reset_lane(self.lane, position_mm)
 
     def update(self, r_now: float, r_ahead: float, p: float, fresh: bool) -> float:
+        """One tick of this axis alone: reference ``r_now`` and ``r_ahead`` (mm, the preview ahead),
+        measured position ``p`` (mm) and whether it is ``fresh``; returns the velocity command (mm/s).
+        """
         c, j, s = self.core, self.lane, self._sig
         s[kernels.G_REFERENCE], s[kernels.G_AHEAD], s[kernels.G_MEASURED], s[kernels.G_FRESH] = r_now, r_ahead, p, fresh
         kernels.update(c.lay, c.coef, c.state, c.sig, j)
         return float(s[kernels.G_VOLTS])
 
     def commit(self, code: int) -> None:
+        """Tell the lane the D/A ``code`` that was sent (the observer and the gap model use the applied
+        command).
+        """
         c = self.core
         kernels.commit(c.lay, c.coef, c.state, c.sig, self.lane, float(code))
 
@@ -171,6 +179,17 @@ class Controller:
 
     def __init__(self, machine: Machine, design_doc: dict[str, Any], case: ControlCase,
                  feedback_gap: FeedbackGap = FeedbackGap.MODEL):
+        """Parameters
+        ----------
+        machine : Machine
+            The machine, for its axes and period.
+        design_doc : dict
+            The design document (``design.document.build_document``) the laws' coefficients come from.
+        case : ControlCase
+            The case to run (``Case.C``, a plug-in's).
+        feedback_gap : FeedbackGap
+            How a tick without fresh feedback gets its position.
+        """
         missing = [a.name for a in machine.axes if a.name not in design_doc["axes"]]
         if missing:
             raise MotionCardError(f"design document has no axis {missing[0]!r} (it has "
@@ -227,7 +246,7 @@ class Controller:
                                                           np.zeros((1, kernels.N_FRAME + c.lanes)), 0, c.n_axes))
 
     def prepare(self, ref_mm: np.ndarray) -> None:
-        """Before a run, for the reference (ticks, axes) it will follow: what the cases beyond the paper
+        """Before a run, for the reference ``ref_mm`` (ticks, axes) it will follow: what the cases beyond the paper
         precompute, into ``table`` (the path's frame for the CCC, each axis's friction feedforward)."""
         friction = ([(kernels.N_FRAME + i, i, self.friction_lead, model) for i, model in enumerate(self.friction_models)]
                     if self.case is not None and self.case.friction_feedforward else [])

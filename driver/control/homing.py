@@ -78,6 +78,7 @@ class AxisHoming:
     phases: list[dict] = field(default_factory=list)
 
     def as_dict(self) -> dict:
+        """The axis's homing for JSON and the log."""
         return {k: getattr(self, k) for k in ("axis", "node_id", "method", "ok", "message", "home_count", "switch_count",
                                               "index_count", "position_mm", "duration_s", "phases")}
 
@@ -142,6 +143,9 @@ class CardHoming(_AxesInTurn):
         self.started = False
 
     def check(self, k: int):
+        """The ``Watch`` check at tick ``k``: a controlled stop when the searched switch or index event has
+        happened.
+        """
         if k < self.armed_from:
             return None
         if not self.started:                # at rest after the bring-up: start the first axis
@@ -169,6 +173,9 @@ class CardHoming(_AxesInTurn):
                 {"reason": "homing", "axis": self._result.axis, "event": what}, True)
 
     def next_reference(self, rest_mm: list[float], start_tick: int):
+        """The ``Watch``'s next reference from ``rest_mm`` at ``start_tick``: the next search move of the
+        axis being homed, the next axis's, or None when every axis is done.
+        """
         while True:
             if self.plan:
                 direction, speed, event = self.phase = self.plan.pop(0)
@@ -323,6 +330,9 @@ class DriveHoming(_AxesInTurn):
         self.timeout_ticks = 0
 
     def check(self, k: int):
+        """The ``Watch`` check at tick ``k``: start each drive's own homing (mode 6) in turn and end the
+        run when every one has finished or failed.
+        """
         backend = self.backend
         if self.axis < 0:
             if k < START_TICKS or not all(s is cia402.DriveState.OPERATION_ENABLED for s in backend.drive_states):
@@ -367,6 +377,7 @@ class DriveHoming(_AxesInTurn):
         return RunStatus.HOMING_FAILED, f"homing {r.axis}: {message}", {"reason": "homing", "axis": r.axis}, False
 
     def unfinished(self, ticks: int) -> None:
+        """After a run of ``ticks`` that ended early: mark the homings that were started and not finished."""
         for r in self.results:
             if not r.ok and r.message == "not started" and r.start_tick:
                 r.message = "stopped before the drive was done"

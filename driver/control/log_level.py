@@ -4,6 +4,7 @@ from enum import IntEnum
 
 
 class LogLevel(IntEnum):
+    """The levels of the log's events (Foxglove's Log levels, so that its viewer shows them as such)."""
     UNKNOWN = 0
     DEBUG = 1
     INFO = 2

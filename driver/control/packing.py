@@ -125,6 +125,7 @@ class Lanes:
 
     @property
     def lanes(self) -> int:
+        """How many lanes (axes x members) the packing holds."""
         return len(self.laws)
 
     def reset(self, positions_mm) -> None:
@@ -135,6 +136,7 @@ class Lanes:
             self.reset_lane(j, float(p))
 
     def reset_lane(self, j: int, position_mm: float) -> None:
+        """Start lane ``j`` afresh at ``position_mm``: its state zeroed, its filters at rest there."""
         state, sig = self.state[j], self.sig[j]
         clamped = state[K.S_CLAMPED]
         state[:] = 0.0

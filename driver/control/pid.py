@@ -19,6 +19,9 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class PidGains:
+    """The gains of the PID position loop (LinuxCNC's pid component: P, I, D, bias, feedforwards
+    FF0-FF2, deadband and limits), in the units given.
+    """
     pgain: float                # 1/s
     igain: float = 0.0          # 1/s^2
     dgain: float = 0.0          # dimensionless (mm/s per mm/s)

@@ -58,6 +58,7 @@ class Mode(Enum):
 
     @classmethod
     def parse(cls, text: str) -> "Mode":
+        """The mode named ``text`` (any letter case); refused naming the modes."""
         try:
             return cls(text.lower())
         except ValueError:
@@ -126,44 +127,97 @@ class TickSink(Protocol):
 
 @dataclass
 class SchedulerConfig:
-    """Pacing and waiting of the scheduler (the defaults are those of ``motioncard run``)."""
+    """Pacing and waiting of the scheduler (the defaults are those of ``motioncard run``).
+
+    Attributes
+    ----------
+    mode : Mode
+        Realtime (the 1 ms grid on the wall clock) or lockstep (each tick waits for its feedback).
+    lockstep_timeout_s : float
+        Bounded wait for feedback in lockstep.
+    lockstep_expect_losses : bool
+        Lockstep where frames are lost on purpose (fault injection): wait only LOCKSTEP_RTT_FACTOR
+        round trips (at least LOCKSTEP_MIN_WAIT_S), so a lost frame costs little; a host stall
+        longer than that then makes a tick stale. Off: the full timeout, and runs are bit-identical
+        whatever the host does.
+    feedback_fraction : float
+        Realtime: wait for feedback until planned + this x T.
+    spin_s : float
+        Realtime: busy-wait the last part before the deadline.
+    start_timeout_s : float
+        How long to wait for the nodes at start, in s.
+    disable_gc : bool
+        Run the loop with the garbage collector off.
+    enable_drives : bool
+        A dry run: the controller runs and its commands go out, but no command enables a drive
+        (nothing moves; no following error is checked: the axes stay where they are)
+    """
 
     mode: Mode = Mode.LOCKSTEP
-    lockstep_timeout_s: float = 1.0         # bounded wait for feedback in lockstep
-    # lockstep where frames are lost on purpose (fault injection): wait only LOCKSTEP_RTT_FACTOR round
-    # trips (at least LOCKSTEP_MIN_WAIT_S), so a lost frame costs little; a host stall longer than that
-    # then makes a tick stale. Off: the full timeout, and runs are bit-identical whatever the host does.
+    lockstep_timeout_s: float = 1.0
     lockstep_expect_losses: bool = False
-    feedback_fraction: float = 0.7          # realtime: wait for feedback until planned + this x T
-    spin_s: float = 150e-6                  # realtime: busy-wait the last part before the deadline
+    feedback_fraction: float = 0.7
+    spin_s: float = 150e-6
     start_timeout_s: float = 5.0
     disable_gc: bool = True
-    # a dry run: the controller runs and its commands go out, but no command enables a drive (nothing
-    # moves; no following error is checked: the axes stay where they are)
     enable_drives: bool = True
 
 
 @dataclass
 class RunResult:
-    """What a run did, tick by tick (arrays over the ticks run) and as a whole."""
+    """What a run did, tick by tick (arrays over the ticks run) and as a whole.
+
+    Attributes
+    ----------
+    status : RunStatus
+        How the run ended.
+    message : str
+        The ending in words.
+    ticks : int
+        Ticks run.
+    positions_mm : np.ndarray
+        (ticks, axes)
+    fresh : np.ndarray
+        (ticks,) all axes fresh.
+    lateness_s : np.ndarray
+        (ticks,) actual - planned SYNC time (0 in lockstep)
+    compute_s : np.ndarray
+        (ticks,) feedback received -> commands sent.
+    rtt_s : np.ndarray
+        (ticks,) SYNC sent -> all feedback (nan when stale)
+    handoff_s : np.ndarray
+        (ticks,) time spent handing the tick to the logger.
+    command_delay_s : np.ndarray
+        (ticks,) planned SYNC time -> last command sent.
+    missed_slots : int
+        Realtime grid slots skipped because a tick ran late.
+    loop_s : float
+        Wall time of the loop (start and shutdown excluded)
+    host_stall_s : float
+        A drive fault preceded by a SYNC gap longer than the nodes' SYNC timeout: that gap (the
+        controller was held up), else 0.
+    stall_kind : str
+        host_stall_s's kind: "sync_gap" or "near_sync_gap" (Scheduler._stall_before)
+    stopped_by : dict
+        A controlled or immediate stop: reason, tick, axis, input, position_mm, ramp_s,
+        peak_accel_mm_s2.
+    """
 
     status: RunStatus
     message: str
-    ticks: int                              # ticks run
-    positions_mm: np.ndarray                # (ticks, axes)
-    fresh: np.ndarray                       # (ticks,) all axes fresh
-    lateness_s: np.ndarray                  # (ticks,) actual - planned SYNC time (0 in lockstep)
-    compute_s: np.ndarray                   # (ticks,) feedback received -> commands sent
-    rtt_s: np.ndarray                       # (ticks,) SYNC sent -> all feedback (nan when stale)
-    handoff_s: np.ndarray                   # (ticks,) time spent handing the tick to the logger
-    command_delay_s: np.ndarray             # (ticks,) planned SYNC time -> last command sent
-    missed_slots: int                       # realtime grid slots skipped because a tick ran late
-    loop_s: float = 0.0                     # wall time of the loop (start and shutdown excluded)
-    host_stall_s: float = 0.0               # a drive fault preceded by a SYNC gap longer than the nodes'
-                                            # SYNC timeout: that gap (the controller was held up), else 0
-    stall_kind: str = ""                    # host_stall_s's kind: "sync_gap" or "near_sync_gap" (Scheduler._stall_before)
-    stopped_by: dict = field(default_factory=dict)   # a controlled or immediate stop: reason, tick, axis,
-                                                     # input, position_mm, ramp_s, peak_accel_mm_s2
+    ticks: int
+    positions_mm: np.ndarray
+    fresh: np.ndarray
+    lateness_s: np.ndarray
+    compute_s: np.ndarray
+    rtt_s: np.ndarray
+    handoff_s: np.ndarray
+    command_delay_s: np.ndarray
+    missed_slots: int
+    loop_s: float = 0.0
+    host_stall_s: float = 0.0
+    stall_kind: str = ""
+    stopped_by: dict = field(default_factory=dict)
 
 
 class Scheduler:
@@ -175,6 +229,23 @@ class Scheduler:
                  config: SchedulerConfig | None = None, sink: TickSink | None = None,
                  clock: Callable[[], float] = time.perf_counter, sleep: Callable[[float], None] = time.sleep,
                  watch: Watch | None = None):
+        """Parameters
+        ----------
+        card : MotionCard
+            The card, started and prepared by the caller.
+        controller : Controller
+            The case's controller for the card's machine.
+        trajectory : Trajectory
+            The reference to follow, one sample per tick.
+        config : SchedulerConfig, optional
+            Pacing and waiting; None: ``motioncard run``'s defaults.
+        sink : TickSink, optional
+            Gets every tick and event (the recorder); None: nothing is recorded.
+        clock, sleep : callable
+            The clock (s) and sleep the loop paces itself by.
+        watch : Watch, optional
+            What a homing run watches beyond its reference (``driver.control.homing``).
+        """
         self.card = card
         self.watch = watch
         self.controller = controller
@@ -299,7 +370,7 @@ class Scheduler:
     def resume(self, should_stop: Callable[[], bool] = lambda: False) -> RunResult:
         """After NODE_REBOOTED: start the nodes again, re-home every rebooted axis at the position it
         had when it went away (its encoder restarted at zero), and go on with the trajectory from the
-        tick where the run stopped."""
+        tick where the run stopped; ``should_stop()`` as for ``run``."""
         card = self.card
         k0 = self._stopped_at
         rebooted = [i for i, n in enumerate(card.backend.nodes[:len(card.axis_names)]) if n.rebooted]
@@ -346,7 +417,7 @@ class Scheduler:
 
     def refuse(self, message: str) -> RunResult:
         """Refuse the run before anything moves (an axis not homed on a machine that requires it): the
-        ``refused`` event, the nodes left in PRE-OPERATIONAL."""
+        ``refused`` event with ``message``, the nodes left in PRE-OPERATIONAL."""
         self._emit(LogLevel.ERROR, "refused", message)
         self.card.stop()
         return self._result(RunStatus.REFUSED, message, 0)

@@ -19,6 +19,7 @@ PECK_CLEARANCE_MM = 0.254       # G83's rapid stops this far above the last dept
 
 @dataclass(frozen=True)
 class CycleStep:
+    """One step of an expanded canned cycle: a move of ``kind`` to ``target``, or a dwell."""
     kind: MoveKind | None       # None: a dwell of ``dwell_s``
     target: Vec3
     dwell_s: float = 0.0

@@ -116,6 +116,9 @@ def _plane_moves(program: Program, machine: Machine) -> tuple[list[tuple[Segment
 
 
 def gcode_trajectory(machine: Machine, path: str | Path, tools=None, start_mm=None) -> Trajectory:
+    """The reference for ``machine`` of the RS274/NGC program in ``path``: interpreted, planned with
+    look-ahead, sampled every period (``tools``: a tool table; ``start_mm``: where the axes are).
+    """
     return gcode_text_trajectory(machine, read_text(path, "G-code"), str(path), tools=tools, start_mm=start_mm)
 
 

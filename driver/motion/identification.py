@@ -24,6 +24,7 @@ SETTLE_S = 0.5
 
 @dataclass(frozen=True)
 class AxisPart:
+    """The part of an identification trajectory that moves one axis: its legs and the plan they follow."""
     axis: str
     index: int                    # the axis's index in the machine
     start: int                    # first tick of the part in the trajectory
@@ -55,6 +56,9 @@ def identification_parts(machine: Machine, plans: dict[str, ExcitationPlan]) -> 
 
 
 def identification_trajectory(machine: Machine, plans: dict[str, ExcitationPlan]) -> Trajectory:
+    """The identification run's reference for ``machine``: each axis of ``plans`` in turn, the others
+    at rest; refused when an axis would leave half its travel.
+    """
     parts, ref = identification_parts(machine, plans)
     for part in parts:
         travel = machine.axes[part.index].limits.travel_mm
@@ -76,4 +80,5 @@ def identification_trajectory(machine: Machine, plans: dict[str, ExcitationPlan]
 
 
 def plans_from_params(params: dict) -> dict[str, ExcitationPlan]:
+    """The excitation plans a log's trajectory ``params`` recorded, by axis."""
     return {name: ExcitationPlan.from_params(p) for name, p in params.get("plans", {}).items()}

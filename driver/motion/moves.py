@@ -21,6 +21,7 @@ Vec3 = tuple[float, float, float]
 
 
 class MoveKind(Enum):
+    """How fast a move goes: at the axis limits (rapid) or at the programmed feed."""
     RAPID = "rapid"          # G0: at the axis limits
     FEED = "feed"            # G1/G2/G3 and the feed parts of drilling cycles: at the programmed feed
 
@@ -41,6 +42,7 @@ class Plane(Enum):
 
     @property
     def axes(self) -> tuple[int, int, int]:
+        """The plane's (first, second, normal) axis indices."""
         return {Plane.XY: (0, 1, 2), Plane.ZX: (2, 0, 1), Plane.YZ: (1, 2, 0)}[self]
 
 
@@ -54,6 +56,7 @@ class Blending:
 
 @dataclass(frozen=True)
 class LinearMove:
+    """A straight move of a part program, in machine coordinates (mm)."""
     start: Vec3
     end: Vec3
     kind: MoveKind
@@ -63,6 +66,7 @@ class LinearMove:
 
     @property
     def length_mm(self) -> float:
+        """The move's length."""
         return math.dist(self.start, self.end)
 
     def point(self, u) -> np.ndarray:
@@ -74,6 +78,7 @@ class LinearMove:
 
 @dataclass(frozen=True)
 class ArcMove:
+    """A circular or helical move of a part program (G2/G3) in ``plane``, in machine coordinates (mm)."""
     start: Vec3
     end: Vec3
     center: Vec3                            # in the plane; its normal coordinate is the start's
@@ -94,6 +99,7 @@ class ArcMove:
 
     @property
     def start_angle_rad(self) -> float:
+        """The start point's angle about the centre, in the plane."""
         a, b, _ = self.plane.axes
         return math.atan2(self.start[b] - self.center[b], self.start[a] - self.center[a])
 
@@ -118,6 +124,7 @@ class ArcMove:
 
 @dataclass(frozen=True)
 class Dwell:
+    """A pause of a part program (G4), in seconds."""
     seconds: float
     line: int
 
@@ -150,11 +157,13 @@ class NaiveCamMerge:
 
     @property
     def moves_removed(self) -> int:
+        """How many moves the joining removed."""
         return self.moves_joined - self.chains
 
 
 @dataclass(frozen=True)
 class Program:
+    """An interpreted part program: its blocks (moves and dwells), events, warnings and where it ended."""
     source: str
     blocks: tuple[Block, ...]
     events: tuple[ProgramEvent, ...]
@@ -165,4 +174,5 @@ class Program:
 
     @property
     def moves(self) -> list[Move]:
+        """The program's moves (no dwells), in order."""
         return [b for b in self.blocks if isinstance(b, (LinearMove, ArcMove))]

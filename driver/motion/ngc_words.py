@@ -28,6 +28,7 @@ class LineWords:
     text: str = ""                      # the line as written, for events and messages
 
     def has(self, letters: str) -> bool:
+        """The line has a word of any of ``letters``."""
         return any(c in self.values for c in letters)
 
 

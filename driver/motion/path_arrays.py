@@ -22,6 +22,7 @@ _UNIT = np.eye(3)
 
 @dataclass(frozen=True)
 class PathArrays:
+    """A program's moves as arrays (one row per move), for the planner's vectorised geometry."""
     is_arc: np.ndarray      # (n,) bool
     base: np.ndarray        # (n, 3)
     lin: np.ndarray         # (n, 3)
@@ -35,6 +36,7 @@ class PathArrays:
 
     @property
     def n(self) -> int:
+        """How many moves."""
         return self.length.size
 
     def point(self, block: np.ndarray, frac: np.ndarray) -> np.ndarray:

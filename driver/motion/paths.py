@@ -10,11 +10,13 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Line:
+    """A straight segment of a planar path, in mm."""
     start: tuple[float, float]
     end: tuple[float, float]
 
     @property
     def length(self) -> float:
+        """The segment's length, mm."""
         return math.dist(self.start, self.end)
 
     def point(self, s: np.ndarray) -> np.ndarray:
@@ -25,6 +27,7 @@ class Line:
         return a + t[..., None] * (b - a)
 
     def distance(self, p: np.ndarray) -> np.ndarray:
+        """Distance of points ``p`` (..., 2) from the segment, mm."""
         a, b = np.asarray(self.start), np.asarray(self.end)
         d = b - a
         L2 = float(d @ d)
@@ -36,6 +39,7 @@ class Line:
 
 @dataclass(frozen=True)
 class Arc:
+    """A circular arc of a planar path: centre and radius in mm, angles in rad."""
     center: tuple[float, float]
     radius: float
     start_angle: float          # rad
@@ -43,9 +47,11 @@ class Arc:
 
     @property
     def length(self) -> float:
+        """The arc's length, mm."""
         return abs(self.sweep) * self.radius
 
     def point(self, s: np.ndarray) -> np.ndarray:
+        """Points at arc length ``s`` (mm) from the start."""
         ang = self.start_angle + math.copysign(1.0, self.sweep) * np.asarray(s, float) / self.radius
         c = np.asarray(self.center)
         return c + self.radius * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
@@ -72,9 +78,11 @@ class Circle:
     radius: float
 
     def signed_error(self, p: np.ndarray) -> np.ndarray:
+        """Radial error of points ``p`` (..., 2): positive outside the circle, mm."""
         return np.linalg.norm(p - np.asarray(self.center), axis=-1) - self.radius
 
     def distance(self, p: np.ndarray) -> np.ndarray:
+        """Distance of points ``p`` from the circle, mm."""
         return np.abs(self.signed_error(p))
 
 

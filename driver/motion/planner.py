@@ -77,6 +77,7 @@ class Plan:
 
     @property
     def ticks(self) -> int:
+        """How many ticks the plan lasts."""
         return self.ref_mm.shape[0]
 
 

@@ -18,6 +18,7 @@ _KNOWN = set("TPXYZABCUVWDIJQ")
 
 @dataclass(frozen=True)
 class Tool:
+    """One tool of a LinuxCNC tool table (T, P, Z and D columns and the comment)."""
     number: int
     pocket: int
     length_mm: float            # Z: the tool length offset G43 applies

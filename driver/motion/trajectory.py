@@ -25,6 +25,9 @@ from machine.model import Machine
 
 @dataclass(frozen=True, eq=False)
 class Trajectory:
+    """A run's reference, one sample per tick and axis, with the nominal path the errors are measured
+    against.
+    """
     dt_s: float
     ref_mm: np.ndarray                 # (ticks, axes)
     measured: np.ndarray               # (ticks,) bool: ticks that count in the metrics
@@ -40,10 +43,12 @@ class Trajectory:
 
     @property
     def ticks(self) -> int:
+        """How many ticks the reference has."""
         return self.ref_mm.shape[0]
 
     @property
     def duration_s(self) -> float:
+        """Its duration, s."""
         return self.ticks * self.dt_s
 
     def contour_error_mm(self, positions_mm: np.ndarray, ticks: np.ndarray | None = None) -> np.ndarray:

@@ -28,6 +28,9 @@ LIMIT_FRACTION = 1.00
 
 
 def frame_bits_worst_case(data_bytes: int) -> int:
+    """Bits on the wire of a classic CAN frame with 11-bit identifier and ``data_bytes`` data bytes,
+    with the worst-case bit stuffing.
+    """
     if not 0 <= data_bytes <= 8:
         raise MotionCardError(f"classic CAN frame of {data_bytes} data bytes: must be 0..8")
     return 8 * data_bytes + 47 + (34 + 8 * data_bytes - 1) // 4
@@ -35,6 +38,7 @@ def frame_bits_worst_case(data_bytes: int) -> int:
 
 @dataclass(frozen=True)
 class BusLoad:
+    """The worst-case share of the bus one control cycle takes."""
     axes: int
     period_s: float
     bitrate_bps: int
@@ -43,11 +47,13 @@ class BusLoad:
 
     @property
     def percent(self) -> float:
+        """The load in percent."""
         return 100.0 * self.fraction
 
     profile: str = "card"
 
     def describe(self) -> str:
+        """The load in one line, with what it was computed for."""
         return (f"worst-case bus load {self.percent:.1f} % ({self.bits_per_cycle:.0f} bits per "
                 f"{self.period_s * 1e3:g} ms cycle at {self.bitrate_bps / 1e6:g} Mbit/s, {self.axes} axes, "
                 f"{self.profile} profile)")
@@ -63,6 +69,10 @@ IO_POSITION_BYTES = 4         # a CiA 406 encoder's TPDO1: 0x6004 (U32)
 
 def bus_load(axes: int, period_s: float, bitrate_bps: int, *, high_resolution_position: bool = False,
              heartbeat_period_s: float = 0.1, profile: str = "card") -> BusLoad:
+    """The worst-case bus load of one cycle of ``axes`` axes every ``period_s`` at ``bitrate_bps``:
+    SYNC, commands, feedback (and the exact positions when ``high_resolution_position``), heartbeats
+    every ``heartbeat_period_s``, in the frames of ``profile``.
+    """
     if axes < 1:
         raise MotionCardError(f"{axes} axes: need at least one")
     if not (period_s > 0 and math.isfinite(period_s)):

@@ -97,10 +97,12 @@ class DriveState(Enum):
 
     @property
     def bits(self) -> int:
+        """The statusword bits that show the state."""
         return self.value[1]
 
     @classmethod
     def from_statusword(cls, statusword: int) -> "DriveState | None":
+        """The state ``statusword`` shows, or None when its bits match none."""
         for s in cls:
             mask, value = s.value
             if statusword & mask == value:

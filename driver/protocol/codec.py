@@ -42,6 +42,7 @@ U16_MAX = 0xFFFF
 
 
 class FrameKind(Enum):
+    """What a frame is, by its identifier (``classify``)."""
     NMT = "nmt"
     SYNC = "sync"
     EMCY = "emcy"
@@ -77,10 +78,12 @@ def classify(can_id: int) -> tuple[FrameKind, int]:
 
 
 def saturate_u8(n: int) -> int:
+    """``n`` clamped to 0..255."""
     return 255 if n > 255 else (0 if n < 0 else n)
 
 
 def saturate_u16(n: int) -> int:
+    """``n`` clamped to 0..65535."""
     return U16_MAX if n > U16_MAX else (0 if n < 0 else n)
 
 
@@ -91,45 +94,59 @@ def wrap_int32(n: int) -> int:
 
 # -- encoders -----------------------------------------------------------------------------------
 def encode_nmt(command: ids.NmtCommand | int, node_id: int) -> bytes:
+    """NMT frame: ``command`` to ``node_id`` (0: all)."""
     return NMT.pack(int(command), node_id)
 
 
 def encode_sync(counter: int) -> bytes:
+    """SYNC frame with ``counter`` (1-240); empty for 0 (a SYNC without counter)."""
     return SYNC.pack(counter) if counter else b""
 
 
 def encode_command(code: int, control: int, cycle: int) -> bytes:
+    """Card RPDO1: D/A ``code``, control word ``control``, the SYNC counter ``cycle`` it answers."""
     return COMMAND.pack(code, control, cycle, 0)
 
 
 def encode_feedback(count: int, status: int, sync_counter: int, misses: int) -> bytes:
+    """Card TPDO1: encoder ``count`` (wrapped to int32), ``status`` word, ``sync_counter`` echo,
+    consecutive ``misses`` (saturated).
+    """
     return FEEDBACK.pack(wrap_int32(count), status, sync_counter, saturate_u8(misses))
 
 
 def encode_position(position_mm: float) -> bytes:
+    """Card TPDO2: the exact position ``position_mm`` as float64 (emulator without quantization)."""
     return POSITION.pack(position_mm)
 
 
 def encode_counters(malformed: int, missed: int, trips: int, consecutive: int, state: int) -> bytes:
+    """Card TPDO3: ``malformed``, ``missed``, ``trips`` (saturated to 16 bits), ``consecutive`` misses
+    and the watchdog ``state``.
+    """
     return COUNTERS.pack(saturate_u16(malformed), saturate_u16(missed), saturate_u16(trips),
                          saturate_u8(consecutive), state)
 
 
 def encode_emcy(code: ids.EmcyCode | int, register: int, detail: int = 0, count: int = 0,
                 sync_counter: int = 0) -> bytes:
+    """EMCY frame: error ``code``, error ``register``, ``detail``, ``count`` and ``sync_counter``."""
     return EMCY.pack(int(code), int(register), saturate_u8(detail), saturate_u16(count), sync_counter, 0)
 
 
 def encode_heartbeat(state: ids.NmtState | int) -> bytes:
+    """Heartbeat frame: NMT ``state``."""
     return HEARTBEAT.pack(int(state))
 
 
 # -- decoders (None for a payload of the wrong length) -------------------------------------------
 def decode_nmt(data: bytes) -> tuple[int, int] | None:
+    """An NMT frame's (command, node id), or None for a wrong length."""
     return NMT.unpack(data) if len(data) == NMT.size else None
 
 
 def decode_sync(data: bytes) -> int | None:
+    """A SYNC frame's counter (0 for none), or None for a wrong length."""
     n = len(data)
     if n == 1:
         return data[0]
@@ -137,6 +154,7 @@ def decode_sync(data: bytes) -> int | None:
 
 
 def decode_command(data: bytes) -> tuple[int, int, int] | None:
+    """Card RPDO1's (code, control, cycle), or None for a wrong length."""
     if len(data) != COMMAND.size:
         return None
     code, control, cycle, _ = COMMAND.unpack(data)
@@ -144,10 +162,12 @@ def decode_command(data: bytes) -> tuple[int, int, int] | None:
 
 
 def decode_feedback(data: bytes) -> tuple[int, int, int, int] | None:
+    """Card TPDO1's (count, status, SYNC echo, misses), or None for a wrong length."""
     return FEEDBACK.unpack(data) if len(data) == FEEDBACK.size else None
 
 
 def decode_position(data: bytes) -> float | None:
+    """Card TPDO2's exact position in mm, or None for a wrong length."""
     return POSITION.unpack(data)[0] if len(data) == POSITION.size else None
 
 
@@ -159,14 +179,19 @@ def encode_inputs(inputs: int, latch_count: int, latches: int, sync_counter: int
 
 
 def decode_inputs(data: bytes) -> tuple[int, int, int, int] | None:
+    """Card TPDO4's (inputs, index latch count, latches, SYNC echo), or None for a wrong length."""
     return INPUTS.unpack(data) if len(data) == INPUTS.size else None
 
 
 def decode_counters(data: bytes) -> tuple[int, int, int, int, int] | None:
+    """Card TPDO3's (malformed, missed, trips, consecutive, watchdog state), or None for a wrong
+    length.
+    """
     return COUNTERS.unpack(data) if len(data) == COUNTERS.size else None
 
 
 def decode_emcy(data: bytes) -> tuple[int, int, int, int, int] | None:
+    """An EMCY frame's (code, register, detail, count, SYNC counter), or None for a wrong length."""
     if len(data) != EMCY.size:
         return None
     code, register, detail, count, sync_counter, _ = EMCY.unpack(data)
@@ -174,6 +199,7 @@ def decode_emcy(data: bytes) -> tuple[int, int, int, int, int] | None:
 
 
 def decode_heartbeat(data: bytes) -> int | None:
+    """A heartbeat's NMT state byte, or None for a wrong length."""
     return data[0] if len(data) == 1 else None
 
 

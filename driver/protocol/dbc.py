@@ -86,6 +86,7 @@ def render() -> str:
 
 
 def shipped_text() -> str:
+    """The DBC file of the protocol as shipped (driver/protocol/data/motioncard.dbc)."""
     return (resources.files("driver.protocol") / "data" / "motioncard.dbc").read_text(encoding="utf-8")
 
 

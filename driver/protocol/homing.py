@@ -36,6 +36,7 @@ from driver.protocol.cia402 import HomingMethod as M
 
 
 class Event(Enum):
+    """What a homing step waits for: a switch turning on or off, or the encoder's index pulse."""
     NEG_ON = (NEGATIVE_LIMIT, True)
     NEG_OFF = (NEGATIVE_LIMIT, False)
     POS_ON = (POSITIVE_LIMIT, True)
@@ -45,6 +46,9 @@ class Event(Enum):
     INDEX = (0, True)
 
     def happened(self, inputs: int, index_seen: bool) -> bool:
+        """The event is the case now: its switch bit at its level in ``inputs``, or for the index,
+        ``index_seen``.
+        """
         bit, level = self.value
         if not bit:
             return index_seen

@@ -28,6 +28,7 @@ SYNC_COUNTER_MAX = 240     # CiA 301: the SYNC counter runs 1 .. overflow value 
 
 
 def cob_id(base: int, node_id: int) -> int:
+    """The identifier of a node's object: ``base`` + ``node_id``; a node id outside 1-127 is refused."""
     if not MIN_NODE_ID <= node_id <= MAX_NODE_ID:
         raise ValueError(f"node id {node_id}: must be in [{MIN_NODE_ID}, {MAX_NODE_ID}]")
     return base + node_id
@@ -39,6 +40,7 @@ def next_sync_counter(counter: int) -> int:
 
 
 class NmtCommand(IntEnum):
+    """The NMT command specifiers (CiA 301)."""
     START = 0x01                 # -> OPERATIONAL
     STOP = 0x02                  # -> STOPPED
     ENTER_PRE_OPERATIONAL = 0x80
@@ -111,6 +113,7 @@ class EmcyCode(IntEnum):
 
 
 class ErrorRegister(IntFlag):
+    """The error register's bits (0x1001, CiA 301) that the nodes set."""
     NONE = 0
     GENERIC = 0x01
     COMMUNICATION = 0x10

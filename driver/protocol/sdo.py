@@ -29,6 +29,7 @@ ABORT_CODES = {
 
 
 class SdoAbort(Exception):
+    """A node refused an SDO transfer: ``index``, ``subindex`` and the CiA 301 abort ``code``."""
     def __init__(self, index: int, subindex: int, code: int):
         self.index, self.subindex, self.code = index, subindex, code
         super().__init__(f"SDO abort 0x{code:08X} ({ABORT_CODES.get(code, 'unknown code')}) "
@@ -36,6 +37,7 @@ class SdoAbort(Exception):
 
 
 def upload_request(index: int, subindex: int) -> bytes:
+    """The client's initiate-upload request for ``index``:``subindex``."""
     return MULTIPLEXER.pack(0x40, index, subindex) + bytes(4)
 
 
@@ -67,11 +69,13 @@ def _answer_command(frame: bytes, index: int, subindex: int) -> int | None:
 
 
 def segment_request(toggle: int) -> bytes:
+    """The client's upload-segment request with ``toggle`` (0x00 or 0x10)."""
     return bytes([0x60 | (toggle & 0x10)]) + bytes(7)
 
 
 @dataclass(frozen=True)
 class InitiateAnswer:
+    """A server's answer to an initiate upload: the value, or the size of the segments to come."""
     data: bytes | None        # the value (expedited), or None: segments follow
     size: int | None          # the announced size of a segmented transfer
 

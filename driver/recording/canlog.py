@@ -40,15 +40,18 @@ class McapWriter(SizedMessageWriter):
         self._finished = False
 
     def on_message_received(self, msg: can.Message) -> None:
+        """Write ``msg`` to the file (python-can's ``Listener`` interface), at its own timestamp."""
         t_ns = int(round(msg.timestamp * 1e9))
         channel = "" if msg.channel is None else str(msg.channel)
         self._mcap.add_message(self._channel, log_time=t_ns, publish_time=t_ns,
                                data=_dumps(frame_json(msg, t_ns, channel)).encode())
 
     def file_size(self) -> int:
+        """Bytes written so far (python-can's size-based rotation asks)."""
         return self.file.tell()
 
     def stop(self) -> None:
+        """Finish the file (summary and footer) and close it."""
         if not self._finished:
             self._finished = True
             self._mcap.finish()
@@ -71,4 +74,5 @@ class McapReader(MessageReader):
             yield frame_message(m)
 
     def stop(self) -> None:
+        """Nothing to release: the file was read when iterated."""
         pass

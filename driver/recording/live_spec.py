@@ -34,6 +34,7 @@ class LiveSpec:
 
     @property
     def loopback(self) -> bool:
+        """The server listens on a loopback address only."""
         if self.host == "localhost":
             return True
         try:
@@ -43,6 +44,7 @@ class LiveSpec:
 
     @property
     def address(self) -> str:
+        """host:port as a viewer connects to it."""
         return self.host_port(self.port)
 
     def host_port(self, port: int) -> str:

@@ -37,6 +37,7 @@ class Recovery:
     stopped_because: str = ""      # why reading stopped early ("" when complete)
 
     def describe(self) -> str:
+        """How complete the file was, in one line."""
         if self.complete:
             return f"complete file: {self.messages} messages in {self.chunks} chunks"
         pct = 100.0 * self.bytes_read / self.size_bytes if self.size_bytes else 0.0
@@ -55,18 +56,35 @@ class LogMessage:
     data: bytes
 
     def json(self) -> Any:
+        """The message's JSON payload, decoded."""
         return json.loads(self.data)
 
 
 @dataclass
 class LogContents:
-    """What could be read of a recording: messages by topic, metadata, schemas and how complete it was."""
+    """What could be read of a recording: messages by topic, metadata, schemas and how complete it was.
+
+    Attributes
+    ----------
+    path : str
+        The file read.
+    recovery : Recovery
+        How complete the file was and what reading it recovered.
+    metadata : dict[str, dict[str, str]]
+        The MCAP metadata records by name.
+    schemas : dict[str, tuple[str, bytes]]
+        Name -> (encoding, data)
+    channels : dict[str, str]
+        Topic -> schema name.
+    messages : dict[str, list[LogMessage]]
+        The messages by topic, in log-time order.
+    """
 
     path: str
     recovery: Recovery
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
-    schemas: dict[str, tuple[str, bytes]] = field(default_factory=dict)     # name -> (encoding, data)
-    channels: dict[str, str] = field(default_factory=dict)                  # topic -> schema name
+    schemas: dict[str, tuple[str, bytes]] = field(default_factory=dict)
+    channels: dict[str, str] = field(default_factory=dict)
     messages: dict[str, list[LogMessage]] = field(default_factory=lambda: defaultdict(list))
 
     def topic(self, name: str) -> list[LogMessage]:
@@ -127,7 +145,8 @@ def iter_records(path: str | Path, recovery: Recovery) -> Iterator[object]:
 
 
 def read_log(path: str | Path, topics: set[str] | None = None) -> LogContents:
-    """Everything readable in the file (only ``topics`` when given)."""
+    """Everything readable in the MCAP file ``path`` (only ``topics`` when given), also of a file cut
+    short or damaged: ``LogContents.recovery`` says what was recovered."""
     path = str(path)
     try:
         size = os.path.getsize(path)

@@ -224,6 +224,9 @@ class Recorder:
 
 
 def software_versions() -> dict[str, str]:
+    """The versions of motioncard, Python and the libraries that shape a log's numbers, for its
+    metadata.
+    """
     import platform
 
     import mcap
@@ -235,4 +238,5 @@ def software_versions() -> dict[str, str]:
 
 
 def metadata_strings(values: dict[str, Any]) -> dict[str, str]:
+    """``values`` as MCAP metadata: strings kept, anything else as its repr."""
     return {k: v if isinstance(v, str) else repr(v) for k, v in values.items()}

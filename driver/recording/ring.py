@@ -48,6 +48,7 @@ class ShmRing:
     # -- consumer ---------------------------------------------------------------------------------
     @property
     def written(self) -> int:
+        """How many records were ever written (the head)."""
         return int(self._head[0])
 
     def read_since(self, seen: int) -> tuple[np.ndarray, int, int]:

@@ -22,6 +22,7 @@ from machine.model import Machine, parse_machine
 
 @dataclass
 class AxisSignals:
+    """One axis's signals of a run, tick by tick, as read from its log."""
     name: str
     tick: np.ndarray
     reference_mm: np.ndarray
@@ -50,6 +51,7 @@ class RunLog:
 
     @classmethod
     def open(cls, path: str | Path) -> "RunLog":
+        """The run log of the MCAP file ``path``."""
         return cls(read_log(path))
 
     # -- metadata ----------------------------------------------------------------------------------
@@ -71,14 +73,17 @@ class RunLog:
 
     @property
     def run(self) -> dict[str, str]:
+        """The run's metadata record (case, mode, ...)."""
         return self._meta("run")
 
     @property
     def case(self) -> str:
+        """The case the run ran."""
         return self.run["case"]
 
     @property
     def mode(self) -> str:
+        """realtime or lockstep ("?" for a log without it)."""
         return self.run.get("mode", "?")
 
     @cached_property
@@ -92,6 +97,7 @@ class RunLog:
 
     @property
     def label(self) -> str:
+        """The run in a few words, as reports and plots name it."""
         p = self.params
         if p.get("kind") == "circle":
             return f"case {self.case} {p['feed_mm_min']:g} mm/min {p['direction'].upper()}"
@@ -120,6 +126,7 @@ class RunLog:
 
     @property
     def ticks(self) -> int:
+        """How many ticks were logged."""
         return len(self.axes[0].tick) if self.axes else 0
 
     @cached_property
@@ -137,10 +144,13 @@ class RunLog:
                 "tracking_error_mm": _column(rows, "tracking_error_mm"), "measured": _column(rows, "measured", bool)}
 
     def positions(self) -> np.ndarray:
+        """Measured positions (ticks, axes), mm."""
         return np.stack([a.position_mm for a in self.axes], axis=1)
 
     def references(self) -> np.ndarray:
+        """References (ticks, axes), mm."""
         return np.stack([a.reference_mm for a in self.axes], axis=1)
 
     def fresh(self) -> np.ndarray:
+        """Per tick: every axis's feedback was fresh."""
         return np.logical_and.reduce([a.fresh for a in self.axes])

@@ -79,6 +79,7 @@ EVENTS_TOPIC = "/events"
 
 
 def axis_topic(name: str) -> str:
+    """The MCAP topic of axis ``name``'s signals."""
     return f"/axis/{name}"
 
 
@@ -91,4 +92,5 @@ def topics(axis_names) -> dict[str, str]:
 
 
 def schema_bytes(name: str) -> bytes:
+    """The JSON schema ``name`` as the log stores it (compact)."""
     return json.dumps(SCHEMAS[name], separators=(",", ":")).encode()

@@ -44,12 +44,14 @@ VIEWER_CONNECT_S = 120.0
 
 
 def free_port() -> int:
+    """A TCP port on 127.0.0.1 that is free now."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
 
 def topic_counts(path: Path) -> dict[str, int]:
+    """How many messages each topic of the MCAP file ``path`` holds."""
     out: dict[str, int] = {}
     with open(path, "rb") as f:
         for _, channel, _ in make_reader(f).iter_messages():
@@ -98,6 +100,9 @@ def _one_run(variant: str, machine: Machine, doc: dict, seconds: float, case: Ca
 def live_bench(machine: Machine, doc: dict, seconds: float, case: Case = Case.C, fifo: bool = True, repeats: int = 3,
                progress: Callable[[str], None] = lambda s: None, sync_timeout_s: float = BENCH_SYNC_TIMEOUT_S,
                workdir: Path | None = None, stall_s: float = STALL_S) -> dict[str, Any]:
+    """``motioncard bench --live``: real-time runs of ``seconds`` of ``case`` without and with the live
+    view (and its viewers), ``repeats`` times each, and what the view costs the loop.
+    """
     tmp = workdir or Path(tempfile.mkdtemp(prefix="motioncard-bench-live-"))
     ctl_cpu, emu_cpu = rt.cpu_split() if fifo else (None, None)
     realtime = rt.RealtimeSettings.controller(ctl_cpu) if fifo else rt.RealtimeSettings()

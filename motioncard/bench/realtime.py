@@ -66,6 +66,7 @@ def percentiles(x_s: np.ndarray, keys=("p50", "p99")) -> dict[str, float]:
 
 
 def longest_run(flags: np.ndarray) -> int:
+    """The longest run of consecutive true values in ``flags``."""
     best = cur = 0
     for f in flags:
         cur = cur + 1 if f else 0
@@ -142,6 +143,9 @@ def in_process_cps(machine: Machine, doc: dict, case: Case, ticks_s: float, tmp:
 
 
 def simulation_cps(machine: Machine, doc: dict, case: Case, ticks_s: float, tmp: Path) -> float:
+    """Cycles per second of the pure simulation (in-process axes, with the recorder) of ``case`` over
+    ``ticks_s`` seconds of reference.
+    """
     from driver.card.stepped_backend import SteppedBackend
     from emulator.direct import DirectAxes
     axes = DirectAxes(machine)
@@ -182,6 +186,9 @@ def late_fraction(late_s: np.ndarray) -> float:
 
 
 def realtime_summary(result: RunResult, period_s: float) -> dict[str, Any]:
+    """The real-time figures of ``result``: lateness percentiles, the share later than 500 us, missed
+    deadlines and their longest run, round trip, compute and log hand-off.
+    """
     late = result.lateness_s
     cycles = missed_cycles(result, period_s)
     return {
@@ -202,6 +209,9 @@ def run_bench(machine: Machine, doc: dict, seconds: float, case: Case = Case.C, 
               progress: Callable[[str], None] = lambda s: None, lockstep_s: float = 5.0,
               sync_timeout_s: float = BENCH_SYNC_TIMEOUT_S, workdir: Path | None = None,
               batch_members: int = 1000, sweep_samples: int = 500) -> dict[str, Any]:
+    """``motioncard bench``: a real-time run of ``seconds`` of ``case`` against the emulator beside a
+    bare loop, then lockstep, pure-simulation and batch speeds; returns every figure.
+    """
     tmp = workdir or Path(tempfile.mkdtemp(prefix="motioncard-bench-"))
     ctl_cpu, emu_cpu = rt.cpu_split() if fifo else (None, None)
     realtime = rt.RealtimeSettings.controller(ctl_cpu) if fifo else rt.RealtimeSettings()

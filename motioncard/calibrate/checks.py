@@ -32,6 +32,7 @@ DOMINANT = 1.0
 
 @dataclass(frozen=True)
 class Spikes:
+    """The largest reversal spike of a circle run against its RMS contour error."""
     case: str
     contour_rms_mm: float
     spike_mm: float                # the largest reversal spike (its size)
@@ -39,13 +40,16 @@ class Spikes:
 
     @property
     def ratio(self) -> float:
+        """The spike over the RMS contour error."""
         return self.spike_mm / self.contour_rms_mm if self.contour_rms_mm > 0 else float("inf")
 
     @property
     def dominant(self) -> bool:
+        """The spike dominates the error (ratio >= DOMINANT)."""
         return self.ratio >= DOMINANT
 
     def as_dict(self) -> dict[str, Any]:
+        """The figures for JSON."""
         return {"case": self.case, "contour_rms_mm": self.contour_rms_mm, "spike_mm": self.spike_mm,
                 "angle_deg": self.angle_deg, "ratio": self.ratio, "dominant": self.dominant}
 

@@ -34,6 +34,7 @@ OUTSIDE_WEIGHT = 4.0                    # and each log unit beyond it costs 4 mo
 
 @dataclass
 class FitResult:
+    """The calibration's best parameter vector, its cost, its Table I cells and what the search took."""
     x: np.ndarray
     cost: float
     cells_mm: np.ndarray
@@ -54,6 +55,9 @@ def cost_of(cells_mm: np.ndarray) -> np.ndarray:
 
 def calibrate(base: Machine, settings: FitSettings = FitSettings(),
               progress: Callable[[int, int, float], None] = lambda done, of, best: None) -> FitResult:
+    """Fit the emulator's unknowns of ``base`` so that its lockstep Table I matches the paper's:
+    differential evolution over the batch simulator, then a compass search, seeded by ``settings``.
+    """
     settings.check()
     axes = [a.name for a in base.axes]
     t0 = time.perf_counter()

@@ -25,6 +25,9 @@ RESOLUTIONS_COUNTS_PER_MM = (2000.0, 1600.0, 1000.0, 800.0, 500.0, 400.0, 200.0)
 
 @dataclass(frozen=True)
 class Parameter:
+    """One unknown the calibration fits: a machine-file field with its bounds, unit and the reason for
+    them.
+    """
     name: str                 # the dotted field, with "{axis}" for a per-axis one
     lo: float
     hi: float
@@ -67,14 +70,19 @@ def parameters(axes: Sequence[str]) -> list[tuple[str, Parameter]]:
 
 
 def vector_name(axis: str, p: Parameter) -> str:
+    """The machine-file field of parameter ``p`` for ``axis``."""
     return p.name.format(axis=axis) if "{axis}" in p.name else (f"axes.{axis}.{p.name}" if axis else p.name)
 
 
 def bounds(axes: Sequence[str]) -> list[tuple[float, float]]:
+    """The bounds of every parameter of ``axes``, in the parameter vector's order."""
     return [(p.lo, p.hi) for _, p in parameters(axes)]
 
 
 def integrality(axes: Sequence[str]) -> np.ndarray:
+    """Which entries of the parameter vector of ``axes`` are integers (indices into the encoder
+    resolutions).
+    """
     return np.array([p.integer for _, p in parameters(axes)])
 
 
@@ -107,4 +115,5 @@ def overrides(axes: Sequence[str], x: Sequence[float]) -> dict[str, Any]:
 
 
 def significant(v: float, digits: int = 6) -> float:
+    """``v`` rounded to ``digits`` significant digits (as the twin's file writes it)."""
     return float(f"{v:.{digits}g}")

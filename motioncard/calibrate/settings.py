@@ -19,6 +19,9 @@ class Circle:
 
 @dataclass(frozen=True)
 class FitSettings:
+    """How the calibration searches: seed, generations, population, polish iterations and the circle it
+    runs.
+    """
     seed: int = 20130601
     generations: int = 60          # differential evolution's maxiter
     population: int = 10           # its popsize: members = population x parameters
@@ -26,6 +29,7 @@ class FitSettings:
     circle: Circle = Circle()
 
     def check(self) -> None:
+        """Refuse settings outside their ranges, naming the range."""
         if not 1 <= self.generations <= 10_000:
             raise MotionCardError(f"generations {self.generations}: must be in [1, 10000]")
         if not 2 <= self.population <= 100:

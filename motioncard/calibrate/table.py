@@ -29,6 +29,7 @@ PAPER_MM = np.array([getattr(table_i(feed, case), f"{metric}_rms_mm") for feed, 
 
 
 def cell_label(cell: tuple[float, str, str]) -> str:
+    """A Table I cell (feed, case, metric) in words, e.g. "C 5000 contour"."""
     feed, case, metric = cell
     return f"{case} {feed:g} {metric}"
 

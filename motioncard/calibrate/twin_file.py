@@ -68,6 +68,9 @@ def friction_model(overrides: dict, axis: str) -> dict[str, float]:
 
 def twin_text(base: Machine, x: Sequence[float], cells_mm: np.ndarray, name: str, command: str,
               cost: float) -> str:
+    """The twin's machine file: ``base`` with the fitted vector ``x`` and a header with its
+    ``cells_mm`` beside the paper's, the ``cost`` and the ``command`` that wrote it, named ``name``.
+    """
     axes = [a.name for a in base.axes]
     fitted = par.overrides(axes, x)
     for a in axes:

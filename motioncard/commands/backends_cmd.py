@@ -21,6 +21,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard backends`` and its options to ``sub`` (the subparsers)."""
     p = sub.add_parser("backends", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--json", action="store_true", help="print the list as JSON")
@@ -28,6 +29,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard backends`` with its parsed ``args``; the exit status."""
     from driver.card.plugins import BUILT_IN, backend_plugins, shadowing
     plugins = backend_plugins()
     for line in shadowing():

@@ -34,6 +34,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard bench`` and its options to ``sub`` (the subparsers)."""
     p = sub.add_parser("bench", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_machine_arg(p)
@@ -60,6 +61,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard bench`` with its parsed ``args``; the exit status."""
     from driver.control.cases import Case
     from machine.errors import MotionCardError
     from motioncard.bench.realtime import run_bench

@@ -35,6 +35,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard calibrate`` and its options to ``sub`` (the subparsers)."""
     from motioncard.calibrate.settings import FitSettings
     d = FitSettings()
     p = sub.add_parser("calibrate", help=HELP, description=HELP, epilog=EPILOG,
@@ -58,6 +59,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard calibrate`` with its parsed ``args``; the exit status."""
     from pathlib import Path
 
     from machine.errors import MotionCardError

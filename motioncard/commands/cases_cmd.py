@@ -23,6 +23,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard cases`` and its options to ``sub`` (the subparsers)."""
     p = sub.add_parser("cases", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--json", action="store_true", help="print the list as JSON")
@@ -30,6 +31,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard cases`` with its parsed ``args``; the exit status."""
     from driver.control.cases import Case
     from machine.version import __version__
     rows = []

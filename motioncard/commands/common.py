@@ -10,12 +10,14 @@ from machine.errors import MotionCardError
 
 
 def add_machine_arg(parser: argparse.ArgumentParser) -> None:
+    """Add ``--machine FILE|NAME`` to ``parser``."""
     parser.add_argument("--machine", metavar="FILE|NAME", default=None,
                         help="machine description (TOML file), or the name of a packaged machine "
                              "(machine/data/<name>.toml: dyna1007); default: the packaged DYNA 1007")
 
 
 def add_profile_arg(parser: argparse.ArgumentParser) -> None:
+    """Add ``--profile card|cia402`` to ``parser``."""
     from machine.model import PROFILES, Profile
     parser.add_argument("--profile", choices=PROFILES, type=Profile,
                         help="device profile of every axis's node, overriding the machine file's `profile`: "

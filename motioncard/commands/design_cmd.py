@@ -22,6 +22,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard design`` and its options to ``sub`` (the subparsers)."""
     p = sub.add_parser("design", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_machine_arg(p)
@@ -66,6 +67,7 @@ def _case_summary(doc: dict, case) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard design`` with its parsed ``args``; the exit status."""
     from design import document, report
     from design.machine_design import design_machine
 

@@ -32,6 +32,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard eds`` and its options to ``sub`` (the subparsers)."""
     p = sub.add_parser("eds", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_machine_arg(p)
@@ -45,6 +46,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard eds`` with its parsed ``args``; the exit status."""
     from driver.protocol.dictionary import eds_text
     from machine.errors import MotionCardError
     machine = load_machine_arg(args)

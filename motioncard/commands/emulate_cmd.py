@@ -36,6 +36,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard emulate`` and its options to ``sub`` (the subparsers)."""
     from driver.bus.config import add_bus_args
     p = sub.add_parser("emulate", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -98,6 +99,7 @@ def emulator_settings_from_args(machine, args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard emulate`` with its parsed ``args``; the exit status."""
     from driver.bus.config import choose_bus, open_bus
     from driver.protocol.busload import bus_load, check_bus_load
     from emulator.server import Emulator

@@ -18,6 +18,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard export`` and its options to ``sub`` (the subparsers)."""
     p = sub.add_parser("export", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("log", metavar="LOG", help="MCAP recording")
@@ -30,6 +31,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard export`` with its parsed ``args``; the exit status."""
     from driver.analysis.export import export_candump, export_csv
     from driver.recording.reader import read_log
     from machine.errors import MotionCardError

@@ -48,6 +48,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard home`` and its options to ``sub`` (the subparsers)."""
     p = sub.add_parser("home", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--axes", metavar="X,Y", help="the axes to home, comma-separated (default all, in sequence order)")
@@ -77,16 +78,21 @@ class HomingSession:
         self.homing = None
 
     def before(self, backend) -> None:
+        """Before the run: configure the drives' homing (a drive homes itself)."""
         from driver.control.homing import configure_drive_homing
         if self.drive:
             configure_drive_homing(backend, self.machine, self.order)
 
     def watch(self, card):
+        """The run's ``Watch``: the card's searches or the drives' own homing."""
         from driver.control.homing import CardHoming, DriveHoming
         self.homing = (DriveHoming if self.drive else CardHoming)(card, self.order)
         return self.homing
 
     def after(self, backend, result, recorder) -> None:
+        """After the run: apply the homes found (card offsets, encoder presets, drives' results) and log
+        them.
+        """
         from driver.control.homing import apply_card_homes, apply_encoder_presets, finish_drive_homes
         from driver.control.log_level import LogLevel
         from driver.control.scheduler import RunStatus
@@ -118,6 +124,7 @@ def hold_trajectory(machine, seconds: float):
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard home`` with its parsed ``args``; the exit status."""
     from motioncard.run.runner import StopFlag
     with StopFlag() as stop:
         return _home(args, stop)

@@ -34,6 +34,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard identify`` and its options to ``sub`` (the subparsers)."""
     from driver.bus.config import add_bus_args
     from motioncard.identify.defaults import DEFAULT_MAX_FRF_DEVIATION, DEFAULT_MIN_FIT_PERCENT, DEFAULT_SECONDS
     p = sub.add_parser("identify", help=HELP, description=HELP, epilog=EPILOG,
@@ -87,6 +88,7 @@ def _orders(text: str) -> tuple[int, int]:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard identify`` with its parsed ``args``; the exit status."""
     from driver.recording.runlog import RunLog
     from machine.errors import MotionCardError
     from motioncard.identify.estimate import identify_from_log

@@ -38,6 +38,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard jog`` and its options to ``sub`` (the subparsers)."""
     p = sub.add_parser("jog", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("axis", metavar="AXIS", help="the axis to move (a name of the machine file: x, y, ...)")
@@ -57,6 +58,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard jog`` with its parsed ``args``; the exit status."""
     from motioncard.run.runner import StopFlag
     with StopFlag() as stop:
         return _jog(args, stop)

@@ -25,6 +25,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard layout`` and its options to ``sub`` (the subparsers)."""
     from motioncard.viewer.layouts import FORMATS
     p = sub.add_parser("layout", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -35,6 +36,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard layout`` with its parsed ``args``; the exit status."""
     from motioncard.viewer.layouts import DEFAULT_AXES, layout_text, shipped_path
     axes = tuple(load_machine_arg(args).axis_names)
     text = shipped_path(args.format).read_text(encoding="utf-8") if axes == DEFAULT_AXES else layout_text(args.format, axes)

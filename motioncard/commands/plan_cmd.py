@@ -40,6 +40,7 @@ per axis in the machine file's order, inside the soft limits), or at machine zer
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard plan`` and its options to ``sub`` (the subparsers)."""
     p = sub.add_parser("plan", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("program", metavar="FILE.ngc", help="the part program")
@@ -54,6 +55,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard plan`` with its parsed ``args``; the exit status."""
     import sys
 
     from driver.analysis.plan_analysis import analyse_plan, exact_stop_program

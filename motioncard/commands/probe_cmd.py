@@ -35,6 +35,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard probe`` and its options to ``sub`` (the subparsers)."""
     from driver.bus.config import add_bus_args
     p = sub.add_parser("probe", aliases=["status"], help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -50,6 +51,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard probe`` with its parsed ``args``; the exit status."""
     from driver.bus.config import choose_bus, open_bus
     from motioncard.run.probe import check_probe_settings, probe_machine
 

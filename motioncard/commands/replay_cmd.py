@@ -31,6 +31,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard replay`` and its options to ``sub`` (the subparsers)."""
     from driver.bus.config import add_bus_args
 
     from .run_common import add_live_args
@@ -52,6 +53,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard replay`` with its parsed ``args``; the exit status."""
     from driver.recording.reader import read_log
     from machine.errors import MotionCardError
 

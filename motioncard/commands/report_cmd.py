@@ -24,6 +24,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard report`` and its options to ``sub`` (the subparsers)."""
     p = sub.add_parser("report", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("logs", nargs="+", metavar="LOG", help="MCAP recordings")
@@ -34,6 +35,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard report`` with its parsed ``args``; the exit status."""
     from driver.analysis.report import build_report, public, text
     from driver.recording.runlog import RunLog
     from machine.errors import MotionCardError

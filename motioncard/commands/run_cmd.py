@@ -52,6 +52,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard run`` and its options to ``sub`` (the subparsers)."""
     p = sub.add_parser("run", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--case", default="C", help="A (position control), B (A + DOB), C (B + matched ZPETC); beyond the "
@@ -76,6 +77,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard run`` with its parsed ``args``; the exit status."""
     from motioncard.run.runner import StopFlag
     with StopFlag() as stop:                  # from the start: a SIGTERM while it designs is handled too
         return _run(args, stop)

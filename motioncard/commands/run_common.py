@@ -72,6 +72,7 @@ def live_spec(args, period_s: float):
 
 
 def load_design(machine, path: str | None) -> dict:
+    """The design document of ``path``, or one computed now for ``machine`` when ``path`` is None."""
     from design import document
     from design.machine_design import design_machine
     if path:
@@ -89,10 +90,12 @@ def realtime_settings(args):
 
 
 def stamp() -> str:
+    """The local time as a log name's stamp (YYYYmmdd-HHMMSS)."""
     return time.strftime("%Y%m%d-%H%M%S")
 
 
 def explicit_channel(args) -> bool:
+    """The command line named a channel itself (``-c``), as ``args`` says."""
     return "channel" in args
 
 

@@ -32,6 +32,7 @@ examples:
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard sweep`` and its options to ``sub`` (the subparsers)."""
     p = sub.add_parser("sweep", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("spec", nargs="?", metavar="SPEC.toml", help="the sweep specification")
@@ -47,6 +48,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard sweep`` with its parsed ``args``; the exit status."""
     from machine.errors import MotionCardError
     from motioncard.sweep.examples import EXAMPLES
     if args.example is not None:

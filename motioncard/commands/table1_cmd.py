@@ -54,6 +54,7 @@ RETURN_FEED_FRACTION = 0.5    # the return move's speed: this fraction of the sl
 
 
 def add_parser(sub) -> None:
+    """Add ``motioncard table1`` and its options to ``sub`` (the subparsers)."""
     p = sub.add_parser("table1", help=HELP, description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--log-dir", metavar="DIR", help="where the six MCAP files go (default logs/<time>-table1)")
@@ -69,6 +70,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``motioncard table1`` with its parsed ``args``; the exit status."""
     from pathlib import Path
 
     from driver.bus.config import choose_bus

@@ -36,6 +36,7 @@ COMPARE_BAND_HZ = (0.1, 100.0)
 
 @dataclass
 class AxisIdentification:
+    """What identification found for one axis: the fit, the frequency response, and how the run went."""
     axis: str
     fit: VelocityLoopFit
     frf: FrequencyResponse
@@ -72,6 +73,9 @@ class AxisIdentification:
 
 @dataclass
 class Identification:
+    """An identification run's result: every axis's, the log it came from, and whether the true plant
+    was known (emulated).
+    """
     machine: Machine
     axes: list[AxisIdentification]
     log_path: str
@@ -175,6 +179,7 @@ def identify_from_log(log: RunLog, orders: tuple[int, int] = (3, 3), window_samp
 
 
 def axis_summary(a: AxisIdentification) -> dict[str, Any]:
+    """Axis ``a``'s identification as the report's figures."""
     f = a.fit
     s: dict[str, Any] = {
         "axis": a.axis, "velocity_num": f.num, "velocity_den": f.den, "num_std": f.num_std, "den_std": f.den_std,

@@ -50,6 +50,9 @@ def run_identification(machine: Machine, plans: dict[str, ExcitationPlan], choic
                        loop_hz: float = DEFAULT_LOOP_HZ, realtime: RealtimeSettings = RealtimeSettings(),
                        emulator_cpu: int | None = None, emulator_args: list[str] | None = None,
                        live=None) -> RunOutcome:
+    """Run the identification experiment of ``plans`` on ``machine`` (over ``choice``'s bus, in
+    ``mode``, logged to ``log_path``) and return its outcome; the rest as for ``motioncard run``.
+    """
     trajectory = identification_trajectory(machine, plans)
     controller = IdentificationController(machine, loop_hz)
     spec = RunSpec(case=Case.A, trajectory=trajectory, mode=mode, log_path=log_path, attach=attach,

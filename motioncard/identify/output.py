@@ -51,6 +51,9 @@ def problems(ident: Identification, min_fit_percent: float = DEFAULT_MIN_FIT_PER
 
 
 def identified_machine_text(ident: Identification) -> str:
+    """The machine file with ``ident``'s identified models in place of the old ones, every other line
+    kept and the changes commented.
+    """
     m = ident.machine
     values: dict[str, Any] = {}
     comments: dict[str, str] = {}
@@ -76,6 +79,9 @@ def identified_machine_text(ident: Identification) -> str:
 
 def write_machine_file(ident: Identification, path: str | Path, min_fit_percent: float = DEFAULT_MIN_FIT_PERCENT,
                        max_frf_deviation: float = DEFAULT_MAX_FRF_DEVIATION) -> Path:
+    """Write ``identified_machine_text`` to ``path`` atomically; refused when a fit is below
+    ``min_fit_percent`` or deviates from the frequency response by more than ``max_frf_deviation``.
+    """
     found = problems(ident, min_fit_percent, max_frf_deviation)
     if found:
         raise MotionCardError(f"identify: not writing {path}: " + "; ".join(found))
@@ -92,10 +98,12 @@ def write_machine_file(ident: Identification, path: str | Path, min_fit_percent:
 
 
 def report(ident: Identification) -> dict[str, Any]:
+    """``ident`` as the JSON report's figures."""
     return {"log": ident.log_path, "truth_known": ident.truth_known, "axes": [axis_summary(a) for a in ident.axes]}
 
 
 def report_text(ident: Identification) -> str:
+    """``ident`` in words, as ``motioncard identify`` prints it."""
     lines = [f"identification from {ident.log_path}"]
     for a in ident.axes:
         s = axis_summary(a)
@@ -124,6 +132,7 @@ def report_text(ident: Identification) -> str:
 
 
 def write_report(ident: Identification, path: str | Path) -> Path:
+    """Write ``report(ident)`` as JSON to ``path``."""
     path = Path(path)
     path.write_text(json.dumps(report(ident), indent=2, default=float) + "\n", encoding="utf-8")
     return path

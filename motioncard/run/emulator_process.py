@@ -13,6 +13,9 @@ from machine.errors import RunError
 
 
 class EmulatorProcess:
+    """``motioncard emulate`` as a child process on ``choice``'s bus (``machine_path``, ``extra``
+    arguments), started without the controller's real-time policy and CPU.
+    """
     def __init__(self, choice: BusChoice, machine_path: str | None, extra: list[str] | None = None):
         cmd = [sys.executable, "-m", "motioncard.cli", "emulate", "-q", "-i", choice.interface, "-c", choice.channel]
         if choice.config.get("bitrate"):
@@ -39,6 +42,7 @@ class EmulatorProcess:
             card.service(0.05)
 
     def stop(self, timeout_s: float = 10.0) -> int:
+        """SIGTERM, then SIGKILL after ``timeout_s``; its exit status."""
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
             try:

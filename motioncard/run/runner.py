@@ -46,6 +46,9 @@ REALTIME_LOST_AFTER_S = 0.1    # real time: silence must also last this long (a 
 
 @dataclass
 class RunSpec:
+    """What to run: a case on a trajectory, in a mode, logged where, and how (attach, real-time
+    settings, faults, the live view).
+    """
     case: Case
     trajectory: Trajectory
     mode: Mode
@@ -69,6 +72,9 @@ class RunSpec:
 
 @dataclass
 class RunOutcome:
+    """What a run gave: its result and errors, its log and what it held, the measures in effect and the
+    emulator's exit.
+    """
     spec: RunSpec
     result: RunResult
     errors: PathErrors
@@ -80,9 +86,11 @@ class RunOutcome:
 
     @property
     def ok(self) -> bool:
+        """The run completed."""
         return self.result.status.ok
 
     def summary(self) -> dict[str, Any]:
+        """The run's figures for JSON and the command's output."""
         e = self.errors
         return {"contour_rms_mm": e.contour_rms_mm, "contour_max_mm": e.contour_max_mm,
                 "tracking_rms_mm": e.tracking_rms_mm, "tracking_max_mm": e.tracking_max_mm,
@@ -108,6 +116,7 @@ class StopFlag:
 
     @property
     def set(self) -> bool:
+        """A stop was asked for."""
         return self.count > 0
 
     def __call__(self) -> StopRequest:

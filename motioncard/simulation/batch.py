@@ -44,13 +44,31 @@ from machine.model import Machine
 
 @dataclass
 class BatchResult:
-    """Per member: status, ticks run, positions (ticks, axes) in mm, the D/A clamp share."""
+    """Per member: status, ticks run, positions (ticks, axes) in mm, the D/A clamp share.
+
+    Attributes
+    ----------
+    status : list[RunStatus]
+        Each member's outcome.
+    ticks : np.ndarray
+        (members,) ticks run (the trip tick + 1 for a trip)
+    positions_mm : np.ndarray
+        (members, ticks, axes), measured positions the controller read.
+    shift_mm : np.ndarray
+        (members, axes), start offset: the reference is trajectory + it.
+    trajectory : Trajectory
+        The reference every member followed (before its shift).
+    saturated_share : np.ndarray
+        (members, axes) share of ticks whose D/A command was clamped.
+    messages : list[str]
+        Each member's outcome in words (empty when it completed).
+    """
     status: list[RunStatus]
-    ticks: np.ndarray                       # (members,) ticks run (the trip tick + 1 for a trip)
-    positions_mm: np.ndarray                # (members, ticks, axes), measured positions the controller read
-    shift_mm: np.ndarray                    # (members, axes), start offset: the reference is trajectory + it
+    ticks: np.ndarray
+    positions_mm: np.ndarray
+    shift_mm: np.ndarray
     trajectory: Trajectory
-    saturated_share: np.ndarray             # (members, axes) share of ticks whose D/A command was clamped
+    saturated_share: np.ndarray
     messages: list[str]
 
     def references_mm(self, member: int) -> np.ndarray:
@@ -84,6 +102,15 @@ class BatchSimulator:
     """Members ``(machine, design_doc)``, all with ``case`` on ``trajectory`` (see the module docstring)."""
 
     def __init__(self, members: Sequence[tuple[Machine, dict[str, Any]]], case: Case, trajectory: Trajectory):
+        """Parameters
+        ----------
+        members : sequence of (Machine, dict)
+            Each member's machine and design document; all with the same axes and period.
+        case : ControlCase
+            The case every member runs.
+        trajectory : Trajectory
+            The reference every member follows.
+        """
         if not members:
             raise MotionCardError("batch: no members")
         m0 = members[0][0]

@@ -39,6 +39,7 @@ MAX_BATCH_RETRIES = 3
 
 @dataclass
 class SweepOutcome:
+    """What a sweep did: every run's row, how many ran now and how many were resumed, and its speed."""
     rows: list[dict[str, Any]]
     ran: int                                  # runs simulated now (not resumed)
     resumed: int                              # runs found in DIR already
@@ -76,6 +77,7 @@ class ResultStore:
         spec_file.write_text(spec.text, encoding="utf-8")
 
     def done_rows(self) -> list[dict[str, Any]]:
+        """The rows already in DIR (from earlier batches or an interrupted sweep)."""
         rows = []
         for part in sorted(self.parts.glob("*.parquet")):
             try:
@@ -85,12 +87,14 @@ class ResultStore:
         return rows
 
     def add(self, rows: list[dict[str, Any]]) -> None:
+        """Store one batch's ``rows`` as a part file."""
         name = f"{time.time_ns()}-{os.getpid()}-{rows[0]['index']}"
         tmp = self.parts / f".{name}.tmp"
         pq.write_table(pa.Table.from_pylist(rows), tmp)
         tmp.rename(self.parts / f"{name}.parquet")    # whole parts only: a crash leaves no half file
 
     def write_results(self, rows: list[dict[str, Any]]) -> tuple[Path, Path]:
+        """Write every row of ``rows`` to the results files; their paths."""
         table = pa.Table.from_pylist(sorted(rows, key=lambda r: r["index"]))
         pq.write_table(table, self.dir / "results.parquet")
         pa_csv.write_csv(table, self.dir / "results.csv")

@@ -52,6 +52,7 @@ def unit_of(key: str) -> str:
 
 
 def axis_label(key: str) -> str:
+    """A sweep key as an axis label with its unit, e.g. "feed_mm_min (mm/min)"."""
     unit = unit_of(key)
     return f"{key} ({unit})" if unit else key
 

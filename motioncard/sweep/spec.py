@@ -79,10 +79,12 @@ def check_run_setting(key: str, value: Any, where: str) -> Any:
 
 @dataclass(frozen=True)
 class Distribution:
+    """How a random sweep key is drawn: uniform, normal or a choice."""
     kind: str                       # uniform [low, high], normal [mean, sd], choice [values]
     params: tuple
 
     def sample(self, rng: random.Random) -> Any:
+        """One value drawn with ``rng``."""
         if self.kind == "uniform":
             return rng.uniform(*self.params)
         if self.kind == "normal":
@@ -91,6 +93,7 @@ class Distribution:
 
     @property
     def centre(self) -> Any:
+        """The distribution's centre (the mean, the interval's middle, the first choice)."""
         return (self.params[0] + self.params[1]) / 2 if self.kind == "uniform" else self.params[0]
 
 
@@ -129,6 +132,9 @@ class Run:
 
 @dataclass
 class SweepSpec:
+    """A sweep as its file describes it: the fixed run settings, the grid, the random keys and their
+    count.
+    """
     source: str
     text: str
     run: dict[str, Any]
@@ -139,6 +145,7 @@ class SweepSpec:
 
     @property
     def swept_keys(self) -> list[str]:
+        """Every key the sweep varies: the grid's, then the random ones."""
         return [*self.grid, *self.random]
 
     def runs(self) -> list[Run]:
@@ -162,6 +169,7 @@ class SweepSpec:
 
 
 def load_spec(path: str | Path, machine: Machine) -> SweepSpec:
+    """Read and validate the sweep file ``path`` for ``machine``."""
     return parse_spec(read_text(path, "sweep spec", SpecError), machine, str(path))
 
 

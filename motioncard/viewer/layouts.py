@@ -112,6 +112,7 @@ def layout_text(fmt: str, axis_names=DEFAULT_AXES) -> str:
 
 
 def shipped_path(fmt: str) -> Path:
+    """The packaged viewer layout of format ``fmt`` (foxglove or lichtblick)."""
     return DATA_DIR / f"motioncard-{fmt}.json"
 
 

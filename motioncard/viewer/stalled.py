@@ -59,6 +59,7 @@ def run_viewer(url: str, topics: set[str] | None, connect_s: float, stall_s: flo
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the stalled viewer with ``argv`` (None: the process's); its exit status."""
     p = argparse.ArgumentParser(prog="python -m motioncard.viewer.stalled", description=__doc__.split("\n\n")[0])
     p.add_argument("url")
     p.add_argument("--stall-s", type=float, default=10.0, help="how long to read nothing (default 10)")
