@@ -270,10 +270,7 @@ class DriveMotion:
             self.homing_status = HomingStatus.ERROR_AT_REST if self.v_demand == 0.0 else HomingStatus.ERROR_MOVING
             return
         phases = homing.phases(method, self.inputs.inputs)
-        for k, (direction, speed, event) in enumerate(phases):
-            bit, level = event.value
-            self.st[K.S_PHASES + 4 * k:K.S_PHASES + 4 * k + 4] = direction, speed, bit, level
-        self.st[K.S_N_PHASES], self.st[K.S_PHASE_AT] = len(phases), 0
+        K.set_phases(self.st, [(direction, speed, *event.value) for direction, speed, event in phases])
         self.homing_status = HomingStatus.IN_PROGRESS
         if not phases:
             K.home_found(self._par2, self._st2, 0, float(count))

@@ -58,6 +58,18 @@ H_IN_PROGRESS, H_INTERRUPTED, H_ATTAINED, H_COMPLETED, H_ERROR_MOVING, H_ERROR_A
                               HomingStatus.COMPLETED, HomingStatus.ERROR_MOVING, HomingStatus.ERROR_AT_REST))
 
 
+def set_phases(st_row, phases) -> None:
+    """Put a homing method's search ``phases`` into a drive's state row ``st_row`` and start at the
+    first: each phase is (direction +1/-1, speed code, the 0x60FD bit that ends it or 0 for the
+    index pulse, the level it ends at). Not a kernel: it runs when homing starts, not per SYNC."""
+    if len(phases) > MAX_PHASES:
+        raise ValueError(f"{len(phases)} homing phases: the state row holds at most {MAX_PHASES}")
+    for k, phase in enumerate(phases):
+        st_row[S_PHASES + 4 * k:S_PHASES + 4 * k + 4] = phase
+    st_row[S_N_PHASES] = len(phases)
+    st_row[S_PHASE_AT] = 0
+
+
 @kernel
 def clip_user(par, st, j, user):
     """A user position (0x607A, 0x60C1) within the software limits 0x607D; clipping sets 'limited'."""

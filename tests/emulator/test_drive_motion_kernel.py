@@ -168,3 +168,12 @@ def test_a_reset_keeps_the_home_and_forgets_the_move():
         False, None, False, 40.0, 7.0, 70)
     m.power_on()
     assert (m.homed, m.home_shift, m.homing_status) == (False, 0, HomingStatus.INTERRUPTED)
+
+
+def test_set_phases_lays_the_search_out_in_the_state_row_and_refuses_more_than_it_holds():
+    st = np.full(K.N_ST, 7.0)
+    K.set_phases(st, [(-1, 0, 1, 1), (1, 1, 0, 1)])
+    assert st[K.S_PHASES:K.S_PHASES + 8].tolist() == [-1, 0, 1, 1, 1, 1, 0, 1]
+    assert st[K.S_N_PHASES] == 2 and st[K.S_PHASE_AT] == 0
+    with pytest.raises(ValueError, match="5 homing phases: the state row holds at most 4"):
+        K.set_phases(st, [(1, 0, 1, 1)] * 5)
