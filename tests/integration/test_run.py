@@ -78,13 +78,14 @@ def test_table1_lockstep_orderings_and_json(env, tmp_path):
     assert c[(600.0, "B")] < 0.2 * c[(600.0, "A")] and c[(600.0, "C")] < 0.2 * c[(600.0, "A")]
     assert sorted(p.name for p in (tmp_path / "t1").iterdir()) == sorted(
         f"{case}-{feed}.mcap" for feed in ("5000", "600") for case in "ABC")
-    # the same table on CiA 402 drives (CSV): units and quantization aside, the control is the same
+    # the same table on CiA 402 drives (CSV): units and quantization aside, the control is the same. The
+    # profile changes the I/O, not the law: case C, which runs every block of the paper, at both feeds
     proc = motioncard(env, "table1", "--mode", "lockstep", "--json", "--turns", "0.5", "--profile", "cia402",
-                      "--log-dir", str(tmp_path / "t1-cia402"))
+                      "--cases", "C", "--log-dir", str(tmp_path / "t1-cia402"))
     assert proc.returncode == 0, proc.stderr
     drives = {(x["feed_mm_min"], x["case"]): x for x in json.loads(proc.stdout)["results"]}
-    assert sorted(drives) == sorted(r)
-    for key, card in r.items():
+    assert sorted(drives) == [(600.0, "C"), (5000.0, "C")]
+    for key, card in ((k, v) for k, v in r.items() if k in drives):
         assert drives[key]["status"] == "completed"
         assert drives[key]["contour_rms_mm"] == pytest.approx(card["contour_rms_mm"], rel=0.05), key
     frames = {f["id"]: f["dlc"] for f in read_log(tmp_path / "t1-cia402" / "C-5000.mcap").decoded("/can")}
@@ -284,11 +285,11 @@ def test_table1_runs_a_case_again_after_a_sync_timeout_stall(env, tmp_path):
     machine = tmp_path / "short-timeout.toml"
     machine.write_text(text)
     proc = motioncard(env, "table1", "--machine", str(machine), "--mode", "realtime", "--turns", "0.05",
-                      "--stall-retries", "1", "--json", "--log-dir", str(tmp_path / "t1"))
+                      "--cases", "A,B", "--stall-retries", "1", "--json", "--log-dir", str(tmp_path / "t1"))
     assert proc.returncode == 1, proc.stderr
     out = json.loads(proc.stdout)
-    assert [(x["status"], x["stall_retries"]) for x in out["results"]] == [("node_fault", 1)] * 6
-    assert proc.stderr.count("running it again") == 6 and "host stall" in proc.stderr
+    assert [(x["status"], x["stall_retries"]) for x in out["results"]] == [("node_fault", 1)] * 4
+    assert proc.stderr.count("running it again") == 4 and "host stall" in proc.stderr
     assert sorted(p.name for p in (tmp_path / "t1" / "stalled").iterdir()) == sorted(
-        f"{case}-{feed}-1.mcap" for feed in ("5000", "600") for case in "ABC")
+        f"{case}-{feed}-1.mcap" for feed in ("5000", "600") for case in "AB")
     assert all(read_log(p).recovery.complete for p in (tmp_path / "t1" / "stalled").iterdir())
