@@ -223,7 +223,7 @@ def _kill_a_run(env, log) -> bool:
 
 
 def test_bench_prints_the_figures_it_promises(env):
-    """A short `motioncard bench --json`: every figure of the issue's contract, measured (finite), and a
+    """A short `motioncard bench --json`: every figure the bench promises, measured (finite), and a
     completed real-time part. No timing is asserted: the host is shared."""
     proc = motioncard(env, "bench", "--seconds", "0.5", "--lockstep-seconds", "0.2", "--no-rt", "--json",
                       "--batch-members", "20", "--sweep-samples", "3")

@@ -1,5 +1,5 @@
-"""`motioncard identify` against the emulator (lockstep, seeded, real processes on the local bus): the
-issue's targets. The emulated plant differs from the file's nominal model (x gain 1.12, y pole radii
+"""`motioncard identify` against the emulator (lockstep, seeded, real processes on the local bus): its
+accuracy targets. The emulated plant differs from the file's nominal model (x gain 1.12, y pole radii
 0.97) with friction, offsets, encoder noise and quantization on; the identified model must match the
 emulated plant, not the nominal one, and a design from it must do as well as one from the truth."""
 
