@@ -200,3 +200,26 @@ def wait_until(condition, timeout_s: float, what: str, interval_s: float = 0.02)
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
         time.sleep(interval_s)
+
+
+def public_members(cls) -> list[tuple[str, object]]:
+    """The public methods and properties class ``cls`` defines itself (not inherited, not dataclass
+    fields), each as the object whose ``__doc__`` is its docstring: the property, or the function."""
+    import inspect
+    out = []
+    for name, value in vars(cls).items():
+        if name.startswith("_"):
+            continue
+        if isinstance(value, property):
+            out.append((name, value))
+        elif inspect.isfunction(getattr(value, "__func__", value)):
+            out.append((name, getattr(value, "__func__", value)))
+    return out
+
+
+def has_docstring(obj) -> bool:
+    """``obj`` has a docstring of its own: not empty, and for a dataclass not only the signature it
+    writes for itself."""
+    import dataclasses
+    doc = (obj.__doc__ or "").strip()
+    return bool(doc) and not (dataclasses.is_dataclass(obj) and doc.startswith(obj.__name__ + "("))

@@ -11,12 +11,9 @@ import pkgutil
 
 import pytest
 
+from tests.helpers import has_docstring, public_members
+
 PACKAGES = ("machine", "design", "driver", "emulator", "motioncard")
-
-
-def _has_doc(obj) -> bool:
-    doc = (obj.__doc__ or "").strip()
-    return bool(doc) and not (inspect.isclass(obj) and doc.startswith(obj.__name__ + "("))
 
 
 def _public_names(package: str):
@@ -28,15 +25,10 @@ def _public_names(package: str):
                 continue
             if not (inspect.isclass(obj) or inspect.isfunction(obj)):
                 continue
-            yield f"{mod.__name__}.{name}", _has_doc(obj)
+            yield f"{mod.__name__}.{name}", has_docstring(obj)
             if inspect.isclass(obj):
-                for member, value in vars(obj).items():
-                    if member.startswith("_"):
-                        continue
-                    if isinstance(value, property):
-                        yield f"{mod.__name__}.{name}.{member}", bool((value.__doc__ or "").strip())
-                    elif inspect.isfunction(getattr(value, "__func__", value)):
-                        yield f"{mod.__name__}.{name}.{member}", _has_doc(getattr(value, "__func__", value))
+                for member, value in public_members(obj):
+                    yield f"{mod.__name__}.{name}.{member}", has_docstring(value)
 
 
 @pytest.mark.parametrize("package", PACKAGES)

@@ -115,8 +115,13 @@ def members(channel: str, root: Path | None = None) -> list[str]:
     """The socket paths of ``channel``'s members now (a member that died without ``shutdown`` is
     listed until a sender finds its socket dead): how a test or a tool sees that another process has
     joined."""
-    with os.scandir(channel_directory(channel, root)) as it:
-        return sorted(e.path for e in it if e.name.endswith(".sock"))
+    return sorted(_member_sockets(channel_directory(channel, root)))
+
+
+def _member_sockets(directory: Path) -> list[str]:
+    """The socket paths in a channel's directory (raises ``OSError`` when it cannot be read)."""
+    with os.scandir(directory) as it:
+        return [e.path for e in it if e.name.endswith(".sock")]
 
 
 def encode_frame(msg: can.Message, sent_s: float | None = None) -> bytes:
@@ -210,8 +215,7 @@ class LocalBus(BusABC):
     # -- membership ----------------------------------------------------------------------------
     def _refresh_peers(self) -> None:
         try:
-            with os.scandir(self._dir) as it:
-                self._peers = [e.path for e in it if e.name.endswith(".sock") and e.path != self._path]
+            self._peers = [p for p in _member_sockets(self._dir) if p != self._path]
         except OSError:
             self._peers = []
         for gone in [p for p in self._out if p not in self._peers]:

@@ -24,6 +24,7 @@ from emulator.drive402 import Cia402Node
 from machine.model import default_machine_path, parse_machine
 from machine.toml_edit import edited_text
 from tests.emulator.test_node import Sent
+from tests.helpers import wait_until
 
 from .conftest import EmulatorProcess, add_base_node_402s, local_bus_only
 
@@ -95,11 +96,7 @@ def configure(node, target_object, tpdo2=None, cyclic=False):
 
 def wait_for(predicate, what, timeout=None):
     """``timeout`` (s) defaults to SLOW at a 10 ms SYNC, longer in proportion at a slower one."""
-    deadline = time.monotonic() + (timeout or SLOW * PACE["sync_s"] / 0.01)
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(PACE["sync_s"])
+    wait_until(predicate, timeout or SLOW * PACE["sync_s"] / 0.01, what, PACE["sync_s"])
 
 
 TICKS = [0]                                                                # node 2's TPDO1s: one per SYNC

@@ -12,6 +12,7 @@ import pytest
 from driver.protocol import codec as protocol
 from driver.protocol import ids
 from driver.recording.reader import read_log
+from tests.helpers import wait_until
 from tests.integration.conftest import EmulatorProcess
 
 pytestmark = [pytest.mark.integration]
@@ -80,15 +81,6 @@ class _Recorder(threading.Thread):
         with self._lock:
             return sum(1 for _, m in self.frames if predicate(m))
 
-    def wait_for_count(self, predicate, n: int, timeout_s: float) -> bool:
-        """Poll until ``n`` recorded frames are accepted by ``predicate`` (False after ``timeout_s``)."""
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            if self.count(predicate) >= n:
-                return True
-            time.sleep(0.02)
-        return False
-
     def snapshot(self) -> list:
         with self._lock:
             return list(self.frames)
@@ -128,7 +120,7 @@ def _kill_the_controller(env, tmp_path, channel) -> bool:
         ctl = _run(env, channel, log, "--mode", "realtime", "--no-rt")
         for node in (1, 2):                           # it is commanding both axes: their watchdogs are armed
             assert rec.wait_for(lambda m, n=node: m.arbitration_id == ids.cob_id(ids.RPDO1_BASE, n), 60)
-        assert rec.wait_for_count(_is_sync, 300, 60)   # a run under way: 300 cycles, however long they take here
+        wait_until(lambda: rec.count(_is_sync) >= 300, 60, "300 cycles of the run")   # however long they take here
         if any(_is_watchdog_emcy(m) for _, m in rec.snapshot()):
             ctl.kill()
             ctl.communicate(timeout=60)

@@ -9,25 +9,13 @@ import re
 import pytest
 
 import motioncard.api as api
+from tests.helpers import has_docstring, public_members
 
 NAMES = [n for n in api.__all__ if n != "__version__"]
 
 
 def _doc(obj) -> str:
     return inspect.getdoc(obj) or ""
-
-
-def _members(cls) -> list[tuple[str, object]]:
-    """The public methods and properties the class itself defines (not inherited, not dataclass fields)."""
-    out = []
-    for name, value in vars(cls).items():
-        if name.startswith("_"):
-            continue
-        if isinstance(value, property):
-            out.append((name, value.fget))
-        elif inspect.isfunction(value) or isinstance(value, (staticmethod, classmethod)):
-            out.append((name, getattr(value, "__func__", value)))
-    return out
 
 
 def test_every_name_in_all_is_there_and_all_has_no_repeats():
@@ -41,13 +29,13 @@ def test_every_public_name_has_a_docstring(name):
     obj = getattr(api, name)
     doc = _doc(obj) if (inspect.isclass(obj) or inspect.isfunction(obj)) else _doc(type(obj))
     assert len(doc) >= 20, f"motioncard.api.{name} has no docstring worth the name: {doc!r}"
-    assert not doc.startswith(f"{getattr(obj, '__name__', '')}("), \
+    assert has_docstring(obj if (inspect.isclass(obj) or inspect.isfunction(obj)) else type(obj)), \
         f"motioncard.api.{name}: only the signature a dataclass writes for itself: {doc[:60]!r}"
 
 
 @pytest.mark.parametrize("name", [n for n in NAMES if inspect.isclass(getattr(api, n))])
 def test_every_public_member_of_a_public_class_has_a_docstring(name):
-    missing = [m for m, fn in _members(getattr(api, name)) if not (fn.__doc__ or "").strip()]
+    missing = [m for m, fn in public_members(getattr(api, name)) if not (fn.__doc__ or "").strip()]
     assert not missing, f"motioncard.api.{name}: no docstring on {', '.join(missing)}"
 
 
@@ -85,7 +73,7 @@ def _callables():
             init = vars(obj).get("__init__")
             if inspect.isfunction(init):                  # its own (or its dataclass's) constructor
                 yield name, init, _doc(obj) + "\n" + (init.__doc__ and inspect.cleandoc(init.__doc__) or "")
-            for member, fn in _members(obj):
+            for member, fn in public_members(obj):
                 if not isinstance(vars(obj)[member], property):
                     yield f"{name}.{member}", fn, _doc(fn)
 
